@@ -1,0 +1,200 @@
+"""Device protocols shared by every driver: display, stage, camera, temperature probe, bench.
+
+Callers (the core, the CLI, the GUI) depend on these protocols only, never on a driver class, so
+the simulated bench and the real facility are interchangeable. Units: millimetres, microseconds
+for exposure, decibels for gain, degrees Celsius, pixels in OpenCV's convention.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+
+class HardwareError(Exception):
+    """Base of every error a device or a bench profile raises; the message says what to do."""
+
+
+class DeviceNotFoundError(HardwareError):
+    """The device named by a profile is not connected or cannot be opened."""
+
+
+class DeviceLostError(HardwareError):
+    """A device disappeared mid-operation; callers may reconnect and retry."""
+
+
+class SoftLimitError(HardwareError):
+    """A stage move would leave the stage's soft limits; nothing moved."""
+
+
+class FrameFormatError(HardwareError):
+    """A frame has the wrong shape or dtype for the device."""
+
+
+class OperationCancelledError(HardwareError):
+    """The operator (or a caller) cancelled a blocking operation."""
+
+
+class ProfileError(HardwareError):
+    """A bench profile is malformed: the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera frame: pixels indexed [row, col] plus acquisition metadata."""
+
+    data: np.ndarray
+    timestamp: float
+    exposure_us: float
+    gain_db: float
+    frame_id: int
+    bit_depth: int
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics and OpenCV (Brown-Conrady) distortion of a calibrated camera."""
+
+    camera_matrix: np.ndarray  # 3x3, pixels
+    dist_coeffs: np.ndarray  # (k1, k2, p1, p2, k3), OpenCV order
+    width: int
+    height: int
+
+
+@dataclass(frozen=True)
+class TemperatureReading:
+    celsius: float
+    timestamp: float
+
+
+@dataclass(frozen=True)
+class LensSystemSpec:
+    """A lens system as a bench profile names it: an equivalent thin lens plus its parts."""
+
+    focal_mm: float
+    radius_mm: float
+    parts: tuple[str, ...] = ()
+    gaps_mm: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class FacilityOptics:
+    """The nominal optical design of a bench (what the operator believes is mounted)."""
+
+    collimator: LensSystemSpec
+    relay: LensSystemSpec | None  # None for a collimator-only (single-lens) facility
+    design_fov_deg: float
+    camera_preset: str
+
+
+@runtime_checkable
+class Display(Protocol):
+    name: str
+    width: int
+    height: int
+    pixel_pitch_mm: float
+    bit_depth: int
+    frame_counter: int
+
+    def show(self, frame: np.ndarray) -> None:
+        """Show an exact-size (height, width) uint8/uint16 frame; FrameFormatError otherwise."""
+
+    def current_frame(self) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
+
+# The GUI supplies this for manual stages: (stage name, target mm) -> position the operator
+# confirms, or None when the operator cancels.
+OperatorPrompt = Callable[[str, float], "float | None"]
+
+
+@runtime_checkable
+class Stage(Protocol):
+    name: str
+    kind: Literal["motorised", "manual"]
+    limits_mm: tuple[float, float]
+
+    @property
+    def position_mm(self) -> float: ...
+
+    @property
+    def is_moving(self) -> bool: ...
+
+    def move_to(self, target_mm: float) -> None:
+        """Start a move; SoftLimitError before anything moves when target is out of limits."""
+
+    def move_by(self, delta_mm: float) -> None: ...
+
+    def home(self) -> None: ...
+
+    def stop(self) -> None: ...
+
+    def wait(self, timeout_s: float | None = None) -> None: ...
+
+
+@runtime_checkable
+class Camera(Protocol):
+    name: str
+    width: int
+    height: int
+    pixel_pitch_mm: float
+    bit_depth: int
+    exposure_range_us: tuple[float, float]
+    gain_range_db: tuple[float, float]
+    intrinsics: CameraIntrinsics
+
+    @property
+    def exposure_us(self) -> float: ...
+
+    def set_exposure(self, exposure_us: float) -> None: ...
+
+    @property
+    def gain_db(self) -> float: ...
+
+    def set_gain(self, gain_db: float) -> None: ...
+
+    def grab(self, timeout_s: float = 5.0) -> Frame:
+        """One frame; DeviceLostError when the camera went away."""
+
+    def start_stream(self, on_frame: Callable[[Frame], None]) -> None: ...
+
+    def stop_stream(self) -> None: ...
+
+    @property
+    def is_streaming(self) -> bool: ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class TemperatureProbe(Protocol):
+    name: str
+
+    def read(self) -> TemperatureReading: ...
+
+    def close(self) -> None: ...
+
+
+STAGE_ROLES = ("screen", "relay", "collimator", "camera")
+
+
+@dataclass
+class Bench:
+    """Every device of a facility, built from a bench profile."""
+
+    name: str
+    display: Display
+    camera: Camera
+    stages: dict[str, Stage]
+    probe: TemperatureProbe
+    optics: FacilityOptics
+    profile_path: str = ""
+    settings: dict = field(default_factory=dict)
+
+    def close(self) -> None:
+        for device in (self.display, self.camera, self.probe):
+            device.close()

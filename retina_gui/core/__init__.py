@@ -1,0 +1,1 @@
+"""Headless computations of the workbench (no Qt): optics, calibration, compensation, scenes."""

@@ -1,0 +1,1 @@
+"""Qt user interface of the workbench (PySide6 + pyqtgraph)."""
