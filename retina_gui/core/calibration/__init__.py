@@ -1,0 +1,1 @@
+"""Geometric calibration of the facility (paper section 5): patterns to calibration file."""

@@ -1,0 +1,45 @@
+"""A synthetic facility for unit tests: rotation, scale, shift and distortion of screen LoSes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hardware.base import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class SyntheticFacility:
+    """l_f,d = s R(theta) l + t + radial k1 r^2 l + tangential (p1, p2), a smooth warp of LoSes."""
+
+    rotation_deg: float = 0.3
+    scale: float = 1.01
+    shift: tuple[float, float] = (2e-4, -1e-4)
+    k1: float = 0.02
+    p1: float = 1e-4
+    p2: float = -2e-4
+
+    def forward(self, los: np.ndarray) -> np.ndarray:
+        theta = np.radians(self.rotation_deg)
+        rotation = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+        x, y = los[:, 0], los[:, 1]
+        r2 = x**2 + y**2
+        dx = 2 * self.p1 * x * y + self.p2 * (r2 + 2 * x**2)
+        dy = self.p1 * (r2 + 2 * y**2) + 2 * self.p2 * x * y
+        warped = los * (1 + self.k1 * r2)[:, None] + np.column_stack([dx, dy])
+        return self.scale * warped @ rotation.T + np.asarray(self.shift)
+
+
+def camera_25mm() -> CameraIntrinsics:
+    """The 25 mm objective on a 2048x1536, 3.45 um sensor, with a mild distortion."""
+    f_px = 25 / 3.45e-3
+    matrix = np.array([[f_px, 0, 1023.5], [0, f_px, 767.5], [0, 0, 1.0]])
+    return CameraIntrinsics(matrix, np.array([-0.05, 0.02, 1e-4, -1e-4, 0.0]), 2048, 1536)
+
+
+def grid_los(n: int = 40, half_extent: float = 0.1) -> np.ndarray:
+    """A square grid of LoSes covering +-half_extent on both axes."""
+    axis = np.linspace(-half_extent, half_extent, n)
+    x, y = np.meshgrid(axis, axis)
+    return np.column_stack([x.ravel(), y.ravel()])
