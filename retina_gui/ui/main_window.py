@@ -1,0 +1,328 @@
+"""The main window: one tab per registered panel, the bench status bar, the menus, the session."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from PySide6.QtCore import QSettings, QStandardPaths
+from PySide6.QtGui import QAction, QCloseEvent
+from PySide6.QtWidgets import (
+    QFileDialog,
+    QInputDialog,
+    QMainWindow,
+    QMessageBox,
+    QTabWidget,
+    QWidget,
+)
+
+from hardware.base import Bench
+from retina_gui import __version__
+from retina_gui.ui.error_reporting import show_error
+from retina_gui.ui.operator_prompt import GuiOperatorPrompt
+from retina_gui.ui.panels import Panel, load_panels
+from retina_gui.ui.session import Session, load_session, save_session
+from retina_gui.ui.status_bar import BenchStatus
+from retina_gui.ui.workbench import Workbench
+from retina_gui.ui.workers import ProgressBox, TaskRunner
+
+log = logging.getLogger(__name__)
+
+MAX_RECENT = 8
+
+FIGURES_OF_MERIT = """<h3>RETINA figures of merit (the design paper)</h3>
+<ul>
+<li>Camera FoV served: 4° to 22° (section 3)</li>
+<li>OLED microdisplay: 1920 × 1200 px, 9.6 µm pitch, 18.7 × 11.75 mm (section 3)</li>
+<li>Rail: screen-to-collimator length ≤ 850 mm, stage gaps ≥ 100 mm (section 4.2)</li>
+<li>Final design: relay 3 lenses, f<sub>r</sub> = 82.8 mm; collimator 2 lenses,
+f<sub>c</sub> = 86.8 mm; lens radii 1" (section 4.3)</li>
+<li>Spot RMS radius at f/2.8 ≤ 17.6 µm over the field (section 4.3, final design table)</li>
+<li>Calibration post-fit residuals: &gt; 99 % of points below 5 arcsec (section 5.2)</li>
+<li>Compensation with the sub-pixel three-pixel split: 99 % below 8 arcsec (section 5.3)</li>
+</ul>"""
+
+
+def app_data_dir() -> Path:
+    return Path(QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation))
+
+
+class MainWindow(QMainWindow):
+    """The workbench window. `MainWindow(bench=load_bench("sim", seed=1))` is all a test needs;
+    with `bench=None` nothing is connected until Bench ▸ Connect."""
+
+    def __init__(
+        self,
+        bench: Bench | None = None,
+        profile: str = "",
+        seed: int | None = None,
+        settings: QSettings | None = None,
+        log_dir: Path | None = None,
+        parent: QWidget | None = None,
+    ):
+        super().__init__(parent)
+        self.setWindowTitle("RETINA workbench")
+        self.settings = settings or QSettings("RETINA", "workbench")
+        self.workbench = Workbench(bench, profile, seed, log_dir, parent=self)
+        self.operator_prompt = GuiOperatorPrompt(self)
+        self.tasks = TaskRunner(self)
+        self.tasks.failed.connect(lambda name, text: show_error(self, name, text))
+
+        self.tabs = QTabWidget()
+        self.setCentralWidget(self.tabs)
+        self.panels: dict[str, Panel] = {}
+        specs, self.unavailable_panels = load_panels()
+        for spec in specs:
+            try:
+                panel = spec.factory(self.workbench)
+            except Exception as error:  # one broken panel must not take the window down
+                log.exception("panel %s failed to build", spec.name)
+                self.unavailable_panels[spec.name] = f"it failed to start: {error}"
+                continue
+            self.panels[spec.name] = panel
+            self.tabs.addTab(panel, spec.title)
+
+        self.status = BenchStatus(self.workbench)
+        self.statusBar().addWidget(self.status, 1)
+        self.statusBar().addPermanentWidget(ProgressBox(self.tasks))
+        self._build_menus()
+
+    # -- panels ----------------------------------------------------------------------------------
+
+    def show_panel(self, name: str) -> Panel:
+        """Bring the panel `name` to the front; RetinaError-style message when it is unavailable."""
+        if name not in self.panels:
+            reason = self.unavailable_panels.get(name, "no panel has that name")
+            known = ", ".join(self.panels) or "none"
+            raise KeyError(f"panel {name!r} is not available: {reason}. Available panels: {known}")
+        self.tabs.setCurrentWidget(self.panels[name])
+        return self.panels[name]
+
+    def current_panel_name(self) -> str:
+        for name, panel in self.panels.items():
+            if panel is self.tabs.currentWidget():
+                return name
+        return ""
+
+    # -- menus -----------------------------------------------------------------------------------
+
+    def _build_menus(self) -> None:
+        file_menu = self.menuBar().addMenu("&File")
+        self._action(file_menu, "&Open session…", self.choose_session_to_open, "Ctrl+O")
+        self._action(file_menu, "&Save session…", self.choose_session_to_save, "Ctrl+S")
+        self.recent_menu = file_menu.addMenu("Open &recent")
+        self._fill_recent_menu()
+        file_menu.addSeparator()
+        self._action(file_menu, "&Quit", self.close, "Ctrl+Q")
+
+        bench_menu = self.menuBar().addMenu("&Bench")
+        self._action(bench_menu, "Choose &profile…", self.choose_profile)
+        self._action(bench_menu, "&Connect", lambda: self.connect_bench(self.workbench.profile))
+        self._action(bench_menu, "&Disconnect", lambda: self.workbench.set_bench(None))
+        self._action(bench_menu, "&Self-test", self.self_test)
+
+        help_menu = self.menuBar().addMenu("&Help")
+        self._action(help_menu, "&About", self.about)
+        self._action(help_menu, "Paper's &figures of merit", self.figures_of_merit)
+
+    def _action(self, menu, text: str, slot, shortcut: str = "") -> QAction:
+        action = QAction(text, self)
+        if shortcut:
+            action.setShortcut(shortcut)
+        action.triggered.connect(lambda _checked=False: slot())
+        menu.addAction(action)
+        return action
+
+    def about(self) -> None:
+        QMessageBox.about(
+            self,
+            "About the RETINA workbench",
+            f"RETINA workbench {__version__}: design, alignment, calibration and HIL driving of "
+            "an optical facility for space cameras.",
+        )
+
+    def figures_of_merit(self) -> None:
+        box = QMessageBox(QMessageBox.Icon.Information, "Figures of merit", FIGURES_OF_MERIT)
+        box.setParent(self, box.windowFlags())
+        box.open()
+
+    # -- bench -----------------------------------------------------------------------------------
+
+    def choose_profile(self) -> None:
+        from hardware.profile import available_profiles
+
+        profiles = available_profiles()
+        profile = self.workbench.profile
+        current = profiles.index(profile) if profile in profiles else 0
+        profile, ok = QInputDialog.getItem(self, "Bench", "Profile:", profiles, current, False)
+        if ok:
+            self.connect_bench(profile)
+
+    def connect_bench(self, profile: str, seed: int | None = None) -> None:
+        """Open the bench `profile` in a worker; the panels follow when it is connected."""
+        from hardware.profile import load_bench
+
+        profile = profile or "sim"
+        seed = self.workbench.seed if seed is None else seed
+        prompt = self.operator_prompt
+
+        def connect(progress):
+            progress(0.1, f"opening {profile}")
+            return load_bench(profile, seed=seed, operator=prompt)
+
+        self.tasks.submit(
+            f"connect {profile}",
+            connect,
+            lambda bench: self.workbench.set_bench(bench, profile, seed),
+            key="connect",
+        )
+
+    def self_test(self) -> None:
+        bench = self.workbench.bench
+        if bench is None:
+            show_error(self, "Self-test", "No bench is connected: use Bench ▸ Connect first.")
+            return
+        lock = self.workbench.device_lock
+
+        def run(progress):
+            lines = []
+            with lock:
+                progress(0.2, "camera")
+                frame = bench.camera.grab()
+                lines.append(
+                    f"camera {bench.camera.name}: frame {frame.data.shape[1]}×{frame.data.shape[0]}"
+                    f", max {int(frame.data.max())}"
+                )
+                progress(0.5, "display")
+                lines.append(
+                    f"display {bench.display.name}: {bench.display.width}×{bench.display.height}"
+                )
+                progress(0.7, "probe")
+                lines.append(f"probe {bench.probe.name}: {bench.probe.read().celsius:.2f} °C")
+                for name, stage in bench.stages.items():
+                    low, high = stage.limits_mm
+                    inside = low <= stage.position_mm <= high
+                    lines.append(
+                        f"stage {name} ({stage.kind}): {stage.position_mm:.2f} mm "
+                        f"{'within' if inside else 'OUTSIDE'} [{low:.0f}, {high:.0f}]"
+                    )
+            return "\n".join(lines)
+
+        def report(text: str) -> None:
+            self.workbench.record("self_test", report=text)
+            box = QMessageBox(
+                QMessageBox.Icon.Information,
+                "Self-test passed",
+                text,
+                QMessageBox.StandardButton.Ok,
+                self,
+            )
+            box.open()
+
+        self.tasks.submit("self-test", run, report)
+
+    # -- sessions --------------------------------------------------------------------------------
+
+    def session(self) -> Session:
+        return Session(
+            profile=self.workbench.profile or "sim",
+            seed=self.workbench.seed,
+            current_panel=self.current_panel_name(),
+            panels={name: panel.session_state() for name, panel in self.panels.items()},
+        )
+
+    def save_session(self, path: Path) -> None:
+        save_session(path, self.session())
+        self._remember_recent(path)
+
+    def open_session(self, path: Path) -> None:
+        """Restore the panels' inputs and the current tab from a session file."""
+        session = load_session(path)
+        for name, state in session.panels.items():
+            if name in self.panels:
+                self.panels[name].restore_session(state)
+        if session.current_panel in self.panels:
+            self.tabs.setCurrentWidget(self.panels[session.current_panel])
+        self._remember_recent(path)
+
+    def choose_session_to_open(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open session", "", "Sessions (*.json)")
+        if path:
+            try:
+                self.open_session(Path(path))
+            except (ValueError, OSError) as error:
+                show_error(self, "Open session", error)
+
+    def choose_session_to_save(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Save session", "session.json", "Sessions (*.json)"
+        )
+        if path:
+            try:
+                self.save_session(Path(path))
+            except OSError as error:
+                show_error(self, "Save session", error)
+
+    def recent_sessions(self) -> list[str]:
+        value = self.settings.value("recent_sessions", [])
+        return [value] if isinstance(value, str) else list(value or [])
+
+    def _remember_recent(self, path: Path) -> None:
+        recent = [str(path)] + [p for p in self.recent_sessions() if p != str(path)]
+        self.settings.setValue("recent_sessions", recent[:MAX_RECENT])
+        self._fill_recent_menu()
+
+    def _fill_recent_menu(self) -> None:
+        self.recent_menu.clear()
+        recent = self.recent_sessions()
+        for path in recent:
+            self._action(self.recent_menu, path, lambda p=path: self._open_recent(Path(p)))
+        self.recent_menu.setEnabled(bool(recent))
+
+    def _open_recent(self, path: Path) -> None:
+        try:
+            self.open_session(path)
+        except (ValueError, OSError) as error:
+            show_error(self, "Open recent session", error)
+
+    # -- layout and shutdown ---------------------------------------------------------------------
+
+    def last_session_path(self) -> Path:
+        return app_data_dir() / "last-session.json"
+
+    def restore_layout(self) -> None:
+        """Restore the window geometry, the dock/toolbar state and the last session."""
+        geometry = self.settings.value("window/geometry")
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        state = self.settings.value("window/state")
+        if state is not None:
+            self.restoreState(state)
+        last = self.last_session_path()
+        if last.exists():
+            try:
+                self.open_session(last)
+            except (ValueError, OSError) as error:
+                self.statusBar().showMessage(f"last session not restored: {error}", 10000)
+
+    def save_layout(self) -> None:
+        self.settings.setValue("window/geometry", self.saveGeometry())
+        self.settings.setValue("window/state", self.saveState())
+        try:
+            save_session(self.last_session_path(), self.session())
+        except OSError as error:
+            log.warning("last session not saved: %s", error)
+
+    def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt's name)
+        self.save_layout()
+        self.shutdown()
+        super().closeEvent(event)
+
+    def shutdown(self) -> None:
+        """Stop every panel's work and release the bench (idempotent)."""
+        self.status.stop()
+        for panel in self.panels.values():
+            panel.shutdown()
+        self.tasks.cancel_all()
+        self.tasks.wait_for_done()
+        self.workbench.close()

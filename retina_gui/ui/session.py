@@ -1,0 +1,65 @@
+"""Session files: which bench, which tab, and each panel's inputs, as JSON with a format_version."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from retina_gui.core.errors import RetinaError
+
+FORMAT_VERSION = 1
+KIND = "retina-workbench-session"
+
+
+@dataclass
+class Session:
+    profile: str = "sim"
+    seed: int | None = None
+    current_panel: str = ""
+    panels: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def save_session(path: Path, session: Session) -> None:
+    document = {
+        "format_version": FORMAT_VERSION,
+        "kind": KIND,
+        "bench": {"profile": session.profile, "seed": session.seed},
+        "current_panel": session.current_panel,
+        "panels": session.panels,
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix(path.suffix + ".tmp")
+    temporary.write_text(json.dumps(document, indent=2), encoding="utf-8")
+    temporary.replace(path)  # never leave a half-written session behind
+
+
+def load_session(path: Path) -> Session:
+    """Read a session file; RetinaError naming the file and the problem otherwise."""
+    try:
+        document = json.loads(Path(path).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as error:
+        raise RetinaError(
+            f"{path} is not a session file: {error.msg} at line {error.lineno}"
+        ) from None
+    if not isinstance(document, dict) or document.get("kind") != KIND:
+        raise RetinaError(f"{path} is not a workbench session file (no kind {KIND!r})")
+    version = document.get("format_version")
+    if version != FORMAT_VERSION:
+        raise RetinaError(
+            f"{path} has session format_version {version!r}; this workbench reads "
+            f"{FORMAT_VERSION}. Open it with a matching workbench version."
+        )
+    bench = document.get("bench") or {}
+    panels = document.get("panels") or {}
+    if not isinstance(bench, dict) or not isinstance(panels, dict):
+        raise RetinaError(f"{path}: 'bench' and 'panels' must be JSON objects")
+    seed = bench.get("seed")
+    return Session(
+        profile=str(bench.get("profile") or "sim"),
+        seed=int(seed) if seed is not None else None,
+        current_panel=str(document.get("current_panel") or ""),
+        panels={str(k): v for k, v in panels.items() if isinstance(v, dict)},
+    )

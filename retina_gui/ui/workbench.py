@@ -1,0 +1,81 @@
+"""The state every panel shares: the bench, the chosen design, the last calibration, the log."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QObject, Signal
+
+from hardware.base import Bench
+from retina_gui.core.session_log import SessionLog
+
+
+class Workbench(QObject):
+    """Shared model of the application; panels receive it and listen to its signals.
+
+    `device_lock` serialises device access across panels' workers (one camera, one set of stages).
+    """
+
+    bench_changed = Signal(object)
+    design_changed = Signal(object)
+    calibration_changed = Signal(str, float)
+
+    def __init__(
+        self,
+        bench: Bench | None = None,
+        profile: str = "",
+        seed: int | None = None,
+        log_dir: Path | None = None,
+        parent: QObject | None = None,
+    ):
+        super().__init__(parent)
+        self.bench = bench
+        self.profile = profile or (bench.name if bench is not None else "")
+        self.seed = seed
+        self.design: Any = None
+        self.calibration_label = ""
+        self.calibration_time = 0.0
+        self.device_lock = threading.RLock()
+        self.log_dir = log_dir
+        self._log: SessionLog | None = None
+
+    @property
+    def log(self) -> SessionLog | None:
+        """The session log, opened on first use when the workbench has a log directory."""
+        if self._log is None and self.log_dir is not None:
+            self._log = SessionLog.create(self.log_dir, bench=self.profile, seed=self.seed)
+        return self._log
+
+    def record(self, event: str, **fields: Any) -> None:
+        """Append an event to the session log (a no-op when logging is off)."""
+        if self.log is not None:
+            self.log.record(event, **fields)
+
+    def set_bench(self, bench: Bench | None, profile: str = "", seed: int | None = None) -> None:
+        if self.bench is not None and self.bench is not bench:
+            self.bench.close()
+        self.bench = bench
+        self.profile = profile or (bench.name if bench is not None else "")
+        self.seed = seed
+        self.record("bench", profile=self.profile, seed=seed, connected=bench is not None)
+        self.bench_changed.emit(bench)
+
+    def set_design(self, design: Any) -> None:
+        self.design = design
+        self.design_changed.emit(design)
+
+    def set_calibration(self, label: str, timestamp: float | None = None) -> None:
+        """Called by the calibration panel when a calibration is fitted or loaded."""
+        self.calibration_label = label
+        self.calibration_time = time.time() if timestamp is None else timestamp
+        self.calibration_changed.emit(label, self.calibration_time)
+
+    def close(self) -> None:
+        if self._log is not None:
+            self._log.close()
+        if self.bench is not None:
+            self.bench.close()
+            self.bench = None
