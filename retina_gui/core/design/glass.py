@@ -1,0 +1,244 @@
+"""Glass dispersion from vendor catalogues (Zemax AGF formulas) and the bundled glass catalogue.
+
+The bundled catalogue (resources/glass/glasses.json) holds, per vendor, each glass's dispersion
+formula number and coefficients as the vendor's AGF file gives them, with the file's provenance.
+Wavelengths are in micrometres inside the formulas, nanometres at the interface. Indices are
+relative to air, as vendors publish them; the tracer treats air as n = 1.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from retina_gui.core.errors import RetinaError
+
+GLASS_FORMAT_VERSION = 1
+RESOURCES = Path(__file__).resolve().parents[3] / "resources"
+GLASS_FILE = RESOURCES / "glass" / "glasses.json"
+# Search order when a prescription names a glass without its vendor.
+VENDOR_ORDER = ("SCHOTT", "OHARA", "HIKARI", "CDGM", "HOYA", "SUMITA")
+AIR_NAMES = frozenset({"", "AIR"})
+
+
+def _schott(lam2: NDArray, c: NDArray) -> NDArray:
+    # n^2 = a0 + a1 l^2 + a2 l^-2 + a3 l^-4 + a4 l^-6 + a5 l^-8 (10 adds a6 l^-10, a7 l^-12)
+    powers = np.array([0, 1, -1, -2, -3, -4, -5, -6][: len(c)], dtype=float)
+    return np.sqrt(np.sum(c * lam2[..., None] ** powers, axis=-1))
+
+
+def _sellmeier(lam2: NDArray, c: NDArray) -> NDArray:
+    # n^2 - 1 = sum K_i l^2 / (l^2 - L_i), coefficients K1 L1 K2 L2 ...
+    k, big_l = c[0::2], c[1::2]
+    return np.sqrt(1 + np.sum(k * lam2[..., None] / (lam2[..., None] - big_l), axis=-1))
+
+
+def _sellmeier2(lam2: NDArray, c: NDArray) -> NDArray:
+    # n^2 - 1 = A + B1 l^2 / (l^2 - l1^2) + B2 / (l^2 - l2^2)
+    a, b1, l1, b2, l2 = c[:5]
+    return np.sqrt(1 + a + b1 * lam2 / (lam2 - l1**2) + b2 / (lam2 - l2**2))
+
+
+def _herzberger(lam2: NDArray, c: NDArray) -> NDArray:
+    big_l = 1 / (lam2 - 0.028)
+    return c[0] + c[1] * big_l + c[2] * big_l**2 + c[3] * lam2 + c[4] * lam2**2 + c[5] * lam2**3
+
+
+def _conrady(lam2: NDArray, c: NDArray) -> NDArray:
+    lam = np.sqrt(lam2)
+    return c[0] + c[1] / lam + c[2] / lam**3.5
+
+
+def _sellmeier4(lam2: NDArray, c: NDArray) -> NDArray:
+    # n^2 = A + B l^2 / (l^2 - C) + D l^2 / (l^2 - E)
+    return np.sqrt(c[0] + c[1] * lam2 / (lam2 - c[2]) + c[3] * lam2 / (lam2 - c[4]))
+
+
+def _extended2(lam2: NDArray, c: NDArray) -> NDArray:
+    # n^2 = a0 + a1 l^2 + a2 l^-2 + a3 l^-4 + a4 l^-6 + a5 l^-8 + a6 l^4 + a7 l^6
+    powers = np.array([0, 1, -1, -2, -3, -4, 2, 3], dtype=float)
+    return np.sqrt(np.sum(c[:8] * lam2[..., None] ** powers, axis=-1))
+
+
+def _extended3(lam2: NDArray, c: NDArray) -> NDArray:
+    # n^2 = a0 + a1 l^2 + a2 l^4 + a3 l^-2 + a4 l^-4 + a5 l^-6 + a6 l^-8 + a7 l^-10 + a8 l^-12
+    powers = np.array([0, 1, 2, -1, -2, -3, -4, -5, -6], dtype=float)
+    return np.sqrt(np.sum(c[:9] * lam2[..., None] ** powers, axis=-1))
+
+
+# Zemax AGF formula numbers -> (name, function, number of coefficients used)
+FORMULAS = {
+    1: ("Schott", _schott, 6),
+    2: ("Sellmeier 1", _sellmeier, 6),
+    3: ("Herzberger", _herzberger, 6),
+    4: ("Sellmeier 2", _sellmeier2, 5),
+    5: ("Conrady", _conrady, 3),
+    6: ("Sellmeier 3", _sellmeier, 8),
+    9: ("Sellmeier 4", _sellmeier4, 5),
+    10: ("Extended", _schott, 8),
+    11: ("Sellmeier 5", _sellmeier, 10),
+    12: ("Extended 2", _extended2, 8),
+    13: ("Extended 3", _extended3, 9),
+}
+
+
+@dataclass(frozen=True)
+class Glass:
+    """One catalogue glass: its AGF dispersion formula and validity range."""
+
+    name: str
+    vendor: str
+    formula: int
+    coefficients: tuple[float, ...]
+    nd: float
+    vd: float
+    min_wavelength_nm: float
+    max_wavelength_nm: float
+
+    def index(self, wavelength_nm: ArrayLike) -> NDArray[np.float64]:
+        """Refractive index (relative to air) at `wavelength_nm`."""
+        lam = np.asarray(wavelength_nm, dtype=float)
+        if np.any(lam < self.min_wavelength_nm - 1e-6) or np.any(
+            lam > self.max_wavelength_nm + 1e-6
+        ):
+            raise RetinaError(
+                f"glass {self.vendor}:{self.name} is catalogued for {self.min_wavelength_nm:g}-"
+                f"{self.max_wavelength_nm:g} nm, not {wavelength_nm!r} nm: use wavelengths inside "
+                "that range or another glass"
+            )
+        _, function, count = FORMULAS[self.formula]
+        lam2 = (lam / 1000.0) ** 2
+        return np.asarray(function(lam2, np.asarray(self.coefficients[:count], dtype=float)))
+
+
+def parse_agf(text: str, vendor: str, source: str) -> dict[str, Glass]:
+    """Glasses of a Zemax AGF catalogue text (NM, CD and LD records)."""
+    glasses: dict[str, Glass] = {}
+    current: dict | None = None
+
+    def finish() -> None:
+        if current is None:
+            return
+        if "coefficients" not in current:
+            raise RetinaError(f"{source}: glass {current['name']} has no CD line (coefficients)")
+        glasses[current["name"]] = Glass(vendor=vendor, **current)
+
+    for number, line in enumerate(text.splitlines(), start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        try:
+            if fields[0] == "NM":
+                finish()
+                formula = int(float(fields[2]))
+                if formula not in FORMULAS:
+                    raise RetinaError(
+                        f"{source}, line {number}: glass {fields[1]} uses dispersion formula "
+                        f"{formula}, which the workbench does not implement "
+                        f"(known: {sorted(FORMULAS)})"
+                    )
+                current = {
+                    "name": fields[1],
+                    "formula": formula,
+                    "nd": float(fields[4]),
+                    "vd": float(fields[5]),
+                    "min_wavelength_nm": 0.0,
+                    "max_wavelength_nm": 1e9,
+                }
+            elif fields[0] == "CD" and current is not None:
+                current["coefficients"] = tuple(float(v) for v in fields[1:])
+            elif fields[0] == "LD" and current is not None:
+                current["min_wavelength_nm"] = float(fields[1]) * 1000
+                current["max_wavelength_nm"] = float(fields[2]) * 1000
+        except (IndexError, ValueError) as error:
+            raise RetinaError(
+                f"{source}, line {number}: malformed {fields[0]} record ({error}); an AGF "
+                "catalogue needs 'NM name formula MIL nd vd ...', 'CD c0 c1 ...', 'LD min max'"
+            ) from None
+    finish()
+    if not glasses:
+        raise RetinaError(f"{source}: no glass found (no NM record); is this a Zemax AGF file?")
+    return glasses
+
+
+def read_text(path: Path) -> str:
+    """Text of a vendor file, UTF-16 when it starts with a byte-order mark, else Latin-1."""
+    raw = Path(path).read_bytes()
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        return raw.decode("utf-16")
+    return raw.decode("latin-1")
+
+
+def read_agf(path: Path, vendor: str | None = None) -> dict[str, Glass]:
+    """Glasses of an AGF file; the vendor defaults to the file's stem in capitals."""
+    path = Path(path)
+    return parse_agf(read_text(path), vendor or path.stem.upper(), str(path))
+
+
+def glasses_to_json(glasses: Iterable[Glass], provenance: dict[str, str]) -> dict:
+    """The bundled-catalogue JSON document of `glasses` (vendor -> provenance text)."""
+    vendors: dict[str, dict] = {}
+    for glass in glasses:
+        entry = vendors.setdefault(
+            glass.vendor, {"provenance": provenance.get(glass.vendor, ""), "glasses": {}}
+        )
+        entry["glasses"][glass.name] = [
+            glass.formula,
+            list(glass.coefficients),
+            glass.nd,
+            glass.vd,
+            glass.min_wavelength_nm,
+            glass.max_wavelength_nm,
+        ]
+    return {"format_version": GLASS_FORMAT_VERSION, "vendors": vendors}
+
+
+@cache
+def load_glass_catalog(path: Path = GLASS_FILE) -> dict[str, dict[str, Glass]]:
+    """vendor -> name -> Glass, from the bundled JSON catalogue (or another of the same format)."""
+    try:
+        document = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise RetinaError(f"cannot read glass catalogue {path}: {error}") from None
+    if document.get("format_version") != GLASS_FORMAT_VERSION:
+        raise RetinaError(
+            f"glass catalogue {path} has format_version {document.get('format_version')!r}; "
+            f"this workbench reads version {GLASS_FORMAT_VERSION}"
+        )
+    catalog = {}
+    for vendor, entry in document["vendors"].items():
+        catalog[vendor] = {
+            name: Glass(name, vendor, int(f), tuple(c), nd, vd, lo, hi)
+            for name, (f, c, nd, vd, lo, hi) in entry["glasses"].items()
+        }
+    return catalog
+
+
+def find_glass(name: str, vendors: Sequence[str] = ()) -> Glass:
+    """The glass called `name` ("VENDOR:NAME" to pick a vendor); searches `vendors` first."""
+    catalog = load_glass_catalog()
+    vendor, _, bare = name.upper().rpartition(":")
+    order = [vendor] if vendor else [*vendors, *VENDOR_ORDER, *catalog]
+    for candidate in dict.fromkeys(v.upper() for v in order):
+        glass = catalog.get(candidate, {}).get(bare)
+        if glass is not None:
+            return glass
+    raise RetinaError(
+        f"unknown glass {name!r}: it is in none of the bundled catalogues "
+        f"({', '.join(catalog)}); check the spelling or add the vendor's AGF file"
+    )
+
+
+def refractive_index(
+    material: str, wavelength_nm: ArrayLike, vendors: Sequence[str] = ()
+) -> NDArray:
+    """Index of `material` at `wavelength_nm`: 1 for air, else from the glass catalogue."""
+    if material.strip().upper() in AIR_NAMES:
+        return np.ones_like(np.asarray(wavelength_nm, dtype=float))
+    return find_glass(material.strip(), vendors).index(wavelength_nm)
