@@ -58,6 +58,9 @@ class FacilityLimits:
                 raise RetinaError(f"{item.name} must be a finite positive number, got {value!r}")
 
 
+DEFAULT_LIMITS = FacilityLimits()
+
+
 @dataclass(frozen=True)
 class Violations:
     """Which constraints a design breaks (boolean arrays of one shape)."""
@@ -97,7 +100,7 @@ def evaluate_design(
     relay_focal_mm: ArrayLike,
     collimator_focal_mm: ArrayLike,
     fov_deg: ArrayLike,
-    limits: FacilityLimits = FacilityLimits(),
+    limits: FacilityLimits = DEFAULT_LIMITS,
     pupil_mm: ArrayLike | None = None,
 ) -> DesignEvaluation:
     """Layout, vignetting at the optimal s_cam, and violated constraints (arrays broadcast).
@@ -173,7 +176,7 @@ class FeasibilityMap:
             fc=self.collimator_focal_mm,
             classes=self.classes,
             fov_deg=self.fov_deg,
-            **asdict(self.limits),
+            **limits_to_arrays(self.limits),
         )
 
 
@@ -181,7 +184,7 @@ def feasibility_map(
     relay_focal_mm: ArrayLike,
     collimator_focal_mm: ArrayLike,
     fov_deg: ArrayLike | None = None,
-    limits: FacilityLimits = FacilityLimits(),
+    limits: FacilityLimits = DEFAULT_LIMITS,
     max_chunk_elements: int = 4_000_000,
 ) -> FeasibilityMap:
     """Classify every (f_r, f_c) of two 1-D axes over the FoV samples (default 4-22 by 0.25 deg).
@@ -205,13 +208,29 @@ def feasibility_map(
 
 def load_feasibility_map(path: str | Path) -> FeasibilityMap:
     """Read a map written by FeasibilityMap.save."""
-    names = [item.name for item in fields(FacilityLimits)]
-    data = read_npz(path, "feasibility_map", ["fr", "fc", "classes", "fov_deg", *names])
-    limits = FacilityLimits(**{name: float(data[name]) for name in names})
+    data = read_npz(path, "feasibility_map", ["fr", "fc", "classes", "fov_deg", *limit_keys()])
+    limits = limits_from_arrays(data)
     classes = data["classes"].astype(np.int8)
     if classes.shape != (data["fr"].size, data["fc"].size):
         raise RetinaError(f"{path}: classes shape {classes.shape} does not match the fr/fc axes")
     return FeasibilityMap(data["fr"], data["fc"], data["fov_deg"], limits, classes)
+
+
+def limit_keys(prefix: str = "") -> list[str]:
+    """The .npz keys that hold FacilityLimits, each name after `prefix`."""
+    return [prefix + item.name for item in fields(FacilityLimits)]
+
+
+def limits_to_arrays(limits: FacilityLimits, prefix: str = "") -> dict[str, float]:
+    """FacilityLimits as .npz entries (see limit_keys)."""
+    return {prefix + name: value for name, value in asdict(limits).items()}
+
+
+def limits_from_arrays(data: dict[str, NDArray], prefix: str = "") -> FacilityLimits:
+    """FacilityLimits back from .npz entries written by limits_to_arrays."""
+    return FacilityLimits(
+        **{item.name: float(data[prefix + item.name]) for item in fields(FacilityLimits)}
+    )
 
 
 def write_npz(path: str | Path, kind: str, **arrays: ArrayLike) -> None:
