@@ -130,3 +130,23 @@ def load_camera_envelope(path: str | Path) -> CameraEnvelope:
         limits=limits_from_arrays(data, LIMIT_PREFIX),
         **{name: data[name] for name in arrays},
     )
+
+
+def sensor_focal_ranges_mm(
+    relay_focal_mm: float,
+    collimator_focal_mm: float,
+    camera_focal_mm: ArrayLike,
+    f_number: float = 2.8,
+    limits: FacilityLimits = DEFAULT_LIMITS,
+) -> dict[str, tuple[float, float] | None]:
+    """Per standard sensor format, the shortest and longest sampled camera focal length that the
+    facility serves (None if none is), from an envelope at the exact format diagonals."""
+    names, diagonals = zip(*sensor_diagonals_mm().items(), strict=True)
+    envelope = camera_envelope(
+        relay_focal_mm, collimator_focal_mm, camera_focal_mm, diagonals, f_number, limits
+    )
+    ranges: dict[str, tuple[float, float] | None] = {}
+    for name, served in zip(names, (envelope.classes == 0).T, strict=True):
+        focal = envelope.camera_focal_mm[served]
+        ranges[name] = (float(focal.min()), float(focal.max())) if focal.size else None
+    return ranges

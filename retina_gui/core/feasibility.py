@@ -125,6 +125,12 @@ def evaluate_design(
     return DesignEvaluation(layout, rays, violations)
 
 
+def class_counts(classes: ArrayLike) -> dict[str, int]:
+    """Number of elements of each class, by class name."""
+    tally = np.bincount(np.asarray(classes).ravel(), minlength=len(DesignClass))
+    return {name: int(n) for name, n in zip(CLASS_NAMES, tally, strict=True)}
+
+
 def fov_range_deg(fov_min: float = 4.0, fov_max: float = 22.0, step: float = 0.25) -> NDArray:
     """FoV samples from `fov_min` to `fov_max` every `step` degrees, both ends included."""
     check_fov([fov_min, fov_max])
@@ -149,8 +155,7 @@ class FeasibilityMap:
 
     def counts(self) -> dict[str, int]:
         """Number of grid cells per class name."""
-        tally = np.bincount(self.classes.ravel(), minlength=len(DesignClass))
-        return {name: int(n) for name, n in zip(CLASS_NAMES, tally, strict=True)}
+        return class_counts(self.classes)
 
     def class_at(self, relay_focal_mm: float, collimator_focal_mm: float) -> DesignClass:
         """Class of the grid cell nearest to a design point inside the grid."""
