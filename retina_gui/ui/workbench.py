@@ -21,6 +21,7 @@ class Workbench(QObject):
 
     bench_changed = Signal(object)
     design_changed = Signal(object)
+    focal_lengths_picked = Signal(float, float)
     calibration_changed = Signal(str, float)
 
     def __init__(
@@ -66,6 +67,10 @@ class Workbench(QObject):
     def set_design(self, design: Any) -> None:
         self.design = design
         self.design_changed.emit(design)
+
+    def pick_focal_lengths(self, relay_focal_mm: float, collimator_focal_mm: float) -> None:
+        """A design picked on the feasibility map; the lens configuration takes it up."""
+        self.focal_lengths_picked.emit(relay_focal_mm, collimator_focal_mm)
 
     def set_calibration(self, label: str, timestamp: float | None = None) -> None:
         """Called by the calibration panel when a calibration is fitted or loaded."""

@@ -154,42 +154,55 @@ class TaskRunner(QObject):
     def _superseded(self, handle: TaskHandle) -> bool:
         return handle.key is not None and self._latest.get(handle.key) != handle.generation
 
-    def _finish(self, handle: TaskHandle, outcome: str) -> _Callbacks | None:
+    def _finish(
+        self, handle: TaskHandle, outcome: str, deliver: Callable[[_Callbacks], None] | None = None
+    ) -> None:
+        """Retire a task: run its callback (if `deliver`), then announce the outcome."""
         entry = self._active.pop(handle.generation, None)
         handle.done = True
+        if deliver is not None and entry is not None:
+            deliver(entry[1])
         self.finished.emit(handle.name, outcome)
         if not self._active:
             self.idle.emit()
-        return entry[1] if entry else None
+
+    def _dropped(self, handle: TaskHandle) -> str | None:
+        if self._superseded(handle):
+            return "superseded"
+        return "cancelled" if handle.cancelled else None
 
     @Slot(object, float, str)
     def _on_progress(self, handle: TaskHandle, fraction: float, message: str) -> None:
-        if not handle.cancelled and not self._superseded(handle):
+        if self._dropped(handle) is None:
             self.progress.emit(handle.name, fraction, message)
 
     @Slot(object, object)
     def _on_result(self, handle: TaskHandle, value: Any) -> None:
-        if value is _CANCELLED or handle.cancelled:
-            outcome = "superseded" if self._superseded(handle) else "cancelled"
-            self._finish(handle, outcome)
+        dropped = self._dropped(handle) or ("cancelled" if value is _CANCELLED else None)
+        if dropped is not None:
+            self._finish(handle, dropped)
             return
-        if self._superseded(handle):
-            self._finish(handle, "superseded")
-            return
-        callbacks = self._finish(handle, "done")
-        if callbacks and callbacks.on_result is not None:
-            callbacks.on_result(value)
+
+        def deliver(callbacks: _Callbacks) -> None:
+            if callbacks.on_result is not None:
+                callbacks.on_result(value)
+
+        self._finish(handle, "done", deliver)
 
     @Slot(object, object)
     def _on_error(self, handle: TaskHandle, error: Exception) -> None:
-        if self._superseded(handle) or handle.cancelled:
-            self._finish(handle, "superseded" if self._superseded(handle) else "cancelled")
+        dropped = self._dropped(handle)
+        if dropped is not None:
+            self._finish(handle, dropped)
             return
-        callbacks = self._finish(handle, "failed")
-        if callbacks and callbacks.on_error is not None:
-            callbacks.on_error(error)
-        else:
-            self.failed.emit(handle.name, user_message(error))
+
+        def deliver(callbacks: _Callbacks) -> None:
+            if callbacks.on_error is not None:
+                callbacks.on_error(error)
+            else:
+                self.failed.emit(handle.name, user_message(error))
+
+        self._finish(handle, "failed", deliver)
 
 
 def debouncer(parent: QObject, delay_ms: int, callback: Callable[[], None]) -> QTimer:
