@@ -43,3 +43,42 @@ def grid_los(n: int = 40, half_extent: float = 0.1) -> np.ndarray:
     axis = np.linspace(-half_extent, half_extent, n)
     x, y = np.meshgrid(axis, axis)
     return np.column_stack([x.ravel(), y.ravel()])
+
+
+def render_spots(
+    xy: np.ndarray,
+    flux: np.ndarray | float,
+    shape: tuple[int, int],
+    sigma_px: float = 1.5,
+    background: float = 100.0,
+    read_noise: float = 3.0,
+    seed: int = 0,
+    saturation: float | None = None,
+) -> np.ndarray:
+    """A float frame of pixel-integrated Gaussian spots on a flat noisy background."""
+    from scipy.special import erf
+
+    radius = int(np.ceil(5 * sigma_px)) + 1
+    flux = np.broadcast_to(np.asarray(flux, dtype=float), (len(xy),))
+    base = np.rint(xy).astype(int)
+    offsets = np.arange(-radius, radius + 1)
+
+    def integrated(centre: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+        scale = np.sqrt(2) * sigma_px
+        return 0.5 * (erf((pixel + 0.5 - centre) / scale) - erf((pixel - 0.5 - centre) / scale))
+
+    px = base[:, 0, None] + offsets[None, :]
+    py = base[:, 1, None] + offsets[None, :]
+    wx = integrated(xy[:, 0, None], px)
+    wy = integrated(xy[:, 1, None], py)
+    patches = flux[:, None, None] * wy[:, :, None] * wx[:, None, :]
+    rows = np.broadcast_to(py[:, :, None], patches.shape)
+    cols = np.broadcast_to(px[:, None, :], patches.shape)
+    inside = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    frame = np.zeros(shape)
+    np.add.at(frame, (rows[inside], cols[inside]), patches[inside])
+    rng = np.random.default_rng(seed)
+    frame += background + rng.normal(0, read_noise, shape)
+    if saturation is not None:
+        frame = np.minimum(frame, saturation)
+    return frame
