@@ -8,6 +8,7 @@ from retina_gui.core.envelope import (
     camera_fov_deg,
     load_camera_envelope,
     sensor_diagonals_mm,
+    sensor_focal_ranges_mm,
 )
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.feasibility import DesignClass, FacilityLimits, feasibility_map
@@ -92,3 +93,19 @@ def test_bad_cameras_are_explained():
         camera_envelope(82.8, 86.8, FOCALS, DIAGONALS, f_number=-2.0)
     with pytest.raises(RetinaError, match="sensor diagonal"):
         camera_fov_deg(25.0, 0.0)
+
+
+def test_sensor_focal_ranges_bound_the_served_cameras():
+    focals = np.linspace(5.0, 100.0, 96)
+    ranges = sensor_focal_ranges_mm(82.8, 86.8, focals)
+    diagonals = sensor_diagonals_mm()
+    assert ranges['1"'] is None
+    for name, span in ranges.items():
+        envelope = camera_envelope(82.8, 86.8, focals, [diagonals[name]])
+        served = focals[envelope.classes[:, 0] == DesignClass.FEASIBLE]
+        assert span == ((served.min(), served.max()) if served.size else None)
+    short, long = ranges['1/3"']
+    assert short == 12.0  # 28.1 deg through a 4.3 mm pupil: L%max just under 100
+    just_wider = camera_envelope(82.8, 86.8, [short - 1.0], [6.0])  # 30.4 deg
+    assert just_wider.classes[0, 0] == DesignClass.VIGNETTING
+    assert long == 100.0  # narrow cameras fit up to the end of the sampled axis
