@@ -55,8 +55,9 @@ def test_two_thin_lenses_by_hand():
 def test_iterated_two_lens_formula_equals_abcd_focal_length(system):
     focals, gaps = system
     matrix = thin_lens_system(focals, gaps)
-    if abs(matrix[1, 0]) < 1e-6:
-        return  # nearly afocal: both sides blow up
+    leading = [thin_lens_system(focals[:n], gaps[: n - 1]) for n in range(2, len(focals) + 1)]
+    if min(abs(group[1, 0]) for group in leading) < 1e-6:
+        return  # a nearly afocal leading group: the iterated formula has no equivalent lens
     assert iterated_focal_mm(focals, gaps) == pytest.approx(
         equivalent_lens(matrix).focal_mm, rel=1e-6
     )
@@ -132,6 +133,8 @@ def test_bad_systems_are_explained():
         equivalent_lens(thin_lens_system([50.0, 50.0], [100.0]))
     with pytest.raises(RetinaError, match="non-zero focal"):
         thin_lens(0.0)
+    with pytest.raises(RetinaError, match="first 3 lenses form an afocal group"):
+        iterated_focal_mm([25.0, 25.0, 25.0, 25.0], [25.0, 25.0, 0.0])
     with pytest.raises(RetinaError, match="at least one"):
         compose()
     diverging = thin_lens_equivalent([-100.0])

@@ -11,6 +11,7 @@ from retina_gui.core.paraxial import (
     imaging_from_positions,
     magnification,
     paraxial_layout,
+    single_lens_fov_deg,
 )
 
 focal = st.floats(20.0, 400.0)
@@ -106,3 +107,11 @@ def test_bad_stage_positions_are_explained():
         imaging_from_positions(82.8, 86.8, 0.0, 120.0, 100.0)
     with pytest.raises(RetinaError, match="relay focal"):
         paraxial_layout(0.0, 86.8, 10.0)
+
+
+def test_single_lens_facility_fov():
+    # the screen's short side in the focal plane of a 100 mm collimator: 2 atan(11.75 / 200)
+    assert single_lens_fov_deg(100.0) == pytest.approx(6.7245, abs=1e-4)
+    # a relay at unit magnification serves the same camera as the single lens
+    assert fov_served_deg(100.0, magnification(100.0, 6.7245)) == pytest.approx(6.7245)
+    assert magnification(100.0, single_lens_fov_deg(100.0)) == pytest.approx(-1.0)

@@ -137,14 +137,23 @@ def iterated_focal_mm(
     """The two-lens formula applied lens after lens, as the paper suggests for longer systems.
 
     Each step replaces the lenses so far by their equivalent, so the next gap is measured from its
-    back principal plane (at -f d/f_1 from the newest lens), not from the last vertex.
+    back principal plane (at -f d/f_1 from the newest lens), not from the last vertex. It fails
+    where a leading group is afocal; the ABCD route (`thin_lens_equivalent`) has no such gap.
     """
     thin_lens_system(focal_lengths_mm, gaps_mm)  # validates the counts
     focal = np.asarray(focal_lengths_mm[0], dtype=float)
     back_principal = np.zeros_like(focal)  # from the newest lens, + along light
-    for gap, next_focal in zip(gaps_mm, focal_lengths_mm[1:], strict=True):
+    for count, (gap, next_focal) in enumerate(
+        zip(gaps_mm, focal_lengths_mm[1:], strict=True), start=2
+    ):
         separation = np.asarray(gap, dtype=float) - back_principal
-        combined = two_lens_focal_mm(focal, next_focal, separation)
+        power = 1 / focal + 1 / np.asarray(next_focal) - separation / (focal * next_focal)
+        if np.any(np.abs(power * np.minimum(np.abs(focal), np.abs(next_focal))) < 1e-12):
+            raise RetinaError(
+                f"the first {count} lenses form an afocal group, where the iterated two-lens "
+                "formula breaks down; use thin_lens_equivalent (ABCD matrices) instead"
+            )
+        combined = 1 / power
         back_principal = -combined * separation / focal
         focal = combined
     return focal

@@ -16,20 +16,35 @@ from retina_gui.core.errors import RetinaError
 SCREEN_HEIGHT_MM = 11.75  # short side of the OLED microdisplay (paper section 3)
 
 
+def _offending(array: NDArray, ok: NDArray[np.bool_]) -> str:
+    """The first bad value of an array (and how many there are), for error messages."""
+    bad = array[~ok] if array.ndim else array.reshape(1)
+    return f"{bad[0]:g}" if bad.size == 1 else f"{bad[0]:g} ({bad.size} bad values)"
+
+
 def check_positive(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """Return `value` as a float array, or raise RetinaError if any entry is not finite and > 0."""
-    array = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(array) & (array > 0)):
-        raise RetinaError(f"{name} must be a finite positive number of millimetres, got {value!r}")
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise RetinaError(f"{name} must be a number, got {value!r}") from error
+    ok = np.isfinite(array) & (array > 0)
+    if not np.all(ok):
+        raise RetinaError(f"{name} must be a finite positive number, got {_offending(array, ok)}")
     return array
 
 
 def check_fov(fov_deg: ArrayLike) -> NDArray[np.float64]:
     """Return the full-cone FoV as a float array, or raise RetinaError outside (0, 180) degrees."""
-    array = np.asarray(fov_deg, dtype=float)
-    if not np.all(np.isfinite(array) & (array > 0) & (array < 180)):
+    try:
+        array = np.asarray(fov_deg, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise RetinaError(f"field of view must be a number of degrees, got {fov_deg!r}") from error
+    ok = np.isfinite(array) & (array > 0) & (array < 180)
+    if not np.all(ok):
         raise RetinaError(
-            f"field of view must lie strictly between 0 and 180 degrees, got {fov_deg!r}"
+            "field of view must lie strictly between 0 and 180 degrees, "
+            f"got {_offending(array, ok)}"
         )
     return array
 
@@ -56,6 +71,13 @@ def fov_served_deg(
     h_s = check_positive("screen height", screen_height_mm)
     image_height = -np.asarray(magnification, dtype=float) * h_s  # eq. (magnificationheight)
     return np.degrees(2 * np.arctan(image_height / (2 * f_c)))
+
+
+def single_lens_fov_deg(
+    collimator_focal_mm: ArrayLike, screen_height_mm: ArrayLike = SCREEN_HEIGHT_MM
+) -> NDArray[np.float64]:
+    """FoV of a single-lens facility (screen in the collimator focal plane, no relay: M = -1)."""
+    return fov_served_deg(collimator_focal_mm, -1.0, screen_height_mm)
 
 
 def screen_to_relay_mm(relay_focal_mm: ArrayLike, magnification: ArrayLike) -> NDArray[np.float64]:
@@ -151,11 +173,12 @@ def imaging_from_positions(
         for z in (screen_position_mm, relay_position_mm, collimator_position_mm)
     )
     s_sr = z_r - z_s
-    if not np.all(s_sr > f_r):
+    real = s_sr > f_r
+    if not np.all(real):
         raise RetinaError(
             "the relay must sit farther than its focal length from the screen to form a real "
-            f"image: screen-to-relay {s_sr!r} mm vs relay focal {f_r!r} mm; move the relay away "
-            "from the screen"
+            f"image, but the screen-to-relay distance is {_offending(s_sr, real)} mm for a relay "
+            f"focal length of {np.max(f_r):g} mm; move the relay away from the screen"
         )
     if not np.all(z_c > z_r):
         raise RetinaError(
