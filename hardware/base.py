@@ -42,6 +42,14 @@ class ProfileError(HardwareError):
     """A bench profile is malformed: the message names the file and the key."""
 
 
+class DeviceTimeoutError(HardwareError):
+    """A device did not finish (a move, a frame) within the allowed time."""
+
+
+class SettingError(HardwareError):
+    """A device setting (exposure, gain, ...) is outside its range or not supported."""
+
+
 @dataclass(frozen=True)
 class Frame:
     """One camera frame: pixels indexed [row, col] plus acquisition metadata."""
@@ -88,6 +96,30 @@ class FacilityOptics:
     relay: LensSystemSpec | None  # None for a collimator-only (single-lens) facility
     design_fov_deg: float
     camera_preset: str
+
+
+@dataclass(frozen=True)
+class RadiometricCurve:
+    """A display's DN -> relative radiance curve, radiance = (DN / DN_max) ** gamma in [0, 1].
+
+    Every display driver carries its nominal curve as `display.radiometry`; compensation maps a
+    wanted relative intensity to DN with `dn_for`. A real panel departs slightly from it.
+    """
+
+    gamma: float
+    bit_depth: int
+
+    @property
+    def dn_max(self) -> int:
+        return (1 << self.bit_depth) - 1
+
+    def radiance(self, dn: np.ndarray | float) -> np.ndarray:
+        return (np.asarray(dn, dtype=np.float64) / self.dn_max) ** self.gamma
+
+    def dn_for(self, intensity: np.ndarray | float) -> np.ndarray:
+        """Nearest DN giving the relative intensity (clipped to [0, 1])."""
+        level = np.clip(np.asarray(intensity, dtype=np.float64), 0.0, 1.0) ** (1.0 / self.gamma)
+        return np.rint(level * self.dn_max).astype(np.uint8 if self.bit_depth <= 8 else np.uint16)
 
 
 @runtime_checkable

@@ -1,0 +1,1 @@
+"""Real device drivers; each imports its optional library lazily, inside the driver."""

@@ -1,0 +1,275 @@
+"""The twin's geometry: hidden facility errors and the exact map screen pixel <-> camera pixel.
+
+Frames (all right-handed, seen from the camera): X to the camera's right, Y down, Z from the camera
+towards the screen; the rail coordinate z grows from the screen towards the camera, the direction
+light travels. Chain (ARCHITECTURE.md, "The simulated bench"): screen pixel -> screen plane
+(rotation, decentre, tilt) -> paraxial chief ray through the relay and the collimator (decentred,
+slightly astigmatic when tilted) at their true stage positions -> exit direction, seen by the
+camera as the LoS -u -> facility distortion (radial + tangential) -> thermal LoS drift -> camera
+boresight rotation -> camera projection with the camera's true intrinsics and distortion.
+The hidden parameters stay on private attributes; only hardware.sim.truth reads them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import cv2
+import numpy as np
+
+from hardware.base import FacilityOptics
+from hardware.presets import CameraPreset
+from hardware.sim import optics
+
+ARCSEC = np.pi / (180.0 * 3600.0)
+REFRACTIVE_INDEX = 1.5  # of the equivalent thin lenses, for their tilt astigmatism
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+
+
+@dataclass(frozen=True)
+class ErrorScales:
+    """Sizes of the hidden errors (each drawn uniformly in +-scale unless said otherwise)."""
+
+    screen_rotation_deg: float = 1.0
+    decentre_mm: float = 0.5
+    tilt_deg: float = 0.5
+    placement_mm: float = 0.3
+    distortion_k1: float = 2e-3  # |k1| drawn in [0.5, 1] x scale, either sign; k2 in +-scale/5
+    distortion_p: float = 3e-4
+    thermal_arcsec_per_c: float = 4.0
+    intrinsics_scale: float = 1e-5  # relative focal-length residual of the true camera
+    intrinsics_centre_px: float = 0.03
+    gamma: float = 0.05  # true display gamma = nominal +- this
+
+    @classmethod
+    def scaled(cls, factor: float) -> ErrorScales:
+        return cls(**{f.name: getattr(cls, f.name) * factor for f in fields(cls)})
+
+
+@dataclass(frozen=True)
+class FacilityErrors:
+    """One draw of the facility's hidden errors (the truth that calibration must discover)."""
+
+    screen_rotation_rad: float
+    screen_decentre_mm: np.ndarray  # (x, y)
+    screen_tilt_rad: np.ndarray  # (about x, about y)
+    relay_decentre_mm: np.ndarray
+    relay_tilt_rad: np.ndarray
+    collimator_decentre_mm: np.ndarray
+    collimator_tilt_rad: np.ndarray
+    camera_decentre_mm: np.ndarray
+    camera_rotation_rad: np.ndarray  # (pitch about X, yaw about Y, roll about Z)
+    placement_mm: dict[str, float]  # true element position - stage reading, per role
+    distortion: np.ndarray  # (k1, k2, p1, p2) in units of the reference field
+    thermal_los_rad_per_c: np.ndarray  # (x, y)
+    intrinsics_residual: np.ndarray  # (dfx/fx, dfy/fy, dcx px, dcy px)
+    gamma_offset: float
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, scales: ErrorScales) -> FacilityErrors:
+        def sym(scale: float, size: int | None = None) -> np.ndarray:
+            return rng.uniform(-scale, scale, size)
+
+        tilt = np.radians(scales.tilt_deg)
+        k1 = rng.uniform(0.5, 1.0) * scales.distortion_k1 * rng.choice([-1.0, 1.0])
+        thermal = sym(1.0, 2)
+        thermal *= scales.thermal_arcsec_per_c * ARCSEC / max(np.hypot(*thermal), 0.3)
+        return cls(
+            screen_rotation_rad=float(np.radians(sym(scales.screen_rotation_deg))),
+            screen_decentre_mm=sym(scales.decentre_mm, 2),
+            screen_tilt_rad=sym(tilt, 2),
+            relay_decentre_mm=sym(scales.decentre_mm, 2),
+            relay_tilt_rad=sym(tilt, 2),
+            collimator_decentre_mm=sym(scales.decentre_mm, 2),
+            collimator_tilt_rad=sym(tilt, 2),
+            camera_decentre_mm=sym(scales.decentre_mm, 2),
+            camera_rotation_rad=sym(tilt, 3),
+            placement_mm={
+                role: float(rng.normal(0.0, scales.placement_mm / 2.5))
+                for role in ("screen", "relay", "collimator", "camera")
+            },
+            distortion=np.array(
+                [k1, sym(scales.distortion_k1 / 5), *sym(scales.distortion_p, 2)], dtype=float
+            ),
+            thermal_los_rad_per_c=thermal,
+            intrinsics_residual=np.array(
+                [*sym(scales.intrinsics_scale, 2), *sym(scales.intrinsics_centre_px, 2)]
+            ),
+            gamma_offset=float(sym(scales.gamma)),
+        )
+
+
+def undistort_points(xy_px: np.ndarray, k: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Normalised undistorted coordinates of pixels, iterated to convergence (OpenCV 4 and 5)."""
+    src = np.ascontiguousarray(xy_px, dtype=np.float64).reshape(-1, 1, 2)
+    if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4
+        out = cv2.undistortPointsIter(src, k, dist, None, None, UNDISTORT_CRITERIA)
+    else:
+        out = cv2.undistortPoints(src, k, dist, None, None, None, UNDISTORT_CRITERIA)
+    return out.reshape(-1, 2)
+
+
+def tilted_powers(focal_mm: float, tilt_rad: np.ndarray) -> tuple[float, float]:
+    """Focal lengths (X, Y) of a thin lens tilted by (about x, about y) (Coddington, thin lens)."""
+    n = REFRACTIVE_INDEX
+    sx, sy = np.sin(tilt_rad) ** 2
+    tangential, sagittal = (2 * n + 1) / (2 * n), 1 / (2 * n)
+    power_x = (1 + sy * tangential + sx * sagittal) / focal_mm
+    power_y = (1 + sx * tangential + sy * sagittal) / focal_mm
+    return 1 / power_x, 1 / power_y
+
+
+def rotation_matrix(pitch: float, yaw: float, roll: float) -> np.ndarray:
+    cx, sx, cy, sy, cz, sz = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw), *_cs(roll)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _cs(angle: float) -> tuple[float, float]:
+    return float(np.cos(angle)), float(np.sin(angle))
+
+
+@dataclass(frozen=True)
+class FacilityState:
+    """What the map depends on besides the hidden errors: true rail positions and temperature."""
+
+    positions_mm: tuple[tuple[str, float], ...]
+    celsius: float
+
+
+@dataclass(frozen=True)
+class DisplayGeometry:
+    width: int
+    height: int
+    pixel_pitch_mm: float
+
+    @property
+    def height_mm(self) -> float:
+        return self.height * self.pixel_pitch_mm
+
+
+class FacilityModel:
+    """The exact geometric map of one facility state, vectorised over points."""
+
+    def __init__(
+        self,
+        display: DisplayGeometry,
+        optics_spec: FacilityOptics,
+        camera: CameraPreset,
+        errors: FacilityErrors,
+        state: FacilityState,
+        reference_celsius: float,
+    ) -> None:
+        self.display, self.camera, self._errors, self.state = display, camera, errors, state
+        positions = dict(state.positions_mm)
+        true_z = {role: z + errors.placement_mm[role] for role, z in positions.items()}
+        lenses_x, lenses_y = [], []
+        elements = [("collimator", optics_spec.collimator, errors.collimator_decentre_mm)]
+        if optics_spec.relay is not None:
+            elements.insert(0, ("relay", optics_spec.relay, errors.relay_decentre_mm))
+        tilts = {"relay": errors.relay_tilt_rad, "collimator": errors.collimator_tilt_rad}
+        for role, spec, decentre in elements:
+            fx, fy = tilted_powers(spec.focal_mm, tilts[role])
+            lenses_x.append((true_z[role], fx, decentre[0]))
+            lenses_y.append((true_z[role], fy, decentre[1]))
+        z0, zp = true_z["screen"], true_z["camera"]
+        cam = errors.camera_decentre_mm
+        self._matrix_x = optics.facility_matrix(z0, lenses_x, zp, cam[0])
+        self._matrix_y = optics.facility_matrix(z0, lenses_y, zp, cam[1])
+        self._rotation = rotation_matrix(*errors.camera_rotation_rad)
+        self._drift = errors.thermal_los_rad_per_c * (state.celsius - reference_celsius)
+        # reference field of the facility distortion: the half-height of the camera FoV
+        self._field_ref = camera.sensor_height_mm / (2.0 * camera.focal_length_mm)
+        k = camera.intrinsics.camera_matrix.copy()
+        dfx, dfy, dcx, dcy = errors.intrinsics_residual
+        k[0, 0] *= 1 + dfx
+        k[1, 1] *= 1 + dfy
+        k[0, 2] += dcx
+        k[1, 2] += dcy
+        self._k_true, self._dist_true = k, camera.intrinsics.dist_coeffs.astype(np.float64)
+
+    # -- screen plane ------------------------------------------------------------------------
+    def _screen_local_mm(self, xy_px: np.ndarray) -> np.ndarray:
+        d = self.display
+        centre = np.array([(d.width - 1) / 2.0, (d.height - 1) / 2.0])
+        return (xy_px - centre) * d.pixel_pitch_mm
+
+    def _local_to_facility(self, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        e = self._errors
+        c, s = _cs(e.screen_rotation_rad)
+        x = c * local[:, 0] - s * local[:, 1] + e.screen_decentre_mm[0]
+        y = s * local[:, 0] + c * local[:, 1] + e.screen_decentre_mm[1]
+        dz = local[:, 1] * np.tan(e.screen_tilt_rad[0]) + local[:, 0] * np.tan(e.screen_tilt_rad[1])
+        return x, y, dz
+
+    def _facility_to_local(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        e = self._errors
+        c, s = _cs(e.screen_rotation_rad)
+        dx, dy = x - e.screen_decentre_mm[0], y - e.screen_decentre_mm[1]
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
+
+    # -- facility distortion (in LoS space, about the facility axis) -------------------------
+    def _distort(self, los: np.ndarray) -> np.ndarray:
+        k1, k2, p1, p2 = self._errors.distortion
+        rho = los / self._field_ref
+        x, y = rho[:, 0], rho[:, 1]
+        r2 = x * x + y * y
+        radial = k1 * r2 + k2 * r2 * r2
+        dx = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        dy = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        return los + self._field_ref * np.stack([dx, dy], axis=1)
+
+    def _undistort(self, los_d: np.ndarray) -> np.ndarray:
+        los = los_d.copy()
+        for _ in range(8):  # displacements are ~1e-3 of the field: converges to 1e-15 quickly
+            los += los_d - self._distort(los)
+        return los
+
+    # -- the whole map -----------------------------------------------------------------------
+    def screen_to_exit(self, xy_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Facility LoS (before drift and camera rotation) and the exit-bundle vergence (1/mm)."""
+        x, y, dz = self._local_to_facility(self._screen_local_mm(xy_px))
+        ux, vx = optics.chief_ray_exit(self._matrix_x, x, dz)
+        uy, vy = optics.chief_ray_exit(self._matrix_y, y, dz)
+        los = self._distort(-np.stack([ux, uy], axis=1))
+        return los, np.sqrt((vx * vx + vy * vy) / 2.0)
+
+    def screen_to_camera_los(self, xy_px: np.ndarray) -> np.ndarray:
+        """True LoS in the camera frame, (N, 3) with third component 1."""
+        los, _ = self.screen_to_exit(xy_px)
+        los = los + self._drift
+        rays = np.column_stack([los, np.ones(len(los))]) @ self._rotation.T
+        return rays / rays[:, 2:3]
+
+    def screen_to_camera(self, xy_px: np.ndarray) -> np.ndarray:
+        rays = self.screen_to_camera_los(xy_px)
+        pixels, _ = cv2.projectPoints(
+            rays.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self._k_true, self._dist_true
+        )
+        return pixels.reshape(-1, 2)
+
+    def camera_to_screen(self, xy_cam_px: np.ndarray) -> np.ndarray:
+        norm = undistort_points(xy_cam_px, self._k_true, self._dist_true)
+        rays = np.column_stack([norm, np.ones(len(norm))]) @ self._rotation
+        los = self._undistort(rays[:, :2] / rays[:, 2:3] - self._drift)
+        u_exit = -los
+        local = np.zeros_like(u_exit)
+        for _ in range(4):  # the screen tilt makes depth depend on position: fixed point
+            _, _, dz = self._local_to_facility(local)
+            x = optics.exit_to_object_height(self._matrix_x, u_exit[:, 0], dz)
+            y = optics.exit_to_object_height(self._matrix_y, u_exit[:, 1], dz)
+            local = self._facility_to_local(x, y)
+        d = self.display
+        return local / d.pixel_pitch_mm + np.array([(d.width - 1) / 2.0, (d.height - 1) / 2.0])
+
+    def spot_sigma_px(self, xy_cam_px: np.ndarray, vergence: np.ndarray) -> np.ndarray:
+        """Gaussian sigma of the spot: the design's field-dependent spot plus stage defocus."""
+        cam = self.camera
+        centre = cam.intrinsics.camera_matrix[:2, 2]
+        field_mm = np.hypot(*(xy_cam_px - centre).T) * cam.pixel_pitch_mm
+        rms_mm = np.interp(field_mm, cam.spot_field_mm, cam.spot_rms_radius_um) * 1e-3
+        # a defocused bundle fills a disc of radius f_cam |vergence| D/2; its per-axis sigma is r/2
+        defocus_mm = cam.focal_length_mm * np.abs(vergence) * cam.pupil_mm / 4.0
+        return np.sqrt(rms_mm**2 / 2.0 + defocus_mm**2) / cam.pixel_pitch_mm

@@ -1,0 +1,168 @@
+"""The twin's camera image: dense (remap + blur) and sparse (exact per-pixel PSF) rendering, sensor.
+
+Dense path: the whole display frame (radiance) is warped with cv2.remap maps camera pixel -> screen
+pixel, scaled by each camera pixel's area on the screen, blurred with the field-dependent spot (two
+Gaussian blurs blended by field), then turned into electrons and DN.
+Sparse path (few lit pixels): every lit screen pixel is rendered exactly as its box footprint
+(the pixel's square mapped into the camera) convolved with the local Gaussian spot, integrated
+over each camera pixel in closed form, so its centroid is where the truth map says.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.interpolate import RectBivariateSpline
+from scipy.special import ndtr
+
+from hardware.presets import SensorNoise
+from hardware.sim.facility import FacilityModel
+
+SQRT_2PI = np.sqrt(2.0 * np.pi)
+SPARSE_CHUNK = 2048  # lit pixels rendered per batch (bounds memory)
+MAP_STEP_PX = 8  # spacing of the exactly inverted nodes of the dense maps
+NOISE_POOL = 1 << 23  # standard normal samples drawn once per camera, read at random offsets
+
+
+@dataclass
+class DenseMaps:
+    """Precomputed remap maps of one facility state (camera-sized float32 arrays)."""
+
+    map_x: np.ndarray
+    map_y: np.ndarray
+    area: np.ndarray  # screen pixels seen by each camera pixel
+    weight_high: np.ndarray  # blend weight of the wider blur
+    sigma_low_px: float
+    sigma_high_px: float
+
+
+def dense_maps(model: FacilityModel) -> DenseMaps:
+    """Camera pixel -> screen pixel maps: the exact inverse on a coarse grid, cubic in between."""
+    cam = model.camera
+    step = MAP_STEP_PX
+    cols = np.arange(0, cam.width + step, step, dtype=np.float64)
+    rows = np.arange(0, cam.height + step, step, dtype=np.float64)
+    grid_c, grid_r = np.meshgrid(cols, rows)
+    coarse_cam = np.column_stack([grid_c.ravel(), grid_r.ravel()])
+    coarse_screen = model.camera_to_screen(coarse_cam)
+    coarse = coarse_screen.reshape(len(rows), len(cols), 2)
+    fine_r, fine_c = np.arange(cam.height), np.arange(cam.width)
+    map_x, map_y = (
+        RectBivariateSpline(rows, cols, coarse[..., axis])(fine_r, fine_c).astype(np.float32)
+        for axis in (0, 1)
+    )
+    dxdr, dxdc = np.gradient(map_x)
+    dydr, dydc = np.gradient(map_y)
+    area = np.abs(dxdc * dydr - dxdr * dydc).astype(np.float32)
+    # field-dependent spot: sigma at every coarse node from the screen point it sees
+    _, vergence = model.screen_to_exit(coarse_screen)
+    sigma = model.spot_sigma_px(coarse_cam, vergence).reshape(len(rows), len(cols))
+    low, high = float(sigma.min()), float(sigma.max())
+    weight = (sigma - low) / max(high - low, 1e-9)
+    weight_full = RectBivariateSpline(rows, cols, weight, kx=1, ky=1)(fine_r, fine_c)
+    weight_full = weight_full.astype(np.float32)
+    return DenseMaps(map_x, map_y, area, weight_full, low, high)
+
+
+def render_dense(radiance: np.ndarray, maps: DenseMaps) -> np.ndarray:
+    """Photo-electron rate image (e-/us) of a whole radiance frame (e-/us per screen pixel)."""
+    warped = cv2.remap(
+        radiance, maps.map_x, maps.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+    )
+    warped *= maps.area
+    low = cv2.GaussianBlur(warped, (0, 0), maps.sigma_low_px)
+    if maps.sigma_high_px - maps.sigma_low_px < 0.05:
+        return low
+    high = cv2.GaussianBlur(warped, (0, 0), maps.sigma_high_px)
+    high -= low
+    high *= maps.weight_high
+    high += low
+    return high
+
+
+def box_gaussian_cdf(x: np.ndarray, width: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """CDF of a unit box of the given width convolved with a Gaussian (closed form)."""
+
+    def psi(t: np.ndarray) -> np.ndarray:  # antiderivative of the normal CDF
+        return t * ndtr(t) + np.exp(-0.5 * t * t) / SQRT_2PI
+
+    half = width / 2.0
+    return sigma / width * (psi((x + half) / sigma) - psi((x - half) / sigma))
+
+
+def render_sparse(
+    model: FacilityModel, xy_screen_px: np.ndarray, rate_e_per_us: np.ndarray
+) -> np.ndarray:
+    """Photo-electron rate image (e-/us) of isolated lit screen pixels, each rendered exactly."""
+    cam = model.camera
+    image = np.zeros(cam.height * cam.width)
+    for start in range(0, len(xy_screen_px), SPARSE_CHUNK):
+        chunk = slice(start, start + SPARSE_CHUNK)
+        flat, values = _sparse_footprints(model, xy_screen_px[chunk], rate_e_per_us[chunk])
+        image += np.bincount(flat, weights=values, minlength=image.size)
+    return image.reshape(cam.height, cam.width).astype(np.float32)
+
+
+def _sparse_footprints(
+    model: FacilityModel, xy_screen_px: np.ndarray, rate_e_per_us: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    cam = model.camera
+    n = len(xy_screen_px)
+    offsets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
+    stencil = (xy_screen_px[:, None, :] + offsets[None]).reshape(-1, 2)
+    mapped = model.screen_to_camera(stencil).reshape(n, 5, 2)
+    centre = mapped[:, 0]
+    edge_u = mapped[:, 1] - mapped[:, 2]  # the pixel's edge vectors in the camera
+    edge_v = mapped[:, 3] - mapped[:, 4]
+    # per camera axis, a box with the second moment of the pixel's parallelogram footprint
+    width = np.sqrt(edge_u**2 + edge_v**2)
+    _, vergence = model.screen_to_exit(xy_screen_px)
+    sigma = model.spot_sigma_px(centre, vergence)
+    reach = int(np.ceil(np.max(width.max(axis=1) / 2.0 + 4.5 * sigma))) + 1
+    steps = np.arange(-reach, reach + 1)
+    base = np.rint(centre).astype(np.int64)
+    cols = base[:, 0:1] + steps  # (n, k)
+    rows = base[:, 1:2] + steps
+    weights = []
+    for axis, grid in ((0, cols), (1, rows)):
+        rel = grid - centre[:, axis : axis + 1]
+        w, s = width[:, axis : axis + 1], sigma[:, None]
+        weights.append(box_gaussian_cdf(rel + 0.5, w, s) - box_gaussian_cdf(rel - 0.5, w, s))
+    values = rate_e_per_us[:, None, None] * weights[1][:, :, None] * weights[0][:, None, :]
+    rr = np.broadcast_to(rows[:, :, None], values.shape)
+    cc = np.broadcast_to(cols[:, None, :], values.shape)
+    inside = (rr >= 0) & (rr < cam.height) & (cc >= 0) & (cc < cam.width)
+    return rr[inside] * cam.width + cc[inside], values[inside]
+
+
+class SensorModel:
+    """Shot + read noise, full well, gain, dark level and ADC of one camera.
+
+    Noise is Gaussian with variance e + read^2 (shot noise in the Gaussian limit); its samples come
+    from a pool drawn once from the seeded generator and read at a random offset per frame, which
+    keeps frames reproducible per seed and independent pixel by pixel at a fraction of the cost.
+    """
+
+    def __init__(self, noise: SensorNoise, bit_depth: int, rng: np.random.Generator) -> None:
+        self.noise, self.bit_depth, self._rng = noise, bit_depth, rng
+        self._pool: np.ndarray | None = None
+
+    def _normal(self, shape: tuple[int, int]) -> np.ndarray:
+        size = shape[0] * shape[1]
+        if self._pool is None or len(self._pool) < 2 * size:
+            self._pool = self._rng.standard_normal(max(NOISE_POOL, 2 * size), dtype=np.float32)
+        start = int(self._rng.integers(0, len(self._pool) - size))
+        return self._pool[start : start + size].reshape(shape)
+
+    def readout(self, electrons: np.ndarray, gain_db: float) -> np.ndarray:
+        noise = self.noise
+        noisy = np.sqrt(electrons + np.float32(noise.read_noise_e**2))
+        noisy *= self._normal(electrons.shape)
+        noisy += electrons
+        np.minimum(noisy, np.float32(noise.full_well_e), out=noisy)
+        noisy *= np.float32(noise.conversion_gain_dn_per_e * 10.0 ** (gain_db / 20.0))
+        noisy += np.float32(noise.dark_level_dn)
+        np.clip(np.rint(noisy, out=noisy), 0, (1 << self.bit_depth) - 1, out=noisy)
+        return noisy.astype(np.uint16 if self.bit_depth > 8 else np.uint8)

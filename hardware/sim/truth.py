@@ -1,0 +1,73 @@
+"""The grading API: the simulated bench's truth, for tests and graders only.
+
+Calibration and compensation code must never call this (it reads the twin's hidden errors).
+Coordinates follow OpenCV: pixel (x, y), origin at the centre of the top-left pixel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hardware.base import Bench, HardwareError
+from hardware.sim.camera import SimCamera
+from hardware.sim.twin import SimTwin
+
+
+def _twin(bench: Bench) -> SimTwin:
+    if not isinstance(bench.camera, SimCamera):
+        raise HardwareError(
+            f"bench '{bench.name}' is not simulated: truth exists only for the simulated bench "
+            "(open a sim profile)"
+        )
+    return bench.camera._twin
+
+
+def _points(xy: np.ndarray, what: str) -> np.ndarray:
+    points = np.asarray(xy, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 2 or not np.all(np.isfinite(points)):
+        raise HardwareError(f"{what} must be a finite (N, 2) array of (x, y) pixels")
+    return points
+
+
+def screen_to_camera(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
+    """True camera pixel (x, y) of each screen pixel position, in the bench's current state."""
+    return _twin(bench).model().screen_to_camera(_points(xy_screen_px, "xy_screen_px"))
+
+
+def camera_to_screen(bench: Bench, xy_camera_px: np.ndarray) -> np.ndarray:
+    """Screen pixel position seen at each camera pixel (the inverse of screen_to_camera)."""
+    return _twin(bench).model().camera_to_screen(_points(xy_camera_px, "xy_camera_px"))
+
+
+def screen_to_camera_los(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
+    """True LoS (N, 3), third component 1, in the camera frame: what an ideal camera measures."""
+    return _twin(bench).model().screen_to_camera_los(_points(xy_screen_px, "xy_screen_px"))
+
+
+def spot_sigma_px(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
+    """Gaussian sigma (camera px) of the spot of each screen point: design spot plus defocus."""
+    model = _twin(bench).model()
+    points = _points(xy_screen_px, "xy_screen_px")
+    _, vergence = model.screen_to_exit(points)
+    return model.spot_sigma_px(model.screen_to_camera(points), vergence)
+
+
+def hidden_errors(bench: Bench) -> dict:
+    """The drawn facility errors, in JSON-friendly form (degrees, mm, arcsec per deg C)."""
+    e = _twin(bench)._errors
+    return {
+        "screen_rotation_deg": float(np.degrees(e.screen_rotation_rad)),
+        "screen_decentre_mm": e.screen_decentre_mm.tolist(),
+        "screen_tilt_deg": np.degrees(e.screen_tilt_rad).tolist(),
+        "relay_decentre_mm": e.relay_decentre_mm.tolist(),
+        "relay_tilt_deg": np.degrees(e.relay_tilt_rad).tolist(),
+        "collimator_decentre_mm": e.collimator_decentre_mm.tolist(),
+        "collimator_tilt_deg": np.degrees(e.collimator_tilt_rad).tolist(),
+        "camera_decentre_mm": e.camera_decentre_mm.tolist(),
+        "camera_rotation_deg": np.degrees(e.camera_rotation_rad).tolist(),
+        "placement_mm": dict(e.placement_mm),
+        "distortion_k1_k2_p1_p2": e.distortion.tolist(),
+        "thermal_arcsec_per_c": (np.degrees(e.thermal_los_rad_per_c) * 3600).tolist(),
+        "intrinsics_residual": e.intrinsics_residual.tolist(),
+        "display_gamma": _twin(bench)._true_gamma,
+    }

@@ -1,0 +1,99 @@
+"""The digital twin behind the simulated devices: hidden errors, state, cached maps, rendering."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+import numpy as np
+
+from hardware.base import FacilityOptics, Stage
+from hardware.presets import CameraPreset
+from hardware.sim.clock import SimClock
+from hardware.sim.facility import DisplayGeometry, FacilityErrors, FacilityModel, FacilityState
+from hardware.sim.render import DenseMaps, SensorModel, dense_maps, render_dense, render_sparse
+
+
+class SimTwin:
+    """The facility behind the simulated devices. Its hidden errors are private; see sim.truth."""
+
+    def __init__(
+        self,
+        display: DisplayGeometry,
+        optics_spec: FacilityOptics,
+        camera: CameraPreset,
+        errors: FacilityErrors,
+        clock: SimClock,
+        noise_rng: np.random.Generator,
+        nominal_gamma: float,
+        peak_rate_e_per_us: float,
+        reference_celsius: float,
+        sparse_limit: int,
+    ) -> None:
+        self.display, self.optics, self.camera, self.clock = display, optics_spec, camera, clock
+        self._errors = errors
+        self._sensor = SensorModel(camera.noise, camera.bit_depth, noise_rng)
+        self._true_gamma = nominal_gamma + errors.gamma_offset
+        self._peak_rate = peak_rate_e_per_us
+        self._reference_celsius = reference_celsius
+        self.sparse_limit = sparse_limit
+        self.stages: dict[str, Stage] = {}
+        self.true_celsius: Callable[[float], float] = lambda t: reference_celsius
+        self._model: FacilityModel | None = None
+        self._maps: tuple[FacilityState, DenseMaps] | None = None
+        self._lock = threading.RLock()
+
+    def set_reference_celsius(self, celsius: float) -> None:
+        """The temperature at which the thermal LoS drift is zero."""
+        self._reference_celsius = celsius
+        self._model = None
+
+    def state(self) -> FacilityState:
+        positions = tuple((role, float(stage.position_mm)) for role, stage in self.stages.items())
+        return FacilityState(positions, round(self.true_celsius(self.clock.now()), 2))
+
+    def model(self) -> FacilityModel:
+        """The exact map of the current state (rebuilt when a stage or the temperature moved)."""
+        with self._lock:
+            state = self.state()
+            if self._model is None or self._model.state != state:
+                self._model = FacilityModel(
+                    self.display,
+                    self.optics,
+                    self.camera,
+                    self._errors,
+                    state,
+                    self._reference_celsius,
+                )
+            return self._model
+
+    def _dense_maps(self, model: FacilityModel) -> DenseMaps:
+        if self._maps is None or self._maps[0] != model.state:
+            self._maps = (model.state, dense_maps(model))
+        return self._maps[1]
+
+    def radiance_rate(self, dn: np.ndarray, bit_depth: int) -> np.ndarray:
+        """Photo-electrons per microsecond at 0 dB from screen pixels at these DN (true curve)."""
+        level = dn.astype(np.float32) / np.float32((1 << bit_depth) - 1)
+        return np.float32(self._peak_rate) * level ** np.float32(self._true_gamma)
+
+    def render(
+        self, frame: np.ndarray, bit_depth: int, exposure_us: float, gain_db: float
+    ) -> np.ndarray:
+        """The camera's DN image of a display frame."""
+        with self._lock:
+            model = self.model()
+            lit = np.flatnonzero(frame)
+            if len(lit) <= self.sparse_limit:
+                rows, cols = np.divmod(lit, frame.shape[1])
+                xy = np.column_stack([cols, rows]).astype(np.float64)
+                rate = render_sparse(model, xy, self.radiance_rate(frame.ravel()[lit], bit_depth))
+            else:
+                if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
+                    lut = self.radiance_rate(np.arange(256), bit_depth)
+                    radiance = lut[frame]
+                else:
+                    radiance = self.radiance_rate(frame, bit_depth)
+                rate = render_dense(radiance, self._dense_maps(model))
+            electrons = rate * np.float32(exposure_us)
+            return self._sensor.readout(electrons, gain_db)
