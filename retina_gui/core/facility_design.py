@@ -86,6 +86,11 @@ class CameraSpec:
     def pupil_mm(self) -> float:
         return self.focal_mm / self.f_number
 
+    @property
+    def ifov_arcsec(self) -> float:
+        """Angular size of one camera pixel."""
+        return float(np.degrees(self.pixel_pitch_mm / self.focal_mm) * 3600)
+
 
 @dataclass(frozen=True)
 class FacilityDesign:
@@ -214,7 +219,9 @@ def _evaluate_single_lens(
     )
 
 
-def design_from_optics(optics: FacilityOptics, camera: CameraSpec) -> FacilityDesign:
+def design_from_optics(
+    optics: FacilityOptics, camera: CameraSpec, screen_height_mm: float = SCREEN_HEIGHT_MM
+) -> FacilityDesign:
     """The design a bench profile declares (each system as its equivalent thin lens)."""
     relay = (
         LensSystem.single(optics.relay.focal_mm, optics.relay.radius_mm)
@@ -225,6 +232,7 @@ def design_from_optics(optics: FacilityOptics, camera: CameraSpec) -> FacilityDe
         relay=relay,
         collimator=LensSystem.single(optics.collimator.focal_mm, optics.collimator.radius_mm),
         camera=camera,
+        screen_height_mm=screen_height_mm,
     )
 
 

@@ -149,9 +149,9 @@ class MainWindow(QMainWindow):
     # -- bench -----------------------------------------------------------------------------------
 
     def choose_profile(self) -> None:
-        from hardware.profile import available_profiles
+        from hardware.config import shipped_names
 
-        profiles = available_profiles()
+        profiles = shipped_names("benches")
         profile = self.workbench.profile
         current = profiles.index(profile) if profile in profiles else 0
         profile, ok = QInputDialog.getItem(self, "Bench", "Profile:", profiles, current, False)

@@ -22,7 +22,8 @@ class BenchReading:
 
 def read_bench(bench: Bench) -> BenchReading:
     """One poll of the bench (run in a worker: a real probe may take a while to answer)."""
-    devices = f"{bench.name}: display {bench.display.name}, camera {bench.camera.name}"
+    display = bench.display
+    devices = f"{bench.name}: camera {bench.camera.name}, display {display.width}×{display.height}"
     stages = {name: float(stage.position_mm) for name, stage in bench.stages.items()}
     try:
         temperature = bench.probe.read().celsius

@@ -1,0 +1,545 @@
+"""Lens configuration panel: relay and collimator lens lists, the camera, and what they give.
+
+Shows the equivalent focal lengths and principal planes, magnification, stage targets, s_cam,
+L%max and the vignetting verdict; a to-scale schematic of screen, lenses and camera pupil with the
+extremal rays; and the camera envelope of the configuration (section 4.3).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QComboBox,
+    QDoubleSpinBox,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QPushButton,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from hardware.config import shipped_names
+from hardware.presets import load_camera_preset
+from retina_gui.core.envelope import camera_envelope, sensor_diagonals_mm
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.facility_design import (
+    CameraSpec,
+    DesignReport,
+    FacilityDesign,
+    LensElement,
+    LensSystem,
+    design_from_optics,
+    evaluate,
+    extremal_rays_mm,
+)
+from retina_gui.core.feasibility import INCH_MM
+from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
+from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.workbench import Workbench
+
+CUSTOM = "custom"
+DEFAULT_CAMERA = "cam-25mm"
+PAPER_DESIGN = (82.8, 86.8)  # f_r, f_c of the final design (section 4.3)
+ENVELOPE_FOCAL_MM = np.linspace(8.0, 100.0, 93)
+ENVELOPE_DIAGONAL_MM = np.linspace(4.0, 20.0, 81)
+RAY_PEN = pg.mkPen((255, 140, 0), width=1.5)  # the paper's orange extremal rays
+
+
+def camera_from_preset(name: str) -> CameraSpec:
+    preset = load_camera_preset(name)
+    return CameraSpec(
+        name=preset.name,
+        focal_mm=preset.focal_length_mm,
+        sensor_height_mm=preset.sensor_height_mm,
+        pixel_pitch_mm=preset.pixel_pitch_mm,
+        f_number=preset.f_number,
+    )
+
+
+class LensTable(QTableWidget):
+    """Editable lenses of one system: part, focal length, radius, gap to the next lens."""
+
+    COLUMNS = ("part", "focal (mm)", "radius (mm)", "gap after (mm)")
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(0, len(self.COLUMNS), parent)
+        self.setHorizontalHeaderLabels(self.COLUMNS)
+        self.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.verticalHeader().setVisible(False)
+        self.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.setMaximumHeight(130)
+
+    def set_system(self, system: LensSystem) -> None:
+        self.blockSignals(True)
+        self.setRowCount(0)
+        gaps = list(system.gaps_mm) + [0.0]
+        for lens, gap in zip(system.lenses, gaps, strict=True):
+            self._append(lens, gap)
+        self.blockSignals(False)
+        self.itemChanged.emit(None)
+
+    def add_lens(self, lens: LensElement) -> None:
+        self._append(lens, 5.0 if self.rowCount() else 0.0)
+        if self.rowCount() > 1:  # the previous last lens now has a gap after it
+            self.item(self.rowCount() - 2, 3).setText(f"{5.0:g}")
+
+    def _append(self, lens: LensElement, gap_mm: float) -> None:
+        row = self.rowCount()
+        self.insertRow(row)
+        for column, value in enumerate(
+            (lens.part, f"{lens.focal_mm:g}", f"{lens.radius_mm:g}", f"{gap_mm:g}")
+        ):
+            self.setItem(row, column, QTableWidgetItem(value))
+
+    def remove_selected(self) -> None:
+        rows = sorted({index.row() for index in self.selectedIndexes()}, reverse=True)
+        for row in rows or [self.rowCount() - 1]:
+            if row >= 0:
+                self.removeRow(row)
+        self.itemChanged.emit(None)
+
+    def system(self, name: str) -> LensSystem:
+        """The lenses as typed; RetinaError naming the cell that is not a number."""
+        lenses, gaps = [], []
+        for row in range(self.rowCount()):
+            values = []
+            for column in (1, 2, 3):
+                text = self.item(row, column).text() if self.item(row, column) else ""
+                try:
+                    values.append(float(text))
+                except ValueError:
+                    raise RetinaError(
+                        f"{name} lens {row + 1}: {self.COLUMNS[column]} {text!r} is not a number"
+                    ) from None
+            part = self.item(row, 0).text() if self.item(row, 0) else ""
+            lenses.append(LensElement(values[0], values[1], part))
+            gaps.append(values[2])
+        return LensSystem(tuple(lenses), tuple(gaps[:-1]))
+
+
+def _spin(value: float, low: float, high: float, suffix: str, decimals: int) -> QDoubleSpinBox:
+    box = QDoubleSpinBox()
+    box.setRange(low, high)
+    box.setDecimals(decimals)
+    box.setSuffix(suffix)
+    box.setValue(value)
+    box.setKeyboardTracking(False)
+    return box
+
+
+class LensPanel(Panel):
+    def __init__(self, workbench: Workbench, parent: QWidget | None = None):
+        super().__init__(workbench, parent)
+        self.design: FacilityDesign | None = None
+        self.report: DesignReport | None = None
+        self.catalog = None
+        self.screen_height_mm = SCREEN_HEIGHT_MM
+        self._updating = False
+
+        self.relay_table = LensTable()
+        self.collimator_table = LensTable()
+        self.catalog_parts = QComboBox()
+        self.catalog_parts.setEditable(True)
+        self.catalog_parts.setPlaceholderText("lens catalogue loading…")
+        systems = QGroupBox("Lens systems (light order: screen → camera)")
+        systems_layout = QVBoxLayout(systems)
+        for title, table in (("Relay", self.relay_table), ("Collimator", self.collimator_table)):
+            header = QHBoxLayout()
+            header.addWidget(QLabel(f"<b>{title}</b>"), 1)
+            for text, slot in (
+                ("Add lens", lambda _c=False, t=table: t.add_lens(LensElement(100.0, INCH_MM))),
+                ("Add from catalogue", lambda _c=False, t=table: self.add_catalog_lens(t)),
+                ("Remove", lambda _c=False, t=table: t.remove_selected()),
+            ):
+                button = QPushButton(text)
+                button.clicked.connect(slot)
+                header.addWidget(button)
+            systems_layout.addLayout(header)
+            systems_layout.addWidget(table)
+        catalogue_row = QHBoxLayout()
+        catalogue_row.addWidget(QLabel("catalogue part"))
+        catalogue_row.addWidget(self.catalog_parts, 1)
+        systems_layout.addLayout(catalogue_row)
+
+        self.camera_preset = QComboBox()
+        self.camera_preset.addItems([*shipped_names("cameras"), CUSTOM])
+        self.camera_focal = _spin(25.0, 1, 2000, " mm", 2)
+        self.camera_sensor = _spin(5.3, 0.5, 100, " mm", 3)
+        self.camera_pitch = _spin(3.45, 0.5, 50, " µm", 2)
+        self.camera_fnumber = _spin(2.8, 0.5, 32, "", 2)
+        camera_box = QGroupBox("Camera")
+        camera_form = QFormLayout(camera_box)
+        camera_form.addRow("preset", self.camera_preset)
+        camera_form.addRow("focal length", self.camera_focal)
+        camera_form.addRow("sensor short side", self.camera_sensor)
+        camera_form.addRow("pixel pitch", self.camera_pitch)
+        camera_form.addRow("F#", self.camera_fnumber)
+
+        left = QVBoxLayout()
+        left.addWidget(systems)
+        left.addWidget(camera_box)
+        left.addStretch(1)
+
+        self.results = QLabel()
+        self.results.setTextFormat(Qt.TextFormat.RichText)
+        self.results.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.results.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
+        self.verdict = QLabel()
+
+        self.schematic = pg.PlotWidget(background="w", title="Paraxial layout (to scale)")
+        self.schematic.setLabel("bottom", "rail position", units="mm")
+        self.schematic.setLabel("left", "height", units="mm")
+        self.schematic.setAspectLocked(False)
+        self.envelope_plot = pg.PlotWidget(background="w", title="Camera envelope: L%max")
+        self.envelope_plot.setLabel("bottom", "sensor diagonal", units="mm")
+        self.envelope_plot.setLabel("left", "camera focal length", units="mm")
+        self.envelope_image = pg.ImageItem(axisOrder="row-major")
+        self.envelope_plot.addItem(self.envelope_image)
+        self.envelope_bar = pg.ColorBarItem(
+            values=(0, 100), colorMap=pg.colormap.get("viridis"), label="L%max (%)"
+        )
+        self.envelope_bar.setImageItem(
+            self.envelope_image, insert_in=self.envelope_plot.getPlotItem()
+        )
+        self.envelope_marker = pg.ScatterPlotItem(
+            size=14, symbol="+", pen=pg.mkPen((220, 0, 0), width=3)
+        )
+        self.envelope_plot.addItem(self.envelope_marker)
+        for index, (name, diagonal) in enumerate(sensor_diagonals_mm().items()):
+            line = pg.InfiniteLine(
+                diagonal,
+                angle=90,
+                pen=pg.mkPen((90, 90, 90), style=Qt.PenStyle.DashLine),
+                label=name,
+                labelOpts={"position": 0.97 - 0.05 * (index % 3), "color": (60, 60, 60)},
+            )
+            self.envelope_plot.addItem(line)
+
+        results_row = QHBoxLayout()
+        results_row.addWidget(self.results, 1)
+        plots = QHBoxLayout()
+        plots.addWidget(self.schematic, 3)
+        plots.addWidget(self.envelope_plot, 2)
+        right = QVBoxLayout()
+        right.addWidget(self.verdict)
+        right.addLayout(results_row)
+        right.addLayout(plots, 1)
+        row = QHBoxLayout()
+        row.addLayout(left)
+        row.addLayout(right, 1)
+        self.content.addLayout(row)
+
+        self.relay_table.itemChanged.connect(lambda _item: self.recompute())
+        self.collimator_table.itemChanged.connect(lambda _item: self.recompute())
+        self.camera_preset.currentTextChanged.connect(self._on_preset)
+        for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
+            box.valueChanged.connect(self._on_camera_edited)
+        workbench.focal_lengths_picked.connect(self.set_focal_lengths)
+        workbench.bench_changed.connect(lambda _bench: self.load_bench_design())
+
+        self.tasks.submit(
+            "lens catalogue", lambda _progress: self._load_catalog(), self._show_catalog
+        )
+        self.load_bench_design()
+
+    # -- inputs ----------------------------------------------------------------------------------
+
+    def set_design(self, design: FacilityDesign) -> None:
+        self._updating = True
+        self.relay_table.set_system(design.relay)
+        self.collimator_table.set_system(design.collimator)
+        self.set_camera(design.camera)
+        self._updating = False
+        self.recompute()
+
+    def load_bench_design(self) -> None:
+        """Start from the bench's declared optics, or the paper's final design without a bench."""
+        bench = self.workbench.bench
+        if bench is not None:
+            camera = camera_from_preset(bench.optics.camera_preset)
+            self.screen_height_mm = bench.display.height * bench.display.pixel_pitch_mm
+            self.set_design(design_from_optics(bench.optics, camera, self.screen_height_mm))
+            return
+        self.screen_height_mm = SCREEN_HEIGHT_MM
+        self.set_design(
+            FacilityDesign(
+                LensSystem.single(PAPER_DESIGN[0], INCH_MM),
+                LensSystem.single(PAPER_DESIGN[1], INCH_MM),
+                camera_from_preset(DEFAULT_CAMERA),
+            )
+        )
+
+    def set_focal_lengths(self, relay_focal_mm: float, collimator_focal_mm: float) -> None:
+        """A design picked on the feasibility map: single lenses of those focal lengths."""
+        current = self.design
+        radius_r = current.relay.radius_mm if current and current.has_relay else INCH_MM
+        radius_c = current.collimator.radius_mm if current else INCH_MM
+        self._updating = True
+        self.relay_table.set_system(LensSystem.single(relay_focal_mm, radius_r))
+        self.collimator_table.set_system(LensSystem.single(collimator_focal_mm, radius_c))
+        self._updating = False
+        self.recompute()
+
+    def set_camera(self, camera: CameraSpec) -> None:
+        updating, self._updating = self._updating, True
+        boxes = (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber)
+        for box in boxes:
+            box.blockSignals(True)
+        self.camera_focal.setValue(camera.focal_mm)
+        self.camera_sensor.setValue(camera.sensor_height_mm)
+        self.camera_pitch.setValue(camera.pixel_pitch_mm * 1000)
+        self.camera_fnumber.setValue(camera.f_number)
+        for box in boxes:
+            box.blockSignals(False)
+        self.camera_preset.blockSignals(True)
+        index = self.camera_preset.findText(camera.name)
+        self.camera_preset.setCurrentIndex(index if index >= 0 else self.camera_preset.count() - 1)
+        self.camera_preset.blockSignals(False)
+        self._updating = updating
+
+    def camera(self) -> CameraSpec:
+        name = self.camera_preset.currentText()
+        return CameraSpec(
+            name=name,
+            focal_mm=self.camera_focal.value(),
+            sensor_height_mm=self.camera_sensor.value(),
+            pixel_pitch_mm=self.camera_pitch.value() / 1000,
+            f_number=self.camera_fnumber.value(),
+        )
+
+    def _on_preset(self, name: str) -> None:
+        if name != CUSTOM:
+            self.set_camera(camera_from_preset(name))
+            self.recompute()
+
+    def _on_camera_edited(self) -> None:
+        self.camera_preset.blockSignals(True)
+        self.camera_preset.setCurrentText(CUSTOM)
+        self.camera_preset.blockSignals(False)
+        self.recompute()
+
+    def _load_catalog(self):
+        from retina_gui.core.design.catalog import bundled_catalog
+
+        return bundled_catalog()
+
+    def _show_catalog(self, catalog) -> None:
+        self.catalog = catalog
+        self.catalog_parts.addItems(catalog.parts())
+        self.catalog_parts.setCurrentIndex(-1)
+        self.catalog_parts.lineEdit().setPlaceholderText(f"{len(catalog.lenses)} catalogue lenses")
+
+    def add_catalog_lens(self, table: LensTable) -> None:
+        part = self.catalog_parts.currentText().strip()
+        if self.catalog is None or not part:
+            self.banner.show_message(
+                "Choose a catalogue part first (the catalogue may be loading)."
+            )
+            return
+        try:
+            lens = self.catalog.get(part)
+        except RetinaError as error:
+            self.banner.show_error(error)
+            return
+        focal = self.catalog.nominal_efl_mm.get(part.split(":")[0], float("nan"))
+        if not np.isfinite(focal):
+            self.banner.show_message(f"{part} has no nominal focal length in the catalogue.")
+            return
+        radius = max(surface.semi_diameter_mm for surface in lens.surfaces)
+        table.add_lens(LensElement(focal, radius, part))
+
+    # -- results ---------------------------------------------------------------------------------
+
+    def recompute(self) -> None:
+        if self._updating:
+            return
+        try:
+            design = FacilityDesign(
+                relay=self.relay_table.system("relay"),
+                collimator=self.collimator_table.system("collimator"),
+                camera=self.camera(),
+                screen_height_mm=self.screen_height_mm,
+            )
+            report = evaluate(design)
+        except ValueError as error:
+            self.banner.show_error(error)
+            self.verdict.setText("<b style='color:#b00'>design not valid</b>")
+            return
+        self.banner.hide()
+        self.design, self.report = design, report
+        self.show_results(design, report)
+        self.draw_schematic(design, report)
+        self.workbench.set_design((design, report))
+        self.workbench.record(
+            "design",
+            stage_targets_mm=report.stage_targets_mm,
+            lens_usage_pct=report.lens_usage_pct,
+            violations=report.violations,
+        )
+        if design.has_relay:
+            f_r, f_c = float(report.relay.focal_mm), float(report.collimator.focal_mm)
+            f_number, pitch = design.camera.f_number, design.camera
+            self.tasks.submit(
+                "camera envelope",
+                lambda _progress: camera_envelope(
+                    f_r, f_c, ENVELOPE_FOCAL_MM, ENVELOPE_DIAGONAL_MM, f_number, design.limits
+                ),
+                lambda envelope: self.show_envelope(envelope, pitch),
+                key="envelope",
+            )
+
+    def show_results(self, design: FacilityDesign, report: DesignReport) -> None:
+        def eq(name: str, lens) -> str:
+            if lens is None:
+                return f"<tr><td>{name}</td><td colspan=3>none (collimator-only facility)</td></tr>"
+            front, back = report.principal_planes_mm[name]
+            return (
+                f"<tr><td>{name}</td><td>f = {float(lens.focal_mm):.2f} mm</td>"
+                f"<td>H = {front:.2f} mm</td><td>H' = {back:.2f} mm</td></tr>"
+            )
+
+        targets = "".join(
+            f"<td>{name} <b>{value:.2f}</b> mm</td>"
+            for name, value in report.stage_targets_mm.items()
+        )
+        self.results.setText(
+            "<table cellspacing=4>"
+            + eq("relay", report.relay)
+            + eq("collimator", report.collimator)
+            + f"<tr><td>camera</td><td>FoV {report.fov_deg:.2f}°</td>"
+            f"<td>pupil {design.camera.pupil_mm:.2f} mm</td>"
+            f"<td>IFoV {design.camera.ifov_arcsec:.1f}″</td></tr>"
+            f"<tr><td>magnification</td><td>M = {report.magnification:.4f}</td>"
+            f"<td>s_cam = {report.camera_distance_mm:.1f} mm</td>"
+            f"<td>L%max = {report.lens_usage_pct:.1f} %</td></tr>"
+            f"<tr><td>stage targets</td>{targets}</tr>"
+            "</table>"
+        )
+        if report.violations:
+            self.verdict.setText(
+                "<b style='color:#b00'>not feasible: " + ", ".join(report.violations) + "</b>"
+            )
+        else:
+            usage, length = report.lens_usage_pct, report.total_length_mm
+            self.verdict.setText(
+                f"<b style='color:#080'>feasible, no vignetting (L%max {usage:.1f} %, "
+                f"length {length:.0f} mm)</b>"
+            )
+
+    def draw_schematic(self, design: FacilityDesign, report: DesignReport) -> None:
+        plot = self.schematic
+        plot.clear()
+        half_screen = design.screen_height_mm / 2
+        screen = report.stage_targets_mm["screen"]
+        plot.plot([screen, screen], [-half_screen, half_screen], pen=pg.mkPen("k", width=4))
+        self._label(plot, "screen", screen, half_screen)
+        systems = [("collimator", design.collimator, (40, 90, 200))]
+        if design.has_relay:
+            systems.insert(0, ("relay", design.relay, (40, 150, 60)))
+        for name, system, colour in systems:
+            front, back = report.principal_planes_mm[name]
+            equivalent = report.relay if name == "relay" else report.collimator
+            first_vertex = front - float(equivalent.front_principal_mm)
+            z = first_vertex
+            for index, lens in enumerate(system.lenses):
+                plot.plot([z, z], [-lens.radius_mm, lens.radius_mm], pen=pg.mkPen(colour, width=3))
+                if index < len(system.gaps_mm):
+                    z += system.gaps_mm[index]
+            self._label(plot, f"{name} f={float(equivalent.focal_mm):.1f}", front, system.radius_mm)
+        pupil = report.stage_targets_mm["camera"]
+        half_pupil = design.camera.pupil_mm / 2
+        plot.plot([pupil, pupil], [half_pupil, half_pupil * 2.5], pen=pg.mkPen("k", width=3))
+        plot.plot([pupil, pupil], [-half_pupil, -half_pupil * 2.5], pen=pg.mkPen("k", width=3))
+        self._label(plot, "camera pupil", pupil, half_pupil * 2.5)
+        for ray in extremal_rays_mm(design, report):
+            plot.plot(ray[:, 0], ray[:, 1], pen=RAY_PEN)
+        plot.setXRange(screen - 30, pupil + 60, padding=0)
+        plot.addLine(y=0, pen=pg.mkPen((180, 180, 180), style=Qt.PenStyle.DotLine))
+
+    @staticmethod
+    def _label(plot: pg.PlotWidget, text: str, z: float, height: float) -> None:
+        item = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 1.0))
+        item.setPos(z, height + 1)
+        plot.addItem(item)
+
+    def show_envelope(self, envelope, camera: CameraSpec) -> None:
+        usage = np.where(envelope.classes == 0, envelope.lens_usage_pct, np.nan)
+        self.envelope_image.setImage(usage, levels=(0, 100))
+        d, f = envelope.sensor_diagonal_mm, envelope.camera_focal_mm
+        step_d, step_f = d[1] - d[0], f[1] - f[0]
+        self.envelope_image.setRect(
+            d[0] - step_d / 2, f[0] - step_f / 2, d[-1] - d[0] + step_d, f[-1] - f[0] + step_f
+        )
+        aspect = self.camera_aspect()
+        diagonal = camera.sensor_height_mm * np.hypot(1.0, aspect)
+        self.envelope_marker.setData([diagonal], [camera.focal_mm])
+
+    def camera_aspect(self) -> float:
+        """Sensor width / height of the chosen preset (4:3 for a custom camera)."""
+        name = self.camera_preset.currentText()
+        if name == CUSTOM:
+            return 4 / 3
+        preset = load_camera_preset(name)
+        return preset.width / preset.height
+
+    # -- session and screenshot ------------------------------------------------------------------
+
+    def session_state(self) -> dict[str, Any]:
+        if self.design is None:
+            return {}
+
+        def system(s: LensSystem) -> dict:
+            return {
+                "lenses": [[lens.part, lens.focal_mm, lens.radius_mm] for lens in s.lenses],
+                "gaps_mm": list(s.gaps_mm),
+            }
+
+        camera = self.design.camera
+        return {
+            "relay": system(self.design.relay),
+            "collimator": system(self.design.collimator),
+            "camera": [
+                camera.name,
+                camera.focal_mm,
+                camera.sensor_height_mm,
+                camera.pixel_pitch_mm,
+                camera.f_number,
+            ],
+        }
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        try:
+            systems = [
+                LensSystem(
+                    tuple(
+                        LensElement(float(f), float(r), str(p)) for p, f, r in state[key]["lenses"]
+                    ),
+                    tuple(float(g) for g in state[key]["gaps_mm"]),
+                )
+                for key in ("relay", "collimator")
+            ]
+            name, focal, sensor, pitch, f_number = state["camera"]
+            camera = CameraSpec(
+                str(name), float(focal), float(sensor), float(pitch), float(f_number)
+            )
+        except (KeyError, TypeError, ValueError):
+            self.banner.show_message(
+                "The session's lens configuration was unreadable; kept the current one."
+            )
+            return
+        self.set_design(
+            FacilityDesign(systems[0], systems[1], camera, screen_height_mm=self.screen_height_mm)
+        )
+
+
+register_panel("lenses", "Lens configuration", LensPanel)

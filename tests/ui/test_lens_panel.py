@@ -1,0 +1,86 @@
+"""Lens configuration panel: edits drive the computed layout, picks and presets fill it."""
+
+import pytest
+
+from retina_gui.core.facility_design import LensElement
+from retina_gui.core.lens_systems import two_lens_focal_mm
+from retina_gui.ui.lens_panel import LensPanel
+from retina_gui.ui.workbench import Workbench
+
+
+@pytest.fixture
+def panel(qtbot):
+    panel = LensPanel(Workbench())
+    qtbot.addWidget(panel)
+    yield panel
+    panel.shutdown()
+
+
+def test_starts_on_the_paper_design_and_publishes_it(panel):
+    design, report = panel.workbench.design
+    assert float(report.relay.focal_mm) == pytest.approx(82.8)
+    assert float(report.collimator.focal_mm) == pytest.approx(86.8)
+    assert "feasible, no vignetting" in panel.verdict.text()
+    assert f"relay <b>{report.stage_targets_mm['relay']:.2f}</b> mm" in panel.results.text()
+
+
+def test_editing_the_relay_focal_length_moves_the_relay_target(panel):
+    m = panel.report.magnification
+    panel.relay_table.item(0, 1).setText("100")
+    assert panel.report.stage_targets_mm["relay"] == pytest.approx(100 * (1 - 1 / m))
+    assert panel.report.magnification == pytest.approx(m)  # M depends on f_c and the FoV only
+    assert "relay <b>" + f"{100 * (1 - 1 / m):.2f}" in panel.results.text()
+
+
+def test_a_second_collimator_lens_changes_the_equivalent_focal_length(panel):
+    panel.collimator_table.add_lens(LensElement(200.0, 25.4))
+    assert float(panel.report.collimator.focal_mm) == pytest.approx(two_lens_focal_mm(86.8, 200, 5))
+    assert "f = " + f"{two_lens_focal_mm(86.8, 200, 5):.2f}" in panel.results.text()
+
+
+def test_a_picked_design_fills_the_lens_lists(panel):
+    panel.workbench.pick_focal_lengths(70.0, 60.0)
+    assert panel.relay_table.item(0, 1).text() == "70"
+    assert float(panel.report.collimator.focal_mm) == pytest.approx(60.0)
+
+
+def test_camera_preset_sets_the_fov_and_custom_edits_switch_to_custom(panel, qtbot):
+    panel.camera_preset.setCurrentText("cam-50mm")
+    fov_50 = panel.report.fov_deg
+    assert panel.camera_focal.value() == pytest.approx(50.0, rel=0.2)
+    panel.camera_focal.setValue(panel.camera_focal.value() / 2)
+    assert panel.camera_preset.currentText() == "custom"
+    assert panel.report.fov_deg > 1.8 * fov_50
+
+
+def test_a_bad_cell_is_reported_in_the_banner(panel):
+    panel.relay_table.item(0, 2).setText("wide")
+    assert "relay lens 1: radius (mm) 'wide' is not a number" in panel.banner.text
+    assert "not valid" in panel.verdict.text()
+
+
+def test_envelope_is_computed_in_a_worker(panel, qtbot):
+    qtbot.waitUntil(lambda: panel.envelope_image.image is not None, timeout=10000)
+    assert panel.envelope_image.image.shape == (93, 81)
+
+
+def test_session_state_round_trips(panel, qtbot):
+    panel.relay_table.item(0, 1).setText("90")
+    other = LensPanel(Workbench())
+    qtbot.addWidget(other)
+    other.restore_session(panel.session_state())
+    assert float(other.report.relay.focal_mm) == pytest.approx(90.0)
+    other.shutdown()
+
+
+def test_bench_design_targets_agree_with_the_bench_profile(qtbot, sim_bench):
+    panel = LensPanel(Workbench(sim_bench))
+    qtbot.addWidget(panel)
+    targets = sim_bench.settings["paraxial_targets_mm"]
+    report = panel.report
+    for role in ("relay", "collimator", "camera"):
+        expected = targets[role] - targets["screen"]
+        assert report.stage_targets_mm[role] - report.stage_targets_mm["screen"] == pytest.approx(
+            expected, abs=0.5
+        ), role
+    panel.shutdown()
