@@ -93,6 +93,8 @@ def test_bad_cameras_are_explained():
         camera_envelope(82.8, 86.8, FOCALS, DIAGONALS, f_number=-2.0)
     with pytest.raises(RetinaError, match="sensor diagonal"):
         camera_fov_deg(25.0, 0.0)
+    with pytest.raises(RetinaError, match="sensor diagonal axis must be"):
+        camera_envelope(82.8, 86.8, FOCALS, [[6.0, 8.0]])
 
 
 def test_sensor_focal_ranges_bound_the_served_cameras():

@@ -113,5 +113,9 @@ def test_bad_files_and_parameters_are_explained(tmp_path):
         FacilityLimits(pupil_mm=0.0)
     with pytest.raises(RetinaError, match="fov_min <= fov_max"):
         fov_range_deg(22.0, 4.0)
+    with pytest.raises(RetinaError, match="strictly increasing"):
+        feasibility_map([60.0, 50.0], [50.0, 60.0])
+    with pytest.raises(RetinaError, match="collimator focal length must be a finite positive"):
+        feasibility_map([50.0, 60.0], [-50.0, 60.0])
     with pytest.raises(RetinaError, match="outside the map"):
         feasibility_map([50.0, 60.0], [50.0, 60.0]).class_at(82.8, 55.0)

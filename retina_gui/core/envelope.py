@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from retina_gui.core.errors import RetinaError
 from retina_gui.core.feasibility import (
     DEFAULT_LIMITS,
     FacilityLimits,
     evaluate_design,
+    grid_axis,
     limit_keys,
     limits_from_arrays,
     limits_to_arrays,
@@ -97,11 +97,9 @@ def camera_envelope(
 
     The camera pupil is f_cam / F#; `limits.pupil_mm` is not used.
     """
-    f_cam = check_positive("camera focal length", camera_focal_mm)
-    diagonal = check_positive("sensor diagonal", sensor_diagonal_mm)
+    f_cam = grid_axis("camera focal length", camera_focal_mm)
+    diagonal = grid_axis("sensor diagonal", sensor_diagonal_mm)
     check_positive("camera f-number", f_number)
-    if f_cam.ndim != 1 or diagonal.ndim != 1:
-        raise RetinaError("camera_envelope needs 1-D camera focal-length and diagonal axes")
     fov = camera_fov_deg(f_cam[:, None], diagonal[None, :])
     pupil = f_cam / f_number
     design = evaluate_design(relay_focal_mm, collimator_focal_mm, fov, limits, pupil[:, None])

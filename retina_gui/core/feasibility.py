@@ -15,7 +15,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, ParaxialLayout, check_fov, paraxial_layout
+from retina_gui.core.paraxial import (
+    SCREEN_HEIGHT_MM,
+    ParaxialLayout,
+    check_fov,
+    check_positive,
+    paraxial_layout,
+)
 from retina_gui.core.vignetting import Vignetting, cast_extremal_rays
 
 FORMAT_VERSION = 1
@@ -125,6 +131,16 @@ def evaluate_design(
     return DesignEvaluation(layout, rays, violations)
 
 
+def grid_axis(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    """A map axis: a non-empty 1-D array of positive, strictly increasing values (mm)."""
+    axis = check_positive(name, values)
+    if axis.ndim != 1 or axis.size == 0 or np.any(np.diff(axis) <= 0):
+        raise RetinaError(
+            f"the {name} axis must be a non-empty 1-D array of strictly increasing values"
+        )
+    return axis
+
+
 def class_counts(classes: ArrayLike) -> dict[str, int]:
     """Number of elements of each class, by class name."""
     tally = np.bincount(np.asarray(classes).ravel(), minlength=len(DesignClass))
@@ -190,17 +206,17 @@ def feasibility_map(
     collimator_focal_mm: ArrayLike,
     fov_deg: ArrayLike | None = None,
     limits: FacilityLimits = DEFAULT_LIMITS,
-    max_chunk_elements: int = 4_000_000,
+    max_chunk_elements: int = 2_000_000,
 ) -> FeasibilityMap:
     """Classify every (f_r, f_c) of two 1-D axes over the FoV samples (default 4-22 by 0.25 deg).
 
     FoVs are processed in chunks of at most `max_chunk_elements` grid x FoV elements.
     """
-    f_r = np.asarray(relay_focal_mm, dtype=float)
-    f_c = np.asarray(collimator_focal_mm, dtype=float)
+    f_r = grid_axis("relay focal length", relay_focal_mm)
+    f_c = grid_axis("collimator focal length", collimator_focal_mm)
     fovs = fov_range_deg() if fov_deg is None else check_fov(np.atleast_1d(fov_deg))
-    if f_r.ndim != 1 or f_c.ndim != 1 or fovs.ndim != 1 or not (f_r.size and f_c.size):
-        raise RetinaError("feasibility_map needs non-empty 1-D focal-length axes and FoV samples")
+    if fovs.ndim != 1:
+        raise RetinaError("feasibility_map needs a 1-D array of FoV samples")
     chunk = max(1, max_chunk_elements // (f_r.size * f_c.size))
     broken = None
     for start in range(0, fovs.size, chunk):
