@@ -156,6 +156,8 @@ def parse_agf(text: str, vendor: str, source: str) -> dict[str, Glass]:
             elif fields[0] == "LD" and current is not None:
                 current["min_wavelength_nm"] = float(fields[1]) * 1000
                 current["max_wavelength_nm"] = float(fields[2]) * 1000
+        except RetinaError:
+            raise
         except (IndexError, ValueError) as error:
             raise RetinaError(
                 f"{source}, line {number}: malformed {fields[0]} record ({error}); an AGF "

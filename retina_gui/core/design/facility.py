@@ -1,0 +1,369 @@
+"""The facility as a real optical system: screen -> relay -> collimator -> camera (section 4.3).
+
+A design names the relay and collimator lenses (catalogue parts, ':R' for reversed) and their air
+gaps. For a camera objective and f-number the paraxial model places it: each lens group reduces to
+its equivalent thick lens (ABCD at 587.6 nm), `lens_systems.stage_positions` puts the screen, relay
+and collimator where the camera FoV is served, and the camera pupil goes where the vignetting
+model's s_cam puts it. The camera is an ideal lens of the objective's focal length at its stop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import tomllib
+from scipy.optimize import minimize_scalar
+
+from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, SpotDiagram, spot_diagram
+from retina_gui.core.design.catalog import LensCatalog, load_catalog
+from retina_gui.core.design.tracer import OpticalSystem, Surface, stack
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.lens_systems import EquivalentLens, equivalent_lens, stage_positions
+from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, paraxial_layout
+from retina_gui.core.vignetting import optimal_camera_distance_mm
+
+DESIGN_FORMAT_VERSION = 1
+DESIGN_DIR = Path(__file__).resolve().parents[3] / "resources" / "designs"
+# The paper's spot tables: screen heights and the detector height that 9.6 mm on the screen
+# reaches (4.41 mm for both objectives), i.e. a sensor 11.75 * 4.41 / 9.6 mm high.
+TABLE_SCREEN_MM = (0.0, 3.2, 6.4, 9.6)
+SENSOR_HEIGHT_MM = SCREEN_HEIGHT_MM * 4.41 / 9.6
+CAMERA_CLEARANCE_MM = 2.0  # the camera pupil sits at least this far behind the collimator
+
+
+@dataclass(frozen=True)
+class LensGroup:
+    """A lens system: catalogue parts in light order (':R' reversed) and the air gaps between."""
+
+    parts: tuple[str, ...]
+    gaps_mm: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.parts or len(self.gaps_mm) != len(self.parts) - 1:
+            raise RetinaError(
+                f"a lens group needs n >= 1 lenses and n - 1 gaps, got {list(self.parts)} with "
+                f"gaps {list(self.gaps_mm)}"
+            )
+        if any(not g >= 0 for g in self.gaps_mm):
+            raise RetinaError(f"air gaps must be >= 0 mm, got {list(self.gaps_mm)}")
+
+
+@dataclass(frozen=True)
+class FacilityDesign:
+    """Relay and collimator lens groups plus what the design file records about them."""
+
+    name: str
+    relay: LensGroup
+    collimator: LensGroup
+    description: str = ""
+    sensor_height_mm: float = SENSOR_HEIGHT_MM
+    notes: dict = field(default_factory=dict, compare=False)
+
+
+def _group(table: dict, key: str, path: str) -> LensGroup:
+    entry = table.get(key)
+    if not isinstance(entry, dict) or "lenses" not in entry:
+        raise RetinaError(f"{path}: missing [{key}] table with a 'lenses' list of part numbers")
+    try:
+        return LensGroup(
+            tuple(str(p) for p in entry["lenses"]),
+            tuple(float(g) for g in entry.get("gaps_mm", [])),
+        )
+    except (TypeError, ValueError) as error:
+        raise RetinaError(f"{path}: [{key}] is malformed: {error}") from None
+
+
+def load_design(path: str | Path) -> FacilityDesign:
+    """Read a design TOML file (format_version 1)."""
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise RetinaError(f"cannot read design file {path}: {error}") from None
+    if table.get("format_version") != DESIGN_FORMAT_VERSION:
+        raise RetinaError(
+            f"{path}: format_version must be {DESIGN_FORMAT_VERSION}, got "
+            f"{table.get('format_version')!r}"
+        )
+    return FacilityDesign(
+        name=str(table.get("name", path.stem)),
+        relay=_group(table, "relay", str(path)),
+        collimator=_group(table, "collimator", str(path)),
+        description=str(table.get("description", "")),
+        sensor_height_mm=float(table.get("sensor_height_mm", SENSOR_HEIGHT_MM)),
+        notes=dict(table.get("search", {})),
+    )
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(round(value, 6))
+    return str(value)
+
+
+def design_to_toml(design: FacilityDesign) -> str:
+    """The design file text; `design.notes` goes into a [search] table."""
+    lines = [
+        f"format_version = {DESIGN_FORMAT_VERSION}",
+        f"name = {_toml_value(design.name)}",
+        f"description = {_toml_value(design.description)}",
+        f"sensor_height_mm = {_toml_value(float(design.sensor_height_mm))}",
+    ]
+    for key, group in (("relay", design.relay), ("collimator", design.collimator)):
+        lines += [
+            "",
+            f"[{key}]",
+            f"lenses = {_toml_value(list(group.parts))}",
+            f"gaps_mm = {_toml_value([float(g) for g in group.gaps_mm])}",
+        ]
+    if design.notes:
+        lines += ["", "[search]"] + [f"{k} = {_toml_value(v)}" for k, v in design.notes.items()]
+    return "\n".join(lines) + "\n"
+
+
+def save_design(design: FacilityDesign, path: str | Path) -> None:
+    Path(path).write_text(design_to_toml(design))
+
+
+IDEAL_PREFIX = "IDEAL:"  # a part "IDEAL:86.8" is an ideal lens of 86.8 mm, 1 inch in radius
+IDEAL_SEMI_DIAMETER_MM = 25.4
+
+
+def group_surfaces(group: LensGroup, catalog: LensCatalog, z_mm: float = 0.0) -> list[Surface]:
+    """Surfaces of a lens group whose first vertex sits at `z_mm` (ideal parts included)."""
+    surfaces, z = [], z_mm
+    for number, part in enumerate(group.parts):
+        if part.upper().startswith(IDEAL_PREFIX):
+            try:
+                focal = float(part[len(IDEAL_PREFIX) :])
+            except ValueError:
+                raise RetinaError(f"ideal lens {part!r} must read IDEAL:<focal mm>") from None
+            surfaces.append(Surface(z, 0.0, IDEAL_SEMI_DIAMETER_MM, "", focal, (), part))
+        else:
+            lens = catalog.get(part)
+            surfaces += stack([lens], [], z)
+            z += lens.length_mm
+        z += group.gaps_mm[number] if number < len(group.gaps_mm) else 0.0
+    return surfaces
+
+
+def group_equivalent(
+    group: LensGroup, catalog: LensCatalog, wavelength_nm: float = 587.6
+) -> EquivalentLens:
+    """Equivalent thick lens of a lens group (principal planes from its vertices)."""
+    system = OpticalSystem(tuple(group_surfaces(group, catalog)), stop=0)
+    return equivalent_lens(system.paraxial_matrix(wavelength_nm), system.surfaces[-1].z_mm)
+
+
+@dataclass(frozen=True)
+class FacilityModel:
+    """A placed facility: the traced system (screen at z = 0) and where everything sits (mm)."""
+
+    design: FacilityDesign
+    objective_mm: float
+    fnum: float
+    fov_deg: float
+    system: OpticalSystem
+    relay_focal_mm: float
+    collimator_focal_mm: float
+    magnification: float
+    relay_z_mm: float
+    collimator_z_mm: float
+    camera_z_mm: float
+    screen_shift_mm: float = 0.0
+
+    @property
+    def detector_z_mm(self) -> float:
+        return self.camera_z_mm + self.objective_mm
+
+    @property
+    def length_mm(self) -> float:
+        """Screen to collimator last vertex."""
+        return self.camera_z_mm - self.screen_shift_mm
+
+
+def build_facility(
+    design: FacilityDesign,
+    objective_mm: float,
+    fnum: float,
+    catalog: LensCatalog | None = None,
+    screen_shift_mm: float = 0.0,
+) -> FacilityModel:
+    """Place `design` for a camera of focal `objective_mm` at f/`fnum`; the screen stays at z = 0
+    and `screen_shift_mm` moves the lenses and camera away from it (the focusing adjustment)."""
+    if not (objective_mm > 0 and fnum > 0):
+        raise RetinaError(
+            f"objective focal length and f-number must be > 0, got {objective_mm}, {fnum}"
+        )
+    catalog = catalog or load_catalog()
+    relay = group_equivalent(design.relay, catalog)
+    collimator = group_equivalent(design.collimator, catalog)
+    fov_deg = math.degrees(2 * math.atan(design.sensor_height_mm / (2 * objective_mm)))
+    positions = stage_positions(relay, collimator, fov_deg)
+    if float(relay.focal_mm) <= 0 or float(collimator.focal_mm) <= 0:
+        raise RetinaError("relay and collimator groups must both converge (positive focal length)")
+    relay_z = float(positions.relay_first_vertex_mm) + screen_shift_mm
+    collimator_z = float(positions.collimator_first_vertex_mm) + screen_shift_mm
+    relay_end = relay_z + float(relay.length_mm)
+    if relay_z <= 0 or collimator_z <= relay_end:
+        raise RetinaError(
+            f"design {design.name}: the lens groups overlap the screen or each other at this "
+            "field of view; use longer focal lengths or shorter groups"
+        )
+    pupil = objective_mm / fnum
+    s_ri = float(paraxial_layout(relay.focal_mm, collimator.focal_mm, fov_deg).relay_to_image_mm)
+    relay_surfaces = group_surfaces(design.relay, catalog, relay_z)
+    collimator_surfaces = group_surfaces(design.collimator, catalog, collimator_z)
+    radius_r = min(s.semi_diameter_mm for s in relay_surfaces)
+    radius_c = min(s.semi_diameter_mm for s in collimator_surfaces)
+    s_cam = float(
+        optimal_camera_distance_mm(fov_deg, pupil, s_ri, collimator.focal_mm, radius_r, radius_c)
+    )
+    collimator_end = collimator_z + float(collimator.length_mm)
+    camera_z = max(
+        collimator_end + float(collimator.back_principal_mm) + s_cam,
+        collimator_end + CAMERA_CLEARANCE_MM,
+    )
+    surfaces = [
+        *relay_surfaces,
+        *collimator_surfaces,
+        Surface(camera_z, 0.0, pupil / 2, "", float(objective_mm), (), "camera"),
+    ]
+    system = OpticalSystem(tuple(surfaces), stop=len(surfaces) - 1)
+    return FacilityModel(
+        design,
+        float(objective_mm),
+        float(fnum),
+        fov_deg,
+        system,
+        float(relay.focal_mm),
+        float(collimator.focal_mm),
+        float(positions.magnification),
+        relay_z,
+        collimator_z,
+        camera_z,
+        screen_shift_mm,
+    )
+
+
+def facility_spots(
+    model: FacilityModel,
+    screen_mm: Sequence[float] = TABLE_SCREEN_MM,
+    rings: int = 12,
+    wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
+) -> SpotDiagram:
+    """Spot diagram on the camera's detector for points `screen_mm` high on the screen."""
+    return spot_diagram(
+        model.system, ObjectSpec(tuple(screen_mm), 0.0), model.detector_z_mm, wavelengths_nm, rings
+    )
+
+
+def focus_facility(
+    design: FacilityDesign,
+    objective_mm: float,
+    fnum: float,
+    catalog: LensCatalog | None = None,
+    screen_mm: Sequence[float] = TABLE_SCREEN_MM,
+    rings: int = 6,
+    range_mm: float = 20.0,
+) -> FacilityModel:
+    """The placement whose screen distance minimises the summed squared polychromatic RMS spot
+    over `screen_mm` (focusing the screen stage, as an operator does on the bench)."""
+    catalog = catalog or load_catalog()
+
+    def cost(shift: float) -> float:
+        spots = facility_spots(
+            build_facility(design, objective_mm, fnum, catalog, shift), screen_mm, rings
+        )
+        return float(np.sum(spots.polychromatic_rms_um() ** 2))
+
+    best = minimize_scalar(
+        cost, bounds=(-range_mm, range_mm), method="bounded", options={"xatol": 1e-3}
+    )
+    return build_facility(design, objective_mm, fnum, catalog, float(best.x))
+
+
+def spot_table(
+    model: FacilityModel, screen_mm: Sequence[float] = TABLE_SCREEN_MM, rings: int = 12
+) -> list[dict]:
+    """The paper's table rows: screen height, detector height, field angle and RMS radius."""
+    spots = facility_spots(model, screen_mm, rings)
+    detector = np.abs(spots.centroid_mm()[:, 1])
+    rms = spots.polychromatic_rms_um()
+    per_wavelength = spots.rms_um()
+    return [
+        {
+            "screen_mm": float(s),
+            "detector_mm": float(d),
+            "field_deg": float(np.degrees(np.arctan(d / model.objective_mm))),
+            "rms_um": float(r),
+            "rms_um_per_wavelength": [float(v) for v in w],
+            "vignetted_fraction": float(v),
+        }
+        for s, d, r, w, v in zip(
+            screen_mm, detector, rms, per_wavelength, spots.vignetted_fraction(), strict=True
+        )
+    ]
+
+
+def spot_png(
+    model: FacilityModel,
+    path: str | Path,
+    screen_mm: Sequence[float] = TABLE_SCREEN_MM,
+    rings: int = 12,
+) -> None:
+    """A spot diagram figure (one panel per screen height, colours per wavelength) as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    spots = facility_spots(model, screen_mm, rings)
+    colours = {486.1: "tab:blue", 587.6: "tab:green", 656.3: "tab:red"}
+    centroid = spots.centroid_mm()
+    rms = spots.polychromatic_rms_um()
+    figure, axes = plt.subplots(1, len(screen_mm), figsize=(3.2 * len(screen_mm), 3.4))
+    axes = np.atleast_1d(axes)
+    half = 1000 * max(
+        float(
+            np.nanmax(
+                np.abs(
+                    np.where(spots.valid[..., None], spots.xy_mm - centroid[:, None, None, :], 0.0)
+                )
+            )
+        ),
+        1e-3,
+    )
+    for i, axis in enumerate(axes):
+        for j, wavelength in enumerate(spots.wavelengths_nm):
+            ok = spots.valid[i, j]
+            xy = 1000 * (spots.xy_mm[i, j, ok] - centroid[i])
+            axis.plot(
+                xy[:, 0],
+                xy[:, 1],
+                ".",
+                ms=1.5,
+                color=colours.get(wavelength, "k"),
+                label=f"{wavelength:g} nm",
+            )
+        axis.set_xlim(-half, half)
+        axis.set_ylim(-half, half)
+        axis.set_aspect("equal")
+        axis.set_title(f"screen {screen_mm[i]:g} mm\nRMS {rms[i]:.1f} um", fontsize=9)
+        axis.set_xlabel("x [um]")
+    axes[0].set_ylabel("y [um]")
+    axes[0].legend(fontsize=7, loc="upper left")
+    figure.suptitle(f"{model.design.name}: {model.objective_mm:g} mm objective at f/{model.fnum:g}")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

@@ -1,0 +1,313 @@
+"""Automatic low-aberration design search over commercial lenses (paper section 4.3).
+
+Relay groups (1-3 lenses) and collimator groups (1-2 lenses) are drawn from a catalogue subset,
+each lens either way round. The search runs in three stages:
+
+1. screening: each relay group is traced with an ideal collimator and each collimator group with
+   an ideal relay (the paper's nominal 86.8 and 82.8 mm), for every objective at f/N;
+2. pairing: the best-screened groups are paired, pairs whose equivalent focal lengths (f_r, f_c)
+   fall outside the feasible region (feasibility map: rail, minimum gaps, vignetting over the
+   FoV range) are dropped, and the rest are traced together;
+3. refinement: the air gaps of the best pairs are fitted by scipy.optimize.least_squares on the
+   RMS spots of every field, wavelength and objective; the winner is the lowest worst-case RMS,
+   preferring longer focal lengths among designs within `prefer_within` of it.
+
+Spot costs refocus the detector in closed form (analysis.best_focus_z), a cheap stand-in for
+focusing the screen stage. Work items are independent, so they run in-process (with a progress
+callback and a cancel flag) or on a Dask distributed cluster given its scheduler address.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from hardware.base import OperationCancelledError
+from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, best_focus_z, trace_bundle
+from retina_gui.core.design.catalog import LensCatalog, load_catalog
+from retina_gui.core.design.facility import (
+    TABLE_SCREEN_MM,
+    FacilityDesign,
+    LensGroup,
+    build_facility,
+    group_equivalent,
+    group_surfaces,
+)
+from retina_gui.core.design.tracer import hexapolar
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.feasibility import (
+    DEFAULT_LIMITS,
+    DesignClass,
+    FacilityLimits,
+    evaluate_design,
+    fov_range_deg,
+)
+
+FAILED_RMS_UM = 5000.0  # cost of a placement that cannot be traced (overlap, all rays lost)
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """What the search may combine and how hard it looks."""
+
+    parts: tuple[str, ...]
+    relay_lenses: tuple[int, int] = (1, 3)
+    collimator_lenses: tuple[int, int] = (1, 2)
+    both_orientations: bool = True
+    initial_gap_mm: float = 2.0
+    gap_bounds_mm: tuple[float, float] = (0.5, 40.0)
+    objectives_mm: tuple[float, ...] = (25.0, 50.0)
+    fnum: float = 2.8
+    screen_mm: tuple[float, ...] = TABLE_SCREEN_MM
+    rings: int = 3
+    nominal_relay_mm: float = 82.8
+    nominal_collimator_mm: float = 86.8
+    shortlist: int = 8
+    refine: int = 6
+    max_nfev: int = 40
+    prefer_within: float = 0.1
+    limits: FacilityLimits = DEFAULT_LIMITS
+
+    def __post_init__(self) -> None:
+        if not self.parts:
+            raise RetinaError("the design search needs at least one catalogue part")
+        for low, high in (self.relay_lenses, self.collimator_lenses):
+            if not 1 <= low <= high <= 3:
+                raise RetinaError("lens counts per group must satisfy 1 <= min <= max <= 3")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A relay/collimator pair with its spot cost (um) over objectives, fields, wavelengths."""
+
+    relay: LensGroup
+    collimator: LensGroup
+    rms_um: tuple[float, ...] = ()
+    relay_focal_mm: float = math.nan
+    collimator_focal_mm: float = math.nan
+    feasible: bool = True
+
+    @property
+    def worst_rms_um(self) -> float:
+        return max(self.rms_um) if self.rms_um else math.inf
+
+
+@dataclass
+class SearchResult:
+    best: Candidate
+    ranked: list[Candidate]
+    evaluated: int
+    notes: dict = field(default_factory=dict)
+
+    def design(self, name: str = "retina-final", description: str = "") -> FacilityDesign:
+        best = self.best
+        notes = {
+            "worst_rms_um": round(best.worst_rms_um, 3),
+            "relay_focal_mm": round(best.relay_focal_mm, 3),
+            "collimator_focal_mm": round(best.collimator_focal_mm, 3),
+            **self.notes,
+        }
+        return FacilityDesign(name, best.relay, best.collimator, description, notes=notes)
+
+
+def group_options(parts: Sequence[str], low: int, high: int, both: bool) -> list[LensGroup]:
+    """Every group of `low`-`high` lenses from `parts` (with repeats, order-free), each lens as
+    sold or reversed, with zero gaps (the search sets the gaps)."""
+    oriented = [p for part in parts for p in ((part, f"{part}:R") if both else (part,))]
+    groups = []
+    for count in range(low, high + 1):
+        for combo in itertools.combinations_with_replacement(oriented, count):
+            groups.append(LensGroup(combo, (0.0,) * (count - 1)))
+    return groups
+
+
+def with_gaps(group: LensGroup, gap_mm: float | Sequence[float]) -> LensGroup:
+    gaps = [gap_mm] * (len(group.parts) - 1) if np.isscalar(gap_mm) else list(gap_mm)
+    return replace(group, gaps_mm=tuple(float(g) for g in gaps))
+
+
+def spot_costs(
+    relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
+) -> np.ndarray:
+    """RMS spot radii (um) at the refocused detector: (objectives x fields x wavelengths)."""
+    design = FacilityDesign("candidate", relay, collimator)
+    pupil = hexapolar(space.rings)
+    costs = []
+    for objective in space.objectives_mm:
+        try:
+            model = build_facility(design, objective, space.fnum, catalog)
+            rays, shape = trace_bundle(model.system, ObjectSpec(space.screen_mm, 0.0), pupil)
+            z = best_focus_z(rays, shape)
+            xy = rays.at_z(z).reshape(*shape, 2)
+            valid = rays.valid.reshape(shape)
+            count = np.maximum(valid.sum(axis=2), 1)
+            xy = np.where(valid[..., None], xy, 0.0)
+            centroid = np.where(valid[..., None], xy, 0).sum(axis=2) / count[..., None]
+            r2 = np.where(valid, np.sum((xy - centroid[:, :, None]) ** 2, axis=-1), 0)
+            rms = 1000 * np.sqrt(r2.sum(axis=2) / count)
+            lost = valid.sum(axis=2) < 0.5 * shape[2]  # a field that loses half its rays fails
+            costs.append(np.where(lost | ~np.isfinite(rms), FAILED_RMS_UM, rms))
+        except RetinaError:
+            costs.append(np.full((len(space.screen_mm), len(FRAUNHOFER_NM)), FAILED_RMS_UM))
+    return np.array(costs)
+
+
+def _evaluate(task: tuple) -> Candidate:
+    """One work item: trace a pair as it is ('pair') or fit its gaps ('refine')."""
+    kind, relay, collimator, catalog, space = task
+    if kind == "refine":
+        relay, collimator = refine_gaps(relay, collimator, catalog, space)
+    costs = spot_costs(relay, collimator, catalog, space).ravel()
+    f_r = float(group_equivalent(relay, catalog).focal_mm)
+    f_c = float(group_equivalent(collimator, catalog).focal_mm)
+    return Candidate(
+        relay,
+        collimator,
+        tuple(float(c) for c in costs),
+        f_r,
+        f_c,
+        is_feasible(relay, collimator, catalog, space.limits),
+    )
+
+
+def is_feasible(
+    relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, limits: FacilityLimits
+) -> bool:
+    """(f_r, f_c) inside the feasible region over the 4-22 deg FoV range (paper section 4.2),
+    with the groups' own clear radii in the vignetting constraint."""
+    f_r = float(group_equivalent(relay, catalog).focal_mm)
+    f_c = float(group_equivalent(collimator, catalog).focal_mm)
+    if not (f_r > 0 and f_c > 0):
+        return False
+    radius_r = min(s.semi_diameter_mm for s in group_surfaces(relay, catalog))
+    radius_c = min(s.semi_diameter_mm for s in group_surfaces(collimator, catalog))
+    limits = replace(limits, relay_radius_mm=radius_r, collimator_radius_mm=radius_c)
+    found = evaluate_design(f_r, f_c, fov_range_deg(), limits)
+    return not bool(np.any(found.violations.classes() != DesignClass.FEASIBLE))
+
+
+def refine_gaps(
+    relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
+) -> tuple[LensGroup, LensGroup]:
+    """Air gaps minimising the RMS spots (least squares), bounded by `space.gap_bounds_mm`."""
+    n_r, n_c = len(relay.gaps_mm), len(collimator.gaps_mm)
+    if n_r + n_c == 0:
+        return relay, collimator
+    low, high = space.gap_bounds_mm
+    start = np.clip([*relay.gaps_mm, *collimator.gaps_mm], low, high)
+
+    def residuals(gaps: np.ndarray) -> np.ndarray:
+        r, c = with_gaps(relay, gaps[:n_r]), with_gaps(collimator, gaps[n_r:])
+        costs = spot_costs(r, c, catalog, space).ravel()
+        if not is_feasible(r, c, catalog, space.limits):
+            costs = costs + FAILED_RMS_UM / 10
+        return costs
+
+    fit = least_squares(
+        residuals, start, bounds=(low, high), diff_step=1e-3, max_nfev=space.max_nfev, x_scale=5.0
+    )
+    return with_gaps(relay, fit.x[:n_r]), with_gaps(collimator, fit.x[n_r:])
+
+
+def _run(
+    tasks: list[tuple], progress, cancel, done0: int, total: int, scheduler
+) -> list[Candidate]:
+    results: list[Candidate] = []
+    if scheduler is not None:
+        from dask.distributed import Client, as_completed
+
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        futures = client.map(_evaluate, tasks, pure=False)
+        for future in as_completed(futures):
+            if cancel is not None and cancel.is_set():
+                client.cancel(futures)
+                raise OperationCancelledError("design search cancelled")
+            results.append(future.result())
+            if progress is not None:
+                progress(done0 + len(results), total)
+        return results
+    for task in tasks:
+        if cancel is not None and cancel.is_set():
+            raise OperationCancelledError("design search cancelled")
+        results.append(_evaluate(task))
+        if progress is not None:
+            progress(done0 + len(results), total)
+    return results
+
+
+def design_search(
+    space: SearchSpace,
+    catalog: LensCatalog | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    cancel: threading.Event | None = None,
+    scheduler=None,
+) -> SearchResult:
+    """Search relay/collimator combinations of `space.parts`; `progress(done, total)` reports work
+    items, `cancel.set()` stops the search (OperationCancelledError), and `scheduler` (a Dask
+    scheduler address or Client) runs the work items on a cluster instead of in-process."""
+    catalog = catalog or load_catalog()
+    for part in space.parts:
+        catalog.get(part)  # unknown parts fail before any work
+    gap = space.initial_gap_mm
+    relays = [
+        with_gaps(g, gap)
+        for g in group_options(space.parts, *space.relay_lenses, space.both_orientations)
+    ]
+    collimators = [
+        with_gaps(g, gap)
+        for g in group_options(space.parts, *space.collimator_lenses, space.both_orientations)
+    ]
+    ideal_relay = LensGroup((f"IDEAL:{space.nominal_relay_mm}",))
+    ideal_collimator = LensGroup((f"IDEAL:{space.nominal_collimator_mm}",))
+    screen_tasks = [("pair", r, ideal_collimator, catalog, space) for r in relays]
+    screen_tasks += [("pair", ideal_relay, c, catalog, space) for c in collimators]
+    pairs = min(len(relays), space.shortlist) * min(len(collimators), space.shortlist)
+    total = len(screen_tasks) + pairs + space.refine
+    screened = _run(screen_tasks, progress, cancel, 0, total, scheduler)
+    relay_rank = sorted(screened[: len(relays)], key=lambda c: c.worst_rms_um)
+    collimator_rank = sorted(screened[len(relays) :], key=lambda c: c.worst_rms_um)
+    pair_tasks = [
+        ("pair", r.relay, c.collimator, catalog, space)
+        for r in relay_rank[: space.shortlist]
+        for c in collimator_rank[: space.shortlist]
+    ]
+    paired = _run(pair_tasks, progress, cancel, len(screen_tasks), total, scheduler)
+    paired = sorted((c for c in paired if c.feasible), key=lambda c: c.worst_rms_um)
+    if not paired:
+        raise RetinaError(
+            "no relay/collimator pair from these parts has equivalent focal lengths inside the "
+            "feasible region: add longer-focal or 2-inch lenses to the search"
+        )
+    refine_tasks = [
+        ("refine", c.relay, c.collimator, catalog, space) for c in paired[: space.refine]
+    ]
+    refined = _run(
+        refine_tasks,
+        progress,
+        cancel,
+        len(screen_tasks) + len(pair_tasks),
+        len(screen_tasks) + len(pair_tasks) + len(refine_tasks),
+        scheduler,
+    )
+    ranked = sorted([c for c in refined + paired if c.feasible], key=lambda c: c.worst_rms_um)
+    limit = ranked[0].worst_rms_um * (1 + space.prefer_within)
+    best = max(
+        (c for c in ranked if c.worst_rms_um <= limit),
+        key=lambda c: c.relay_focal_mm + c.collimator_focal_mm,
+    )
+    notes = {
+        "objectives_mm": list(space.objectives_mm),
+        "fnum": space.fnum,
+        "parts_searched": list(space.parts),
+        "pairs_traced": len(pair_tasks),
+        "groups_screened": len(screen_tasks),
+    }
+    return SearchResult(
+        best, ranked, len(screen_tasks) + len(pair_tasks) + len(refine_tasks), notes
+    )
