@@ -8,7 +8,7 @@ import pytest
 
 from retina_gui.cli import main
 from retina_gui.core.feasibility import CLASS_NAMES, load_feasibility_map
-from retina_gui.core.figures import CLASS_COLOURS, FOV_LINE_COLOUR
+from retina_gui.core.figures import CLASS_COLOURS, DESIGN_MARKER_COLOUR, FOV_LINE_COLOUR
 
 DESIGN = ["--relay-focal", "82.8", "--collimator-focal", "86.8"]
 SMALL_GRID = ["--fr-min", "20", "--fr-max", "200", "--fc-min", "20", "--fc-max", "200", "--n", "46"]
@@ -105,6 +105,7 @@ def test_feasibility_writes_the_map_and_its_figure(capsys, tmp_path):
     for name, colour in CLASS_COLOURS.items():
         if name != "feasible":
             assert colour_fraction(png, colour) > 0.005, f"{name} colour missing from the map"
+    assert colour_fraction(png, DESIGN_MARKER_COLOUR, tolerance=20) > 0.0002  # the design star
 
 
 def test_feasibility_area_shrinks_with_a_half_inch_collimator(capsys, tmp_path):

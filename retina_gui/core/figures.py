@@ -22,6 +22,7 @@ CLASS_COLOURS: dict[str, str] = {
     "vignetting": "#1f4fd6",
 }
 FOV_LINE_COLOUR = "#7b2cbf"
+DESIGN_MARKER_COLOUR = "#ffbf00"
 FOV_LEVELS_DEG = (2, 4, 6, 8, 10, 14, 18, 22, 30, 40)
 
 
@@ -65,7 +66,7 @@ def feasibility_png(
         (marker,) = axes.plot(
             *design_mm,
             marker="*",
-            color="#ffbf00",
+            color=DESIGN_MARKER_COLOUR,
             markersize=16,
             markeredgecolor="black",
             linestyle="none",
