@@ -1,0 +1,82 @@
+"""`retina bench` (profiles, USB devices, self-test) and `retina sim` (the twin's truth)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from hardware.base import ProfileError
+from hardware.config import shipped_names
+from hardware.profile import load_bench
+from hardware.selftest import run_selftest
+from retina_gui.cli import add_json_flag
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    bench = subparsers.add_parser("bench", help="bench profiles, USB devices and self-test")
+    actions = bench.add_subparsers(dest="action", required=True, metavar="ACTION")
+    selftest = actions.add_parser("selftest", help="exercise every device of a profile")
+    selftest.add_argument("--bench", default="sim", help="profile name or .toml path")
+    selftest.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    add_json_flag(selftest)
+    selftest.set_defaults(func=_selftest)
+    listing = actions.add_parser("list", help="shipped profiles, camera presets, USB devices")
+    add_json_flag(listing)
+    listing.set_defaults(func=_list)
+
+    sim = subparsers.add_parser("sim", help="the simulated bench's truth (for grading)")
+    sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
+    truth = sim_actions.add_parser("truth", help="true camera pixels of screen pixels")
+    truth.add_argument("--bench", default="sim", help="simulated profile name or .toml path")
+    truth.add_argument("--seed", type=int, required=True, help="the bench's seed")
+    truth.add_argument("--points", type=Path, required=True, help="CSV with columns x,y (screen)")
+    truth.add_argument("--out", type=Path, required=True, help="CSV written with columns x,y")
+    add_json_flag(truth)
+    truth.set_defaults(func=_truth)
+
+
+def _selftest(args: argparse.Namespace) -> dict:
+    return run_selftest(args.bench, seed=args.seed)
+
+
+def _list(args: argparse.Namespace) -> dict:
+    from hardware.drivers.usb_discovery import list_usb_devices
+
+    return {
+        "profiles": shipped_names("benches"),
+        "cameras": shipped_names("cameras"),
+        "usb_devices": [device.as_dict() for device in list_usb_devices()],
+    }
+
+
+def _read_points(path: Path) -> np.ndarray:
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            rows = list(csv.DictReader(handle))
+    except (OSError, UnicodeDecodeError) as error:
+        raise ProfileError(f"{path}: cannot be read ({error})") from error
+    if not rows or not {"x", "y"} <= set(rows[0]):
+        raise ProfileError(f"{path}: needs a header with columns x,y and at least one row")
+    try:
+        return np.array([[float(row["x"]), float(row["y"])] for row in rows])
+    except (TypeError, ValueError) as error:
+        raise ProfileError(f"{path}: x and y must be numbers ({error}); fix the file") from error
+
+
+def _truth(args: argparse.Namespace) -> dict:
+    from hardware.sim import truth
+
+    screen = _read_points(args.points)
+    bench = load_bench(args.bench, seed=args.seed)
+    try:
+        camera = truth.screen_to_camera(bench, screen)
+    finally:
+        bench.close()
+    with args.out.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["x", "y"])
+        writer.writerows(camera.round(6).tolist())
+    return {"bench": bench.name, "seed": args.seed, "points": len(screen), "out": str(args.out)}
