@@ -1,0 +1,200 @@
+"""Bench alignment measurements from a camera frame of a dot grid shown on the display.
+
+The nominal facility maps a screen pixel p to the camera LoS l_s = K_s^-1 p (section 5.1, the
+screen camera with the camera's FoV); a perfectly aligned bench shows each dot at the camera pixel
+F(l_s). Fitting the similarity l_f = s R(theta) l_s + t between the detected and the nominal LoSes
+gives the alignment errors: magnification error 100 (s - 1) %, rotation theta, boresight offset
+(where the screen centre lands, in camera pixels, from the principal point). The focus metric is
+the median Gaussian-equivalent spot sigma sqrt(flux / (2 pi peak)) (px) of the unsaturated spots:
+it grows with defocus.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from hardware.base import CameraIntrinsics
+from retina_gui.core.calibration.centroids import detect_spots
+from retina_gui.core.calibration.projection import (
+    ScreenCamera,
+    camera_los,
+    ideal_camera_matrix,
+    project_distorted,
+)
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.lens_systems import compose, free_space, thin_lens
+
+MIN_MATCHED_DOTS = 4
+MATCH_GATE_FRACTION = 0.35  # of the smallest nominal dot spacing in the camera
+
+
+@dataclass(frozen=True)
+class AlignmentTolerances:
+    boresight_px: float = 5.0
+    rotation_deg: float = 0.1
+    magnification_pct: float = 0.5
+    spot_sigma_px: float = 1.5
+
+
+@dataclass(frozen=True)
+class AlignmentMeasurement:
+    boresight_offset_px: tuple[float, float]
+    rotation_deg: float
+    magnification_error_pct: float
+    spot_sigma_px: float  # nan when every matched spot is saturated
+    matched_dots: int
+    shown_dots: int
+    residual_rms_px: float
+
+    @property
+    def boresight_offset_norm_px(self) -> float:
+        return float(np.hypot(*self.boresight_offset_px))
+
+    def within(self, tolerances: AlignmentTolerances) -> dict[str, bool]:
+        """Which measurement is within its tolerance (the panel's green/red)."""
+        return {
+            "boresight": self.boresight_offset_norm_px <= tolerances.boresight_px,
+            "rotation": abs(self.rotation_deg) <= tolerances.rotation_deg,
+            "magnification": abs(self.magnification_error_pct) <= tolerances.magnification_pct,
+            "focus": bool(self.spot_sigma_px <= tolerances.spot_sigma_px),
+        }
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _match(
+    expected_px: NDArray[np.float64], detected_px: NDArray[np.float64]
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Pairs (expected index, detected index): nearest neighbours after removing the median shift.
+
+    Two passes: the first estimates the common offset (a boresight error of up to half a dot
+    spacing), the second gates each match at a fraction of the dot spacing.
+    """
+    spacing = cKDTree(expected_px).query(expected_px, k=2)[0][:, 1].min()
+    tree = cKDTree(detected_px)
+    distance, index = tree.query(expected_px)
+    close = distance < spacing / 2
+    if not close.any():
+        return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
+    shift = np.median(detected_px[index[close]] - expected_px[close], axis=0)
+    distance, index = tree.query(expected_px + shift)
+    good = distance < MATCH_GATE_FRACTION * spacing
+    # one detected spot may not serve two dots
+    unique_detected, first = np.unique(index[good], return_index=True)
+    expected_index = np.flatnonzero(good)[first]
+    return expected_index, unique_detected
+
+
+def spot_sigma_px(flux_dn: ArrayLike, peak_above_background_dn: ArrayLike) -> NDArray:
+    """Sigma of the Gaussian with this flux and peak: flux = 2 pi sigma^2 peak."""
+    peak = np.maximum(np.asarray(peak_above_background_dn, dtype=float), 1e-9)
+    return np.sqrt(np.asarray(flux_dn, dtype=float) / (2 * np.pi * peak))
+
+
+def measure_alignment(
+    image: ArrayLike,
+    screen_dots_px: ArrayLike,
+    screen_camera: ScreenCamera,
+    intrinsics: CameraIntrinsics,
+    saturation_dn: float | None = None,
+) -> AlignmentMeasurement:
+    """Alignment errors from a camera frame of `screen_dots_px` shown on the display.
+
+    Spots reaching `saturation_dn` still give centroids but not the focus metric.
+    """
+    dots = np.asarray(screen_dots_px, dtype=float)
+    spots = detect_spots(image)
+    if len(spots) < MIN_MATCHED_DOTS:
+        raise RetinaError(
+            f"only {len(spots)} spots found in the camera frame (need {MIN_MATCHED_DOTS}): check "
+            "that the dot grid is on the display, the exposure, and that the camera sees the screen"
+        )
+    screen_los = screen_camera.los(dots)
+    expected_px = project_distorted(screen_los, intrinsics)
+    expected_index, detected_index = _match(expected_px, spots.xy_px)
+    if len(expected_index) < MIN_MATCHED_DOTS:
+        raise RetinaError(
+            f"only {len(expected_index)} of {len(dots)} dots matched their nominal place: the "
+            "bench is far from the design (more than a third of a dot spacing); set the stages to "
+            "their targets first"
+        )
+    measured_los = camera_los(spots.xy_px[detected_index], intrinsics)
+    nominal_los = screen_los[expected_index]
+    transform, _ = cv2.estimateAffinePartial2D(
+        nominal_los.reshape(-1, 1, 2), measured_los.reshape(-1, 1, 2), method=cv2.LMEDS
+    )
+    if transform is None:
+        raise RetinaError("the dot grid could not be fitted; check that the dots are not aligned")
+    a, b = transform[0, 0], transform[1, 0]
+    scale = float(np.hypot(a, b))
+    k = ideal_camera_matrix(intrinsics)
+    focal_px = np.array([k[0, 0], k[1, 1]])
+    fitted = nominal_los @ transform[:, :2].T + transform[:, 2]
+    residual_px = (fitted - measured_los) * focal_px
+    peak = spots.peak_dn[detected_index]
+    unsaturated = peak < saturation_dn if saturation_dn is not None else np.ones(len(peak), bool)
+    sigma = spot_sigma_px(
+        spots.flux_dn[detected_index][unsaturated], peak[unsaturated] - spots.background_dn
+    )
+    return AlignmentMeasurement(
+        boresight_offset_px=tuple(float(v) for v in transform[:, 2] * focal_px),
+        rotation_deg=float(np.degrees(np.arctan2(b, a))),
+        magnification_error_pct=100.0 * (scale - 1.0),
+        spot_sigma_px=float(np.median(sigma)) if sigma.size else float("nan"),
+        matched_dots=len(expected_index),
+        shown_dots=len(dots),
+        residual_rms_px=float(np.sqrt(np.mean(np.sum(residual_px**2, axis=1)))),
+    )
+
+
+def chief_ray_slope(
+    positions_mm: Mapping[str, float], collimator_focal_mm: float, relay_focal_mm: float | None
+) -> float:
+    """du/dy of the chief ray at the camera pupil per mm of screen height: -1/B of screen->pupil.
+
+    Thin equivalent lenses at the `screen`, `relay`, `collimator` and `camera` (pupil) positions.
+    """
+    missing = {"screen", "collimator", "camera"} - set(positions_mm)
+    if relay_focal_mm is not None and "relay" not in positions_mm:
+        missing.add("relay")
+    if missing:
+        raise RetinaError(f"stage positions lack {', '.join(sorted(missing))}")
+    z = positions_mm["screen"]
+    elements = []
+    if relay_focal_mm is not None:
+        elements += [free_space(positions_mm["relay"] - z), thin_lens(relay_focal_mm)]
+        z = positions_mm["relay"]
+    elements += [
+        free_space(positions_mm["collimator"] - z),
+        thin_lens(collimator_focal_mm),
+        free_space(positions_mm["camera"] - positions_mm["collimator"]),
+    ]
+    return float(-1.0 / compose(*elements)[0, 1])
+
+
+def predicted_magnification_error_pct(
+    positions_mm: Mapping[str, float],
+    target_positions_mm: Mapping[str, float],
+    collimator_focal_mm: float,
+    relay_focal_mm: float | None,
+) -> float:
+    """Paraxial magnification error of stages at `positions_mm` instead of their targets."""
+    actual = chief_ray_slope(positions_mm, collimator_focal_mm, relay_focal_mm)
+    nominal = chief_ray_slope(target_positions_mm, collimator_focal_mm, relay_focal_mm)
+    return 100.0 * (actual / nominal - 1.0)
+
+
+def stage_differences_mm(
+    positions_mm: Mapping[str, float], targets_mm: Mapping[str, float]
+) -> dict[str, float]:
+    """Position minus target for every stage that has both."""
+    return {
+        name: positions_mm[name] - targets_mm[name] for name in targets_mm if name in positions_mm
+    }

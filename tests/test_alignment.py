@@ -1,0 +1,110 @@
+"""Alignment measurements on the simulated bench, graded by its truth and the paraxial model."""
+
+import numpy as np
+import pytest
+
+from hardware.profile import load_bench
+from hardware.sim import truth
+from retina_gui.core.alignment import (
+    AlignmentMeasurement,
+    AlignmentTolerances,
+    chief_ray_slope,
+    measure_alignment,
+    predicted_magnification_error_pct,
+    spot_sigma_px,
+    stage_differences_mm,
+)
+from retina_gui.core.calibration.projection import screen_camera_for_bench
+from retina_gui.core.display_patterns import dot_grid_px, dots
+from retina_gui.core.errors import RetinaError
+
+
+@pytest.fixture(scope="module")
+def bench():
+    bench = load_bench("sim", seed=1)
+    display = bench.display
+    grid = dot_grid_px(display.width, display.height)
+    display.show(dots(display.width, display.height, grid, bit_depth=display.bit_depth))
+    bench.camera.set_exposure(3000)
+    yield bench, grid
+    bench.close()
+
+
+def measure(bench, grid):
+    frame = bench.camera.grab()
+    return measure_alignment(
+        frame.data,
+        grid,
+        screen_camera_for_bench(bench),
+        bench.camera.intrinsics,
+        saturation_dn=(1 << frame.bit_depth) - 1,
+    )
+
+
+def move(bench, role, target_mm):
+    stage = bench.stages[role]
+    stage.move_to(target_mm)
+    stage.wait()
+
+
+def test_boresight_and_scale_match_the_twin_truth(bench):
+    bench, grid = bench
+    result = measure(bench, grid)
+    assert result.matched_dots == result.shown_dots == 63
+    centre = np.array([[(bench.display.width - 1) / 2, (bench.display.height - 1) / 2]])
+    k = bench.camera.intrinsics.camera_matrix
+    true_offset = truth.screen_to_camera(bench, centre)[0] - k[:2, 2]
+    # the similarity absorbs part of the facility distortion: agree to a pixel
+    np.testing.assert_allclose(result.boresight_offset_px, true_offset, atol=1.0)
+    assert result.residual_rms_px < 2.0
+    assert result.spot_sigma_px > 0
+
+
+@pytest.mark.parametrize(("role", "delta_mm"), [("relay", 2.0), ("relay", -2.0), ("screen", 2.0)])
+def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, role, delta_mm):
+    bench, grid = bench
+    targets = {name: stage.position_mm for name, stage in bench.stages.items()}
+    before = measure(bench, grid)
+    move(bench, role, targets[role] + delta_mm)
+    try:
+        after = measure(bench, grid)
+        positions = {name: stage.position_mm for name, stage in bench.stages.items()}
+    finally:
+        move(bench, role, targets[role])
+    predicted = predicted_magnification_error_pct(positions, targets, 86.8, 82.8)
+    measured = after.magnification_error_pct - before.magnification_error_pct
+    assert abs(predicted) > 2.0  # 2 mm on the relay is a few per cent (section 4.2's driver)
+    assert np.sign(measured) == np.sign(predicted)
+    assert measured == pytest.approx(predicted, rel=0.1)
+    assert after.spot_sigma_px > 1.5 * before.spot_sigma_px  # and it defocuses
+
+
+def test_moving_the_camera_along_a_collimated_beam_keeps_the_scale():
+    positions = {"screen": 100.0, "relay": 234.64, "collimator": 536.48, "camera": 641.18}
+    moved = {**positions, "camera": 661.18}
+    f_c, f_r = 86.8, 82.8
+    # a nominal bench is collimated: the chief-ray slope does not depend on the pupil position
+    assert chief_ray_slope(moved, f_c, f_r) == pytest.approx(
+        chief_ray_slope(positions, f_c, f_r), rel=1e-3
+    )
+    assert stage_differences_mm(moved, positions)["camera"] == pytest.approx(20.0)
+
+
+def test_tolerances_and_focus_metric():
+    sigma = spot_sigma_px([2 * np.pi * 4.0 * 100.0], [100.0])
+    assert sigma[0] == pytest.approx(2.0)  # flux of a Gaussian with sigma 2 px and peak 100
+    good = AlignmentMeasurement((1.0, 1.0), 0.05, 0.2, 1.0, 60, 63, 0.5)
+    assert all(good.within(AlignmentTolerances()).values())
+    bad = AlignmentMeasurement((10.0, 0.0), -0.3, -0.8, 3.0, 60, 63, 0.5)
+    assert not any(bad.within(AlignmentTolerances()).values())
+
+
+def test_a_dark_frame_says_what_to_check(bench):
+    bench, grid = bench
+    with pytest.raises(RetinaError, match="spots found"):
+        measure_alignment(
+            np.zeros((100, 100), np.uint16),
+            grid,
+            screen_camera_for_bench(bench),
+            bench.camera.intrinsics,
+        )

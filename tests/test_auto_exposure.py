@@ -1,0 +1,48 @@
+"""Auto-exposure on the simulated camera: the percentile pixel reaches the target level."""
+
+import numpy as np
+import pytest
+
+from hardware.profile import load_bench
+from retina_gui.core.auto_exposure import auto_expose, percentile_level
+from retina_gui.core.display_patterns import render_pattern
+from retina_gui.core.errors import RetinaError
+
+
+@pytest.fixture(scope="module")
+def bench():
+    bench = load_bench("sim", seed=2)
+    display = bench.display
+    display.show(render_pattern("grid", display.width, display.height, display.bit_depth))
+    yield bench
+    bench.close()
+
+
+@pytest.mark.parametrize("start_us", [20.0, 200000.0])  # far too short, saturated
+def test_converges_from_either_side(bench, start_us):
+    bench.camera.set_exposure(start_us)
+    result = auto_expose(bench.camera, target_level=0.6, percentile=99.5, tolerance=0.05)
+    assert result.converged, result.reason
+    assert result.level == pytest.approx(0.6, rel=0.05)
+    assert percentile_level(result.frame, 99.5) == pytest.approx(result.level)
+    assert bench.camera.exposure_us == pytest.approx(result.exposure_us)
+    assert result.iterations <= 10
+
+
+def test_a_blank_display_exhausts_the_range_and_says_so(bench):
+    display = bench.display
+    display.show(np.zeros((display.height, display.width), dtype=np.uint8))
+    try:
+        bench.camera.set_exposure(1000.0)
+        result = auto_expose(bench.camera, target_level=0.7, percentile=99.9, max_iterations=12)
+    finally:
+        display.show(render_pattern("grid", display.width, display.height, display.bit_depth))
+    assert not result.converged
+    assert "longest exposure" in result.reason or "not settled" in result.reason
+
+
+def test_bad_targets_are_refused(bench):
+    with pytest.raises(RetinaError, match="target"):
+        auto_expose(bench.camera, target_level=1.2)
+    with pytest.raises(RetinaError, match="percentile"):
+        auto_expose(bench.camera, percentile=0)
