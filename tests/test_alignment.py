@@ -14,6 +14,7 @@ from retina_gui.core.alignment import (
     spot_sigma_px,
     stage_differences_mm,
 )
+from retina_gui.core.auto_exposure import saturation_dn
 from retina_gui.core.calibration.projection import screen_camera_for_bench
 from retina_gui.core.display_patterns import dot_grid_px, dots
 from retina_gui.core.errors import RetinaError
@@ -37,7 +38,7 @@ def measure(bench, grid):
         grid,
         screen_camera_for_bench(bench),
         bench.camera.intrinsics,
-        saturation_dn=(1 << frame.bit_depth) - 1,
+        saturation_dn=saturation_dn(frame.bit_depth),
     )
 
 

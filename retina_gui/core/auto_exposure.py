@@ -15,7 +15,7 @@ import numpy as np
 from hardware.base import Camera, Frame
 from retina_gui.core.errors import RetinaError
 
-SATURATED_LEVEL = 0.98  # of full scale: the percentile pixel is clipped
+SATURATED_LEVEL = 0.98  # of full scale: a pixel this bright is clipped (full well or ADC)
 SATURATED_CUT = 4.0
 MAX_STEP = 16.0
 
@@ -28,6 +28,12 @@ class AutoExposureResult:
     converged: bool
     frame: Frame
     reason: str
+
+
+def saturation_dn(bit_depth: int) -> float:
+    """The level from which a pixel counts as saturated: the full well often clips below the ADC's
+    full scale."""
+    return SATURATED_LEVEL * ((1 << bit_depth) - 1)
 
 
 def percentile_level(frame: Frame, percentile: float) -> float:

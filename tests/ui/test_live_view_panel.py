@@ -1,0 +1,89 @@
+"""Live camera view on the simulated bench: streaming, overlays, readout, exposure, saving."""
+
+import numpy as np
+import pytest
+
+from retina_gui.core.display_patterns import dot_grid_px, render_pattern
+from retina_gui.core.frame_io import load_frame_tiff
+from retina_gui.ui.live_view_panel import LiveViewPanel
+from retina_gui.ui.workbench import Workbench
+
+
+@pytest.fixture
+def panel(qtbot, sim_bench):
+    panel = LiveViewPanel(Workbench(sim_bench))
+    qtbot.addWidget(panel)
+    yield panel
+    panel.shutdown()
+
+
+def show_dots(panel, qtbot):
+    panel.pattern.setCurrentText("dots")
+    display = panel.workbench.bench.display
+    expected = render_pattern("dots", display.width, display.height, display.bit_depth)
+    qtbot.waitUntil(lambda: np.array_equal(display.current_frame(), expected), timeout=5000)
+
+
+def test_live_stream_shows_frames_on_a_throttled_timer(panel, qtbot):
+    show_dots(panel, qtbot)
+    panel.live_button.click()
+    assert panel.workbench.bench.camera.is_streaming
+    qtbot.waitUntil(lambda: panel.frames_shown >= 3, timeout=10000)
+    qtbot.waitUntil(lambda: panel.rate.text() != "— fps", timeout=5000)
+    assert float(panel.rate.text().split()[0]) > 0
+    panel.live_button.click()
+    assert not panel.workbench.bench.camera.is_streaming and not panel.timer.isActive()
+
+
+def test_grabbed_dots_are_found_and_the_cursor_reads_the_pixel(panel, qtbot):
+    show_dots(panel, qtbot)
+    panel.exposure.setValue(3000)
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.spots is not None, timeout=10000)
+    display = panel.workbench.bench.display
+    assert len(panel.spots) == len(dot_grid_px(display.width, display.height)) == 63
+    x, y = panel.spots.xy_px[0]
+    panel.show_readout(x, y)
+    value = int(panel.frame.data[int(np.floor(y)), int(np.floor(x))])
+    assert panel.readout.text() == f"x {int(np.floor(x))}, y {int(np.floor(y))}: {value}"
+    k = panel.workbench.bench.camera.intrinsics.camera_matrix
+    assert panel.cross_v.value() == pytest.approx(k[0, 2])
+    assert panel.cross_h.value() == pytest.approx(k[1, 2])
+
+
+def test_saturated_pixels_are_highlighted(panel, qtbot):
+    show_dots(panel, qtbot)
+    panel.exposure.setValue(200000)
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.frame is not None and panel.frame.exposure_us == 200000)
+    saturated = int(np.count_nonzero(panel.frame.data >= 0.98 * 4095))  # the full well clips
+    assert saturated > 0
+    assert int(np.count_nonzero(panel.saturated.image[..., 3])) == saturated
+
+
+def test_auto_exposure_brings_the_bright_pixels_to_the_target(panel, qtbot):
+    panel.pattern.setCurrentText("grid")
+    panel.exposure.setValue(50)
+    panel.auto_button.click()
+    qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=20000)
+    assert panel.exposure.value() > 50
+    assert np.percentile(panel.frame.data, 99.9) / 4095 == pytest.approx(0.7, rel=0.06)
+
+
+def test_save_frame_writes_a_16_bit_tiff_with_metadata(panel, qtbot, tmp_path):
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.frame is not None, timeout=10000)
+    path = tmp_path / "frame.tiff"
+    panel.save_frame(path)
+    qtbot.waitUntil(lambda: path.exists() and not panel.tasks.is_busy(), timeout=10000)
+    pixels, metadata = load_frame_tiff(path)
+    np.testing.assert_array_equal(pixels, panel.frame.data)
+    assert metadata["camera"] == panel.workbench.bench.camera.name
+    assert metadata["exposure_us"] == panel.frame.exposure_us
+
+
+def test_without_a_bench_the_controls_are_disabled(qtbot):
+    panel = LiveViewPanel(Workbench())
+    qtbot.addWidget(panel)
+    assert not panel.live_button.isEnabled() and panel.info.text() == "no bench connected"
+    panel.shutdown()
