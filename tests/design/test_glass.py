@@ -47,7 +47,9 @@ def test_agf_parsing_and_errors():
     # Sellmeier with one term K=1, L=0.01: n^2 = 1 + l^2 / (l^2 - 0.01)
     lam = 0.5876
     assert glass.index(587.6) == pytest.approx(np.sqrt(1 + lam**2 / (lam**2 - 0.01)), rel=1e-12)
-    with pytest.raises(RetinaError, match=r"test.agf, line 1: glass BAD uses dispersion formula 42"):
+    with pytest.raises(
+        RetinaError, match=r"test.agf, line 1: glass BAD uses dispersion formula 42"
+    ):
         parse_agf("NM BAD 42 0 1.5 60\n", "TEST", "test.agf")
     with pytest.raises(RetinaError, match=r"test.agf, line 3: malformed CD"):
         parse_agf("CC\nNM G 2 0 1.5 60\nCD 1.0 x\n", "TEST", "test.agf")

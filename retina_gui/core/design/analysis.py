@@ -52,16 +52,15 @@ def _launcher(system: OpticalSystem, obj: ObjectSpec, field: NDArray):
     return make
 
 
-def trace_bundle(
+def aimed_rays(
     system: OpticalSystem,
     obj: ObjectSpec,
     pupil: NDArray[np.float64],
     wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
-    clip: bool = True,
 ) -> tuple[Rays, tuple[int, int, int]]:
-    """Rays for every (field, wavelength, pupil sample), aimed at `pupil` (unit-pupil coordinates
-    times the stop's semi-diameter) and traced through the whole system. Returns the rays and the
-    (fields, wavelengths, samples) shape they flatten."""
+    """Launch state of the rays for every (field, wavelength, pupil sample), aimed at `pupil`
+    (unit-pupil coordinates times the stop's semi-diameter), and the (fields, wavelengths,
+    samples) shape they flatten."""
     n_f, n_w, n_p = len(obj.fields), len(wavelengths_nm), len(pupil)
     if n_f == 0 or n_w == 0:
         raise RetinaError("a spot diagram needs at least one field and one wavelength")
@@ -80,8 +79,19 @@ def trace_bundle(
         distance = system.surfaces[system.stop].z_mm - obj.z_mm
         guess = (targets - np.column_stack([np.zeros_like(field), field])) / distance
     q = aim_rays(system, make, targets, wavelength, wavelengths_nm, guess)
-    rays = trace(system, launch(*make(q), wavelength), wavelengths_nm, clip=clip)
-    return rays, (n_f, n_w, n_p)
+    return launch(*make(q), wavelength), (n_f, n_w, n_p)
+
+
+def trace_bundle(
+    system: OpticalSystem,
+    obj: ObjectSpec,
+    pupil: NDArray[np.float64],
+    wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
+    clip: bool = True,
+) -> tuple[Rays, tuple[int, int, int]]:
+    """The aimed rays (see aimed_rays) traced through the whole system, and their shape."""
+    rays, shape = aimed_rays(system, obj, pupil, wavelengths_nm)
+    return trace(system, rays, wavelengths_nm, clip=clip), shape
 
 
 @dataclass(frozen=True)

@@ -209,10 +209,19 @@ def refine_gaps(
             costs = costs + FAILED_RMS_UM / 10
         return costs
 
-    fit = least_squares(
-        residuals, start, bounds=(low, high), diff_step=1e-3, max_nfev=space.max_nfev, x_scale=5.0
-    )
-    return with_gaps(relay, fit.x[:n_r]), with_gaps(collimator, fit.x[n_r:])
+    best = None
+    for x0 in (start, np.full_like(start, (low + high) / 2)):  # two starts: as given, mid-range
+        fit = least_squares(
+            residuals,
+            x0,
+            bounds=(low, high),
+            diff_step=1e-3,
+            max_nfev=space.max_nfev,
+            x_scale=5.0,
+        )
+        if best is None or fit.cost < best.cost:
+            best = fit
+    return with_gaps(relay, best.x[:n_r]), with_gaps(collimator, best.x[n_r:])
 
 
 def _run(

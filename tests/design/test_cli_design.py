@@ -1,0 +1,91 @@
+"""`retina spot` and `retina design-search` through the dispatcher."""
+
+import json
+
+import pytest
+
+from retina_gui.cli import main
+from retina_gui.core.design.facility import DESIGN_DIR
+
+
+def run_json(capsys, argv):
+    assert main([*argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_spot_lens_stack(capsys):
+    out = run_json(capsys, ["spot", "--lens", "AC254-100-A", "--epd", "12", "--fields", "0,2,4"])
+    assert out["efl_mm"] == pytest.approx(100.07, abs=0.01)
+    assert len(out["rms_um"]) == 3 and len(out["rms_um"][0]) == 3
+    assert out["distortion_pct"][0] == 0.0
+    best = run_json(
+        capsys,
+        [
+            "spot",
+            "--lens",
+            "AC254-100-A,AC254-100-A:R",
+            "--gaps",
+            "5",
+            "--epd",
+            "10",
+            "--fields",
+            "0",
+            "--focus",
+            "best",
+        ],
+    )
+    assert best["focus"] == "best" and best["efl_mm"] == pytest.approx(52.89, abs=0.01)
+
+
+def test_spot_facility_table(capsys, tmp_path):
+    png = tmp_path / "spot.png"
+    out = run_json(
+        capsys,
+        [
+            "spot",
+            "--design",
+            str(DESIGN_DIR / "first-design.toml"),
+            "--objective",
+            "25",
+            "--fnum",
+            "2.8",
+            "--rings",
+            "4",
+            "--png",
+            str(png),
+        ],
+    )
+    assert [row["screen_mm"] for row in out["rows"]] == [0.0, 3.2, 6.4, 9.6]
+    assert set(out["rows"][0]) >= {"screen_mm", "detector_mm", "field_deg", "rms_um"}
+    assert png.exists()
+
+
+def test_spot_errors_are_clear(capsys):
+    assert main(["spot", "--lens", "AC254-999-A", "--epd", "5", "--fields", "0"]) == 2
+    assert "unknown lens 'AC254-999-A'" in capsys.readouterr().err
+    assert main(["spot", "--design", "x.toml", "--lens", "AC254-100-A"]) == 2
+    assert "either --lens" in capsys.readouterr().err
+
+
+def test_design_search_command(capsys, tmp_path):
+    out_file = tmp_path / "found.toml"
+    out = run_json(
+        capsys,
+        [
+            "design-search",
+            "--parts",
+            "AC508-150-A",
+            "--relay-lenses",
+            "2",
+            "--collimator-lenses",
+            "2",
+            "--shortlist",
+            "3",
+            "--refine",
+            "0",
+            "--out",
+            str(out_file),
+        ],
+    )
+    assert out_file.read_text().startswith("format_version = 1")
+    assert out["worst_rms_um"] > 0 and out["relay"]

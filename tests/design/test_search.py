@@ -1,0 +1,85 @@
+"""The design search on a tiny catalogue subset (kept small to stay fast)."""
+
+import threading
+
+import pytest
+
+from hardware.base import OperationCancelledError
+from retina_gui.core.design.catalog import load_catalog
+from retina_gui.core.design.search import (
+    SearchSpace,
+    design_search,
+    group_options,
+    spot_costs,
+)
+from retina_gui.core.errors import RetinaError
+
+TINY = SearchSpace(
+    parts=("AC508-150-A", "AC508-200-A"),
+    relay_lenses=(2, 2),
+    collimator_lenses=(2, 2),
+    screen_mm=(0.0, 9.6),
+    rings=2,
+    shortlist=2,
+    refine=1,
+    max_nfev=4,
+)
+
+
+def test_group_options_counts():
+    groups = group_options(["A", "B"], 1, 2, True)
+    # 4 oriented parts: 4 singles + C(5, 2) = 10 unordered pairs with repeats
+    assert len(groups) == 14
+    assert all(len(g.gaps_mm) == len(g.parts) - 1 for g in groups)
+
+
+def test_tiny_search_improves_on_what_it_traced():
+    calls = []
+    result = design_search(TINY, progress=lambda done, total: calls.append((done, total)))
+    assert calls and calls[-1][0] == calls[-1][1]
+    assert result.best.feasible and len(result.best.relay.parts) == 2
+    traced = [c.worst_rms_um for c in result.ranked]
+    assert result.best.worst_rms_um <= min(traced) * (1 + TINY.prefer_within)
+    assert result.best.worst_rms_um < 100
+    design = result.design()
+    assert design.notes["worst_rms_um"] == pytest.approx(result.best.worst_rms_um, abs=1e-3)
+
+
+def test_search_cancel():
+    cancel = threading.Event()
+    cancel.set()
+    with pytest.raises(OperationCancelledError):
+        design_search(TINY, cancel=cancel)
+
+
+def test_search_rejects_unknown_parts_and_bad_counts():
+    with pytest.raises(RetinaError, match="unknown lens"):
+        design_search(SearchSpace(parts=("NOPE-1",)))
+    with pytest.raises(RetinaError, match="lens counts"):
+        SearchSpace(parts=("AC508-150-A",), relay_lenses=(0, 4))
+
+
+def test_search_on_a_dask_cluster_matches_in_process():
+    distributed = pytest.importorskip("dask.distributed")
+    space = SearchSpace(
+        parts=("AC508-150-A",),
+        relay_lenses=(2, 2),
+        collimator_lenses=(2, 2),
+        screen_mm=(0.0, 9.6),
+        rings=2,
+        shortlist=2,
+        refine=0,
+    )
+    local = design_search(space)
+    cluster = distributed.LocalCluster(processes=False, n_workers=1, dashboard_address=None)
+    with cluster, distributed.Client(cluster.scheduler_address) as client:
+        remote = design_search(space, scheduler=client)
+    assert remote.best.worst_rms_um == pytest.approx(local.best.worst_rms_um, rel=1e-9)
+
+
+def test_spot_costs_penalise_impossible_placements():
+    catalog = load_catalog()
+    relay, collimator = group_options(["AC254-050-A"], 1, 1, False)[0], None
+    collimator = group_options(["AC254-050-A"], 1, 1, False)[0]
+    costs = spot_costs(relay, collimator, catalog, TINY)
+    assert costs.shape == (2, 2, 3)

@@ -1,0 +1,131 @@
+"""The ray tracer against optiland, an ideal lens, and textbook spherical aberration."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retina_gui.core.design.analysis import (
+    ObjectSpec,
+    back_focal_mm,
+    best_focus_z,
+    distortion_pct,
+    effective_focal_mm,
+    field_curvature,
+    paraxial_image_z,
+    spot_diagram,
+    trace_bundle,
+)
+from retina_gui.core.design.catalog import load_catalog
+from retina_gui.core.design.tracer import (
+    OpticalSystem,
+    Surface,
+    collimated_stack,
+    hexapolar,
+    launch,
+    trace,
+)
+from retina_gui.core.errors import RetinaError
+
+D_LINE = (587.6,)
+REFERENCE = json.loads((Path(__file__).parent / "fixtures" / "optiland_reference.json").read_text())
+
+
+@pytest.mark.parametrize("case", REFERENCE["cases"], ids=lambda c: c["name"])
+def test_matches_optiland(case):
+    catalog = load_catalog()
+    system = collimated_stack([catalog.get(p) for p in case["lenses"]], case["gaps"], case["epd"])
+    assert effective_focal_mm(system) == pytest.approx(case["efl_mm"], rel=1e-9)
+    assert back_focal_mm(system) == pytest.approx(case["bfl_mm"], rel=1e-9)
+    spots = spot_diagram(
+        system,
+        ObjectSpec(tuple(case["fields"])),
+        paraxial_image_z(system),
+        REFERENCE["wavelengths_nm"],
+        REFERENCE["rings"],
+    )
+    np.testing.assert_allclose(spots.rms_um(), case["rms_um"], atol=0.05)
+    assert not spots.vignetted_fraction().any()
+
+
+def test_hexapolar_sampling():
+    pupil = hexapolar(6)
+    assert pupil.shape == (1 + 3 * 6 * 7, 2)
+    assert np.max(np.hypot(*pupil.T)) == pytest.approx(1.0)
+    assert np.allclose(pupil.mean(axis=0), 0.0)
+
+
+def test_ideal_lens_focuses_perfectly():
+    stop = Surface(0.0, semi_diameter_mm=10.0)
+    lens = Surface(5.0, semi_diameter_mm=20.0, focal_mm=50.0)
+    system = OpticalSystem((stop, lens), stop=0)
+    spots = spot_diagram(system, ObjectSpec((0.0, 3.0, 8.0)), 55.0, rings=8)
+    assert np.max(spots.rms_um()) < 1e-9
+    # an ideal lens images a field angle theta to f tan(theta)
+    np.testing.assert_allclose(
+        spots.centroid_mm()[:, 1], 50 * np.tan(np.radians([0.0, 3.0, 8.0])), atol=1e-9
+    )
+    assert np.allclose(distortion_pct(system, ObjectSpec((3.0, 8.0)), 55.0), 0.0, atol=1e-9)
+
+
+def test_plano_convex_orientation_spherical_aberration():
+    # curved side towards the collimated beam minimises spherical aberration (textbook)
+    catalog = load_catalog()
+    rms = {}
+    for orientation in ("", ":R"):
+        system = collimated_stack([catalog.get("LA1131-A" + orientation)], [], 12.0)
+        spots = spot_diagram(system, ObjectSpec((0.0,)), None, D_LINE, rings=10, focus="best")
+        rms[orientation] = spots.rms_um()[0, 0]
+    assert rms[""] < 0.5 * rms[":R"]
+    # third-order spherical aberration: the blur radius grows as the aperture cubed
+    small = collimated_stack([catalog.get("LA1131-A")], [], 6.0)
+    small_rms = spot_diagram(small, ObjectSpec((0.0,)), None, D_LINE, rings=10, focus="best")
+    assert rms[""] / small_rms.rms_um()[0, 0] == pytest.approx(8.0, rel=0.1)
+
+
+def test_best_focus_beats_paraxial_focus():
+    catalog = load_catalog()
+    system = collimated_stack([catalog.get("LA1131-A")], [], 12.0)
+    obj = ObjectSpec((0.0, 2.0))
+    paraxial = spot_diagram(system, obj, paraxial_image_z(system), rings=8)
+    best = spot_diagram(system, obj, None, rings=8, focus="best")
+    assert best.image_z_mm < paraxial.image_z_mm  # marginal rays focus short (under-corrected)
+    assert np.sum(best.polychromatic_rms_um() ** 2) < np.sum(paraxial.polychromatic_rms_um() ** 2)
+    rays, shape = trace_bundle(system, obj, hexapolar(8))
+    assert best_focus_z(rays, shape) == pytest.approx(best.image_z_mm)
+
+
+def test_field_curvature_of_a_singlet_is_inward_and_tangential_stronger():
+    catalog = load_catalog()
+    system = collimated_stack([catalog.get("AC254-100-A")], [], 10.0)
+    tangential, sagittal = field_curvature(
+        system, ObjectSpec((0.0, 2.0, 4.0)), paraxial_image_z(system)
+    )
+    assert abs(tangential[0]) < 1e-3 and abs(sagittal[0]) < 1e-3
+    assert tangential[2] < sagittal[2] < 0  # curves towards the lens, T about 3x S
+    # Petzval/astigmatism: both grow with the square of the field angle
+    assert tangential[2] / tangential[1] == pytest.approx(4.0, rel=0.1)
+
+
+def test_clear_aperture_vignettes():
+    catalog = load_catalog()
+    system = collimated_stack([catalog.get("AC254-100-A")], [], 30.0)  # beam wider than 25.4 mm
+    spots = spot_diagram(system, ObjectSpec((0.0,)), paraxial_image_z(system), rings=10)
+    kept = 1 - spots.vignetted_fraction()[0]
+    # rings at radius 1.5 i mm are kept up to the 12.7 mm clear radius: rings 0-8 of 0-10
+    assert kept == pytest.approx((1 + 3 * 8 * 9) / (1 + 3 * 10 * 11))
+
+
+def test_total_internal_reflection_flags_rays():
+    system = OpticalSystem(
+        (Surface(0.0, 0.0, 50.0, "N-SF11"), Surface(5.0, -0.2, 50.0, "")), stop=0
+    )
+    rays = launch([[0, 4.9, -1.0]], [[0, 0, 1.0]], [0])
+    assert not trace(system, rays, [587.6]).valid[0]
+
+
+def test_stack_needs_matching_gaps():
+    lens = load_catalog().get("AC254-100-A")
+    with pytest.raises(RetinaError, match="2 lenses need 1 air gaps"):
+        collimated_stack([lens, lens], [], 10.0)
