@@ -228,5 +228,10 @@ class Bench:
     settings: dict = field(default_factory=dict)
 
     def close(self) -> None:
+        """Close every device, stages included when their driver holds a connection."""
+        for stage in self.stages.values():
+            close = getattr(stage, "close", None)
+            if close is not None:
+                close()
         for device in (self.display, self.camera, self.probe):
             device.close()

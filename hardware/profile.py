@@ -1,9 +1,14 @@
 """Bench profiles (resources/benches/*.toml) -> a Bench of live devices.
 
 A profile names each device's driver and its settings: [display], [camera], [stages.<role>] for the
-four roles (screen, relay, collimator, camera) and [probe], plus [optics] (the nominal design) and,
-for simulated devices, [sim]. Unknown keys, missing devices and bad values raise ProfileError naming
-the file, the key and the fix. Real drivers import their libraries only when a profile uses them.
+roles screen, relay, collimator, camera, and [probe], plus [optics] (the nominal design) and, for
+simulated devices, [sim]. The whole file is read and checked before any device opens: unknown
+keys, missing devices and bad values raise ProfileError naming the file, the key and the fix. Real
+drivers import their libraries only when a profile uses them; an absent device raises
+DeviceNotFoundError.
+
+Drivers: display sim | qt; camera sim | opencv | genicam; stage sim | apt | manual;
+probe sim | serial.
 """
 
 from __future__ import annotations
@@ -23,13 +28,15 @@ from hardware.base import (
     OperatorPrompt,
     ProfileError,
 )
-from hardware.config import Section, one_of, positive, read_toml, resource_file
+from hardware.config import Section, non_negative, one_of, positive, read_toml, resource_file
 from hardware.presets import CameraPreset, load_camera_preset
+
+Opener = Callable[[], Any]
 
 
 @dataclass
-class BuildContext:
-    """What device builders share while a profile is being opened."""
+class ProfileContext:
+    """What the driver parsers share while a profile is read."""
 
     path: Path
     root: Section
@@ -37,69 +44,157 @@ class BuildContext:
     preset: CameraPreset
     seed: int | None
     operator: OperatorPrompt | None
-    opened: list[Any] = field(default_factory=list)  # devices to close if a later one fails
-    sim: Any = None  # hardware.sim.builder.SimBuilder when a device is simulated
+    sim: Any = None  # hardware.sim.builder.SimBuilder once a device is simulated
+    drivers: dict[str, str] = field(default_factory=dict)
+
+    def sim_builder(self) -> Any:
+        if self.sim is None:
+            from hardware.sim.builder import SimBuilder
+
+            self.sim = SimBuilder(self)
+        return self.sim
 
 
-DeviceBuilder = Callable[[Section, BuildContext, str], Any]
+# A parser reads its table (every key) and returns the opener that creates the device.
+Parser = Callable[[Section, ProfileContext, str], Opener]
 
 
-def _sim_builder(ctx: BuildContext):
-    if ctx.sim is None:
-        from hardware.sim.builder import SimBuilder
-
-        ctx.sim = SimBuilder(ctx)
-    return ctx.sim
+def _bits(value: int) -> str | None:
+    return None if 8 <= value <= 16 else "must be 8..16"
 
 
-def _sim_display(section: Section, ctx: BuildContext, role: str):
-    return _sim_builder(ctx).display(section)
+def display_settings(section: Section, default_name: str) -> dict[str, Any]:
+    """The keys every display driver reads."""
+    return {
+        "name": section.get("name", str, default_name),
+        "width": section.get("width", int, 1920, check=positive),
+        "height": section.get("height", int, 1200, check=positive),
+        "pixel_pitch_mm": section.get("pixel_pitch_mm", float, 0.0096, check=positive),
+        "bit_depth": section.get("bit_depth", int, 8, check=_bits),
+        "nominal_gamma": section.get("nominal_gamma", float, 2.2, check=positive),
+    }
 
 
-def _sim_camera(section: Section, ctx: BuildContext, role: str):
-    return _sim_builder(ctx).camera(section)
+def _sim(method: str) -> Parser:
+    def parse(section: Section, ctx: ProfileContext, role: str) -> Opener:
+        return getattr(ctx.sim_builder(), method)(section, role)
+
+    return parse
 
 
-def _sim_stage(section: Section, ctx: BuildContext, role: str):
-    return _sim_builder(ctx).stage(section, role)
+def _qt_display(section: Section, ctx: ProfileContext, role: str) -> Opener:
+    settings = display_settings(section, "OLED microdisplay")
+    screen = section.get("screen", (int, str))
+
+    def open_display() -> Any:
+        from hardware.drivers.qt_display import QtDisplay
+
+        return QtDisplay(screen=screen, **settings)
+
+    return open_display
 
 
-def _sim_probe(section: Section, ctx: BuildContext, role: str):
-    return _sim_builder(ctx).probe(section)
+def _opencv_camera(section: Section, ctx: ProfileContext, role: str) -> Opener:
+    name = section.get("name", str, f"camera {ctx.preset.name}")
+    index = section.get("index", int, 0, check=non_negative)
+    options = {
+        "exposure_unit_us": section.get("exposure_unit_us", float, 100.0, check=positive),
+        "gain_unit_db": section.get("gain_unit_db", float, 1.0, check=positive),
+        "frame_rate_hz": section.get("frame_rate_hz", float, 30.0, check=positive),
+    }
+
+    def open_camera() -> Any:
+        from hardware.drivers.opencv_camera import open_opencv_camera
+
+        return open_opencv_camera(index, name, ctx.preset, **options)
+
+    return open_camera
 
 
-def _manual_stage(section: Section, ctx: BuildContext, role: str):
+def _genicam_camera(section: Section, ctx: ProfileContext, role: str) -> Opener:
+    name = section.get("name", str, f"camera {ctx.preset.name}")
+    cti = section.get("cti", str)
+    serial_number = section.get("serial_number", str, None)
+
+    def open_camera() -> Any:
+        from hardware.drivers.genicam_camera import open_genicam_camera
+
+        return open_genicam_camera(cti, name, ctx.preset, serial_number)
+
+    return open_camera
+
+
+def _apt_stage(section: Section, ctx: ProfileContext, role: str) -> Opener:
+    from hardware.drivers.apt_stage import COUNTS_PER_MM
+
+    name = section.get("name", str, role)
+    serial_number = section.get("serial_number", str)
+    limits = _limits(section)
+    actuator = section.get("actuator", str, None, check=one_of(COUNTS_PER_MM))
+    counts = section.get("counts_per_mm", float, None, check=positive)
+    if actuator is None and counts is None:
+        raise ProfileError(
+            f"{ctx.path}: [{section.where}] give actuator (one of {', '.join(COUNTS_PER_MM)}) "
+            "or counts_per_mm"
+        )
+
+    def open_stage() -> Any:
+        from hardware.drivers.apt_stage import open_apt_stage
+
+        return open_apt_stage(serial_number, name, limits, actuator, counts)
+
+    return open_stage
+
+
+def _manual_stage(section: Section, ctx: ProfileContext, role: str) -> Opener:
     from hardware.drivers.manual_stage import ManualStage
 
+    limits = _limits(section)
+    settings = {
+        "name": section.get("name", str, role),
+        "limits_mm": limits,
+        "position_mm": section.get("position_mm", float, limits[0]),
+        "home_mm": section.get("home_mm", float, limits[0]),
+    }
+    return lambda: ManualStage(operator=ctx.operator, **settings)
+
+
+def _serial_probe(section: Section, ctx: ProfileContext, role: str) -> Opener:
+    name = section.get("name", str, "temperature probe")
+    port = section.get("port", str)
+    baud = section.get("baud", int, 9600, check=positive)
+
+    def open_probe() -> Any:
+        from hardware.drivers.serial_probe import open_serial_probe
+
+        return open_serial_probe(port, name, baud)
+
+    return open_probe
+
+
+def _limits(section: Section) -> tuple[float, float]:
     limits = section.floats("limits_mm", 2)
-    return ManualStage(
-        name=section.get("name", str, role),
-        limits_mm=limits,
-        position_mm=section.get("position_mm", float, limits[0]),
-        home_mm=section.get("home_mm", float, limits[0]),
-        operator=ctx.operator,
-    )
+    if not limits[0] < limits[1]:
+        raise ProfileError(
+            f"{section.path}: [{section.where}] limits_mm must be [low, high] with low < high"
+        )
+    return limits
 
 
-DRIVERS: dict[str, dict[str, DeviceBuilder]] = {
-    "display": {"sim": _sim_display},
-    "camera": {"sim": _sim_camera},
-    "stage": {"sim": _sim_stage, "manual": _manual_stage},
-    "probe": {"sim": _sim_probe},
+DRIVERS: dict[str, dict[str, Parser]] = {
+    "display": {"sim": _sim("display"), "qt": _qt_display},
+    "camera": {"sim": _sim("camera"), "opencv": _opencv_camera, "genicam": _genicam_camera},
+    "stage": {"sim": _sim("stage"), "apt": _apt_stage, "manual": _manual_stage},
+    "probe": {"sim": _sim("probe"), "serial": _serial_probe},
 }
 
 
-def register_driver(kind: str, driver: str, builder: DeviceBuilder) -> None:
-    """Add a driver under a name profiles can use (real drivers register themselves on import)."""
-    DRIVERS[kind][driver] = builder
-
-
-def _build(kind: str, section: Section, ctx: BuildContext, role: str) -> Any:
+def _parse(kind: str, section: Section, ctx: ProfileContext, role: str) -> Opener:
     driver = section.get("driver", str, check=one_of(DRIVERS[kind]))
-    device = DRIVERS[kind][driver](section, ctx, role)
-    ctx.opened.append(device)
+    opener = DRIVERS[kind][driver](section, ctx, role)
     section.done()
-    return device
+    ctx.drivers[f"stage.{role}" if kind == "stage" else kind] = driver
+    return opener
 
 
 def _lens_system(section: Section) -> LensSystemSpec:
@@ -130,48 +225,82 @@ def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
     return FacilityOptics(collimator, relay, fov, preset.name), preset
 
 
+@dataclass
+class ParsedProfile:
+    """A checked profile whose devices are not open yet."""
+
+    name: str
+    ctx: ProfileContext
+    openers: dict[str, Opener]  # "display", "stage.<role>", "probe", "camera" in opening order
+
+    def summary(self) -> dict[str, Any]:
+        return {"name": self.name, "path": str(self.ctx.path), "drivers": dict(self.ctx.drivers)}
+
+
+def parse_profile(
+    profile: str = "sim", seed: int | None = None, operator: OperatorPrompt | None = None
+) -> ParsedProfile:
+    """Read and check a whole profile without opening any device."""
+    path = resource_file("benches", profile)
+    root = Section(path, "", read_toml(path))
+    name = root.get("name", str)
+    root.get("description", str, "")
+    optics, preset = _optics(root)
+    ctx = ProfileContext(path, root, optics, preset, seed, operator)
+    openers = {"display": _parse("display", root.table("display"), ctx, "display")}
+    stages = root.table("stages")
+    missing = [role for role in STAGE_ROLES if not stages.has(role)]
+    if optics.relay is None and "relay" in missing:
+        missing.remove("relay")
+    if missing:
+        raise ProfileError(
+            f"{path}: [stages] has no {', '.join(missing)} stage; add [stages.<role>] tables for "
+            f"the roles {', '.join(STAGE_ROLES)} (a collimator-only facility may omit the relay)"
+        )
+    for role in STAGE_ROLES:
+        if stages.has(role):
+            openers[f"stage.{role}"] = _parse("stage", stages.table(role), ctx, role)
+    stages.done()
+    openers["probe"] = _parse("probe", root.table("probe"), ctx, "probe")
+    openers["camera"] = _parse("camera", root.table("camera"), ctx, "camera")
+    if ctx.sim is not None:
+        ctx.sim.check(root)
+    elif root.has("sim"):
+        raise ProfileError(f"{path}: [sim] is given but no device is simulated; remove it")
+    root.done()
+    return ParsedProfile(name, ctx, openers)
+
+
 def load_bench(
     profile: str = "sim", seed: int | None = None, operator: OperatorPrompt | None = None
 ) -> Bench:
     """Open every device of a bench profile (a shipped name such as "sim", or a .toml path).
 
     seed draws the simulated bench's hidden errors and noise (None: fresh entropy); operator is the
-    GUI's prompt for manual stages. Raises ProfileError for a malformed profile and
-    DeviceNotFoundError when a real device is absent.
+    GUI's prompt for manual stages. ProfileError for a malformed profile (nothing is opened),
+    DeviceNotFoundError when a real device is absent (those already open are closed again).
     """
-    path = resource_file("benches", profile)
-    root = Section(path, "", read_toml(path))
-    name = root.get("name", str)
-    root.get("description", str, "")
-    optics, preset = _optics(root)
-    ctx = BuildContext(path, root, optics, preset, seed, operator)
+    parsed = parse_profile(profile, seed, operator)
+    opened: dict[str, Any] = {}
     try:
-        display = _build("display", root.table("display"), ctx, "display")
-        stages_t = root.table("stages")
-        missing = [role for role in STAGE_ROLES if not stages_t.has(role)]
-        if optics.relay is None and "relay" in missing:
-            missing.remove("relay")
-        if missing:
-            raise ProfileError(
-                f"{path}: [stages] has no {', '.join(missing)} stage; add [stages.<role>] "
-                f"tables for the roles {', '.join(STAGE_ROLES)} (a collimator-only facility may "
-                "omit the relay)"
-            )
-        roles = [role for role in STAGE_ROLES if stages_t.has(role)]
-        stages = {role: _build("stage", stages_t.table(role), ctx, role) for role in roles}
-        stages_t.done()
-        probe = _build("probe", root.table("probe"), ctx, "probe")
-        camera = _build("camera", root.table("camera"), ctx, "camera")
-        settings: dict[str, Any] = {"seed": seed}
-        if ctx.sim is not None:
-            settings.update(ctx.sim.finish(root, stages, probe))
-        elif root.has("sim"):
-            raise ProfileError(f"{path}: [sim] is given but no device is simulated; remove it")
-        root.done()
+        for key, opener in parsed.openers.items():
+            opened[key] = opener()
+        stages = {key[6:]: dev for key, dev in opened.items() if key.startswith("stage.")}
+        settings: dict[str, Any] = {"seed": seed, "drivers": dict(parsed.ctx.drivers)}
+        if parsed.ctx.sim is not None:
+            settings.update(parsed.ctx.sim.connect(stages, opened["probe"]))
     except BaseException:
-        for device in reversed(ctx.opened):
-            if hasattr(device, "close"):
-                with contextlib.suppress(HardwareError):
-                    device.close()
+        for device in reversed(opened.values()):
+            with contextlib.suppress(HardwareError, AttributeError):
+                device.close()
         raise
-    return Bench(name, display, camera, stages, probe, optics, str(path), settings)
+    return Bench(
+        parsed.name,
+        opened["display"],
+        opened["camera"],
+        stages,
+        opened["probe"],
+        parsed.ctx.optics,
+        str(parsed.ctx.path),
+        settings,
+    )

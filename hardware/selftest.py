@@ -1,71 +1,62 @@
-"""Bench self-test: exercise every device of a profile and report, per device, ok or the error."""
+"""Bench self-test: open and exercise every device of a profile; per device, ok or the error."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
-from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from hardware.base import Bench, HardwareError, OperatorPrompt
-from hardware.profile import load_bench
+from hardware.base import HardwareError, OperatorPrompt
+from hardware.profile import parse_profile
 
 STAGE_STEP_MM = 0.5
 
 
-def _check(report: dict, device: str, test: Callable[[], dict]) -> None:
-    try:
-        report[device] = {"ok": True, **test()}
-    except HardwareError as error:
-        report[device] = {"ok": False, "error": str(error)}
+def _display(display: Any) -> dict:
+    dtype = np.uint8 if display.bit_depth <= 8 else np.uint16
+    rows, cols = np.indices((display.height, display.width))
+    pattern = (((rows + cols) // 64) % 2 * 100).astype(dtype)
+    display.show(pattern)
+    if not np.array_equal(display.current_frame(), pattern):
+        raise HardwareError(f"display '{display.name}' did not keep the frame it was shown")
+    display.show(np.zeros_like(pattern))
+    return {"name": display.name, "resolution": [display.width, display.height]}
 
 
-def _display(bench: Bench) -> dict:
-    d = bench.display
-    dtype = np.uint8 if d.bit_depth <= 8 else np.uint16
-    pattern = ((np.indices((d.height, d.width)).sum(axis=0) // 64) % 2).astype(dtype) * 100
-    d.show(pattern)
-    if not np.array_equal(d.current_frame(), pattern):
-        raise HardwareError(f"display '{d.name}' did not keep the frame it was shown")
-    d.show(np.zeros_like(pattern))
-    return {"name": d.name, "resolution": [d.width, d.height], "bit_depth": d.bit_depth}
-
-
-def _camera(bench: Bench) -> dict:
-    cam = bench.camera
-    exposure, gain = cam.exposure_us, cam.gain_db
-    cam.set_exposure(float(np.clip(exposure, *cam.exposure_range_us)))
-    cam.set_gain(cam.gain_range_db[0])
-    frame = cam.grab()
-    if frame.data.shape != (cam.height, cam.width):
-        raise HardwareError(f"camera '{cam.name}' returned a {frame.data.shape} frame")
-    arrived = threading.Event()
+def _camera(camera: Any) -> dict:
+    exposure, gain = camera.exposure_us, camera.gain_db
+    camera.set_gain(camera.gain_range_db[0])
+    frame = camera.grab()
+    if frame.data.shape != (camera.height, camera.width):
+        raise HardwareError(f"camera '{camera.name}' returned a {frame.data.shape} frame")
     frames: list = []
+    two = threading.Event()
 
     def on_frame(f) -> None:
         frames.append(f)
         if len(frames) >= 2:
-            arrived.set()
+            two.set()
 
-    cam.start_stream(on_frame)
+    camera.start_stream(on_frame)
     try:
-        if not arrived.wait(10.0):
-            raise HardwareError(f"camera '{cam.name}' streamed {len(frames)} frame(s) in 10 s")
+        if not two.wait(10.0):
+            raise HardwareError(f"camera '{camera.name}' streamed {len(frames)} frame(s) in 10 s")
     finally:
-        cam.stop_stream()
-    cam.set_exposure(exposure)
-    cam.set_gain(gain)
+        camera.stop_stream()
+    camera.set_exposure(exposure)
+    camera.set_gain(gain)
     return {
-        "name": cam.name,
-        "resolution": [cam.width, cam.height],
+        "name": camera.name,
+        "resolution": [camera.width, camera.height],
         "bit_depth": frame.bit_depth,
         "mean_dn": float(frame.data.mean()),
         "streamed_frames": len(frames),
     }
 
 
-def _stage(bench: Bench, role: str) -> dict:
-    stage = bench.stages[role]
+def _stage(stage: Any) -> dict:
     start = stage.position_mm
     low, high = stage.limits_mm
     step = STAGE_STEP_MM if start + STAGE_STEP_MM <= high else -STAGE_STEP_MM
@@ -81,30 +72,50 @@ def _stage(bench: Bench, role: str) -> dict:
     return {"name": stage.name, "kind": stage.kind, "position_mm": stage.position_mm}
 
 
-def _probe(bench: Bench) -> dict:
-    reading = bench.probe.read()
+def _probe(probe: Any) -> dict:
+    reading = probe.read()
     if not -40.0 <= reading.celsius <= 100.0:
-        raise HardwareError(f"probe '{bench.probe.name}' reads {reading.celsius} deg C")
-    return {"name": bench.probe.name, "celsius": reading.celsius}
+        raise HardwareError(f"probe '{probe.name}' reads an implausible {reading.celsius} deg C")
+    return {"name": probe.name, "celsius": reading.celsius}
+
+
+TESTS = {"display": _display, "camera": _camera, "probe": _probe}
 
 
 def run_selftest(
     profile: str, seed: int | None = None, operator: OperatorPrompt | None = None
 ) -> dict:
-    """Open the profile and exercise each device; `ok` is True when every device passed."""
-    report: dict = {"profile": profile}
+    """Open each device of the profile on its own and exercise it.
+
+    Returns {"profile", "ok", "devices": {"display"|"stage.<role>"|"probe"|"camera": {"ok", ...
+    or "error"}}}; a malformed profile gives ok False and "error" with no devices.
+    """
     try:
-        bench = load_bench(profile, seed=seed, operator=operator)
+        parsed = parse_profile(profile, seed=seed, operator=operator)
     except HardwareError as error:
-        return {**report, "ok": False, "error": str(error), "devices": {}}
-    devices: dict = {}
+        return {"profile": profile, "ok": False, "error": str(error), "devices": {}}
+    devices: dict[str, dict] = {}
+    opened: dict[str, Any] = {}
+    for key, opener in parsed.openers.items():
+        try:
+            opened[key] = opener()
+        except HardwareError as error:
+            devices[key] = {"ok": False, "driver": parsed.ctx.drivers[key], "error": str(error)}
     try:
-        _check(devices, "display", lambda: _display(bench))
-        _check(devices, "camera", lambda: _camera(bench))
-        for role in bench.stages:
-            _check(devices, f"stage.{role}", lambda role=role: _stage(bench, role))
-        _check(devices, "probe", lambda: _probe(bench))
+        sim = parsed.ctx.sim
+        if sim is not None and len(opened) == len(parsed.openers):
+            stages = {k[6:]: d for k, d in opened.items() if k.startswith("stage.")}
+            sim.connect(stages, opened["probe"])
+        for key, device in opened.items():
+            test = _stage if key.startswith("stage.") else TESTS[key]
+            try:
+                devices[key] = {"ok": True, "driver": parsed.ctx.drivers[key], **test(device)}
+            except HardwareError as error:
+                devices[key] = {"ok": False, "driver": parsed.ctx.drivers[key], "error": str(error)}
     finally:
-        bench.close()
-    ok = all(entry["ok"] for entry in devices.values())
-    return {**report, "bench": bench.name, "ok": ok, "devices": devices}
+        for device in opened.values():
+            with contextlib.suppress(HardwareError, AttributeError):
+                device.close()
+    ordered = {key: devices[key] for key in parsed.openers}
+    ok = all(entry["ok"] for entry in ordered.values())
+    return {"profile": profile, "bench": parsed.name, "ok": ok, "devices": ordered}

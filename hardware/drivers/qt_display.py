@@ -1,0 +1,133 @@
+"""The real microdisplay: a borderless full-screen Qt window on a chosen screen, 1:1 pixels.
+
+The window is refused unless the chosen screen has exactly the display's resolution in device
+pixels; frames are drawn unscaled (the image carries the screen's device-pixel ratio, so HiDPI
+scaling does not resample it) with smoothing off. PySide6 is imported inside functions only.
+show() may be called from any thread: the repaint is queued to the GUI thread.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from hardware.base import DeviceNotFoundError, HardwareError, RadiometricCurve
+from hardware.checks import check_display_frame
+
+
+@functools.cache
+def _qt() -> tuple[Any, Any, Any, type]:
+    from PySide6 import QtCore, QtGui, QtWidgets
+
+    class FrameWindow(QtWidgets.QWidget):
+        frame_ready = QtCore.Signal()
+
+        def __init__(self) -> None:
+            flags = QtCore.Qt.WindowType.FramelessWindowHint
+            flags |= QtCore.Qt.WindowType.WindowStaysOnTopHint
+            super().__init__(None, flags)
+            self.image: Any = None
+            self.setCursor(QtCore.Qt.CursorShape.BlankCursor)
+            self.frame_ready.connect(self.update)  # queued when emitted from another thread
+
+        def paintEvent(self, event: Any) -> None:  # noqa: N802 - Qt's name
+            painter = QtGui.QPainter(self)
+            painter.fillRect(self.rect(), QtCore.Qt.GlobalColor.black)
+            if self.image is not None:
+                painter.setRenderHint(QtGui.QPainter.RenderHint.SmoothPixmapTransform, False)
+                painter.drawImage(QtCore.QPointF(0, 0), self.image)
+            painter.end()
+
+    return QtCore, QtGui, QtWidgets, FrameWindow
+
+
+def _choose_screen(app: Any, screen: str | int) -> Any:
+    screens = app.screens()
+    names = ", ".join(f"{i}: {s.name()}" for i, s in enumerate(screens)) or "none"
+    if isinstance(screen, int):
+        if 0 <= screen < len(screens):
+            return screens[screen]
+    else:
+        for candidate in screens:
+            if candidate.name() == screen:
+                return candidate
+    raise DeviceNotFoundError(
+        f"display: no screen {screen!r} (screens: {names}); connect the microdisplay or choose "
+        "one of these by index or name"
+    )
+
+
+class QtDisplay:
+    def __init__(
+        self,
+        name: str,
+        screen: str | int,
+        width: int,
+        height: int,
+        pixel_pitch_mm: float,
+        bit_depth: int,
+        nominal_gamma: float,
+    ) -> None:
+        qt_core, qt_gui, qt_widgets, frame_window = _qt()
+        app = qt_widgets.QApplication.instance() or qt_widgets.QApplication([])
+        chosen = _choose_screen(app, screen)
+        ratio = chosen.devicePixelRatio()
+        size = chosen.geometry().size()
+        physical = (round(size.width() * ratio), round(size.height() * ratio))
+        if physical != (width, height):
+            raise DeviceNotFoundError(
+                f"display '{name}': screen {chosen.name()!r} is {physical[0]}x{physical[1]} device "
+                f"pixels, the microdisplay is {width}x{height}; refusing to show a scaled image. "
+                "Choose the microdisplay's screen or set its native mode in the OS display settings"
+            )
+        self.name, self.width, self.height = name, width, height
+        self.pixel_pitch_mm, self.bit_depth = pixel_pitch_mm, bit_depth
+        self.radiometry = RadiometricCurve(nominal_gamma, bit_depth)
+        self.frame_counter = 0
+        self._format = (
+            qt_gui.QImage.Format.Format_Grayscale8
+            if bit_depth <= 8
+            else qt_gui.QImage.Format.Format_Grayscale16
+        )
+        self._ratio, self._qt_gui = ratio, qt_gui
+        self._frame = np.zeros((height, width), np.uint8 if bit_depth <= 8 else np.uint16)
+        self._window = frame_window()
+        self._window.setGeometry(chosen.geometry())
+        self._window.showFullScreen()
+        handle = self._window.windowHandle()
+        if handle is not None:
+            handle.setScreen(chosen)
+        self._closed = False
+        self.show(self._frame)
+
+    def show(self, frame: np.ndarray) -> None:
+        if self._closed:
+            raise HardwareError(f"display '{self.name}' is closed; open the bench again")
+        check_display_frame(frame, self.name, self.width, self.height, self.bit_depth)
+        self._frame = np.ascontiguousarray(frame).copy()
+        image = self._qt_gui.QImage(
+            self._frame.data, self.width, self.height, self._frame.strides[0], self._format
+        ).copy()  # owns its pixels
+        image.setDevicePixelRatio(self._ratio)
+        self._window.image = image
+        self._window.frame_ready.emit()
+        self.frame_counter += 1
+
+    def current_frame(self) -> np.ndarray:
+        return self._frame.copy()
+
+    def rendered(self) -> np.ndarray:
+        """What the window draws, read back in device pixels (call from the GUI thread)."""
+        image = self._window.grab().toImage()
+        image = image.convertToFormat(self._format)
+        array = np.frombuffer(image.constBits(), dtype=self._frame.dtype)
+        stride = image.bytesPerLine() // self._frame.itemsize
+        return array.reshape(image.height(), stride)[:, : image.width()].copy()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._window.close()
+            self._window.deleteLater()
+            self._closed = True
