@@ -3,7 +3,7 @@
 The nominal (paraxial) prediction may be off by a large shift, a degree of rotation and several
 per cent of scale. Steps: (1) the shift by voting over dot-to-spot offsets near the frame centre
 (the patterns are jittered, so the vote has one peak); (2) growing discs: mutual nearest
-neighbours (cKDTree) inside a gate, a RANSAC homography (OpenCV), a wider disc; (3) a cubic
+neighbours (cKDTree) inside a gate, a RANSAC homography (OpenCV), a wider disc; (3) a quintic
 polynomial on the inliers and a tight final gate. Dots and spots left unmatched are reported.
 """
 
@@ -16,12 +16,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from retina_gui.core.calibration.error_model import RAYLEIGH_MEDIAN, fit_polynomial
+from retina_gui.core.calibration.error_model import RAYLEIGH_MEDIAN, fit_polynomial, n_terms
 from retina_gui.core.calibration.projection import as_points
 from retina_gui.core.errors import RetinaError
 
-VOTE_DOTS = 40  # dots nearest the frame centre that vote for the initial shift
-FINAL_DEGREE = 3
+VOTE_DOTS = 80  # dots nearest the frame centre that vote for the initial shift
+DESCRIPTOR_TOLERANCE = 0.1  # neighbour vectors agree within this fraction of the spacing
+SHIFT_CANDIDATES = 8  # voted shifts checked by RANSAC
+FINAL_DEGREE = 5
 GATE_SIGMAS = 6.0  # final gate in sigmas of the residual scatter, within MIN_GATE_PX..
 MIN_GATE_PX = 0.5
 
@@ -55,25 +57,64 @@ def mutual_nearest(
     return dots[mutual], spots_of[mutual]
 
 
-def _vote_shift(
+def _neighbour_vectors(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 2, 2): vectors from each point to its two nearest neighbours, nearest first."""
+    _, index = cKDTree(points).query(points, k=3)
+    return points[index[:, 1:]] - points[:, None, :]
+
+
+def _vote_shifts(
     predicted: NDArray[np.float64],
     spots: NDArray[np.float64],
     centre: NDArray,
     bin_px: float,
     max_shift_px: float,
-) -> NDArray[np.float64]:
-    """Most voted offset spot - dot (2-D histogram, 2x2-cell peak) of the dots near the centre."""
-    voters = predicted[np.argsort(np.linalg.norm(predicted - centre, axis=1))[:VOTE_DOTS]]
-    offsets = (spots[None, :, :] - voters[:, None, :]).reshape(-1, 2)
+) -> list[NDArray[np.float64]]:
+    """The most voted offsets spot - dot (2-D histogram, 2x2-cell peaks) of the central dots.
+
+    `bin_px` is a fifth of the dot spacing.
+    """
+    voters = np.argsort(np.linalg.norm(predicted - centre, axis=1))[:VOTE_DOTS]
+    # only pairs whose two nearest-neighbour vectors agree vote: jitter makes them distinctive
+    # while ~1 deg of rotation and ~5 % of scale change them by a few per cent only
+    mine, theirs = _neighbour_vectors(predicted)[voters], _neighbour_vectors(spots)
+    tolerance = DESCRIPTOR_TOLERANCE * bin_px * 5
+    same = np.abs(mine[:, None] - theirs[None, :]).max(axis=(2, 3))
+    swapped = np.abs(mine[:, None, ::-1] - theirs[None, :]).max(axis=(2, 3))
+    pair_dot, pair_spot = np.nonzero(np.minimum(same, swapped) <= tolerance)
+    offsets = spots[pair_spot] - predicted[voters[pair_dot]]
     offsets = offsets[np.all(np.abs(offsets) < max_shift_px, axis=1)]
+    if len(offsets) == 0:
+        return []
     n = int(np.ceil(2 * max_shift_px / bin_px)) + 1
     cells = np.floor((offsets + max_shift_px) / bin_px).astype(np.int64)
     histogram = np.bincount(cells[:, 1] * n + cells[:, 0], minlength=n * n).reshape(n, n)
     pooled = histogram[:-1, :-1] + histogram[1:, :-1] + histogram[:-1, 1:] + histogram[1:, 1:]
-    row, col = np.unravel_index(pooled.argmax(), pooled.shape)
-    inside = (cells[:, 0] - col) // 2 == 0
-    inside &= (cells[:, 1] - row) // 2 == 0
-    return np.median(offsets[inside], axis=0)
+    shifts = []
+    for _ in range(SHIFT_CANDIDATES):
+        row, col = np.unravel_index(pooled.argmax(), pooled.shape)
+        if pooled[row, col] == 0:
+            break
+        inside = ((cells[:, 0] - col) // 2 == 0) & ((cells[:, 1] - row) // 2 == 0)
+        shifts.append(np.median(offsets[inside], axis=0))
+        pooled[max(row - 2, 0) : row + 3, max(col - 2, 0) : col + 3] = 0  # next distinct peak
+    return shifts
+
+
+def _central_homography(
+    predicted: NDArray, spots: NDArray, initial: NDArray, near: NDArray, spacing: float
+) -> tuple[NDArray, int]:
+    """RANSAC homography of the dots `near` the centre from an initial guess, and its inliers."""
+    estimate = _apply_homography(initial, predicted[near])
+    dots, matched = mutual_nearest(estimate, spots, 0.3 * spacing)
+    if len(dots) < 8:
+        return initial, 0
+    fitted, inliers = cv2.findHomography(
+        predicted[near[dots]], spots[matched], cv2.RANSAC, 0.1 * spacing, maxIters=2000
+    )
+    if fitted is None:
+        return initial, 0
+    return fitted, int(inliers.sum())
 
 
 def _apply_homography(matrix: NDArray, points: NDArray) -> NDArray[np.float64]:
@@ -103,33 +144,29 @@ def associate(
     spacing = float(np.median(cKDTree(predicted).query(predicted, k=2)[0][:, 1]))
     centre = np.array([(width - 1) / 2, (height - 1) / 2])
     max_shift = 0.25 * np.hypot(width, height)
-    shift = _vote_shift(predicted, spots, centre, spacing / 5, max_shift)
-    matrix = np.array([[1.0, 0, shift[0]], [0, 1.0, shift[1]], [0, 0, 1.0]])
-    distance_to_centre = np.linalg.norm(predicted + shift - centre, axis=1)
     radius = 4 * spacing
-    gate = 0.3 * spacing
-    while True:
-        estimate = _apply_homography(matrix, predicted)
-        near = np.flatnonzero(distance_to_centre <= radius)
-        dots, matched = mutual_nearest(estimate[near], spots, gate)
-        dots = near[dots]
-        if len(dots) >= 8:
-            fitted, inliers = cv2.findHomography(
-                predicted[dots], spots[matched], cv2.RANSAC, 0.1 * spacing, maxIters=2000
-            )
-            if fitted is not None and inliers.sum() >= 8:
-                matrix = fitted
-        if radius >= distance_to_centre.max():
-            break
+    best_inliers, matrix = -1, np.eye(3)
+    for shift in _vote_shifts(predicted, spots, centre, spacing / 5, max_shift):
+        # each voted shift is checked by the RANSAC inliers it yields in the central disc
+        initial = np.array([[1.0, 0, shift[0]], [0, 1.0, shift[1]], [0, 0, 1.0]])
+        near = np.flatnonzero(np.linalg.norm(predicted + shift - centre, axis=1) <= radius)
+        fitted, inliers = _central_homography(predicted, spots, initial, near, spacing)
+        if inliers > best_inliers:
+            best_inliers, matrix = inliers, fitted
+    estimate = _apply_homography(matrix, predicted)
+    distance_to_centre = np.linalg.norm(estimate - centre, axis=1)
+    while radius < distance_to_centre.max():
         radius *= 1.6
+        near = np.flatnonzero(distance_to_centre <= radius)
+        matrix, _ = _central_homography(predicted, spots, matrix, near, spacing)
     estimate = _apply_homography(matrix, predicted)
     gate = max(0.2 * spacing, final_gate_px)
-    for _ in range(2):  # cubic refinement, then gates from the residual scatter
+    for _ in range(2):  # polynomial refinement, then gates from the residual scatter
         dots, matched = mutual_nearest(estimate, spots, gate)
-        if len(dots) < 20:
+        if len(dots) < 3 * n_terms(FINAL_DEGREE):
             break
-        cubic, _ = fit_polynomial(predicted[dots], spots[matched], FINAL_DEGREE, robust="tukey")
-        estimate = cubic(predicted)
+        refined, _ = fit_polynomial(predicted[dots], spots[matched], FINAL_DEGREE, robust="tukey")
+        estimate = refined(predicted)
         scatter = np.median(np.linalg.norm(spots[matched] - estimate[dots], axis=1))
         gate = float(np.clip(GATE_SIGMAS * scatter / RAYLEIGH_MEDIAN, MIN_GATE_PX, final_gate_px))
     dots, matched = mutual_nearest(estimate, spots, gate)

@@ -159,7 +159,7 @@ def fit_polynomial(
             break
         residual = np.linalg.norm(xy_out - design @ coefficients, axis=1)
         new_weights = robust_weights(residual, robust)
-        converged = np.max(np.abs(new_weights - weights)) < 1e-6
+        converged = np.max(np.abs(new_weights - weights)) < 1e-3
         weights = new_weights
         if converged:
             break

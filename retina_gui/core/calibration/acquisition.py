@@ -1,0 +1,219 @@
+"""Acquisition of displayed patterns: show, grab, centroid, write each result as it arrives.
+
+Each job (a name and a display frame) is shown and grabbed once; its spots go to
+`<session>/<name>.npz` at once, so an interrupted acquisition resumes where it stopped (a
+`session.json` manifest checks that the directory holds the same jobs). A progress callback and a
+cancel flag (threading.Event) serve the GUI; a lost device is retried once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hardware.base import Bench, DeviceLostError, Frame, OperationCancelledError
+from retina_gui.core.calibration.centroids import Spots, detect_spots
+from retina_gui.core.errors import RetinaError
+
+FORMAT_VERSION = 1
+MANIFEST = "session.json"
+Progress = Callable[[int, int, str], None]  # (done, total, job name)
+SPOT_ARRAYS = ("xy_px", "flux_dn", "peak_dn", "area_px", "snr", "rejected_xy_px", "rejected_reason")
+
+
+@dataclass(frozen=True)
+class DisplayJob:
+    """One frame to display and acquire."""
+
+    name: str
+    frame: NDArray
+
+    def digest(self) -> str:
+        return hashlib.sha256(np.ascontiguousarray(self.frame).tobytes()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Capture:
+    """The spots of one acquired job, with the acquisition's conditions."""
+
+    name: str
+    spots: Spots
+    exposure_us: float
+    temperature_c: float
+    timestamp: float
+
+
+def spots_for(frame: Frame) -> Spots:
+    """Spots of a camera frame, saturation at the frame's full scale."""
+    return detect_spots(frame.data, saturation_dn=(1 << frame.bit_depth) - 1)
+
+
+def show_and_grab(bench: Bench, image: NDArray, settle_s: float = 0.0) -> Frame:
+    """Display `image`, then grab; one retry when a device is lost mid-way."""
+    for attempt in range(2):
+        try:
+            bench.display.show(image)
+            if settle_s > 0:
+                time.sleep(settle_s)
+            return bench.camera.grab()
+        except DeviceLostError:
+            if attempt == 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+def auto_expose(
+    bench: Bench, image: NDArray, target_fraction: float = 0.6, max_steps: int = 6
+) -> float:
+    """Set the exposure so the brightest spots of `image` peak near target_fraction of full
+    scale; returns the exposure (us)."""
+    camera = bench.camera
+    low, high = camera.exposure_range_us
+    for _ in range(max_steps):
+        frame = show_and_grab(bench, image)
+        full_scale = (1 << frame.bit_depth) - 1
+        spots = detect_spots(frame.data)
+        if len(spots) == 0:
+            raise RetinaError(
+                "no spot is visible in the camera: check that the display is on, the pattern is "
+                "in the camera's field of view and the camera is not capped"
+            )
+        peak = float(np.percentile(spots.peak_dn, 95)) - spots.background_dn
+        saturated = spots.peak_dn.max() >= full_scale
+        ratio = 0.5 if saturated else target_fraction * full_scale / max(peak, 1.0)
+        if not saturated and 0.8 < ratio < 1.25:
+            break
+        exposure = float(np.clip(camera.exposure_us * ratio, low, high))
+        if exposure == camera.exposure_us:
+            break
+        camera.set_exposure(exposure)
+    return camera.exposure_us
+
+
+def _save_spots(path: Path, capture: Capture) -> None:
+    arrays = {key: getattr(capture.spots, key) for key in SPOT_ARRAYS}
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(
+        tmp,
+        format_version=FORMAT_VERSION,
+        background_dn=capture.spots.background_dn,
+        noise_dn=capture.spots.noise_dn,
+        exposure_us=capture.exposure_us,
+        temperature_c=capture.temperature_c,
+        timestamp=capture.timestamp,
+        **arrays,
+    )
+    tmp.replace(path)  # a capture file is complete or absent, never half-written
+
+
+def load_capture(path: Path) -> Capture:
+    """Read a capture written by the acquisition; RetinaError on other versions or bad files."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            version = int(data["format_version"])
+            if version != FORMAT_VERSION:
+                raise RetinaError(
+                    f"{path} has format_version {version}; expected {FORMAT_VERSION}: "
+                    "acquire again into a new session directory"
+                )
+            spots = Spots(
+                **{key: data[key] for key in SPOT_ARRAYS},
+                background_dn=float(data["background_dn"]),
+                noise_dn=float(data["noise_dn"]),
+            )
+            return Capture(
+                path.stem,
+                spots,
+                float(data["exposure_us"]),
+                float(data["temperature_c"]),
+                float(data["timestamp"]),
+            )
+    except (OSError, KeyError, ValueError) as error:
+        raise RetinaError(
+            f"{path} is not a readable capture ({error}); delete it to re-acquire"
+        ) from None
+
+
+def _check_manifest(session: Path, jobs: Sequence[DisplayJob], settings: dict) -> None:
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "jobs": {job.name: job.digest() for job in jobs},
+        "settings": settings,
+    }
+    path = session / MANIFEST
+    if path.exists():
+        try:
+            existing = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            existing = None
+        if existing != manifest:
+            raise RetinaError(
+                f"{session} holds a different acquisition (other patterns, bench or settings); "
+                "choose a new session directory or empty this one"
+            )
+    else:
+        path.write_text(json.dumps(manifest, indent=1))
+
+
+def acquire(
+    bench: Bench,
+    jobs: Sequence[DisplayJob],
+    session_dir: str | Path | None = None,
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+    save_frames: bool = False,
+    settings: dict | None = None,
+) -> list[Capture]:
+    """Show, grab and centroid every job in order; resume from `session_dir` when given.
+
+    `settings` (JSON-able: bench, seed, exposure, ...) goes into the manifest, so a session is
+    only resumed with the same ones. OperationCancelledError when `cancel` is set between jobs.
+    """
+    names = [job.name for job in jobs]
+    if len(set(names)) != len(names):
+        raise RetinaError("acquisition job names must be unique")
+    session = Path(session_dir) if session_dir is not None else None
+    if session is not None:
+        session.mkdir(parents=True, exist_ok=True)
+        _check_manifest(session, jobs, settings or {})
+    captures = []
+    for done, job in enumerate(jobs):
+        if cancel is not None and cancel.is_set():
+            raise OperationCancelledError(
+                f"acquisition cancelled after {done} of {len(jobs)} patterns; run it again with "
+                "the same session directory to resume"
+            )
+        path = session / f"{job.name}.npz" if session is not None else None
+        if path is not None and path.exists():
+            captures.append(load_capture(path))
+        else:
+            frame = show_and_grab(bench, job.frame)
+            capture = Capture(
+                job.name,
+                spots_for(frame),
+                frame.exposure_us,
+                bench.probe.read().celsius,
+                frame.timestamp,
+            )
+            if path is not None:
+                if save_frames:
+                    np.savez_compressed(
+                        session / f"{job.name}.frame.npz",
+                        format_version=FORMAT_VERSION,
+                        data=frame.data,
+                        frame_id=frame.frame_id,
+                        bit_depth=frame.bit_depth,
+                    )
+                _save_spots(path, capture)
+            captures.append(capture)
+        if progress is not None:
+            progress(done + 1, len(jobs), job.name)
+    return captures

@@ -1,0 +1,206 @@
+"""The calibration procedure of paper section 5.2, headless: patterns -> acquisition ->
+centroids -> association -> D, D^-1 -> statistics -> calibration file. The GUI wizard and the
+`retina calibrate` command both drive `calibrate_bench`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hardware.base import Bench, CameraIntrinsics
+from retina_gui.core.calibration.acquisition import (
+    DisplayJob,
+    Progress,
+    acquire,
+    auto_expose,
+)
+from retina_gui.core.calibration.association import associate
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.calibration.error_model import (
+    ErrorModel,
+    Robust,
+    fit_error_model,
+    fit_homography_model,
+    select_degree,
+)
+from retina_gui.core.calibration.patterns import (
+    DotPattern,
+    calibration_patterns,
+    pattern_frame,
+    predicted_camera_px,
+    visible_region,
+)
+from retina_gui.core.calibration.projection import (
+    ScreenCamera,
+    camera_ifov_arcsec,
+    camera_los,
+    screen_camera_for_bench,
+)
+from retina_gui.core.calibration.statistics import angular_error_arcsec, pixel_error, summary
+
+PATTERN_LEVEL = 1.0  # relative radiance of calibration dots (the display's full scale)
+
+
+@dataclass(frozen=True)
+class PatternSettings:
+    """How the calibration dots are laid out (screen px) and drawn."""
+
+    step_px: float = 18.0
+    split: int = 2
+    copies: int = 1
+    jitter_fraction: float = 0.2
+    margin_px: float = 4.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Matches:
+    """Associated dot/spot pairs of a set of captures, and what could not be matched."""
+
+    dots_px: NDArray[np.float64]  # screen px of matched dots (or intended targets)
+    spots_px: NDArray[np.float64]  # camera px of their spots
+    unmatched_dots: int
+    outside_dots: int
+    unmatched_spots: int
+
+
+@dataclass(frozen=True)
+class CalibrationRun:
+    """A calibration and the per-point data behind its statistics (for reports and the GUI)."""
+
+    calibration: Calibration
+    los_screen: NDArray[np.float64]
+    los_camera: NDArray[np.float64]
+    residual_arcsec: NDArray[np.float64]
+    residual_px: NDArray[np.float64]  # (N, 2)
+    held_out_rms_arcsec: dict[int, float] = field(default_factory=dict)
+
+
+def match_captures(
+    patterns: list[DotPattern],
+    spots_per_pattern: list[NDArray[np.float64]],
+    predicted_per_pattern: list[NDArray[np.float64]],
+    frame_size: tuple[int, int],
+) -> Matches:
+    """Associate each pattern's predicted dots with its spots and pool the pairs."""
+    dots, spots, unmatched, outside, spurious = [], [], 0, 0, 0
+    for pattern, found, predicted in zip(
+        patterns, spots_per_pattern, predicted_per_pattern, strict=True
+    ):
+        result = associate(predicted, found, frame_size)
+        dots.append(pattern.dots_px[result.dot_index])
+        spots.append(found[result.spot_index])
+        unmatched += len(result.unmatched_dots)
+        outside += len(result.outside_dots)
+        spurious += len(result.unmatched_spots)
+    return Matches(np.vstack(dots), np.vstack(spots), unmatched, outside, spurious)
+
+
+def screen_ifov_arcsec(screen: ScreenCamera, model: ErrorModel) -> float:
+    """One screen pixel at the screen centre as the camera sees it (through D), in arcsec."""
+    centre = screen.centre_px
+    probes = screen.los(np.array([centre, centre + [1, 0], centre + [0, 1]]))
+    seen = model.forward(probes)
+    steps = angular_error_arcsec(seen[[0, 0]], seen[[1, 2]])
+    return float(steps.mean())
+
+
+def bench_metadata(bench: Bench, profile: str, seed: int | None) -> dict:
+    """What the calibration file records about the bench it was taken on."""
+    return {
+        "bench": profile,
+        "bench_name": bench.name,
+        "seed": seed,
+        "simulated": bool(bench.settings.get("simulated", False)),
+        "camera": bench.camera.name,
+        "camera_preset": bench.optics.camera_preset,
+        "display": bench.display.name,
+        "stage_positions_mm": {name: stage.position_mm for name, stage in bench.stages.items()},
+        "temperature_c": bench.probe.read().celsius,
+        "exposure_us": bench.camera.exposure_us,
+        "gain_db": bench.camera.gain_db,
+        "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def calibrate_bench(
+    bench: Bench,
+    profile: str = "sim",
+    seed: int | None = None,
+    degree: int | None = None,
+    model_kind: str = "polynomial",
+    robust: Robust = None,
+    intrinsics: CameraIntrinsics | None = None,
+    patterns: PatternSettings = PatternSettings(),
+    session_dir: str | Path | None = None,
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+) -> CalibrationRun:
+    """Calibrate a bench; `degree` None selects it by held-out error (section 5.2).
+
+    `intrinsics` overrides the camera's own (e.g. from an OpenCV calibration file);
+    `profile` and `seed` are recorded in the metadata.
+    """
+    camera = intrinsics or bench.camera.intrinsics
+    screen = screen_camera_for_bench(bench)
+    region = visible_region(screen, camera, patterns.margin_px)
+    dot_patterns = calibration_patterns(
+        region,
+        patterns.step_px,
+        patterns.split,
+        patterns.jitter_fraction,
+        patterns.copies,
+        patterns.seed,
+    )
+    level = int(bench.display.radiometry.dn_for(PATTERN_LEVEL))
+    dtype = bench.display.current_frame().dtype
+    jobs = [
+        DisplayJob(p.name, pattern_frame(p.dots_px, screen.width, screen.height, level, dtype))
+        for p in dot_patterns
+    ]
+    exposure_us = auto_expose(bench, jobs[0].frame)
+    settings = {"profile": profile, "seed": seed, "exposure_us": exposure_us}
+    captures = acquire(bench, jobs, session_dir, progress, cancel, settings=settings)
+    matches = match_captures(
+        dot_patterns,
+        [capture.spots.xy_px for capture in captures],
+        [predicted_camera_px(p.dots_px, screen, camera) for p in dot_patterns],
+        (camera.width, camera.height),
+    )
+    los_screen = screen.los(matches.dots_px)
+    los_camera = camera_los(matches.spots_px, camera)
+    held_out = {}
+    if model_kind == "homography":
+        model = fit_homography_model(los_screen, los_camera)
+    else:
+        if degree is None:
+            degree, held_out = select_degree(los_screen, los_camera, robust=robust)
+        model, _ = fit_error_model(los_screen, los_camera, degree, robust)
+    estimated = model.inverse(los_camera)
+    residual_arcsec = angular_error_arcsec(los_screen, estimated)
+    residual_px = pixel_error(los_screen, estimated, camera)
+    statistics = {
+        "points": len(los_screen),
+        "degree": int(model.degree),
+        "model": model.kind,
+        "residual_arcsec": summary(residual_arcsec),
+        "residual_px": summary(np.linalg.norm(residual_px, axis=1)),
+        "camera_ifov_arcsec": camera_ifov_arcsec(camera),
+        "screen_ifov_arcsec": screen_ifov_arcsec(screen, model),
+        "unmatched_dots": matches.unmatched_dots,
+        "outside_dots": matches.outside_dots,
+        "unmatched_spots": matches.unmatched_spots,
+        "held_out_rms_arcsec": {str(k): v for k, v in held_out.items()},
+    }
+    metadata = bench_metadata(bench, profile, seed)
+    metadata.update(degree=int(model.degree), patterns=len(dot_patterns), robust=robust)
+    calibration = Calibration(screen, camera, model, metadata, statistics)
+    return CalibrationRun(
+        calibration, los_screen, los_camera, residual_arcsec, residual_px, held_out
+    )

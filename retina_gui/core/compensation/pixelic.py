@@ -1,0 +1,64 @@
+"""Upstream pixelic compensation (paper section 5.1, figure upstreamCompensation).
+
+A point meant at screen position p (LoS l = K_s^-1 p) is displayed at q = K_s D^-1(l), so the
+camera sees D(K_s^-1 q) = l. A whole display image is remapped: each output display pixel q
+samples the intended image at p = K_s D(K_s^-1 q). The maps are built once (cv2.convertMaps to
+fixed point) and reused frame after frame.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.errors import RetinaError
+
+
+def upstream_screen_px(calibration: Calibration, targets_px: ArrayLike) -> NDArray[np.float64]:
+    """Sub-pixel screen positions to display so the camera sees the targets' intended LoSes."""
+    screen = calibration.screen
+    return screen.pixels(calibration.model.inverse(screen.los(targets_px)))
+
+
+def pixelic_points(calibration: Calibration, targets_px: ArrayLike) -> NDArray[np.int64]:
+    """The nearest display pixel of each compensated target (one lit pixel per point)."""
+    return np.rint(upstream_screen_px(calibration, targets_px)).astype(np.int64)
+
+
+def upstream_maps(calibration: Calibration) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Float maps (map_x, map_y) of shape (height, width): where each output pixel samples."""
+    screen = calibration.screen
+    ys, xs = np.mgrid[0 : screen.height, 0 : screen.width]
+    q = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64)
+    p = screen.pixels(calibration.model.forward(screen.los(q)))
+    shape = (screen.height, screen.width)
+    return p[:, 0].reshape(shape).astype(np.float32), p[:, 1].reshape(shape).astype(np.float32)
+
+
+class PixelicCompensator:
+    """Remaps whole display images through the calibration; build once, apply per frame."""
+
+    def __init__(self, calibration: Calibration, interpolation: int = cv2.INTER_LINEAR) -> None:
+        self.width, self.height = calibration.screen.width, calibration.screen.height
+        map_x, map_y = upstream_maps(calibration)
+        self.map_xy, self.map_frac = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
+        self.interpolation = interpolation
+
+    def apply(self, image: NDArray) -> NDArray:
+        """The compensated display image (same dtype; black where the intended image ends)."""
+        image = np.asarray(image)
+        if image.shape[:2] != (self.height, self.width):
+            raise RetinaError(
+                f"the image is {image.shape[1]}x{image.shape[0]} px but the display is "
+                f"{self.width}x{self.height}: render the scene at the display's resolution"
+            )
+        return cv2.remap(
+            image,
+            self.map_xy,
+            self.map_frac,
+            self.interpolation,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )

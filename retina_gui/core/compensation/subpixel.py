@@ -1,0 +1,72 @@
+"""Upstream sub-pixel compensation of point sources: the three-pixel split of paper section 5.3.
+
+For a target P0 with flux F0: pixel 1 is the pixel whose centre is nearest to P0; pixels 2 and 3
+are two of its eight neighbours whose centres, with pixel 1's, form a triangle containing P0
+(here: the horizontal or vertical neighbour towards P0 and the diagonal one). The intensities
+solve F0 = F1 + F2 + F3 and F0 P0 = F1 P1 + F2 P2 + F3 P3, i.e. they are F0 times P0's
+barycentric coordinates in that triangle: all non-negative, F1 >= F0 / 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hardware.base import RadiometricCurve
+from retina_gui.core.calibration.projection import as_points
+from retina_gui.core.compensation.radiometry import intensity_to_dn
+from retina_gui.core.errors import RetinaError
+
+
+@dataclass(frozen=True)
+class PixelSplit:
+    """Three lit pixels per source: integer (x, y) centres and relative intensities."""
+
+    pixels: NDArray[np.int64]  # (N, 3, 2)
+    intensities: NDArray[np.float64]  # (N, 3)
+
+
+def three_pixel_split(targets_px: ArrayLike, flux: ArrayLike) -> PixelSplit:
+    """Solve eq. (subpixelcompensation) for each target (screen px) and flux (relative units)."""
+    targets = as_points(targets_px, "point-source targets")
+    flux = np.broadcast_to(np.asarray(flux, dtype=np.float64), (len(targets),))
+    if np.any(flux < 0) or not np.all(np.isfinite(flux)):
+        raise RetinaError("point-source fluxes must be finite and non-negative")
+    nearest = np.rint(targets).astype(np.int64)
+    offset = targets - nearest  # in [-0.5, 0.5]^2
+    step = np.where(offset >= 0, 1, -1).astype(np.int64)
+    ax, ay = np.abs(offset[:, 0]), np.abs(offset[:, 1])
+    along_x = ax >= ay  # P0 is nearer the horizontal neighbour's side of the diagonal
+    side = np.where(along_x[:, None], step * [1, 0], step * [0, 1])
+    diagonal = nearest + step
+    pixels = np.stack([nearest, nearest + side, diagonal], axis=1)
+    major, minor = np.maximum(ax, ay), np.minimum(ax, ay)
+    weights = np.column_stack([1 - major, major - minor, minor])  # barycentric coordinates
+    return PixelSplit(pixels=pixels, intensities=weights * flux[:, None])
+
+
+def accumulate(split: PixelSplit, width: int, height: int) -> tuple[NDArray[np.float64], NDArray]:
+    """Relative-intensity image of the split sources; sources with a pixel off-screen are left out.
+
+    Returns the image and a mask of the sources that were drawn.
+    """
+    xy = split.pixels
+    drawn = np.all((xy[..., 0] >= 0) & (xy[..., 0] < width), axis=1)
+    drawn &= np.all((xy[..., 1] >= 0) & (xy[..., 1] < height), axis=1)
+    flat = (xy[drawn, :, 1] * width + xy[drawn, :, 0]).ravel()
+    image = np.bincount(flat, weights=split.intensities[drawn].ravel(), minlength=width * height)
+    return image.reshape(height, width), drawn
+
+
+def render_point_sources(
+    targets_px: ArrayLike,
+    flux: ArrayLike,
+    width: int,
+    height: int,
+    curve: RadiometricCurve,
+) -> tuple[NDArray[np.integer], NDArray[np.bool_]]:
+    """Display frame (DN) of point sources at sub-pixel screen positions; and the drawn mask."""
+    image, drawn = accumulate(three_pixel_split(targets_px, flux), width, height)
+    return intensity_to_dn(image, curve), drawn
