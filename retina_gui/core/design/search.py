@@ -233,13 +233,16 @@ def _run(
 
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
         futures = client.map(_evaluate, tasks, pure=False)
-        for future in as_completed(futures):
+        order = {future.key: number for number, future in enumerate(futures)}
+        slots: list[Candidate | None] = [None] * len(tasks)
+        for count, future in enumerate(as_completed(futures), start=1):
             if cancel is not None and cancel.is_set():
                 client.cancel(futures)
                 raise OperationCancelledError("design search cancelled")
-            results.append(future.result())
+            slots[order[future.key]] = future.result()
             if progress is not None:
-                progress(done0 + len(results), total)
+                progress(done0 + count, total)
+        results = [slot for slot in slots if slot is not None]
         return results
     for task in tasks:
         if cancel is not None and cancel.is_set():
