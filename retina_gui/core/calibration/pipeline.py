@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -199,7 +199,12 @@ def calibrate_bench(
         "held_out_rms_arcsec": {str(k): v for k, v in held_out.items()},
     }
     metadata = bench_metadata(bench, profile, seed)
-    metadata.update(degree=int(model.degree), patterns=len(dot_patterns), robust=robust)
+    metadata.update(
+        degree=int(model.degree),
+        patterns=len(dot_patterns),
+        robust=robust,
+        pattern_settings=asdict(patterns),
+    )
     calibration = Calibration(screen, camera, model, metadata, statistics)
     return CalibrationRun(
         calibration, los_screen, los_camera, residual_arcsec, residual_px, held_out
