@@ -96,7 +96,7 @@ def test_tolerances_and_focus_metric():
     assert sigma[0] == pytest.approx(2.0)  # flux of a Gaussian with sigma 2 px and peak 100
     good = AlignmentMeasurement((1.0, 1.0), 0.05, 0.2, 1.0, 60, 63, 0.5)
     assert all(good.within(AlignmentTolerances()).values())
-    bad = AlignmentMeasurement((10.0, 0.0), -0.3, -0.8, 3.0, 60, 63, 0.5)
+    bad = AlignmentMeasurement((10.0, 0.0), -0.3, -0.8, 3.5, 60, 63, 0.5)
     assert not any(bad.within(AlignmentTolerances()).values())
 
 

@@ -39,7 +39,7 @@ class AlignmentTolerances:
     boresight_px: float = 5.0
     rotation_deg: float = 0.1
     magnification_pct: float = 0.5
-    spot_sigma_px: float = 1.5
+    spot_sigma_px: float = 3.0  # ~ the final design's 10 um RMS spot on 3.45 um pixels
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from hardware.base import Bench
 from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
 from retina_gui.core.envelope import camera_envelope, sensor_diagonals_mm
@@ -64,6 +65,13 @@ def camera_from_preset(name: str) -> CameraSpec:
         pixel_pitch_mm=preset.pixel_pitch_mm,
         f_number=preset.f_number,
     )
+
+
+def bench_design(bench: Bench) -> FacilityDesign:
+    """The design a bench profile declares, with its camera preset and its screen's height."""
+    screen_height_mm = bench.display.height * bench.display.pixel_pitch_mm
+    camera = camera_from_preset(bench.optics.camera_preset)
+    return design_from_optics(bench.optics, camera, screen_height_mm)
 
 
 class LensTable(QTableWidget):
@@ -266,9 +274,9 @@ class LensPanel(Panel):
         """Start from the bench's declared optics, or the paper's final design without a bench."""
         bench = self.workbench.bench
         if bench is not None:
-            camera = camera_from_preset(bench.optics.camera_preset)
-            self.screen_height_mm = bench.display.height * bench.display.pixel_pitch_mm
-            self.set_design(design_from_optics(bench.optics, camera, self.screen_height_mm))
+            design = bench_design(bench)
+            self.screen_height_mm = design.screen_height_mm
+            self.set_design(design)
             return
         self.screen_height_mm = SCREEN_HEIGHT_MM
         self.set_design(

@@ -1,0 +1,130 @@
+"""Bench alignment panel on the simulated bench: targets, moves, guided manual stages, checks."""
+
+import numpy as np
+import pytest
+
+from hardware.drivers.manual_stage import ManualStage
+from retina_gui.core.alignment import predicted_magnification_error_pct
+from retina_gui.core.display_patterns import render_pattern
+from retina_gui.core.session_log import read_session_log
+from retina_gui.ui.alignment_panel import AlignmentPanel
+from retina_gui.ui.operator_prompt import GuiOperatorPrompt
+from retina_gui.ui.workbench import Workbench
+
+
+@pytest.fixture
+def panel(qtbot, sim_bench, tmp_path):
+    panel = AlignmentPanel(Workbench(sim_bench, log_dir=tmp_path))
+    qtbot.addWidget(panel)
+    yield panel
+    panel.shutdown()
+
+
+def cell(panel, name, column):
+    for row in range(panel.table.rowCount()):
+        if panel.table.item(row, 0).text() == name:
+            return panel.table.item(row, column).text()
+    raise KeyError(name)
+
+
+def _row(panel, name):
+    return next(r for r in range(panel.table.rowCount()) if panel.table.item(r, 0).text() == name)
+
+
+def measure(panel, qtbot):
+    before = panel.measurement
+    panel.measure()
+    qtbot.waitUntil(lambda: panel.measurement is not before, timeout=20000)
+    return panel.measurement
+
+
+def test_targets_come_from_the_design_and_match_the_bench(panel):
+    targets = panel.workbench.bench.settings["paraxial_targets_mm"]
+    for name, value in targets.items():
+        assert float(cell(panel, name, 2)) == pytest.approx(value, abs=0.02)
+        assert abs(float(cell(panel, name, 4))) <= 0.02
+
+
+def test_moving_a_stage_updates_its_difference(panel, qtbot):
+    relay = panel.workbench.bench.stages["relay"]
+    target = panel.targets_mm()["relay"]
+    relay.move_to(target + 1.5)  # moved behind the panel's back: the poll must notice
+    relay.wait()
+    qtbot.waitUntil(lambda: cell(panel, "relay", 4) == "+1.50", timeout=5000)
+    assert "magnification error of the stages as they stand: -2." in panel.prediction.text()
+    panel.move_to_target("relay")
+    qtbot.waitUntil(lambda: abs(float(cell(panel, "relay", 4))) < 0.01, timeout=5000)
+    assert relay.position_mm == pytest.approx(target)
+
+
+def test_measured_magnification_error_has_the_sign_and_size_of_a_known_offset(panel, qtbot):
+    nominal = measure(panel, qtbot)
+    assert nominal.matched_dots == 63
+    relay = panel.workbench.bench.stages["relay"]
+    targets = panel.targets_mm()
+    panel.move_stage("relay", targets["relay"] + 2.0)
+    qtbot.waitUntil(lambda: abs(float(cell(panel, "relay", 4)) - 2.0) < 1e-6, timeout=5000)
+    offset = measure(panel, qtbot)
+    positions = {name: stage.position_mm for name, stage in panel.workbench.bench.stages.items()}
+    predicted = predicted_magnification_error_pct(positions, targets, 86.8, 82.8)
+    change = offset.magnification_error_pct - nominal.magnification_error_pct
+    assert predicted < -2.5 and change < 0
+    assert change == pytest.approx(predicted, rel=0.1)
+    assert f"{offset.magnification_error_pct:+.2f} %" in panel.values["magnification"].text()
+    assert "f6c6c4" in panel.values["magnification"].styleSheet()  # red: far outside 0.5 %
+    assert offset.spot_sigma_px > nominal.spot_sigma_px  # defocused as well
+    relay.move_to(targets["relay"])
+
+
+def test_everything_set_and_measured_is_in_the_log_file(panel, qtbot):
+    panel.move_stage("camera", panel.targets_mm()["camera"] + 3.0)
+    qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=5000)
+    measure(panel, qtbot)
+    header, events = read_session_log(panel.workbench.log.path)
+    names = [event["event"] for event in events]
+    assert "stage_set" in names and "alignment_measured" in names
+    moved = next(e for e in events if e["event"] == "stage_set")
+    assert moved["stage"] == "camera" and moved["position_mm"] == pytest.approx(
+        panel.targets_mm()["camera"] + 3.0
+    )
+    assert "alignment_measured" in panel.log_view.toPlainText()
+
+
+def test_a_manual_stage_is_set_by_the_operator_through_the_prompt(panel, qtbot):
+    asked = []
+
+    def operator_answers(stage, target_mm, deliver):
+        asked.append((stage, target_mm))
+        deliver(round(target_mm, 1))  # read on the scale to 0.1 mm
+
+    prompt = GuiOperatorPrompt(panel, asker=operator_answers)
+    bench = panel.workbench.bench
+    old = bench.stages["collimator"]
+    bench.stages["collimator"] = ManualStage("collimator", old.limits_mm, 520.0, 520.0, prompt)
+    panel.attach_bench()
+    target = panel.targets_mm()["collimator"]
+    assert cell(panel, "collimator", 1) == "manual"
+    assert panel.table.cellWidget(_row(panel, "collimator"), 5).text() == "Set by hand…"
+    panel.move_to_target("collimator")
+    qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=5000)
+    assert asked == [("collimator", pytest.approx(target))]
+    assert float(cell(panel, "collimator", 3)) == pytest.approx(round(target, 1))
+    assert abs(float(cell(panel, "collimator", 4))) < 0.06
+
+
+def test_an_operator_cancel_is_reported_not_raised(panel, qtbot):
+    prompt = GuiOperatorPrompt(panel, asker=lambda stage, target, deliver: deliver(None))
+    bench = panel.workbench.bench
+    old = bench.stages["camera"]
+    bench.stages["camera"] = ManualStage("camera", old.limits_mm, old.position_mm, 0.0, prompt)
+    panel.attach_bench()
+    panel.move_to_target("camera")
+    qtbot.waitUntil(lambda: panel.banner.text != "", timeout=5000)
+    assert "the operator cancelled the move" in panel.banner.text
+
+
+def test_display_aids_reach_the_display(panel, qtbot):
+    display = panel.workbench.bench.display
+    panel.aid.setCurrentText("edge markers")
+    expected = render_pattern("edge markers", display.width, display.height, display.bit_depth)
+    qtbot.waitUntil(lambda: np.array_equal(display.current_frame(), expected), timeout=5000)
