@@ -1,0 +1,160 @@
+"""`retina calibrate`, `retina validate` and `retina compensate` (paper section 5)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from hardware.profile import load_bench
+from retina_gui.cli import add_json_flag
+from retina_gui.core.calibration.calibration_file import load_calibration
+from retina_gui.core.calibration.error_model import ROBUST_CHOICES
+from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
+from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.calibration.projection import project_ideal
+from retina_gui.core.calibration.report import write_error_figures
+from retina_gui.core.calibration.validation import MODES, validate_bench
+from retina_gui.core.errors import RetinaError
+
+TIFF_SUFFIXES = (".tif", ".tiff")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    calibrate = subparsers.add_parser("calibrate", help="geometric calibration of a bench")
+    calibrate.add_argument("--bench", default="sim", help="profile name or .toml path")
+    calibrate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    calibrate.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
+    calibrate.add_argument("--degree", type=int, default=None, help="polynomial degree (auto)")
+    calibrate.add_argument("--model", choices=("polynomial", "homography"), default="polynomial")
+    calibrate.add_argument("--robust", choices=ROBUST_CHOICES, default=None, help="IRLS loss")
+    calibrate.add_argument("--intrinsics", type=Path, help="OpenCV camera calibration file")
+    calibrate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
+    calibrate.add_argument("--report", type=Path, help="directory for PNG error figures")
+    add_json_flag(calibrate)
+    calibrate.set_defaults(func=_calibrate)
+
+    validate = subparsers.add_parser("validate", help="compensation on never-seen patterns")
+    validate.add_argument("--bench", default="sim", help="profile name or .toml path")
+    validate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    validate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
+    validate.add_argument("--mode", choices=MODES, default="subpixel")
+    validate.add_argument("--points", type=int, default=2000, help="number of targets")
+    validate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
+    validate.add_argument("--report", type=Path, help="directory for PNG error figures")
+    add_json_flag(validate)
+    validate.set_defaults(func=_validate)
+
+    compensate = subparsers.add_parser("compensate", help="pixelic upstream remap of an image")
+    compensate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
+    compensate.add_argument("input", type=Path, metavar="IN_IMAGE")
+    compensate.add_argument("output", type=Path, metavar="OUT_IMAGE")
+    add_json_flag(compensate)
+    compensate.set_defaults(func=_compensate)
+
+
+def _calibrate(args: argparse.Namespace) -> dict:
+    intrinsics = load_opencv_intrinsics(args.intrinsics) if args.intrinsics else None
+    bench = load_bench(args.bench, seed=args.seed)
+    try:
+        run = calibrate_bench(
+            bench,
+            profile=args.bench,
+            seed=args.seed,
+            degree=args.degree,
+            model_kind=args.model,
+            robust=args.robust,
+            intrinsics=intrinsics,
+            session_dir=args.session,
+        )
+    finally:
+        bench.close()
+    path = run.calibration.save(args.out)
+    stats = run.calibration.statistics
+    result = {key: stats[key] for key in ("points", "degree", "residual_arcsec", "residual_px")}
+    result.update(
+        camera_ifov_arcsec=stats["camera_ifov_arcsec"],
+        screen_ifov_arcsec=stats["screen_ifov_arcsec"],
+        unmatched_dots=stats["unmatched_dots"],
+        calibration=str(path),
+    )
+    if args.report:
+        positions = project_ideal(run.los_camera, run.calibration.camera)
+        figures = write_error_figures(
+            args.report,
+            "calibration",
+            run.residual_arcsec,
+            run.residual_px,
+            stats["camera_ifov_arcsec"],
+            stats["screen_ifov_arcsec"],
+            positions,
+        )
+        result["report"] = [str(p) for p in figures]
+    return result
+
+
+def _validate(args: argparse.Namespace) -> dict:
+    calibration = load_calibration(args.calibration)
+    bench = load_bench(args.bench, seed=args.seed)
+    try:
+        run = validate_bench(bench, calibration, args.mode, args.points, session_dir=args.session)
+    finally:
+        bench.close()
+    result = dict(run.statistics)
+    if args.report:
+        intended = calibration.screen.los(run.targets_px)
+        figures = write_error_figures(
+            args.report,
+            f"validation_{args.mode}",
+            run.error_arcsec,
+            run.error_px,
+            result["camera_ifov_arcsec"],
+            result["screen_ifov_arcsec"],
+            project_ideal(intended, calibration.camera),
+        )
+        result["report"] = [str(p) for p in figures]
+    return result
+
+
+def _read_image(path: Path) -> np.ndarray:
+    import cv2
+
+    if path.suffix.lower() in TIFF_SUFFIXES:
+        import tifffile
+
+        return tifffile.imread(path)
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise RetinaError(f"{path} is not a readable image (PNG, TIFF, ...)")
+    return image
+
+
+def _write_image(path: Path, image: np.ndarray) -> None:
+    import cv2
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() in TIFF_SUFFIXES:
+        import tifffile
+
+        tifffile.imwrite(path, image)
+    elif not cv2.imwrite(str(path), image):
+        raise RetinaError(f"cannot write {path}: use a .png or .tif name")
+
+
+def _compensate(args: argparse.Namespace) -> dict:
+    from retina_gui.core.compensation.pixelic import PixelicCompensator
+
+    calibration = load_calibration(args.calibration)
+    if not args.input.is_file():
+        raise RetinaError(f"input image {args.input} does not exist")
+    image = _read_image(args.input)
+    compensated = PixelicCompensator(calibration).apply(image)
+    _write_image(args.output, compensated)
+    return {
+        "input": str(args.input),
+        "output": str(args.output),
+        "width": int(compensated.shape[1]),
+        "height": int(compensated.shape[0]),
+        "dtype": str(compensated.dtype),
+    }
