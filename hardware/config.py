@@ -71,7 +71,11 @@ class Section:
         self._used: set[str] = set()
 
     def _fail(self, key: str, problem: str) -> ProfileError:
-        return ProfileError(f"{self.path}: [{self.where}] {key}: {problem}")
+        where = f"[{self.where}] " if self.where else ""
+        return ProfileError(f"{self.path}: {where}{key}: {problem}")
+
+    def _child(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -80,10 +84,9 @@ class Section:
         self._used.add(key)
         if key not in self.data:
             if default is REQUIRED:
-                raise self._fail(key, "missing table; add it")
-            return Section(self.path, f"{self.where}.{key}" if self.where else key, default)
-        where = f"{self.where}.{key}" if self.where else key
-        return Section(self.path, where, self.data[key])
+                raise ProfileError(f"{self.path}: [{self._child(key)}] is missing; add the table")
+            return Section(self.path, self._child(key), default)
+        return Section(self.path, self._child(key), self.data[key])
 
     def get(self, key: str, kind: type | tuple, default: Any = REQUIRED, check=None) -> Any:
         """The value of key, converted to kind; check(value) -> problem text or None."""
@@ -126,8 +129,9 @@ class Section:
         unknown = sorted(set(self.data) - self._used)
         if unknown:
             allowed = ", ".join(sorted(self._used)) or "none"
+            where = f"[{self.where}] " if self.where else ""
             raise ProfileError(
-                f"{self.path}: [{self.where}] unknown key(s) {', '.join(unknown)}; "
+                f"{self.path}: {where}unknown key(s) {', '.join(unknown)}; "
                 f"known keys here: {allowed}; fix the spelling or remove them"
             )
 

@@ -143,7 +143,8 @@ CAMERAS = ["sim", "opencv", "genicam"]
 @pytest.fixture(params=CAMERAS)
 def camera(request, tmp_path):
     if request.param == "genicam":
-        pytest.importorskip("harvesters", reason="the optional genicam extra is not installed")
+        for module in ("harvesters", "genicam"):
+            pytest.importorskip(module, reason="the optional genicam extra is not installed")
     cam, handle = make_camera(request.param, tmp_path)
     cam.kind_under_test, cam.fake = request.param, handle
     yield cam

@@ -1,0 +1,88 @@
+"""`retina bench selftest|list` and `retina sim truth`."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from hardware.profile import load_bench
+from hardware.sim import truth
+from retina_gui.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_selftest_on_the_simulated_bench(capsys):
+    code, out, _ = run(capsys, "bench", "selftest", "--bench", "sim", "--seed", "2", "--json")
+    report = json.loads(out)
+    assert code == 0 and report["ok"] is True
+    assert set(report["devices"]) == {
+        "display",
+        "camera",
+        "probe",
+        "stage.screen",
+        "stage.relay",
+        "stage.collimator",
+        "stage.camera",
+    }
+    assert report["devices"]["camera"]["resolution"] == [2048, 1536]
+    assert report["devices"]["camera"]["streamed_frames"] >= 2
+    assert report["devices"]["probe"]["celsius"] == 22.0
+
+
+def test_selftest_reports_each_absent_device(capsys, qapp):
+    code, out, _ = run(capsys, "bench", "selftest", "--bench", "lab-example", "--json")
+    report = json.loads(out)
+    assert code == 0 and report["ok"] is False
+    devices = report["devices"]
+    assert "no screen 1" in devices["display"]["error"]
+    assert "27000001" in devices["stage.relay"]["error"]
+    assert "operator" in devices["stage.screen"]["error"]
+    assert "could not open" in devices["camera"]["error"]
+    assert "/dev/ttyACM0" in devices["probe"]["error"]
+
+
+def test_selftest_of_a_malformed_profile(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("format_version = 1\nname = 'x'\n")
+    code, out, _ = run(capsys, "bench", "selftest", "--bench", str(bad), "--json")
+    report = json.loads(out)
+    assert report["ok"] is False and "[optics] is missing" in report["error"]
+
+
+def test_bench_list(capsys):
+    code, out, _ = run(capsys, "bench", "list", "--json")
+    listing = json.loads(out)
+    assert {"sim", "sim-50mm", "sim-single-lens", "lab-example"} <= set(listing["profiles"])
+    assert listing["usb_devices"] == []  # nothing plugged in here, and no error
+
+
+def test_sim_truth_writes_true_camera_pixels(capsys, tmp_path):
+    points = np.array([[959.5, 599.5], [100.0, 50.0], [1800.25, 1100.75]])
+    src, out_csv = tmp_path / "in.csv", tmp_path / "out.csv"
+    src.write_text("x,y\n" + "".join(f"{x},{y}\n" for x, y in points))
+    code, out, _ = run(
+        capsys, "sim", "truth", "--bench", "sim", "--seed", "4", "--points", str(src),
+        "--out", str(out_csv), "--json",
+    )  # fmt: skip
+    assert code == 0 and json.loads(out)["points"] == 3
+    with out_csv.open() as handle:
+        rows = list(csv.DictReader(handle))
+    written = np.array([[float(r["x"]), float(r["y"])] for r in rows])
+    expected = truth.screen_to_camera(load_bench("sim", seed=4), points)
+    assert np.abs(written - expected).max() < 1e-5
+
+
+@pytest.mark.parametrize("content", ["a,b\n1,2\n", "x,y\n1,zz\n", ""])
+def test_sim_truth_refuses_bad_csv(capsys, tmp_path, content):
+    src = tmp_path / "in.csv"
+    src.write_text(content)
+    code, _, err = run(
+        capsys, "sim", "truth", "--seed", "1", "--points", str(src), "--out", str(tmp_path / "o")
+    )
+    assert code == 2 and ("x,y" in err or "numbers" in err)
