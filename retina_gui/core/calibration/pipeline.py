@@ -1,6 +1,7 @@
 """The calibration procedure of paper section 5.2, headless: patterns -> acquisition ->
-centroids -> association -> D, D^-1 -> statistics -> calibration file. The GUI wizard and the
-`retina calibrate` command both drive `calibrate_bench`.
+centroids -> association -> D, D^-1 -> statistics -> calibration file. The `retina calibrate`
+command drives `calibrate_bench`; the GUI wizard drives its stages (plan_calibration, acquire,
+match_plan, fit_calibration) one page at a time.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 
 from hardware.base import Bench, CameraIntrinsics
 from retina_gui.core.calibration.acquisition import (
+    Capture,
     DisplayJob,
     Progress,
     acquire,
@@ -129,23 +131,25 @@ def bench_metadata(bench: Bench, profile: str, seed: int | None) -> dict:
     }
 
 
-def calibrate_bench(
+@dataclass(frozen=True)
+class CalibrationPlan:
+    """What a calibration shows: K_s, the camera intrinsics used, the dot patterns, their frames."""
+
+    screen: ScreenCamera
+    camera: CameraIntrinsics
+    settings: PatternSettings
+    patterns: list[DotPattern]
+    jobs: list[DisplayJob]
+
+
+def plan_calibration(
     bench: Bench,
-    profile: str = "sim",
-    seed: int | None = None,
-    degree: int | None = None,
-    model_kind: str = "polynomial",
-    robust: Robust = None,
     intrinsics: CameraIntrinsics | None = None,
     patterns: PatternSettings = PatternSettings(),
-    session_dir: str | Path | None = None,
-    progress: Progress | None = None,
-    cancel: threading.Event | None = None,
-) -> CalibrationRun:
-    """Calibrate a bench; `degree` None selects it by held-out error (section 5.2).
+) -> CalibrationPlan:
+    """The dot patterns over the screen region the camera sees, and their display frames.
 
-    `intrinsics` overrides the camera's own (e.g. from an OpenCV calibration file);
-    `profile` and `seed` are recorded in the metadata.
+    `intrinsics` overrides the camera's own (e.g. from an OpenCV calibration file).
     """
     camera = intrinsics or bench.camera.intrinsics
     screen = screen_camera_for_bench(bench)
@@ -164,15 +168,31 @@ def calibrate_bench(
         DisplayJob(p.name, pattern_frame(p.dots_px, screen.width, screen.height, level, dtype))
         for p in dot_patterns
     ]
-    exposure_us = auto_expose(bench, jobs[0].frame)
-    settings = {"profile": profile, "seed": seed, "exposure_us": exposure_us}
-    captures = acquire(bench, jobs, session_dir, progress, cancel, settings=settings)
-    matches = match_captures(
-        dot_patterns,
+    return CalibrationPlan(screen, camera, patterns, dot_patterns, jobs)
+
+
+def match_plan(plan: CalibrationPlan, captures: list[Capture]) -> Matches:
+    """Associate every pattern of the plan with the spots of its capture."""
+    camera = plan.camera
+    return match_captures(
+        plan.patterns,
         [capture.spots.xy_px for capture in captures],
-        [predicted_camera_px(p.dots_px, screen, camera) for p in dot_patterns],
+        [predicted_camera_px(p.dots_px, plan.screen, camera) for p in plan.patterns],
         (camera.width, camera.height),
     )
+
+
+def fit_calibration(
+    plan: CalibrationPlan,
+    matches: Matches,
+    metadata: dict,
+    degree: int | None = None,
+    model_kind: str = "polynomial",
+    robust: Robust = None,
+    folds: int = 5,
+) -> CalibrationRun:
+    """Fit D and D^-1 on the matched dots; `degree` None selects it by k-fold held-out error."""
+    screen, camera = plan.screen, plan.camera
     los_screen = screen.los(matches.dots_px)
     los_camera = camera_los(matches.spots_px, camera)
     held_out = {}
@@ -180,7 +200,7 @@ def calibrate_bench(
         model = fit_homography_model(los_screen, los_camera)
     else:
         if degree is None:
-            degree, held_out = select_degree(los_screen, los_camera, robust=robust)
+            degree, held_out = select_degree(los_screen, los_camera, folds=folds, robust=robust)
         model, _ = fit_error_model(los_screen, los_camera, degree, robust)
     estimated = model.inverse(los_camera)
     residual_arcsec = angular_error_arcsec(los_screen, estimated)
@@ -198,14 +218,46 @@ def calibrate_bench(
         "unmatched_spots": matches.unmatched_spots,
         "held_out_rms_arcsec": {str(k): v for k, v in held_out.items()},
     }
-    metadata = bench_metadata(bench, profile, seed)
+    metadata = dict(metadata)
     metadata.update(
         degree=int(model.degree),
-        patterns=len(dot_patterns),
+        patterns=len(plan.patterns),
         robust=robust,
-        pattern_settings=asdict(patterns),
+        pattern_settings=asdict(plan.settings),
     )
     calibration = Calibration(screen, camera, model, metadata, statistics)
     return CalibrationRun(
         calibration, los_screen, los_camera, residual_arcsec, residual_px, held_out
+    )
+
+
+def calibrate_bench(
+    bench: Bench,
+    profile: str = "sim",
+    seed: int | None = None,
+    degree: int | None = None,
+    model_kind: str = "polynomial",
+    robust: Robust = None,
+    intrinsics: CameraIntrinsics | None = None,
+    patterns: PatternSettings = PatternSettings(),
+    session_dir: str | Path | None = None,
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+) -> CalibrationRun:
+    """Calibrate a bench; `degree` None selects it by held-out error (section 5.2).
+
+    `intrinsics` overrides the camera's own (e.g. from an OpenCV calibration file);
+    `profile` and `seed` are recorded in the metadata.
+    """
+    plan = plan_calibration(bench, intrinsics, patterns)
+    exposure_us = auto_expose(bench, plan.jobs[0].frame)
+    settings = {"profile": profile, "seed": seed, "exposure_us": exposure_us}
+    captures = acquire(bench, plan.jobs, session_dir, progress, cancel, settings=settings)
+    return fit_calibration(
+        plan,
+        match_plan(plan, captures),
+        bench_metadata(bench, profile, seed),
+        degree,
+        model_kind,
+        robust,
     )
