@@ -39,6 +39,7 @@ class Workbench(QObject):
         self.design: Any = None
         self.calibration_label = ""
         self.calibration_time = 0.0
+        self.calibration: Any = None  # the current core Calibration, shared by the panels
         self.device_lock = threading.RLock()
         self.log_dir = log_dir
         self._log: SessionLog | None = None
@@ -72,8 +73,11 @@ class Workbench(QObject):
         """A design picked on the feasibility map; the lens configuration takes it up."""
         self.focal_lengths_picked.emit(relay_focal_mm, collimator_focal_mm)
 
-    def set_calibration(self, label: str, timestamp: float | None = None) -> None:
+    def set_calibration(
+        self, label: str, timestamp: float | None = None, calibration: Any = None
+    ) -> None:
         """Called by the calibration panel when a calibration is fitted or loaded."""
+        self.calibration = calibration
         self.calibration_label = label
         self.calibration_time = time.time() if timestamp is None else timestamp
         self.calibration_changed.emit(label, self.calibration_time)
