@@ -71,15 +71,20 @@ def render_dense(radiance: np.ndarray, maps: DenseMaps) -> np.ndarray:
     warped = cv2.remap(
         radiance, maps.map_x, maps.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
     )
-    warped *= maps.area
+    cv2.multiply(warped, maps.area, warped)
     low = cv2.GaussianBlur(warped, (0, 0), maps.sigma_low_px)
-    if maps.sigma_high_px - maps.sigma_low_px < 0.05:
+    extra = np.sqrt(maps.sigma_high_px**2 - maps.sigma_low_px**2)
+    if extra < 0.3:
         return low
-    high = cv2.GaussianBlur(warped, (0, 0), maps.sigma_high_px)
-    high -= low
-    high *= maps.weight_high
-    high += low
-    return high
+    # the wider spot: the extra blur at half resolution (the 2x2 average and the bilinear
+    # return add about 0.9 px^2 of variance, taken off), blended in by field
+    height, width = low.shape
+    half = cv2.resize(low, (width // 2, height // 2), interpolation=cv2.INTER_AREA)
+    sigma_half = np.sqrt(max(extra**2 - 0.9, 0.25)) / 2.0
+    high = cv2.resize(cv2.GaussianBlur(half, (0, 0), sigma_half), (width, height))
+    cv2.subtract(high, low, high)
+    cv2.multiply(high, maps.weight_high, high)
+    return cv2.add(high, low, high)
 
 
 def box_gaussian_cdf(x: np.ndarray, width: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -157,12 +162,15 @@ class SensorModel:
         return self._pool[start : start + size].reshape(shape)
 
     def readout(self, electrons: np.ndarray, gain_db: float) -> np.ndarray:
+        """DN image (uint16, or uint8 for 8-bit sensors) of a photo-electron image."""
         noise = self.noise
-        noisy = np.sqrt(electrons + np.float32(noise.read_noise_e**2))
-        noisy *= self._normal(electrons.shape)
-        noisy += electrons
-        np.minimum(noisy, np.float32(noise.full_well_e), out=noisy)
-        noisy *= np.float32(noise.conversion_gain_dn_per_e * 10.0 ** (gain_db / 20.0))
-        noisy += np.float32(noise.dark_level_dn)
-        np.clip(np.rint(noisy, out=noisy), 0, (1 << self.bit_depth) - 1, out=noisy)
-        return noisy.astype(np.uint16 if self.bit_depth > 8 else np.uint8)
+        noisy = cv2.add(electrons, noise.read_noise_e**2)
+        cv2.sqrt(noisy, noisy)
+        cv2.multiply(noisy, self._normal(electrons.shape), noisy)
+        cv2.add(noisy, electrons, noisy)
+        cv2.min(noisy, noise.full_well_e, noisy)
+        gain = noise.conversion_gain_dn_per_e * 10.0 ** (gain_db / 20.0)
+        depth = cv2.CV_16U if self.bit_depth > 8 else cv2.CV_8U
+        # rounds to the nearest DN and saturates at 0, as an ADC does
+        dn = cv2.addWeighted(noisy, gain, noisy, 0.0, noise.dark_level_dn, dtype=depth)
+        return cv2.min(dn, (1 << self.bit_depth) - 1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
+import cv2
 import numpy as np
 
 from hardware.base import FacilityOptics, Stage
@@ -91,7 +92,7 @@ class SimTwin:
             else:
                 if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
                     lut = self.radiance_rate(np.arange(256), bit_depth)
-                    radiance = lut[frame]
+                    radiance = cv2.LUT(frame, lut.reshape(1, 256))
                 else:
                     radiance = self.radiance_rate(frame, bit_depth)
                 rate = render_dense(radiance, self._dense_maps(model))

@@ -135,3 +135,24 @@ def test_thermal_drift_follows_probe_temperature(tmp_path):
     rate = np.hypot(*truth.hidden_errors(bench)["thermal_arcsec_per_c"])
     assert t1 - t0 == pytest.approx(2.0, abs=0.01)
     assert shift_arcsec == pytest.approx(rate * 2.0, rel=0.05)
+
+
+def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
+    """The sub-pixel compensation's premise: partial intensities move the spot between pixels."""
+    groups = np.array([[960, 600], [961, 600], [960, 601]]), np.array([[500, 300], [499, 301]])
+    levels = np.array([255, 170, 110]), np.array([255, 200])
+    frame = np.zeros((1200, 1920), np.uint8)
+    for pixels, dn in zip(groups, levels, strict=True):
+        frame[pixels[:, 1], pixels[:, 0]] = dn
+    sim_bench.display.show(frame)
+    gamma = truth.hidden_errors(sim_bench)["display_gamma"]
+    expected = []
+    for pixels, dn in zip(groups, levels, strict=True):
+        weights = (dn / 255.0) ** gamma
+        cams = truth.screen_to_camera(sim_bench, pixels.astype(float))
+        expected.append(weights @ cams / weights.sum())
+        assert np.hypot(*(expected[-1] - cams[0])) > 0.3  # well away from the brightest pixel
+    dark = sim_bench.camera.preset.noise.dark_level_dn
+    frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
+    measured = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark)
+    assert np.hypot(*(measured - expected).T).max() < 0.02
