@@ -39,11 +39,12 @@ class Spots:
 
 
 def background_map(image: NDArray, cell_px: int = 64) -> NDArray[np.float32]:
-    """Smooth background: the median of each cell_px square, bilinearly interpolated."""
+    """Smooth background: the median of each cell_px square (every other pixel of it),
+    bilinearly interpolated."""
     height, width = image.shape
     ny, nx = max(height // cell_px, 1), max(width // cell_px, 1)
-    cropped = image[: ny * (height // ny), : nx * (width // nx)].astype(np.float32)
-    cells = cropped.reshape(ny, height // ny, nx, width // nx)
+    cropped = image[: ny * (height // ny), : nx * (width // nx)]
+    cells = cropped.reshape(ny, height // ny, nx, width // nx)[:, ::2, :, ::2]
     medians = np.median(cells, axis=(1, 3)).astype(np.float32)
     return cv2.resize(medians, (width, height), interpolation=cv2.INTER_LINEAR)
 

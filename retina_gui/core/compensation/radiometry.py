@@ -36,4 +36,7 @@ def intensity_to_dn(
             f"the brightest pixel needs {brightest:.3g} x the display's maximum radiance; lower "
             "the source fluxes (or the camera exposure) or allow clipping"
         )
-    return curve.dn_for(intensity)
+    frame = np.zeros(intensity.shape, dtype=curve.dn_for(0.0).dtype)
+    lit = np.flatnonzero(intensity)  # point-source frames are sparse: map lit pixels only
+    frame.flat[lit] = curve.dn_for(intensity.flat[lit])
+    return frame
