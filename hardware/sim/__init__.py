@@ -5,8 +5,8 @@ What it models (see hardware.sim.facility for the geometric chain, hardware.sim.
   quotes 18.7 x 11.75) with no backlight leakage and a gamma-like DN -> radiance curve whose true
   exponent differs slightly from the nominal one the profile states (`display.radiometry`);
 - the relay and the collimator as equivalent thin lenses at their stages' positions, so
-  magnification and focus follow the stages (a relay 5 mm off its paraxial position rescales the
-  image by ~9 % and blurs a point over tens of camera pixels);
+  magnification and focus follow the stages (a relay 5 mm off its paraxial position shrinks the
+  image by ~7 % and blurs a point to a ~15 px sigma, against ~2 px in focus);
 - ORIENTATION: the relay forms a real, inverted image (M < 0), so with the two-lens facility the
   camera sees the screen rotated by 180 deg (screen pixel (0, 0) lands near the camera's bottom-
   right corner); a collimator-only facility shows the screen upright;

@@ -156,3 +156,23 @@ def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
     frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
     measured = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark)
     assert np.hypot(*(measured - expected).T).max() < 0.02
+
+
+@pytest.mark.parametrize("seed", [3, 9])
+def test_dot_grid_centroids_fit_a_polynomial_to_well_under_5_arcsec(seed):
+    """The calibration's premise: measured centroids of a sparse dot grid follow a smooth map."""
+    bench = load_bench("sim", seed=seed)
+    xs, ys = np.meshgrid(np.arange(40, 1920, 48), np.arange(30, 1200, 48))
+    dots = np.column_stack([xs.ravel(), ys.ravel()])
+    where = truth.screen_to_camera(bench, dots.astype(float))
+    inside = np.all((where > 15) & (where < [2048 - 16, 1536 - 16]), axis=1)
+    dots, where = dots[inside], where[inside]
+    bench.display.show(lit_frame(bench, dots))
+    dark = bench.camera.preset.noise.dark_level_dn
+    measured = weighted_centroids(bench.camera.grab().data, where, dark)
+    norm = (dots - [959.5, 599.5]) / [959.5, 599.5]
+    design = _poly_design(norm, 5)
+    coeffs, *_ = np.linalg.lstsq(design, measured, rcond=None)
+    residual_arcsec = np.hypot(*(design @ coeffs - measured).T) * bench.camera.preset.ifov_arcsec
+    assert len(dots) > 500
+    assert np.percentile(residual_arcsec, 99) < 2.0
