@@ -70,11 +70,12 @@ class FrameMailbox:
             return (len(self._arrivals) - 1) / span if span > 0 else 0.0
 
 
-def saturation_overlay(data: np.ndarray, saturated_dn: float) -> np.ndarray:
-    """RGBA image (same shape) with the saturated pixels in red, the rest transparent."""
-    overlay = np.zeros((*data.shape, 4), dtype=np.ubyte)
-    overlay[data >= saturated_dn] = SATURATION_RGBA
-    return overlay
+SATURATION_LUT = np.array([(0, 0, 0, 0), SATURATION_RGBA], dtype=np.ubyte)
+
+
+def saturation_mask(data: np.ndarray, saturated_dn: float) -> np.ndarray:
+    """1 where a pixel is saturated, else 0 (uint8, drawn through a two-colour lookup table)."""
+    return (data >= saturated_dn).view(np.uint8)
 
 
 class LiveViewPanel(Panel):
@@ -85,7 +86,7 @@ class LiveViewPanel(Panel):
         self.frames_shown = 0
         self.spots = None
 
-        self.view = pg.ImageView()
+        self.view = pg.ImageView()  # column-major like pyqtgraph's default: frames go in as .T
         self.view.ui.roiBtn.hide()
         self.view.ui.menuBtn.hide()
         self.view_box = self.view.getView()
@@ -308,7 +309,9 @@ class LiveViewPanel(Panel):
         )
         if first:
             self.view.setLevels(0, full_scale)
-        self.saturated.setImage(saturation_overlay(frame.data, saturated).transpose(1, 0, 2))
+        self.saturated.setImage(
+            saturation_mask(frame.data, saturated).T, lut=SATURATION_LUT, levels=(0, 1)
+        )
         if self.show_centroids.isChecked() and not self.tasks.is_busy():
             data = frame.data
             self.tasks.submit(

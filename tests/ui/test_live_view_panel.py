@@ -58,7 +58,7 @@ def test_saturated_pixels_are_highlighted(panel, qtbot):
     qtbot.waitUntil(lambda: panel.frame is not None and panel.frame.exposure_us == 200000)
     saturated = int(np.count_nonzero(panel.frame.data >= 0.98 * 4095))  # the full well clips
     assert saturated > 0
-    assert int(np.count_nonzero(panel.saturated.image[..., 3])) == saturated
+    assert int(np.count_nonzero(panel.saturated.image)) == saturated
 
 
 def test_auto_exposure_brings_the_bright_pixels_to_the_target(panel, qtbot):
