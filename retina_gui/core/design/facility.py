@@ -188,7 +188,7 @@ class FacilityModel:
 
     @property
     def length_mm(self) -> float:
-        """Screen to collimator last vertex."""
+        """Screen to camera pupil."""
         return self.camera_z_mm - self.screen_shift_mm
 
 
