@@ -210,8 +210,6 @@ def build_facility(
     collimator = group_equivalent(design.collimator, catalog)
     fov_deg = math.degrees(2 * math.atan(design.sensor_height_mm / (2 * objective_mm)))
     positions = stage_positions(relay, collimator, fov_deg)
-    if float(relay.focal_mm) <= 0 or float(collimator.focal_mm) <= 0:
-        raise RetinaError("relay and collimator groups must both converge (positive focal length)")
     relay_z = float(positions.relay_first_vertex_mm) + screen_shift_mm
     collimator_z = float(positions.collimator_first_vertex_mm) + screen_shift_mm
     relay_end = relay_z + float(relay.length_mm)
@@ -332,7 +330,7 @@ def spot_png(
     colours = {486.1: "tab:blue", 587.6: "tab:green", 656.3: "tab:red"}
     centroid = spots.centroid_mm()
     rms = spots.polychromatic_rms_um()
-    figure, axes = plt.subplots(1, len(screen_mm), figsize=(3.2 * len(screen_mm), 3.4))
+    figure, axes = plt.subplots(1, len(screen_mm), figsize=(3.2 * len(screen_mm), 3.9))
     axes = np.atleast_1d(axes)
     half = 1000 * max(
         float(

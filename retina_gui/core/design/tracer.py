@@ -8,7 +8,7 @@ the light. Rays that miss a surface, totally reflect or leave a clear aperture a
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -210,7 +210,7 @@ def hexapolar(rings: int) -> NDArray[np.float64]:
 
 def aim_rays(
     system: OpticalSystem,
-    make: callable,
+    make: Callable[[NDArray], tuple[NDArray, NDArray]],
     targets: NDArray[np.float64],
     wavelength: NDArray[np.intp],
     wavelengths_nm: Sequence[float],
