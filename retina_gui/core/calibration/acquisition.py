@@ -58,16 +58,17 @@ def spots_for(frame: Frame) -> Spots:
 
 def show_and_grab(bench: Bench, image: NDArray, settle_s: float = 0.0) -> Frame:
     """Display `image`, then grab; one retry when a device is lost mid-way."""
-    for attempt in range(2):
-        try:
-            bench.display.show(image)
-            if settle_s > 0:
-                time.sleep(settle_s)
-            return bench.camera.grab()
-        except DeviceLostError:
-            if attempt == 1:
-                raise
-    raise AssertionError("unreachable")
+
+    def once() -> Frame:
+        bench.display.show(image)
+        if settle_s > 0:
+            time.sleep(settle_s)
+        return bench.camera.grab()
+
+    try:
+        return once()
+    except DeviceLostError:
+        return once()
 
 
 def auto_expose(

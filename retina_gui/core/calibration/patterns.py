@@ -107,6 +107,14 @@ def jittered_grid(
     return grid[region.contains(grid)]
 
 
+def split_for_spacing(
+    step_px: float, min_spacing_camera_px: float, camera_px_per_screen_px: float, jitter: float
+) -> int:
+    """Fewest sub-grids per axis that keep dots of one pattern min_spacing_camera_px apart."""
+    worst_case_px = (1 - 2 * jitter) * step_px * camera_px_per_screen_px
+    return max(1, int(np.ceil(min_spacing_camera_px / worst_case_px - 1e-9)))
+
+
 def calibration_patterns(
     region: ScreenRegion,
     step_px: float = 18.0,

@@ -36,6 +36,7 @@ from retina_gui.core.calibration.patterns import (
     calibration_patterns,
     pattern_frame,
     predicted_camera_px,
+    split_for_spacing,
     visible_region,
 )
 from retina_gui.core.calibration.projection import (
@@ -51,10 +52,13 @@ PATTERN_LEVEL = 1.0  # relative radiance of calibration dots (the display's full
 
 @dataclass(frozen=True)
 class PatternSettings:
-    """How the calibration dots are laid out (screen px) and drawn."""
+    """How the calibration dots are laid out: a dense grid of `step_px` screen pixels, split so
+    that dots of one pattern stay `min_spacing_camera_px` apart in the camera (or `split` sub-grids
+    per axis when given)."""
 
     step_px: float = 18.0
-    split: int = 2
+    min_spacing_camera_px: float = 27.0
+    split: int | None = None
     copies: int = 1
     jitter_fraction: float = 0.2
     margin_px: float = 4.0
@@ -153,15 +157,7 @@ def plan_calibration(
     """
     camera = intrinsics or bench.camera.intrinsics
     screen = screen_camera_for_bench(bench)
-    region = visible_region(screen, camera, patterns.margin_px)
-    dot_patterns = calibration_patterns(
-        region,
-        patterns.step_px,
-        patterns.split,
-        patterns.jitter_fraction,
-        patterns.copies,
-        patterns.seed,
-    )
+    dot_patterns = calibration_dot_patterns(screen, camera, patterns)
     level = int(bench.display.radiometry.dn_for(PATTERN_LEVEL))
     dtype = bench.display.current_frame().dtype
     jobs = [
@@ -228,6 +224,25 @@ def fit_calibration(
     calibration = Calibration(screen, camera, model, metadata, statistics)
     return CalibrationRun(
         calibration, los_screen, los_camera, residual_arcsec, residual_px, held_out
+    )
+
+
+def calibration_dot_patterns(
+    screen: ScreenCamera, camera: CameraIntrinsics, settings: PatternSettings
+) -> list[DotPattern]:
+    """The calibration patterns of these settings for this screen camera and camera."""
+    region = visible_region(screen, camera, settings.margin_px)
+    split = settings.split
+    if split is None:
+        camera_px_per_screen_px = camera.camera_matrix[0, 0] / abs(screen.focal_px)
+        split = split_for_spacing(
+            settings.step_px,
+            settings.min_spacing_camera_px,
+            camera_px_per_screen_px,
+            settings.jitter_fraction,
+        )
+    return calibration_patterns(
+        region, settings.step_px, split, settings.jitter_fraction, settings.copies, settings.seed
     )
 
 

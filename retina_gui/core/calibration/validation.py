@@ -19,7 +19,7 @@ from hardware.base import Bench
 from retina_gui.core.calibration.acquisition import DisplayJob, Progress, acquire, auto_expose
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.patterns import (
-    calibration_patterns,
+    DotPattern,
     pattern_frame,
     predicted_camera_px,
     validation_targets,
@@ -28,6 +28,7 @@ from retina_gui.core.calibration.patterns import (
 from retina_gui.core.calibration.pipeline import (
     PATTERN_LEVEL,
     PatternSettings,
+    calibration_dot_patterns,
     match_captures,
     screen_ifov_arcsec,
 )
@@ -61,15 +62,7 @@ def calibration_dots(calibration: Calibration) -> NDArray[np.float64]:
         patterns = PatternSettings(**settings)
     except TypeError as error:
         raise RetinaError(f"calibration metadata has bad pattern_settings ({error})") from None
-    region = visible_region(calibration.screen, calibration.camera, patterns.margin_px)
-    dot_sets = calibration_patterns(
-        region,
-        patterns.step_px,
-        patterns.split,
-        patterns.jitter_fraction,
-        patterns.copies,
-        patterns.seed,
-    )
+    dot_sets = calibration_dot_patterns(calibration.screen, calibration.camera, patterns)
     return np.vstack([p.dots_px for p in dot_sets])
 
 
@@ -120,9 +113,7 @@ def validate_bench(
     for pattern in patterns:
         frame, drawn = validation_frame(bench, calibration, pattern.dots_px, mode)
         jobs.append(DisplayJob(f"{pattern.name}-{mode}", frame))
-        shown_patterns.append(
-            type(pattern)(pattern.name, pattern.dots_px[drawn], pattern.ids[drawn])
-        )
+        shown_patterns.append(DotPattern(pattern.name, pattern.dots_px[drawn], pattern.ids[drawn]))
     exposure_us = auto_expose(bench, jobs[0].frame)
     settings = {"mode": mode, "seed": seed, "exposure_us": exposure_us}
     captures = acquire(bench, jobs, session_dir, progress, cancel, settings=settings)
