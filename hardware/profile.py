@@ -149,11 +149,16 @@ def _apt_stage(section: Section, ctx: ProfileContext, role: str) -> Opener:
 def _manual_stage(section: Section, ctx: ProfileContext, role: str) -> Opener:
     from hardware.drivers.manual_stage import ManualStage
 
-    limits = _limits(section)
+    if ctx.sim is not None:  # on the simulated facility the stage starts at its paraxial target
+        target, default_limits = ctx.sim.stage_defaults(role)
+        limits = section.floats("limits_mm", 2, default_limits)
+    else:
+        limits = _limits(section)
+        target = limits[0]
     settings = {
         "name": section.get("name", str, role),
         "limits_mm": limits,
-        "position_mm": section.get("position_mm", float, limits[0]),
+        "position_mm": section.get("position_mm", float, target),
         "home_mm": section.get("home_mm", float, limits[0]),
     }
     return lambda: ManualStage(operator=ctx.operator, **settings)

@@ -85,9 +85,14 @@ class SimBuilder:
             )
         return self._layout
 
-    def stage(self, section: Section, role: str):
+    def stage_defaults(self, role: str) -> tuple[float, tuple[float, float]]:
+        """Paraxial target of a role's stage and default soft limits (+-25 mm around it)."""
         target = self.layout.as_dict()[role]
-        limits = section.floats("limits_mm", 2, (target - 25.0, target + 25.0))
+        return target, (target - 25.0, target + 25.0)
+
+    def stage(self, section: Section, role: str):
+        target, default_limits = self.stage_defaults(role)
+        limits = section.floats("limits_mm", 2, default_limits)
         settings = {
             "name": section.get("name", str, role),
             "limits_mm": limits,

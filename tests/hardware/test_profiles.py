@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hardware.base import (
@@ -149,3 +150,22 @@ def test_truth_refuses_real_benches_and_bad_points(qapp):
         truth.screen_to_camera(fake, [[1.0, 2.0]])
     with pytest.raises(SettingError):
         bench.camera.set_gain(99.0)
+
+
+def test_simulated_facility_with_a_manual_screen_stage(tmp_path):
+    text = SIM.replace('[stages.screen]\ndriver = "sim"', '[stages.screen]\ndriver = "manual"')
+    asked = []
+
+    def operator(name, target_mm):
+        asked.append(name)
+        return target_mm + 0.004  # the operator lands 4 um off and reads it back
+
+    bench = load_bench(write(tmp_path, text), seed=1, operator=operator)
+    screen = bench.stages["screen"]
+    assert screen.kind == "manual"
+    assert screen.position_mm == bench.settings["paraxial_targets_mm"]["screen"]
+    before = truth.screen_to_camera(bench, [[959.5, 599.5]])
+    screen.move_by(2.0)
+    assert asked == ["screen"]
+    after = truth.screen_to_camera(bench, [[959.5, 599.5]])
+    assert not np.allclose(before, after)  # the twin follows the confirmed position
