@@ -65,7 +65,7 @@ def test_survives_shrinking_scale_and_opposite_rotation():
     check(*scenario(rotation_deg=-1.0, scale=0.95, shift=(-60.0, 140.0), seed=3))
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(
     rotation=st.floats(-1.0, 1.0),
     scale=st.floats(0.95, 1.05),

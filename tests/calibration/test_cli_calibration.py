@@ -5,6 +5,11 @@ import numpy as np
 import pytest
 
 from retina_gui.cli import main
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.calibration.error_model import fit_error_model
+from retina_gui.core.calibration.projection import ScreenCamera
+
+from .synthetic import SyntheticFacility, camera_25mm, grid_los
 
 pytestmark = pytest.mark.slow
 
@@ -107,26 +112,11 @@ def test_bad_calibration_file_exits_with_a_message(tmp_path, capsys):
 
 
 def test_compensate_refuses_an_image_of_the_wrong_size(tmp_path, capsys):
-    calib = tmp_path / "c.json"
-    assert (
-        main(
-            [
-                "calibrate",
-                "--bench",
-                "sim",
-                "--seed",
-                "6",
-                "--out",
-                str(calib),
-                "--degree",
-                "3",
-                "--model",
-                "homography",
-            ]
-        )
-        == 0
+    los = grid_los(20)
+    model, _ = fit_error_model(los, SyntheticFacility().forward(los), degree=3)
+    calib = Calibration(ScreenCamera(320, 200, -400.0), camera_25mm(), model).save(
+        tmp_path / "c.json"
     )
-    capsys.readouterr()
     cv2.imwrite(str(tmp_path / "small.png"), np.zeros((10, 10), np.uint8))
     code = main(
         [

@@ -5,8 +5,10 @@ import pytest
 
 from hardware.profile import load_bench
 from hardware.sim import truth
+from retina_gui.core.calibration.error_model import fit_homography_model
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import camera_los, project_distorted
+from retina_gui.core.calibration.statistics import angular_error_arcsec
 from retina_gui.core.calibration.validation import validate_bench
 
 SEEDS = (1, 2)
@@ -95,6 +97,13 @@ def test_subpixel_compensation_p99_within_six_arcsec(validations, seed):
     assert stats["error_arcsec"]["p99"] <= 6.0  # paper: 99 % below 8 arcsec
     pixelic = validations[(seed, "pixelic")].statistics
     assert stats["error_arcsec"]["p95"] < 0.25 * pixelic["error_arcsec"]["p95"]
+
+
+def test_homography_model_cannot_follow_the_facility_distortion(runs):
+    run = runs[SEEDS[0]][1]
+    homography = fit_homography_model(run.los_screen, run.los_camera)
+    residual = angular_error_arcsec(homography.inverse(run.los_camera), run.los_screen)
+    assert np.percentile(residual, 99) > 5 * run.calibration.statistics["residual_arcsec"]["p99"]
 
 
 def test_uncompensated_display_shows_the_facility_errors(runs):
