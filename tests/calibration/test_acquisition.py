@@ -93,3 +93,23 @@ def test_auto_exposure_brings_spots_below_saturation(bench):
     peak = captures[0].spots.peak_dn.max()
     assert exposure == bench.camera.exposure_us
     assert 0.4 * 4095 < peak < 4095
+
+
+def test_an_interrupted_calibration_resumes_with_the_session_exposure(bench, tmp_path):
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+
+    cancel = threading.Event()
+
+    def stop_after_two(done, total, name):
+        if done == 2:
+            cancel.set()
+
+    with pytest.raises(OperationCancelledError):
+        calibrate_bench(bench, seed=4, session_dir=tmp_path, progress=stop_after_two, cancel=cancel)
+    exposure = bench.camera.exposure_us
+    bench.camera.set_exposure(exposure / 3)  # a resumed session must not re-expose
+    shown = bench.display.frame_counter
+    run = calibrate_bench(bench, seed=4, session_dir=tmp_path)
+    assert bench.camera.exposure_us == exposure
+    assert bench.display.frame_counter - shown == run.calibration.metadata["patterns"] - 2
+    assert run.calibration.statistics["residual_arcsec"]["p99"] <= 5.0

@@ -99,6 +99,21 @@ def auto_expose(
     return camera.exposure_us
 
 
+def session_exposure(bench: Bench, image: NDArray, session_dir: str | Path | None) -> float:
+    """The exposure of a session being resumed (set on the camera), else a fresh auto exposure."""
+    manifest = Path(session_dir) / MANIFEST if session_dir is not None else None
+    if manifest is not None and manifest.exists():
+        try:
+            exposure = float(json.loads(manifest.read_text())["settings"]["exposure_us"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            raise RetinaError(
+                f"{manifest} is not a session manifest; choose a new session directory"
+            ) from None
+        bench.camera.set_exposure(exposure)
+        return exposure
+    return auto_expose(bench, image)
+
+
 def _save_spots(path: Path, capture: Capture) -> None:
     arrays = {key: getattr(capture.spots, key) for key in SPOT_ARRAYS}
     tmp = path.with_suffix(".tmp.npz")

@@ -20,7 +20,7 @@ from retina_gui.core.calibration.acquisition import (
     DisplayJob,
     Progress,
     acquire,
-    auto_expose,
+    session_exposure,
 )
 from retina_gui.core.calibration.association import associate
 from retina_gui.core.calibration.calibration_file import Calibration
@@ -265,7 +265,7 @@ def calibrate_bench(
     `profile` and `seed` are recorded in the metadata.
     """
     plan = plan_calibration(bench, intrinsics, patterns)
-    exposure_us = auto_expose(bench, plan.jobs[0].frame)
+    exposure_us = session_exposure(bench, plan.jobs[0].frame, session_dir)
     settings = {"profile": profile, "seed": seed, "exposure_us": exposure_us}
     captures = acquire(bench, plan.jobs, session_dir, progress, cancel, settings=settings)
     return fit_calibration(

@@ -16,7 +16,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.base import Bench
-from retina_gui.core.calibration.acquisition import DisplayJob, Progress, acquire, auto_expose
+from retina_gui.core.calibration.acquisition import (
+    DisplayJob,
+    Progress,
+    acquire,
+    session_exposure,
+)
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.patterns import (
     DotPattern,
@@ -114,7 +119,7 @@ def validate_bench(
         frame, drawn = validation_frame(bench, calibration, pattern.dots_px, mode)
         jobs.append(DisplayJob(f"{pattern.name}-{mode}", frame))
         shown_patterns.append(DotPattern(pattern.name, pattern.dots_px[drawn], pattern.ids[drawn]))
-    exposure_us = auto_expose(bench, jobs[0].frame)
+    exposure_us = session_exposure(bench, jobs[0].frame, session_dir)
     settings = {"mode": mode, "seed": seed, "exposure_us": exposure_us}
     captures = acquire(bench, jobs, session_dir, progress, cancel, settings=settings)
     matches = match_captures(
