@@ -23,6 +23,12 @@ from hardware.sim import optics
 
 ARCSEC = np.pi / (180.0 * 3600.0)
 REFRACTIVE_INDEX = 1.5  # of the equivalent thin lenses, for their tilt astigmatism
+# unit-disc samples of the camera pupil (a sunflower: even coverage, deterministic)
+_SAMPLE = np.arange(96) + 0.5
+PUPIL_SAMPLES = (
+    np.column_stack([np.cos(_SAMPLE * 2.39996323), np.sin(_SAMPLE * 2.39996323)])
+    * np.sqrt(_SAMPLE / 96)[:, None]
+)
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
 
 
@@ -176,8 +182,9 @@ class FacilityModel:
             lenses_y.append((true_z[role], fy, decentre[1]))
         z0, zp = true_z["screen"], true_z["camera"]
         cam = errors.camera_decentre_mm
-        self._matrix_x = optics.facility_matrix(z0, lenses_x, zp, cam[0])
-        self._matrix_y = optics.facility_matrix(z0, lenses_y, zp, cam[1])
+        self._matrix_x, self._lens_x = optics.facility_matrices(z0, lenses_x, zp, cam[0])
+        self._matrix_y, self._lens_y = optics.facility_matrices(z0, lenses_y, zp, cam[1])
+        self._lens_radii = [spec.radius_mm for _, spec, _ in elements]
         self._rotation = rotation_matrix(*errors.camera_rotation_rad)
         self._drift = errors.thermal_los_rad_per_c * (state.celsius - reference_celsius)
         # reference field of the facility distortion: the half-height of the camera FoV
@@ -263,6 +270,23 @@ class FacilityModel:
             local = self._facility_to_local(x, y)
         d = self.display
         return local / d.pixel_pitch_mm + np.array([(d.width - 1) / 2.0, (d.height - 1) / 2.0])
+
+    def transmission(self, xy_px: np.ndarray) -> np.ndarray:
+        """Fraction of the camera pupil each screen point's light reaches through both lenses.
+
+        Vignetting (section 4.2): the rays from the point to pupil samples must pass every lens
+        within its radius; 1 where the design keeps the beam inside the lenses.
+        """
+        x, y, dz = self._local_to_facility(self._screen_local_mm(xy_px))
+        px, py = PUPIL_SAMPLES.T * self.camera.pupil_mm / 2.0
+        passed = np.ones((len(x), len(px)), dtype=bool)
+        for lens_x, lens_y, radius in zip(
+            self._lens_x, self._lens_y, self._lens_radii, strict=True
+        ):
+            hx = optics.ray_heights(self._matrix_x, lens_x, x, dz, px)
+            hy = optics.ray_heights(self._matrix_y, lens_y, y, dz, py)
+            passed &= hx * hx + hy * hy <= radius * radius
+        return passed.mean(axis=1)
 
     def spot_sigma_px(self, xy_cam_px: np.ndarray, vergence: np.ndarray) -> np.ndarray:
         """Gaussian sigma of the spot: the design's field-dependent spot plus stage defocus."""

@@ -74,25 +74,36 @@ def paraxial_layout(
     return ParaxialLayout(screen_mm, relay, collimator, collimator + camera_gap_mm, m)
 
 
-def facility_matrix(
+def facility_matrices(
     z_first_mm: float,
     lenses: list[tuple[float, float, float]],
     z_pupil_mm: float,
     pupil_decentre_mm: float = 0.0,
-) -> np.ndarray:
-    """Affine transfer matrix from the plane z_first_mm to the camera pupil.
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Affine transfer matrices from the plane z_first_mm to the camera pupil and to each lens.
 
-    lenses: (rail position mm, focal mm, decentre mm) in light order. The pupil decentre is folded
-    in so the returned matrix gives ray heights relative to the pupil centre.
+    lenses: (rail position mm, focal mm, decentre mm) in light order. The decentres are folded in
+    so the matrices give ray heights relative to the pupil centre and to each lens's own axis.
     """
     matrix = np.eye(3)
     z = z_first_mm
+    at_lenses = []
     for z_lens, focal, decentre in lenses:
-        matrix = thin_lens(focal, decentre) @ propagation(z_lens - z) @ matrix
+        matrix = propagation(z_lens - z) @ matrix
+        at_lens = matrix.copy()
+        at_lens[0, 2] -= decentre
+        at_lenses.append(at_lens)
+        matrix = thin_lens(focal, decentre) @ matrix
         z = z_lens
     matrix = propagation(z_pupil_mm - z) @ matrix
     matrix[0, 2] -= pupil_decentre_mm
-    return matrix
+    return matrix, at_lenses
+
+
+def at_object(matrix: np.ndarray, dz_mm: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Rows (a, b, c) of matrix @ T(-dz): the object moved dz towards the first lens."""
+    a, b, c = matrix[0]
+    return a, b - a * dz_mm, c
 
 
 def chief_ray_exit(
@@ -104,22 +115,32 @@ def chief_ray_exit(
     axis towards the first lens (a tilted screen). Returns (u_exit rad, vergence 1/mm): the
     vergence du/dy of the bundle at the pupil is zero when the point is imaged at infinity.
     """
-    a, b, c = matrix[0]
-    d, e, f = matrix[1]
-    b_point = b - a * dz_mm  # object-side propagation shortened by dz: P @ T(-dz)
-    e_point = e - d * dz_mm
+    a, b_point, c = at_object(matrix, dz_mm)
+    d, e_point, f = at_object(matrix[1:], dz_mm)
     u0 = -(a * y0_mm + c) / b_point
     return d * y0_mm + e_point * u0 + f, e_point / b_point
 
 
 def exit_to_object_height(matrix: np.ndarray, u_exit: np.ndarray, dz_mm: np.ndarray) -> np.ndarray:
     """Inverse of chief_ray_exit: the object height whose chief ray leaves at u_exit."""
-    a, b, c = matrix[0]
-    d, e, f = matrix[1]
-    b_point = b - a * dz_mm
-    e_point = e - d * dz_mm
+    a, b_point, c = at_object(matrix, dz_mm)
+    d, e_point, f = at_object(matrix[1:], dz_mm)
     slope = d - e_point * a / b_point
     return (u_exit - f + e_point * c / b_point) / slope
+
+
+def ray_heights(
+    to_pupil: np.ndarray,
+    at_lens: np.ndarray,
+    y0_mm: np.ndarray,
+    dz_mm: np.ndarray,
+    pupil_mm: np.ndarray,
+) -> np.ndarray:
+    """Heights (N, S) on a lens, from its axis, of the rays from y0 (N,) to pupil heights (S,)."""
+    a, b, c = at_object(to_pupil, dz_mm)
+    u0 = (pupil_mm[None, :] - (a * y0_mm + c)[:, None]) / np.atleast_1d(b)[:, None]
+    la, lb, lc = at_object(at_lens, dz_mm)
+    return (la * y0_mm + lc)[:, None] + np.atleast_1d(lb)[:, None] * u0
 
 
 def optimal_camera_gap_mm(

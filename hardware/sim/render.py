@@ -1,8 +1,8 @@
 """The twin's camera image: dense (remap + blur) and sparse (exact per-pixel PSF) rendering, sensor.
 
 Dense path: the whole display frame (radiance) is warped with cv2.remap maps camera pixel -> screen
-pixel, scaled by each camera pixel's area on the screen, blurred with the field-dependent spot (two
-Gaussian blurs blended by field), then turned into electrons and DN.
+pixel, scaled by each camera pixel's area on the screen and by vignetting, blurred with the
+field-dependent spot (two Gaussian blurs blended by field), then turned into electrons and DN.
 Sparse path (few lit pixels): every lit screen pixel is rendered exactly as its box footprint
 (the pixel's square mapped into the camera) convolved with the local Gaussian spot, integrated
 over each camera pixel in closed form, so its centroid is where the truth map says.
@@ -55,7 +55,12 @@ def dense_maps(model: FacilityModel) -> DenseMaps:
     )
     dxdr, dxdc = np.gradient(map_x)
     dydr, dydc = np.gradient(map_y)
-    area = np.abs(dxdc * dydr - dxdr * dydc).astype(np.float32)
+    area = np.abs(dxdc * dydr - dxdr * dydc)
+    # vignetting: the share of the pupil each seen screen point fills, smooth over the field
+    transmission = model.transmission(coarse_screen).reshape(len(rows), len(cols))
+    if np.any(transmission < 1.0):
+        area *= RectBivariateSpline(rows, cols, transmission, kx=1, ky=1)(fine_r, fine_c)
+    area = area.astype(np.float32)
     # field-dependent spot: sigma at every coarse node from the screen point it sees
     _, vergence = model.screen_to_exit(coarse_screen)
     sigma = model.spot_sigma_px(coarse_cam, vergence).reshape(len(rows), len(cols))
@@ -125,6 +130,7 @@ def _sparse_footprints(
     width = np.sqrt(edge_u**2 + edge_v**2)
     _, vergence = model.screen_to_exit(xy_screen_px)
     sigma = model.spot_sigma_px(centre, vergence)
+    rate_e_per_us = rate_e_per_us * model.transmission(xy_screen_px)
     reach = int(np.ceil(np.max(width.max(axis=1) / 2.0 + 4.5 * sigma))) + 1
     steps = np.arange(-reach, reach + 1)
     base = np.rint(centre).astype(np.int64)

@@ -52,6 +52,11 @@ def spot_sigma_px(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
     return model.spot_sigma_px(model.screen_to_camera(points), vergence)
 
 
+def transmission(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
+    """Share of the camera pupil each screen point's light reaches (1: no vignetting)."""
+    return _twin(bench).model().transmission(_points(xy_screen_px, "xy_screen_px"))
+
+
 def hidden_errors(bench: Bench) -> dict:
     """The drawn facility errors, in JSON-friendly form (degrees, mm, arcsec per deg C)."""
     e = _twin(bench)._errors

@@ -105,3 +105,25 @@ def test_dense_and_sparse_paths_agree_on_flux():
     rows, cols = np.nonzero(sparse > sparse.max() / 2)
     rows_d, cols_d = np.nonzero(dense > dense.max() / 2)
     assert abs(rows.mean() - rows_d.mean()) < 0.2 and abs(cols.mean() - cols_d.mean()) < 0.2
+
+
+def test_vignetting_dims_the_field_edge_when_the_camera_leaves_its_pupil_position(sim_bench):
+    """Section 4.2: off its optimal s_cam the camera pupil is no longer filled at the field edge."""
+    points = np.array([[1755, 80], [960, 640]])  # 30 px from a sensor corner, and the centre
+    dark = sim_bench.camera.preset.noise.dark_level_dn
+    sim_bench.camera.set_exposure(4000.0)
+    assert np.all(truth.transmission(sim_bench, points.astype(float)) == 1.0)
+
+    def fluxes():
+        sim_bench.display.show(lit_frame(sim_bench, points))
+        where = np.rint(truth.screen_to_camera(sim_bench, points.astype(float))).astype(int)
+        data = sum(sim_bench.camera.grab().data.astype(np.float64) - dark for _ in range(2))
+        return np.array([data[y - 18 : y + 19, x - 18 : x + 19].sum() for x, y in where])
+
+    before = fluxes()
+    sim_bench.stages["camera"].move_by(25.0)
+    sim_bench.stages["camera"].wait()
+    passed = truth.transmission(sim_bench, points.astype(float))
+    assert passed[0] < 0.95 and passed[1] == 1.0
+    ratio = fluxes() / before
+    assert ratio == pytest.approx(passed, rel=0.02)
