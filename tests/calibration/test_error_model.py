@@ -140,3 +140,15 @@ def test_polynomial_refuses_wrong_coefficient_count():
 def test_fit_refuses_too_few_points_with_the_fix():
     with pytest.raises(RetinaError, match="lower the degree"):
         fit_polynomial(grid_los(3), grid_los(3), degree=5)
+
+
+def test_grid_evaluation_equals_pointwise_evaluation():
+    los_s = grid_los(25)
+    model, _ = fit_error_model(los_s, SyntheticFacility().forward(los_s), degree=6)
+    x, y = np.linspace(-0.12, 0.12, 31), np.linspace(-0.09, 0.08, 17)
+    gx, gy = np.meshgrid(x, y)
+    pointwise = model.forward(np.column_stack([gx.ravel(), gy.ravel()])).reshape(17, 31, 2)
+    assert np.allclose(model.forward_on_grid(x, y), pointwise, rtol=0, atol=1e-14)
+    homography = fit_homography_model(los_s, SyntheticFacility().forward(los_s))
+    expected = homography.forward(np.column_stack([gx.ravel(), gy.ravel()])).reshape(17, 31, 2)
+    assert np.allclose(homography.forward_on_grid(x, y), expected)

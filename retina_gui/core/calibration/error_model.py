@@ -73,6 +73,17 @@ class Polynomial2D:
                 )
         return out
 
+    def on_grid(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """The map on the tensor grid x (nx,) by y (ny,), as (ny, nx, 2): two small products
+        of 1-D Legendre Vandermonde matrices instead of nx * ny evaluations."""
+        xn = (np.asarray(x, dtype=float) - self.centre[0]) / self.scale[0]
+        yn = (np.asarray(y, dtype=float) - self.centre[1]) / self.scale[1]
+        vx, vy = legendre.legvander(xn, self.degree), legendre.legvander(yn, self.degree)
+        i, j = term_exponents(self.degree)
+        grid = np.zeros((self.degree + 1, self.degree + 1, 2))
+        grid[i, j] = self.coefficients
+        return np.stack([vy @ grid[:, :, axis].T @ vx.T for axis in range(2)], axis=-1)
+
     def to_dict(self) -> dict:
         return {
             "basis": "legendre",
@@ -188,6 +199,10 @@ class PolynomialErrorModel:
         """l_s = D^-1(l_f,d)."""
         return self.inverse_map(los_camera)
 
+    def forward_on_grid(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """D on the tensor grid of screen LoS components x (nx,) and y (ny,): (ny, nx, 2)."""
+        return self.forward_map.on_grid(x, y)
+
     def to_dict(self) -> dict:
         return {
             "kind": self.kind,
@@ -212,6 +227,12 @@ class HomographyErrorModel:
     def inverse(self, los_camera: ArrayLike) -> NDArray[np.float64]:
         points = as_points(los_camera, "camera LoS").reshape(-1, 1, 2)
         return cv2.perspectiveTransform(points, np.linalg.inv(self.matrix)).reshape(-1, 2)
+
+    def forward_on_grid(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """D on the tensor grid of screen LoS components x (nx,) and y (ny,): (ny, nx, 2)."""
+        gx, gy = np.meshgrid(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        flat = self.forward(np.column_stack([gx.ravel(), gy.ravel()]))
+        return flat.reshape(gx.shape + (2,))
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "matrix": self.matrix.tolist()}

@@ -30,11 +30,12 @@ def pixelic_points(calibration: Calibration, targets_px: ArrayLike) -> NDArray[n
 def upstream_maps(calibration: Calibration) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Float maps (map_x, map_y) of shape (height, width): where each output pixel samples."""
     screen = calibration.screen
-    ys, xs = np.mgrid[0 : screen.height, 0 : screen.width]
-    q = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64)
-    p = screen.pixels(calibration.model.forward(screen.los(q)))
-    shape = (screen.height, screen.width)
-    return p[:, 0].reshape(shape).astype(np.float32), p[:, 1].reshape(shape).astype(np.float32)
+    # K_s is diagonal: the screen LoSes of the pixel grid form a tensor grid
+    los_x = (np.arange(screen.width) - screen.centre_px[0]) / screen.focal_px
+    los_y = (np.arange(screen.height) - screen.centre_px[1]) / screen.focal_px
+    seen = calibration.model.forward_on_grid(los_x, los_y)
+    p = seen * screen.focal_px + screen.centre_px
+    return p[:, :, 0].astype(np.float32), p[:, :, 1].astype(np.float32)
 
 
 class PixelicCompensator:
