@@ -15,6 +15,9 @@ What it models (see hardware.sim.facility for the geometric chain, hardware.sim.
   distortion (several screen pixels at the corners), stage placement error (a fraction of a mm),
   a thermal LoS drift of a few arcsec per deg C, a small residual of the camera's intrinsics
   (< 0.1 px effect) and of the display's gamma;
+- vignetting: rays from each screen point to samples of the camera pupil must pass both lenses
+  within their radii (paper section 4.2); the design fills the pupil, misplaced stages dim the
+  field edge;
 - the camera: field-dependent Gaussian spot from the preset's spot table (the paper's final
   design) plus defocus from stage errors, shot and read noise, dark level, full well, gain and
   exposure, ADC quantisation. Few lit pixels are rendered exactly (sparse path), whole frames by

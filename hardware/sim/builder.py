@@ -143,7 +143,6 @@ class SimBuilder:
                 self.noise_rng,
                 d.radiometry.gamma,
                 self.peak_rate,
-                reference_celsius=20.0,
                 sparse_limit=self.sparse_limit,
             )
             return SimCamera(display=d, twin=self.twin, **settings)
@@ -158,10 +157,7 @@ class SimBuilder:
 
     def connect(self, stages: dict[str, Stage], probe: TemperatureProbe) -> dict:
         """Attach the opened stages and probe to the twin; the settings the Bench reports."""
-        self.twin.stages = dict(stages)
-        if isinstance(probe, SimProbe):
-            self.twin.true_celsius = probe.true_celsius
-            self.twin.set_reference_celsius(probe.true_celsius(0.0))
+        self.twin.attach(stages, probe.true_celsius if isinstance(probe, SimProbe) else None)
         return {
             "simulated": True,
             "seed": self.ctx.seed,

@@ -14,6 +14,8 @@ from hardware.sim.clock import SimClock
 from hardware.sim.facility import DisplayGeometry, FacilityErrors, FacilityModel, FacilityState
 from hardware.sim.render import DenseMaps, SensorModel, dense_maps, render_dense, render_sparse
 
+DEFAULT_CELSIUS = 20.0  # the room, when the probe is not simulated
+
 
 class SimTwin:
     """The facility behind the simulated devices. Its hidden errors are private; see sim.truth."""
@@ -28,7 +30,6 @@ class SimTwin:
         noise_rng: np.random.Generator,
         nominal_gamma: float,
         peak_rate_e_per_us: float,
-        reference_celsius: float,
         sparse_limit: int,
     ) -> None:
         self.display, self.optics, self.camera, self.clock = display, optics_spec, camera, clock
@@ -36,22 +37,27 @@ class SimTwin:
         self._sensor = SensorModel(camera.noise, camera.bit_depth, noise_rng)
         self._true_gamma = nominal_gamma + errors.gamma_offset
         self._peak_rate = peak_rate_e_per_us
-        self._reference_celsius = reference_celsius
         self.sparse_limit = sparse_limit
         self.stages: dict[str, Stage] = {}
-        self.true_celsius: Callable[[float], float] = lambda t: reference_celsius
+        self._reference_celsius = DEFAULT_CELSIUS
+        self._true_celsius: Callable[[float], float] = lambda t: DEFAULT_CELSIUS
         self._model: FacilityModel | None = None
         self._maps: tuple[FacilityState, DenseMaps] | None = None
         self._lock = threading.RLock()
 
-    def set_reference_celsius(self, celsius: float) -> None:
-        """The temperature at which the thermal LoS drift is zero."""
-        self._reference_celsius = celsius
+    def attach(
+        self, stages: dict[str, Stage], true_celsius: Callable[[float], float] | None
+    ) -> None:
+        """Follow these stages and this temperature history (the drift is zero at its start)."""
+        self.stages = dict(stages)
+        if true_celsius is not None:
+            self._true_celsius = true_celsius
+            self._reference_celsius = true_celsius(0.0)
         self._model = None
 
     def state(self) -> FacilityState:
         positions = tuple((role, float(stage.position_mm)) for role, stage in self.stages.items())
-        return FacilityState(positions, round(self.true_celsius(self.clock.now()), 2))
+        return FacilityState(positions, round(self._true_celsius(self.clock.now()), 2))
 
     def model(self) -> FacilityModel:
         """The exact map of the current state (rebuilt when a stage or the temperature moved)."""
