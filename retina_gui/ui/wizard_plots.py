@@ -1,0 +1,187 @@
+"""Error plots of the calibration wizard and the compensation panel (paper section 5.2 figures).
+
+An angular-error PDF/CDF with the camera and screen IFoV lines, a 2-D pixel-error scatter with the
+camera pixel and the screen pixel (as the camera sees it) drawn as boxes, and a frame view with
+point overlays. Images are shown decimated: a panel never pushes a full frame per update.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pyqtgraph as pg
+from numpy.typing import NDArray
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QWidget
+
+from retina_gui.core.calibration.statistics import distribution
+
+CAMERA_PEN = pg.mkPen((214, 39, 40), width=2, style=Qt.PenStyle.DashLine)
+SCREEN_PEN = pg.mkPen((148, 103, 189), width=2, style=Qt.PenStyle.DashLine)
+THUMBNAIL_WIDTH = 640
+
+
+def thumbnail(frame: NDArray, width: int = THUMBNAIL_WIDTH) -> tuple[NDArray, float]:
+    """An area-averaged copy of `frame` at most `width` px wide, and its scale (thumb / frame)."""
+    frame = np.asarray(frame, dtype=np.float32)
+    scale = min(1.0, width / frame.shape[1])
+    if scale == 1.0:
+        return frame, 1.0
+    size = (round(frame.shape[1] * scale), round(frame.shape[0] * scale))
+    return cv2.resize(frame, size, interpolation=cv2.INTER_AREA), scale
+
+
+class FrameView(pg.PlotWidget):
+    """A frame (decimated) in image coordinates (y down) with scatter overlays in frame px."""
+
+    def __init__(self, title: str = "", parent: QWidget | None = None):
+        super().__init__(parent=parent, title=title)
+        self.image = pg.ImageItem(axisOrder="row-major")
+        self.addItem(self.image)
+        self.invertY(True)
+        self.setAspectLocked(True)
+        self.overlays: dict[str, pg.PlotCurveItem] = {}
+        self.marker_counts: dict[str, int] = {}
+        self.legend = self.addLegend(offset=(5, 5))
+
+    def show_frame(self, frame: NDArray, stretch: str = "linear") -> None:
+        """Show `frame` (full resolution coordinates kept); stretch 'sqrt' lifts faint points."""
+        small, scale = thumbnail(frame)
+        if stretch == "sqrt":
+            small = np.sqrt(np.clip(small - np.percentile(small, 5), 0, None))
+        high = float(np.percentile(small, 99.95)) or 1.0
+        self.image.setImage(small, levels=(float(small.min()), high))
+        self.image.setRect(0, 0, small.shape[1] / scale, small.shape[0] / scale)
+
+    def overlay(self, name: str, xy_px: NDArray, colour, symbol: str = "o", size: float = 9.0):
+        """Markers at frame pixels `xy_px` under legend `name` (replaces the previous ones).
+
+        Markers are line segments of one curve (`marker_segments`), so thousands of them cost
+        one path, not one graphics item each.
+        """
+        if name not in self.overlays:
+            item = pg.PlotCurveItem(pen=pg.mkPen(colour, width=1.5), name=name)
+            self.addItem(item)
+            self.legend.addItem(item, name)
+            self.overlays[name] = item
+        xy = np.asarray(xy_px, dtype=float).reshape(-1, 2)
+        self.marker_counts[name] = len(xy)
+        x, y = marker_segments(xy, size, symbol)
+        self.overlays[name].setData(x, y, connect="pairs")
+
+
+def marker_segments(xy: NDArray, size: float, symbol: str) -> tuple[NDArray, NDArray]:
+    """Segment end points (x, y, paired) drawing a box ('o'), a cross ('x') or a plus ('+')."""
+    h = size / 2
+    shapes = {
+        "o": [(-h, -h, h, -h), (h, -h, h, h), (h, h, -h, h), (-h, h, -h, -h)],
+        "x": [(-h, -h, h, h), (-h, h, h, -h)],
+        "+": [(-h, 0, h, 0), (0, -h, 0, h)],
+    }
+    segments = np.asarray(shapes[symbol], dtype=float)  # (k, 4): x0, y0, x1, y1
+    ends = segments.reshape(-1, 2, 2)  # (k, 2 ends, xy)
+    points = xy[:, None, None, :] + ends[None]  # (n, k, 2, 2)
+    return points[..., 0].ravel(), points[..., 1].ravel()
+
+
+class ErrorDistributionPlot(pg.PlotWidget):
+    """PDF (bars) and CDF (line, right scale 0-1) of angular errors, with the IFoV lines."""
+
+    def __init__(self, title: str = "angular error", parent: QWidget | None = None):
+        super().__init__(parent=parent, title=title)
+        self.setLabel("bottom", "error", units="arcsec")
+        self.setLabel("left", "PDF")
+        self.legend = self.addLegend(offset=(-5, 5))
+        self.cdf_box = pg.ViewBox()
+        self.showAxis("right")
+        self.scene().addItem(self.cdf_box)
+        self.getAxis("right").linkToView(self.cdf_box)
+        self.getAxis("right").setLabel("CDF")
+        self.cdf_box.setXLink(self.getPlotItem())
+        self.cdf_box.setYRange(0, 1.02)
+        self.getPlotItem().vb.sigResized.connect(self._sync_views)
+        self.curves: list = []
+
+    def _sync_views(self) -> None:
+        self.cdf_box.setGeometry(self.getPlotItem().vb.sceneBoundingRect())
+
+    def show_errors(
+        self,
+        series: dict[str, NDArray],
+        camera_ifov_arcsec: float | None = None,
+        screen_ifov_arcsec: float | None = None,
+    ) -> None:
+        """One PDF/CDF per named error set, on shared bins."""
+        self.clear()
+        for item in self.curves:
+            self.cdf_box.removeItem(item)
+        self.curves = []
+        colours = [(31, 119, 180), (44, 160, 44), (255, 127, 14)]
+        top = max(float(np.max(values)) for values in series.values())
+        edges = np.linspace(0, top * 1.02 or 1.0, 41)
+        for (name, values), colour in zip(series.items(), colours, strict=False):
+            dist = distribution(np.clip(values, 0, edges[-1]), bins=edges)
+            self.addItem(
+                pg.PlotDataItem(
+                    dist.edges,
+                    dist.pdf,
+                    stepMode="center",
+                    fillLevel=0,
+                    brush=(*colour, 70),
+                    pen=pg.mkPen(colour),
+                    name=f"{name} PDF",
+                )
+            )
+            cdf = pg.PlotDataItem(dist.edges[1:], dist.cdf, pen=pg.mkPen(colour, width=2))
+            self.cdf_box.addItem(cdf)
+            self.curves.append(cdf)
+            self.legend.addItem(cdf, f"{name} CDF")
+        for ifov, pen, label in (
+            (camera_ifov_arcsec, CAMERA_PEN, "camera IFoV"),
+            (screen_ifov_arcsec, SCREEN_PEN, "screen IFoV"),
+        ):
+            if ifov is not None:
+                line = pg.InfiniteLine(ifov, angle=90, pen=pen, label=f"{label} {ifov:.1f}″")
+                line.label.setPosition(0.9)
+                self.addItem(line)
+        self._sync_views()
+
+
+class PixelErrorPlot(pg.PlotWidget):
+    """2-D PDF of pixel errors (camera px) with the camera pixel and the screen pixel as boxes."""
+
+    BINS = 41
+
+    def __init__(self, title: str = "2-D pixel error PDF", parent: QWidget | None = None):
+        super().__init__(parent=parent, title=title)
+        self.setLabel("bottom", "x error", units="px")
+        self.setLabel("left", "y error", units="px")
+        self.setAspectLocked(True)
+        self.legend = self.addLegend(offset=(5, 5))
+        self.image = pg.ImageItem(axisOrder="row-major")
+        self.image.setColorMap(pg.colormap.get("viridis"))
+
+    def show_errors(self, error_px: NDArray, screen_pixel_px: float | None = None) -> None:
+        """Histogram of (dx, dy); boxes of one camera pixel and of one screen pixel (camera px)."""
+        self.clear()
+        self.legend.clear()
+        error = np.asarray(error_px, dtype=float).reshape(-1, 2)
+        reach = max(
+            float(np.percentile(np.abs(error), 99.5)) if len(error) else 0.0,
+            (screen_pixel_px or 1.0) / 2,
+        )
+        reach *= 1.15
+        edges = np.linspace(-reach, reach, self.BINS + 1)
+        density, _, _ = np.histogram2d(error[:, 1], error[:, 0], bins=(edges, edges), density=True)
+        self.image.setImage(density, levels=(0, float(density.max()) or 1.0))
+        self.image.setRect(-reach, -reach, 2 * reach, 2 * reach)
+        self.addItem(self.image)
+        for side, pen, label in (
+            (1.0, CAMERA_PEN, "camera pixel"),
+            (screen_pixel_px, SCREEN_PEN, "screen pixel"),
+        ):
+            if side is not None:
+                h = side / 2
+                box = pg.PlotDataItem([-h, h, h, -h, -h], [-h, -h, h, h, -h], pen=pen, name=label)
+                self.addItem(box)
+        self.setRange(xRange=(-reach, reach), yRange=(-reach, reach))

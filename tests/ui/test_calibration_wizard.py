@@ -1,0 +1,158 @@
+"""The calibration wizard on the simulated bench: a full run to a saved file, cancel and resume."""
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QWizard
+
+from retina_gui.core.calibration.calibration_file import load_calibration
+from retina_gui.core.calibration.intrinsics import save_opencv_intrinsics
+from retina_gui.ui.calibration_wizard import CalibrationPanel
+from retina_gui.ui.workbench import Workbench
+
+STALL_LIMIT_S = 0.2
+PAPER_RESIDUAL_P99_ARCSEC = 5.0  # section 5.2: > 99 % of the points below 5 arcsec
+SUBPIXEL_P99_ARCSEC = 6.0  # section 5.3 gives 8 arcsec; the simulated bench does better
+
+
+class Heartbeat:
+    """A 10 ms timer; the longest gap between its beats bounds any stall of the event loop."""
+
+    def __init__(self):
+        self.beats = []
+        self.timer = QTimer()
+        self.timer.setInterval(10)
+        self.timer.timeout.connect(lambda: self.beats.append(time.monotonic()))
+        self.timer.start()
+
+    def longest_gap_s(self) -> float:
+        return max(b - a for a, b in zip(self.beats, self.beats[1:], strict=False))
+
+
+@pytest.fixture
+def panel(qtbot, sim_bench):
+    panel = CalibrationPanel(Workbench(sim_bench, "sim", 1))
+    qtbot.addWidget(panel)
+    panel.resize(1300, 850)
+    panel.show()
+    qtbot.waitExposed(panel)
+    yield panel
+    panel.shutdown()
+
+
+def captured(session: Path) -> int:
+    return sum(1 for p in session.glob("*.npz") if not p.name.endswith(".frame.npz"))
+
+
+def go_to_acquisition(panel, qtbot, session: Path, split: int) -> None:
+    wizard = panel.wizard
+    qtbot.waitUntil(panel.page("intrinsics").isComplete)
+    wizard.next()
+    patterns = panel.page("patterns")
+    patterns.split.setValue(split)
+    qtbot.waitUntil(lambda: patterns.counts.text().startswith(f"{split * split} patterns"))
+    wizard.next()
+    assert wizard.currentPage() is panel.page("acquisition")
+    panel.page("acquisition").session.setText(str(session))
+
+
+def fit_from_acquisition(panel, qtbot):
+    wizard = panel.wizard
+    wizard.next()
+    review = panel.page("review")
+    qtbot.waitUntil(review.isComplete, timeout=30000)
+    wizard.next()
+    qtbot.waitUntil(panel.page("fit").isComplete, timeout=30000)
+    return panel.state.run.calibration
+
+
+def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_path):
+    heartbeat = Heartbeat()
+    session = tmp_path / "session"
+    go_to_acquisition(panel, qtbot, session, split=2)
+    acquisition = panel.page("acquisition")
+    acquisition.start_button.click()
+    qtbot.waitUntil(acquisition.isComplete, timeout=60000)
+    assert captured(session) == 4 and len(list(session.glob("*.frame.npz"))) == 4
+    assert acquisition.view.image.image is not None  # the live thumbnail showed a frame
+    fit_from_acquisition(panel, qtbot)
+    review = panel.page("review")
+    assert "matched dots" in review.counts.text()
+    assert review.view.marker_counts["matched"] > 1000
+    panel.wizard.next()
+    validation = panel.page("validation")
+    validation.points.setValue(1000)
+    validation.validate_button.click()
+    qtbot.waitUntil(lambda: len(panel.state.validations) == 2, timeout=60000)
+    panel.wizard.next()
+    save = panel.page("save")
+    default = Path(save.path.text())
+    assert default.parent == session and default.name.startswith("calibration-sim-seed1-")
+    with qtbot.waitSignal(panel.saved, timeout=5000) as saved:
+        panel.wizard.button(QWizard.WizardButton.FinishButton).click()
+    path = Path(saved.args[0])
+    assert path == default and panel.workbench.calibration is not None
+    assert heartbeat.longest_gap_s() < STALL_LIMIT_S
+
+    calibration = load_calibration(path)
+    stats = calibration.statistics
+    assert stats["residual_arcsec"]["p99"] <= PAPER_RESIDUAL_P99_ARCSEC
+    assert stats["points"] > 4000
+    validation_stats = stats["validation"]
+    assert validation_stats["subpixel"]["error_arcsec"]["p99"] <= SUBPIXEL_P99_ARCSEC
+    assert validation_stats["pixelic"]["error_arcsec"]["p99"] <= stats["screen_ifov_arcsec"]
+    assert calibration.metadata["seed"] == 1 and calibration.metadata["bench"] == "sim"
+    assert json.loads(path.read_text())["format_version"] == 1
+
+
+def test_cancelled_acquisition_resumes_without_acquiring_again(panel, qtbot, tmp_path):
+    session = tmp_path / "session"
+    go_to_acquisition(panel, qtbot, session, split=3)
+    acquisition = panel.page("acquisition")
+    acquisition.start_button.click()
+    qtbot.waitUntil(lambda: captured(session) >= 2, timeout=30000)
+    acquisition.cancel_button.click()
+    qtbot.waitUntil(lambda: not acquisition.running, timeout=30000)
+    assert not acquisition.isComplete()
+    assert "cancelled" in acquisition.message.text()
+    first = captured(session)
+    assert 2 <= first < 9
+
+    acquisition.start_button.click()  # the same session directory: resume
+    qtbot.waitUntil(acquisition.isComplete, timeout=60000)
+    assert panel.state.loaded_from_session == first
+    assert panel.state.acquired_this_run == 9 - first
+    calibration = fit_from_acquisition(panel, qtbot)
+    assert calibration.statistics["residual_arcsec"]["p99"] <= PAPER_RESIDUAL_P99_ARCSEC
+    assert calibration.metadata["patterns"] == 9
+
+
+def test_pause_holds_the_acquisition_until_resumed(panel, qtbot, tmp_path):
+    session = tmp_path / "session"
+    go_to_acquisition(panel, qtbot, session, split=2)
+    acquisition = panel.page("acquisition")
+    acquisition.start_button.click()
+    acquisition.pause_button.click()
+    qtbot.waitUntil(lambda: "paused" in panel.progress.label.text(), timeout=30000)
+    held = captured(session)
+    assert held < 4
+    qtbot.wait(300)  # paused: nothing more is acquired meanwhile
+    assert captured(session) == held
+    acquisition.pause_button.click()
+    qtbot.waitUntil(acquisition.isComplete, timeout=60000)
+    assert captured(session) == 4
+
+
+def test_opencv_intrinsics_file_is_checked(panel, sim_bench, tmp_path):
+    page = panel.page("intrinsics")
+    page.opencv.setChecked(True)
+    page.path.setText(str(tmp_path / "missing.yaml"))
+    assert not page.isComplete() and "does not exist" in page.message.text()
+    path = save_opencv_intrinsics(sim_bench.camera.intrinsics, tmp_path / "camera.yaml")
+    page.path.setText(str(path))
+    assert page.isComplete() and "7246.4" in page.summary.text()
+    assert page.validatePage() and panel.state.intrinsics is not None
+    assert panel.state.intrinsics_source.startswith("OpenCV file")
