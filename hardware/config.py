@@ -88,14 +88,20 @@ class Section:
             return Section(self.path, self._child(key), default)
         return Section(self.path, self._child(key), self.data[key])
 
+    def _lookup(self, key: str, default: Any) -> tuple[bool, Any]:
+        """(present, value or default); a missing required key raises."""
+        self._used.add(key)
+        if key in self.data:
+            return True, self.data[key]
+        if default is REQUIRED:
+            raise self._fail(key, "missing; add it")
+        return False, default
+
     def get(self, key: str, kind: type | tuple, default: Any = REQUIRED, check=None) -> Any:
         """The value of key, converted to kind; check(value) -> problem text or None."""
-        self._used.add(key)
-        if key not in self.data:
-            if default is REQUIRED:
-                raise self._fail(key, "missing; add it")
-            return default
-        value = self.data[key]
+        present, value = self._lookup(key, default)
+        if not present:
+            return value
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
@@ -109,12 +115,9 @@ class Section:
         return value
 
     def floats(self, key: str, length: int | None = None, default: Any = REQUIRED) -> tuple:
-        self._used.add(key)
-        if key not in self.data:
-            if default is REQUIRED:
-                raise self._fail(key, "missing; add it")
-            return default
-        value = self.data[key]
+        present, value = self._lookup(key, default)
+        if not present:
+            return value
         ok = isinstance(value, list) and all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
             for v in value

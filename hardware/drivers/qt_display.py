@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from hardware.base import DeviceNotFoundError, HardwareError, RadiometricCurve
-from hardware.checks import check_display_frame
+from hardware.base import DeviceNotFoundError
+from hardware.display_base import DisplayBase
 
 
 @functools.cache
@@ -59,7 +59,7 @@ def _choose_screen(app: Any, screen: str | int) -> Any:
     )
 
 
-class QtDisplay:
+class QtDisplay(DisplayBase):
     def __init__(
         self,
         name: str,
@@ -82,41 +82,25 @@ class QtDisplay:
                 f"pixels, the microdisplay is {width}x{height}; refusing to show a scaled image. "
                 "Choose the microdisplay's screen or set its native mode in the OS display settings"
             )
-        self.name, self.width, self.height = name, width, height
-        self.pixel_pitch_mm, self.bit_depth = pixel_pitch_mm, bit_depth
-        self.radiometry = RadiometricCurve(nominal_gamma, bit_depth)
-        self.frame_counter = 0
-        self._format = (
-            qt_gui.QImage.Format.Format_Grayscale8
-            if bit_depth <= 8
-            else qt_gui.QImage.Format.Format_Grayscale16
-        )
+        super().__init__(name, width, height, pixel_pitch_mm, bit_depth, nominal_gamma)
+        grey = qt_gui.QImage.Format
+        self._format = grey.Format_Grayscale8 if bit_depth <= 8 else grey.Format_Grayscale16
         self._ratio, self._qt_gui = ratio, qt_gui
-        self._frame = np.zeros((height, width), np.uint8 if bit_depth <= 8 else np.uint16)
         self._window = frame_window()
         self._window.setGeometry(chosen.geometry())
         self._window.showFullScreen()
         handle = self._window.windowHandle()
         if handle is not None:
             handle.setScreen(chosen)
-        self._closed = False
         self.show(self._frame)
 
-    def show(self, frame: np.ndarray) -> None:
-        if self._closed:
-            raise HardwareError(f"display '{self.name}' is closed; open the bench again")
-        check_display_frame(frame, self.name, self.width, self.height, self.bit_depth)
-        self._frame = np.ascontiguousarray(frame).copy()
+    def _present(self, frame: np.ndarray) -> None:
         image = self._qt_gui.QImage(
-            self._frame.data, self.width, self.height, self._frame.strides[0], self._format
+            frame.data, self.width, self.height, frame.strides[0], self._format
         ).copy()  # owns its pixels
-        image.setDevicePixelRatio(self._ratio)
+        image.setDevicePixelRatio(self._ratio)  # drawn unscaled: one frame pixel per device pixel
         self._window.image = image
         self._window.frame_ready.emit()
-        self.frame_counter += 1
-
-    def current_frame(self) -> np.ndarray:
-        return self._frame.copy()
 
     def rendered(self) -> np.ndarray:
         """What the window draws, read back in device pixels (call from the GUI thread)."""
@@ -130,4 +114,4 @@ class QtDisplay:
         if not self._closed:
             self._window.close()
             self._window.deleteLater()
-            self._closed = True
+        super().close()
