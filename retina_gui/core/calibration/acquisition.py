@@ -83,6 +83,13 @@ def auto_expose(
         full_scale = (1 << frame.bit_depth) - 1
         spots = detect_spots(frame.data)
         if len(spots) == 0:
+            blended = int(np.sum(spots.rejected_reason == "merged"))
+            if blended:
+                raise RetinaError(
+                    f"no isolated spot in the camera frame, {blended} blended ones: the bench "
+                    "looks out of focus (check the stage positions) or the dots are too close "
+                    "(raise PatternSettings.min_spacing_camera_px)"
+                )
             raise RetinaError(
                 "no spot is visible in the camera: check that the display is on, the pattern is "
                 "in the camera's field of view and the camera is not capped"
