@@ -220,8 +220,8 @@ class LiveViewPanel(Panel):
             self.workbench.record("live", streaming=True)
         elif not on:
             self.timer.stop()
-            if camera.is_streaming:
-                camera.stop_stream()
+            if camera.is_streaming:  # stopping waits for the frame in flight: not on this thread
+                self.tasks.submit("stop live", lambda _progress: camera.stop_stream())
                 self.workbench.record("live", streaming=False)
 
     def grab_one(self) -> None:

@@ -32,7 +32,8 @@ def test_live_stream_shows_frames_on_a_throttled_timer(panel, qtbot):
     qtbot.waitUntil(lambda: panel.rate.text() != "— fps", timeout=5000)
     assert float(panel.rate.text().split()[0]) > 0
     panel.live_button.click()
-    assert not panel.workbench.bench.camera.is_streaming and not panel.timer.isActive()
+    assert not panel.timer.isActive()
+    qtbot.waitUntil(lambda: not panel.workbench.bench.camera.is_streaming, timeout=5000)
 
 
 def test_grabbed_dots_are_found_and_the_cursor_reads_the_pixel(panel, qtbot):
