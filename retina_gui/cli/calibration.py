@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     validate.add_argument("--bench", default="sim", help="profile name or .toml path")
     validate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
     validate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
-    validate.add_argument("--mode", choices=MODES, default="subpixel")
+    validate.add_argument("--mode", choices=MODES, default="subpixel", help="compensation")
     validate.add_argument("--points", type=int, default=2000, help="number of targets")
     validate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
     validate.add_argument("--report", type=Path, help="directory for PNG error figures")

@@ -106,6 +106,14 @@ def test_homography_model_cannot_follow_the_facility_distortion(runs):
     assert np.percentile(residual, 99) > 5 * run.calibration.statistics["residual_arcsec"]["p99"]
 
 
+def test_downstream_correction_of_an_uncompensated_display(runs):
+    bench, run = runs[SEEDS[0]]
+    stats = validate_bench(bench, run.calibration, "downstream", 400).statistics
+    print(f"seed {SEEDS[0]}: downstream {stats['points']} points {stats['error_arcsec']}")
+    assert stats["points"] > 300
+    assert stats["error_arcsec"]["p99"] <= 6.0
+
+
 def test_uncompensated_display_shows_the_facility_errors(runs):
     bench, run = runs[SEEDS[0]]
     stats = validate_bench(bench, run.calibration, "none", 300).statistics

@@ -2,8 +2,10 @@
 
 Targets at sub-pixel screen positions (intended LoS l = K_s^-1 p) are compensated upstream
 (pixelic: the nearest pixel of q = K_s D^-1(l); subpixel: the three-pixel split at q; none: the
-target's own nearest pixel), displayed and acquired. The error is measured on the acquired images:
-centroid -> camera LoS -> angle to the intended LoS, and the 2-D pixel error through the ideal K_f.
+target's own nearest pixel) or shown as they are and corrected downstream (downstream: the
+three-pixel split at p, centroids through D^-1), displayed and acquired. The error is measured
+on the acquired images: centroid -> camera LoS -> angle to the intended LoS, and the 2-D pixel
+error through the ideal K_f.
 """
 
 from __future__ import annotations
@@ -37,14 +39,19 @@ from retina_gui.core.calibration.pipeline import (
     match_captures,
     screen_ifov_arcsec,
 )
-from retina_gui.core.calibration.projection import camera_ifov_arcsec, camera_los
+from retina_gui.core.calibration.projection import (
+    camera_ifov_arcsec,
+    camera_los,
+    project_distorted,
+)
 from retina_gui.core.calibration.statistics import angular_error_arcsec, pixel_error, summary
+from retina_gui.core.compensation.downstream import downstream_los
 from retina_gui.core.compensation.pixelic import upstream_screen_px
 from retina_gui.core.compensation.radiometry import nominal_curve
 from retina_gui.core.compensation.subpixel import render_point_sources
 from retina_gui.core.errors import RetinaError
 
-MODES = ("pixelic", "subpixel", "none")
+MODES = ("pixelic", "subpixel", "downstream", "none")
 
 
 @dataclass(frozen=True)
@@ -77,8 +84,9 @@ def validation_frame(
     """The display frame of one validation pattern and the mask of targets it shows."""
     screen = calibration.screen
     curve = nominal_curve(bench.display)
-    if mode == "subpixel":
-        shown = upstream_screen_px(calibration, targets_px)
+    if mode in ("subpixel", "downstream"):
+        # downstream shows the scene as it is and corrects the centroids after acquisition
+        shown = targets_px if mode == "downstream" else upstream_screen_px(calibration, targets_px)
         return render_point_sources(shown, PATTERN_LEVEL, screen.width, screen.height, curve)
     shown = targets_px if mode == "none" else upstream_screen_px(calibration, targets_px)
     pixels = np.rint(shown)
@@ -86,6 +94,15 @@ def validation_frame(
     dtype = bench.display.current_frame().dtype
     level = int(curve.dn_for(PATTERN_LEVEL))
     return pattern_frame(pixels[drawn], screen.width, screen.height, level, dtype), drawn
+
+
+def expected_camera_px(calibration: Calibration, targets_px: NDArray, mode: str) -> NDArray:
+    """Where the targets should appear: at their intended LoS when compensated upstream, through
+    the fitted D when shown as they are (downstream and none)."""
+    screen, camera = calibration.screen, calibration.camera
+    if mode in ("downstream", "none"):
+        return project_distorted(calibration.model.forward(screen.los(targets_px)), camera)
+    return predicted_camera_px(targets_px, screen, camera)
 
 
 def validate_bench(
@@ -125,11 +142,14 @@ def validate_bench(
     matches = match_captures(
         shown_patterns,
         [capture.spots.xy_px for capture in captures],
-        [predicted_camera_px(p.dots_px, screen, camera) for p in shown_patterns],
+        [expected_camera_px(calibration, p.dots_px, mode) for p in shown_patterns],
         (camera.width, camera.height),
     )
     intended = screen.los(matches.dots_px)
-    seen = camera_los(matches.spots_px, camera)
+    if mode == "downstream":
+        seen = downstream_los(calibration, matches.spots_px)
+    else:
+        seen = camera_los(matches.spots_px, camera)
     error_arcsec = angular_error_arcsec(intended, seen)
     error_px = pixel_error(intended, seen, camera)
     statistics = {
