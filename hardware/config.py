@@ -20,6 +20,7 @@ else:  # pragma: no cover - Python 3.10
 
 FORMAT_VERSION = 1
 REQUIRED = object()
+KINDS = {"benches": "bench profile", "cameras": "camera preset"}
 # resources/ is shipped beside hardware/, in a checkout and in an installed wheel alike
 RESOURCES = Path(__file__).resolve().parents[1] / "resources"
 
@@ -35,7 +36,7 @@ def resource_file(folder: str, name_or_path: str) -> Path:
     if not shipped.is_file():
         known = ", ".join(shipped_names(folder)) or "none"
         raise ProfileError(
-            f"no {folder[:-1]} named '{name_or_path}' (shipped: {known}); "
+            f"no {KINDS.get(folder, folder)} named '{name_or_path}' (shipped: {known}); "
             "give one of these names or a path to a .toml file"
         )
     return shipped

@@ -48,7 +48,8 @@ class OpenCVCamera(CameraBase):
         self._ids = itertools.count(1)
         capture.set(cv2.CAP_PROP_FRAME_WIDTH, self.width)
         capture.set(cv2.CAP_PROP_FRAME_HEIGHT, self.height)
-        if self.bit_depth > 8:
+        if self.bit_depth > 8:  # raw 16-bit grey (V4L2 'Y16 '), not converted to 8-bit BGR
+            capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*"Y16 "))
             capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)
         capture.set(cv2.CAP_PROP_AUTO_EXPOSURE, AUTO_EXPOSURE_MANUAL)
         self._exposure_us = capture.get(cv2.CAP_PROP_EXPOSURE) * exposure_unit_us

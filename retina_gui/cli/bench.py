@@ -10,7 +10,7 @@ import numpy as np
 
 from hardware.base import ProfileError
 from hardware.config import shipped_names
-from hardware.profile import load_bench
+from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
 from retina_gui.cli import add_json_flag
 
@@ -23,6 +23,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     selftest.add_argument("--seed", type=int, default=None, help="simulated bench seed")
     add_json_flag(selftest)
     selftest.set_defaults(func=_selftest)
+    check = actions.add_parser("check", help="read and check a profile without opening devices")
+    check.add_argument("--bench", default="sim", help="profile name or .toml path")
+    add_json_flag(check)
+    check.set_defaults(func=lambda args: parse_profile(args.bench).summary())
     listing = actions.add_parser("list", help="shipped profiles, camera presets, USB devices")
     add_json_flag(listing)
     listing.set_defaults(func=_list)

@@ -111,6 +111,7 @@ class FakeCapture:
         cv2.CAP_PROP_FRAME_WIDTH,
         cv2.CAP_PROP_FRAME_HEIGHT,
         cv2.CAP_PROP_CONVERT_RGB,
+        cv2.CAP_PROP_FOURCC,
         cv2.CAP_PROP_AUTO_EXPOSURE,
         cv2.CAP_PROP_EXPOSURE,
         cv2.CAP_PROP_GAIN,

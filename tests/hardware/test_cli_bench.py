@@ -86,3 +86,12 @@ def test_sim_truth_refuses_bad_csv(capsys, tmp_path, content):
         capsys, "sim", "truth", "--seed", "1", "--points", str(src), "--out", str(tmp_path / "o")
     )
     assert code == 2 and ("x,y" in err or "numbers" in err)
+
+
+def test_bench_check_reads_a_real_profile_without_devices(capsys):
+    code, out, _ = run(capsys, "bench", "check", "--bench", "lab-example", "--json")
+    summary = json.loads(out)
+    assert code == 0 and summary["name"] == "lab-example"
+    assert summary["drivers"]["stage.relay"] == "apt" and summary["drivers"]["display"] == "qt"
+    code, _, err = run(capsys, "bench", "check", "--bench", "nonesuch")
+    assert code == 2 and "no bench profile named 'nonesuch'" in err

@@ -240,6 +240,7 @@ def test_opencv_camera_raw16_and_units():
     import cv2
 
     assert capture.props[cv2.CAP_PROP_CONVERT_RGB] == 0  # raw frames for a 12-bit sensor
+    assert capture.props[cv2.CAP_PROP_FOURCC] == cv2.VideoWriter_fourcc(*"Y16 ")
     camera.set_exposure(5000.0)
     assert capture.props[cv2.CAP_PROP_EXPOSURE] == 50.0  # V4L2 counts 100 us steps
     assert camera.grab().data.dtype == np.uint16

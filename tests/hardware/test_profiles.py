@@ -93,7 +93,7 @@ def test_lab_profile_parses_but_its_devices_are_absent(qapp):
         (('[probe]\ndriver = "sim"', '[probe]\ndriver = "thermo"'), "must be one of sim, serial"),
         (("[stages.relay]\n", "[stages.relay]\nlimits_mm = [1.0]\n"), "list of 2 numbers"),
         (("exposure_us = 10000.0", "exposure_us = 1e9"), "exposure_us 1e\\+09 is outside"),
-        (('camera_preset = "cam-25mm"', 'camera_preset = "cam-99mm"'), "no camera named"),
+        (('camera_preset = "cam-25mm"', 'camera_preset = "cam-99mm"'), "no camera preset named"),
         (('clock = "realtime"', 'clock = "sundial"'), "must be one of manual, realtime"),
         (('name = "sim"', 'name = "sim"\n[extra]\n'), r"unknown key\(s\) extra"),
     ],
@@ -104,7 +104,7 @@ def test_malformed_profiles_name_file_key_and_fix(tmp_path, edit, message):
     path = write(tmp_path, SIM.replace(old, new, 1))
     with pytest.raises(ProfileError, match=message) as caught:
         load_bench(path)
-    assert str(tmp_path) in str(caught.value) or "camera named" in message
+    assert str(tmp_path) in str(caught.value) or "camera preset named" in message
 
 
 def test_missing_devices_are_named(tmp_path):
