@@ -11,6 +11,7 @@ from retina_gui.core.compensation.downstream import (
     DownstreamCompensator,
     downstream_centroids,
     downstream_los,
+    smooth_pixel_map,
 )
 from retina_gui.core.compensation.pixelic import (
     PixelicCompensator,
@@ -97,3 +98,17 @@ def test_downstream_frame_moves_a_spot_to_its_in_orbit_position():
     found = detect_spots(corrected, k_sigma=3).xy_px
     assert len(found) == 1
     assert np.linalg.norm(found[0] - [140.2, 80.6]) < 0.05
+
+
+def test_smooth_pixel_map_matches_the_exact_warp_to_float_precision():
+    def warp(xy):
+        centre = np.array([320.0, 240.0])
+        d = xy - centre
+        return centre + d * (1 + 2e-7 * np.sum(d**2, axis=1, keepdims=True)) + [3.2, -1.7]
+
+    map_x, map_y = smooth_pixel_map(warp, 640, 480)
+    ys, xs = np.mgrid[0:480:7, 0:640:5]
+    exact = warp(np.column_stack([xs.ravel(), ys.ravel()]).astype(float))
+    approx = np.column_stack([map_x[ys, xs].ravel(), map_y[ys, xs].ravel()])
+    assert map_x.shape == (480, 640) and map_x.dtype == np.float32
+    assert np.max(np.abs(approx - exact)) < 1e-3
