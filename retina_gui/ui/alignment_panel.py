@@ -172,11 +172,12 @@ class AlignmentPanel(Panel):
         self.origin.blockSignals(False)
         for widget in (self.move_all, self.measure_button, self.continuous, self.aid):
             widget.setEnabled(bench is not None)
-        self.positions = read_positions(bench) if bench is not None else {}
+        self.positions = {}
         self.show_table()
         if bench is None:
             self.poll.stop()
         else:
+            self.refresh_positions()
             self.poll.start()
 
     def design(self) -> tuple[FacilityDesign, DesignReport] | None:

@@ -214,15 +214,21 @@ class LiveViewPanel(Panel):
             self.timer.stop()
             return
         camera = bench.camera
-        if on and not camera.is_streaming:
-            camera.start_stream(self.mailbox.put)
+        if on and not self.timer.isActive():  # a real camera may take a while to start acquiring
+            mailbox = self.mailbox
+            self.tasks.submit("start live", lambda _progress: camera.start_stream(mailbox.put))
             self.timer.start()
             self.workbench.record("live", streaming=True)
-        elif not on:
+        elif not on and self.timer.isActive():
             self.timer.stop()
-            if camera.is_streaming:  # stopping waits for the frame in flight: not on this thread
-                self.tasks.submit("stop live", lambda _progress: camera.stop_stream())
-                self.workbench.record("live", streaming=False)
+
+            def stop(_progress) -> None:  # waits for the frame in flight: not on this thread
+                if camera.is_streaming:
+                    camera.stop_stream()
+
+            # queued after any pending start: the panel's tasks run one at a time, in order
+            self.tasks.submit("stop live", stop)
+            self.workbench.record("live", streaming=False)
 
     def grab_one(self) -> None:
         bench = self.workbench.bench

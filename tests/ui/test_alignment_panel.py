@@ -38,7 +38,8 @@ def measure(panel, qtbot):
     return panel.measurement
 
 
-def test_targets_come_from_the_design_and_match_the_bench(panel):
+def test_targets_come_from_the_design_and_match_the_bench(panel, qtbot):
+    qtbot.waitUntil(lambda: len(panel.positions) == 4, timeout=5000)  # read in a worker
     targets = panel.workbench.bench.settings["paraxial_targets_mm"]
     for name, value in targets.items():
         assert float(cell(panel, name, 2)) == pytest.approx(value, abs=0.02)
@@ -102,6 +103,7 @@ def test_a_manual_stage_is_set_by_the_operator_through_the_prompt(panel, qtbot):
     old = bench.stages["collimator"]
     bench.stages["collimator"] = ManualStage("collimator", old.limits_mm, 520.0, 520.0, prompt)
     panel.attach_bench()
+    qtbot.waitUntil(lambda: panel.positions.get("collimator") == 520.0, timeout=5000)
     target = panel.targets_mm()["collimator"]
     assert cell(panel, "collimator", 1) == "manual"
     assert panel.table.cellWidget(_row(panel, "collimator"), 5).text() == "Set by hand…"

@@ -27,7 +27,7 @@ def show_dots(panel, qtbot):
 def test_live_stream_shows_frames_on_a_throttled_timer(panel, qtbot):
     show_dots(panel, qtbot)
     panel.live_button.click()
-    assert panel.workbench.bench.camera.is_streaming
+    qtbot.waitUntil(lambda: panel.workbench.bench.camera.is_streaming, timeout=5000)
     qtbot.waitUntil(lambda: panel.frames_shown >= 3, timeout=10000)
     qtbot.waitUntil(lambda: panel.rate.text() != "— fps", timeout=5000)
     assert float(panel.rate.text().split()[0]) > 0
