@@ -28,11 +28,17 @@ def user_message(error: BaseException) -> str:
     )
 
 
+_OPEN_BOXES: set[QMessageBox] = set()  # parentless boxes live until they are closed
+
+
 def show_error(parent: QWidget | None, title: str, error: BaseException | str) -> None:
     """A non-blocking message box (tests and long runs never hang on it)."""
     text = error if isinstance(error, str) else user_message(error)
     box = QMessageBox(QMessageBox.Icon.Warning, title, text, QMessageBox.StandardButton.Ok, parent)
     box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+    if parent is None:
+        _OPEN_BOXES.add(box)
+        box.finished.connect(lambda _result: _OPEN_BOXES.discard(box))
     box.open()
 
 

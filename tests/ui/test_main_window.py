@@ -1,6 +1,8 @@
 """The application shell: panels registry, sessions, menus, status bar."""
 
 import json
+import sys
+import time
 
 import pytest
 
@@ -52,3 +54,73 @@ def test_session_file_errors_name_the_problem(tmp_path):
     path.write_text("{not json")
     with pytest.raises(RetinaError, match="not a session file"):
         load_session(path)
+
+
+def test_one_line_window_on_the_simulated_bench(qtbot, sim_bench):
+    window = MainWindow(bench=sim_bench)
+    qtbot.addWidget(window)
+    assert {"feasibility", "lenses", "live", "alignment"} <= set(window.panels)
+    qtbot.waitUntil(lambda: "relay" in window.status.stages.text(), timeout=10000)
+    relay = sim_bench.stages["relay"].position_mm
+    assert f"relay {relay:.2f} mm" in window.status.stages.text()
+    assert window.status.temperature.text().endswith("°C")
+    assert window.status.calibration.text() == "not calibrated"
+    window.workbench.set_calibration("cal-1", timestamp=time.time() - 7200)
+    assert window.status.calibration.text() == "calibration cal-1, 2.0 h ago"
+    window.shutdown()
+
+
+def test_bench_menu_connects_a_profile_in_a_worker(bare_window, qtbot):
+    with qtbot.waitSignal(bare_window.workbench.bench_changed, timeout=20000):
+        bare_window.connect_bench("sim", seed=3)
+    assert bare_window.workbench.bench is not None and bare_window.workbench.seed == 3
+    live = bare_window.panels["live"]
+    assert live.live_button.isEnabled()
+
+
+def test_screenshot_renders_a_populated_panel(tmp_path, monkeypatch):
+    from PySide6.QtGui import QImage
+
+    from retina_gui.ui.app import SCREENSHOT_SIZE, main
+
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)  # main() installs its own
+    path = tmp_path / "feasibility.png"
+    assert main(["--screenshot", str(path), "--panel", "feasibility", "--seed", "1"]) == 0
+    image = QImage(str(path))
+    assert (image.width(), image.height()) == SCREENSHOT_SIZE
+
+
+def test_screenshot_of_a_missing_panel_says_it_is_not_available(tmp_path, monkeypatch, capsys):
+    from retina_gui.ui import app, panels
+
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)
+    monkeypatch.setitem(panels.PANEL_MODULES, "future", "retina_gui.ui.future_panel")
+    code = app.main(["--screenshot", str(tmp_path / "x.png"), "--panel", "future"])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert "panel 'future' is not available" in error and "not part of this build" in error
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_uncaught_errors_are_logged_and_shown_readably(qtbot, monkeypatch, caplog):
+    from PySide6.QtWidgets import QApplication, QMessageBox
+
+    from retina_gui.ui.error_reporting import install_excepthook
+
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)
+    install_excepthook()
+    try:
+        raise ZeroDivisionError("division by zero in a slot")
+    except ZeroDivisionError as error:
+        sys.excepthook(type(error), error, error.__traceback__)
+    assert "uncaught exception" in caplog.text and "ZeroDivisionError" in caplog.text
+
+    def shown():
+        boxes = [w for w in QApplication.topLevelWidgets() if isinstance(w, QMessageBox)]
+        return [b for b in boxes if "division by zero in a slot" in b.text()]
+
+    qtbot.waitUntil(lambda: bool(shown()), timeout=5000)
+    box = shown()[0]
+    assert box.text().startswith("Unexpected ZeroDivisionError: division by zero in a slot.")
+    assert "Traceback" not in box.text()
+    box.close()
