@@ -89,3 +89,18 @@ def test_dots_predicted_outside_the_frame_are_reported_as_outside():
 def test_too_few_spots_is_a_clear_error():
     with pytest.raises(RetinaError, match="exposure"):
         associate(jittered_grid(), np.zeros((3, 2)), (WIDTH, HEIGHT))
+
+
+def test_pooled_matches_report_the_unmatched_dots_and_spots_by_position():
+    from retina_gui.core.calibration.patterns import DotPattern
+    from retina_gui.core.calibration.pipeline import match_captures
+
+    predicted, spots, source, kept = scenario(0.5, 1.02, (30.0, -20.0), missing=0.1, spurious=0.05)
+    pattern = DotPattern("p", predicted * 0.5, np.arange(len(predicted)))  # "screen" positions
+    matches = match_captures([pattern], [spots], [predicted], (WIDTH, HEIGHT))
+    assert len(matches.dots_px) == len(kept)
+    assert matches.unmatched_spots == len(matches.unmatched_spots_px) == np.sum(source == -1)
+    lost = {tuple(p) for p in matches.unmatched_dots_px}
+    missing = np.setdiff1d(np.arange(len(predicted)), kept)
+    assert lost <= {tuple(p) for p in pattern.dots_px[missing]}
+    assert matches.unmatched_dots + matches.outside_dots == len(missing)

@@ -67,13 +67,17 @@ class PatternSettings:
 
 @dataclass(frozen=True)
 class Matches:
-    """Associated dot/spot pairs of a set of captures, and what could not be matched."""
+    """Associated dot/spot pairs of a set of captures, and what could not be matched: dots
+    expected in the frame without a spot (screen px), dots predicted outside the frame, and
+    spots matching no dot (camera px)."""
 
     dots_px: NDArray[np.float64]  # screen px of matched dots (or intended targets)
     spots_px: NDArray[np.float64]  # camera px of their spots
     unmatched_dots: int
     outside_dots: int
     unmatched_spots: int
+    unmatched_dots_px: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    unmatched_spots_px: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 @dataclass(frozen=True)
@@ -95,17 +99,18 @@ def match_captures(
     frame_size: tuple[int, int],
 ) -> Matches:
     """Associate each pattern's predicted dots with its spots and pool the pairs."""
-    dots, spots, unmatched, outside, spurious = [], [], 0, 0, 0
+    dots, spots, lost_dots, stray_spots, outside = [], [], [], [], 0
     for pattern, found, predicted in zip(
         patterns, spots_per_pattern, predicted_per_pattern, strict=True
     ):
         result = associate(predicted, found, frame_size)
         dots.append(pattern.dots_px[result.dot_index])
         spots.append(found[result.spot_index])
-        unmatched += len(result.unmatched_dots)
+        lost_dots.append(pattern.dots_px[result.unmatched_dots])
+        stray_spots.append(found[result.unmatched_spots])
         outside += len(result.outside_dots)
-        spurious += len(result.unmatched_spots)
-    return Matches(np.vstack(dots), np.vstack(spots), unmatched, outside, spurious)
+    lost, stray = np.vstack(lost_dots), np.vstack(stray_spots)
+    return Matches(np.vstack(dots), np.vstack(spots), len(lost), outside, len(stray), lost, stray)
 
 
 def screen_ifov_arcsec(screen: ScreenCamera, model: ErrorModel) -> float:
