@@ -278,15 +278,31 @@ class FacilityModel:
         within its radius; 1 where the design keeps the beam inside the lenses.
         """
         x, y, dz = self._local_to_facility(self._screen_local_mm(xy_px))
-        px, py = PUPIL_SAMPLES.T * self.camera.pupil_mm / 2.0
-        passed = np.ones((len(x), len(px)), dtype=bool)
-        for lens_x, lens_y, radius in zip(
-            self._lens_x, self._lens_y, self._lens_radii, strict=True
-        ):
-            hx = optics.ray_heights(self._matrix_x, lens_x, x, dz, px)
-            hy = optics.ray_heights(self._matrix_y, lens_y, y, dz, py)
-            passed &= hx * hx + hy * hy <= radius * radius
-        return passed.mean(axis=1)
+        lenses = list(zip(self._lens_x, self._lens_y, self._lens_radii, strict=True))
+        # rays are affine in the pupil position: a point whose chief ray plus the pupil's reach
+        # stays inside every lens is not vignetted, only the others need the pupil samples
+        edge = self.camera.pupil_mm / 2.0
+        near_rim = np.zeros(len(x), dtype=bool)
+        for lens_x, lens_y, radius in lenses:
+            chief_x, rim_x = optics.ray_heights(
+                self._matrix_x, lens_x, x, dz, np.array([0, edge])
+            ).T
+            chief_y, rim_y = optics.ray_heights(
+                self._matrix_y, lens_y, y, dz, np.array([0, edge])
+            ).T
+            reach = np.maximum(np.abs(rim_x - chief_x), np.abs(rim_y - chief_y))
+            near_rim |= np.hypot(chief_x, chief_y) + reach > radius
+        fraction = np.ones(len(x))
+        if np.any(near_rim):
+            px, py = PUPIL_SAMPLES.T * edge
+            x, y, dz = x[near_rim], y[near_rim], dz[near_rim]
+            passed = np.ones((len(x), len(px)), dtype=bool)
+            for lens_x, lens_y, radius in lenses:
+                hx = optics.ray_heights(self._matrix_x, lens_x, x, dz, px)
+                hy = optics.ray_heights(self._matrix_y, lens_y, y, dz, py)
+                passed &= hx * hx + hy * hy <= radius * radius
+            fraction[near_rim] = passed.mean(axis=1)
+        return fraction
 
     def spot_sigma_px(self, xy_cam_px: np.ndarray, vergence: np.ndarray) -> np.ndarray:
         """Gaussian sigma of the spot: the design's field-dependent spot plus stage defocus."""

@@ -21,7 +21,8 @@ from hardware.presets import SensorNoise
 from hardware.sim.facility import FacilityModel
 
 SQRT_2PI = np.sqrt(2.0 * np.pi)
-SPARSE_CHUNK = 2048  # lit pixels rendered per batch (bounds memory)
+SPARSE_CHUNK = 8192  # lit pixels rendered per batch (bounds memory)
+SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
 MAP_STEP_PX = 8  # spacing of the exactly inverted nodes of the dense maps
 NOISE_POOL = 1 << 23  # standard normal samples drawn once per camera, read at random offsets
 
@@ -107,18 +108,6 @@ def render_sparse(
 ) -> np.ndarray:
     """Photo-electron rate image (e-/us) of isolated lit screen pixels, each rendered exactly."""
     cam = model.camera
-    image = np.zeros(cam.height * cam.width)
-    for start in range(0, len(xy_screen_px), SPARSE_CHUNK):
-        chunk = slice(start, start + SPARSE_CHUNK)
-        flat, values = _sparse_footprints(model, xy_screen_px[chunk], rate_e_per_us[chunk])
-        image += np.bincount(flat, weights=values, minlength=image.size)
-    return image.reshape(cam.height, cam.width).astype(np.float32)
-
-
-def _sparse_footprints(
-    model: FacilityModel, xy_screen_px: np.ndarray, rate_e_per_us: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    cam = model.camera
     n = len(xy_screen_px)
     offsets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
     stencil = (xy_screen_px[:, None, :] + offsets[None]).reshape(-1, 2)
@@ -130,22 +119,46 @@ def _sparse_footprints(
     width = np.sqrt(edge_u**2 + edge_v**2)
     _, vergence = model.screen_to_exit(xy_screen_px)
     sigma = model.spot_sigma_px(centre, vergence)
-    rate_e_per_us = rate_e_per_us * model.transmission(xy_screen_px)
-    reach = int(np.ceil(np.max(width.max(axis=1) / 2.0 + 4.5 * sigma))) + 1
-    steps = np.arange(-reach, reach + 1)
+    rate = rate_e_per_us * model.transmission(xy_screen_px)
+    # batches of similar spot size, each rendered in a window just large enough for its spots
+    reach = width.max(axis=1) / 2.0 + SPARSE_REACH_SIGMA * sigma
+    order = np.argsort(reach)
+    image = np.zeros(cam.height * cam.width)
+    for start in range(0, n, SPARSE_CHUNK):
+        batch = order[start : start + SPARSE_CHUNK]
+        flat, values = _footprints(
+            (cam.width, cam.height), centre[batch], width[batch], sigma[batch], rate[batch],
+            int(np.ceil(reach[batch].max())) + 1,
+        )  # fmt: skip
+        image += np.bincount(flat, weights=values, minlength=image.size)
+    return image.reshape(cam.height, cam.width).astype(np.float32)
+
+
+def _footprints(
+    size: tuple[int, int],
+    centre: np.ndarray,
+    width: np.ndarray,
+    sigma: np.ndarray,
+    rate: np.ndarray,
+    reach: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flat pixel indices and values of box (x) Gaussian spots integrated over camera pixels."""
     base = np.rint(centre).astype(np.int64)
-    cols = base[:, 0:1] + steps  # (n, k)
-    rows = base[:, 1:2] + steps
-    weights = []
-    for axis, grid in ((0, cols), (1, rows)):
-        rel = grid - centre[:, axis : axis + 1]
-        w, s = width[:, axis : axis + 1], sigma[:, None]
-        weights.append(box_gaussian_cdf(rel + 0.5, w, s) - box_gaussian_cdf(rel - 0.5, w, s))
-    values = rate_e_per_us[:, None, None] * weights[1][:, :, None] * weights[0][:, None, :]
-    rr = np.broadcast_to(rows[:, :, None], values.shape)
-    cc = np.broadcast_to(cols[:, None, :], values.shape)
-    inside = (rr >= 0) & (rr < cam.height) & (cc >= 0) & (cc < cam.width)
-    return rr[inside] * cam.width + cc[inside], values[inside]
+    steps = np.arange(-reach, reach + 1)
+    edges = np.arange(-reach, reach + 2) - 0.5
+    grids, weights = [], []
+    for axis in (0, 1):
+        grid = base[:, axis : axis + 1] + steps  # (n, k) pixel indices
+        rel_edges = (base[:, axis] - centre[:, axis])[:, None] + edges  # (n, k + 1)
+        cdf = box_gaussian_cdf(rel_edges, width[:, axis : axis + 1], sigma[:, None])
+        weight = np.diff(cdf, axis=1)
+        outside = (grid < 0) | (grid >= size[axis])
+        weight[outside] = 0.0  # spots cut by the sensor edge lose that light
+        grids.append(np.clip(grid, 0, size[axis] - 1))
+        weights.append(weight)
+    values = rate[:, None, None] * weights[1][:, :, None] * weights[0][:, None, :]
+    flat = grids[1][:, :, None] * size[0] + grids[0][:, None, :]
+    return flat.ravel(), values.ravel()
 
 
 class SensorModel:
