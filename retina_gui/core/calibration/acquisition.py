@@ -194,11 +194,13 @@ def acquire(
     cancel: threading.Event | None = None,
     save_frames: bool = False,
     settings: dict | None = None,
+    settle_s: float = 0.0,
 ) -> list[Capture]:
     """Show, grab and centroid every job in order; resume from `session_dir` when given.
 
     `settings` (JSON-able: bench, seed, exposure, ...) goes into the manifest, so a session is
     only resumed with the same ones. OperationCancelledError when `cancel` is set between jobs.
+    `settle_s` waits between showing a pattern and grabbing (a real display's latency).
     """
     names = [job.name for job in jobs]
     if len(set(names)) != len(names):
@@ -218,7 +220,7 @@ def acquire(
         if path is not None and path.exists():
             captures.append(load_capture(path))
         else:
-            frame = show_and_grab(bench, job.frame)
+            frame = show_and_grab(bench, job.frame, settle_s)
             capture = Capture(
                 job.name,
                 spots_for(frame),
