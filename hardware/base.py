@@ -117,7 +117,7 @@ class RadiometricCurve:
         return (np.asarray(dn, dtype=np.float64) / self.dn_max) ** self.gamma
 
     def dn_for(self, intensity: np.ndarray | float) -> np.ndarray:
-        """Nearest DN giving the relative intensity (clipped to [0, 1])."""
+        """The DN (rounded) whose nominal radiance is the relative intensity, clipped to [0, 1]."""
         level = np.clip(np.asarray(intensity, dtype=np.float64), 0.0, 1.0) ** (1.0 / self.gamma)
         return np.rint(level * self.dn_max).astype(np.uint8 if self.bit_depth <= 8 else np.uint16)
 

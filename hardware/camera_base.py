@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 from hardware.base import Frame, HardwareError
@@ -22,6 +23,7 @@ class CameraBase:
         self.frame_rate_hz = frame_rate_hz
         self._exposure_us, self._gain_db = preset.exposure_range_us[0], preset.gain_range_db[0]
         self._stream: FrameStream | None = None
+        self._lock = threading.Lock()  # one acquisition at a time (stream thread and callers)
 
     def _apply_exposure(self, exposure_us: float) -> None:
         """Write the exposure to the device (nothing to write for the simulated camera)."""

@@ -87,7 +87,7 @@ class GenICamCamera(CameraBase):
     def grab(self, timeout_s: float = 5.0) -> Frame:
         exposure, gain = self._exposure_us, self._gain_db
         try:
-            with self._acquirer.fetch(timeout=timeout_s) as buffer:
+            with self._lock, self._acquirer.fetch(timeout=timeout_s) as buffer:
                 data = self._to_mono(buffer.payload.components[0])
         except (TimeoutError, RuntimeError, OSError) as error:
             raise DeviceLostError(

@@ -82,7 +82,8 @@ class OpenCVCamera(CameraBase):
 
     def grab(self, timeout_s: float = 5.0) -> Frame:
         try:
-            ok, image = self._capture.read()
+            with self._lock:
+                ok, image = self._capture.read()
         except cv2.error as error:
             raise DeviceLostError(f"camera '{self.name}': capture failed ({error})") from error
         if not ok or image is None:

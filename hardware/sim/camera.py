@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import threading
 
 from hardware.base import DeviceLostError, Frame, HardwareError
 from hardware.camera_base import CameraBase
@@ -31,7 +30,6 @@ class SimCamera(CameraBase):
         self._display, self._twin = display, twin
         self._ids = itertools.count(1)
         self._connected, self._closed = True, False
-        self._lock = threading.Lock()
 
     def grab(self, timeout_s: float = 5.0) -> Frame:
         with self._lock:
