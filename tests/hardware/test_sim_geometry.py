@@ -176,3 +176,20 @@ def test_dot_grid_centroids_fit_a_polynomial_to_well_under_5_arcsec(seed):
     residual_arcsec = np.hypot(*(design @ coeffs - measured).T) * bench.camera.preset.ifov_arcsec
     assert len(dots) > 500
     assert np.percentile(residual_arcsec, 99) < 2.0
+
+
+def test_true_camera_differs_from_its_preset_by_less_than_a_tenth_of_a_pixel():
+    import cv2
+
+    for seed in range(4):
+        bench = load_bench("sim", seed=seed)
+        grid = np.stack(np.meshgrid(np.linspace(200, 1700, 16), np.linspace(100, 1100, 11)), -1)
+        screen = grid.reshape(-1, 2)
+        los = truth.screen_to_camera_los(bench, screen)
+        preset = bench.camera.intrinsics
+        seen_by_preset, _ = cv2.projectPoints(
+            los.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), preset.camera_matrix,
+            preset.dist_coeffs,
+        )  # fmt: skip
+        gap = np.hypot(*(seen_by_preset.reshape(-1, 2) - truth.screen_to_camera(bench, screen)).T)
+        assert 0.0 < gap.max() < 0.1
