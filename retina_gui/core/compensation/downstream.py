@@ -16,7 +16,7 @@ from scipy.interpolate import RectBivariateSpline
 
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.projection import camera_los, project_distorted
-from retina_gui.core.errors import RetinaError
+from retina_gui.core.compensation.remap import PrecomputedRemap
 
 
 def downstream_los(calibration: Calibration, xy_camera_px: ArrayLike) -> NDArray[np.float64]:
@@ -48,28 +48,15 @@ def smooth_pixel_map(
     )
 
 
-class DownstreamCompensator:
+class DownstreamCompensator(PrecomputedRemap):
     """Resamples whole camera frames as the camera would see the scene without the facility."""
 
     def __init__(self, calibration: Calibration, interpolation: int = cv2.INTER_LINEAR) -> None:
         camera = calibration.camera
-        self.width, self.height = camera.width, camera.height
 
         def seen_at(c: NDArray[np.float64]) -> NDArray[np.float64]:
             # in-orbit pixel c -> its LoS -> where the facility shows that LoS in the camera
             return project_distorted(calibration.model.forward(camera_los(c, camera)), camera)
 
         map_x, map_y = smooth_pixel_map(seen_at, camera.width, camera.height)
-        self.map_xy, self.map_frac = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
-        self.interpolation = interpolation
-
-    def apply(self, frame: NDArray) -> NDArray:
-        frame = np.asarray(frame)
-        if frame.shape[:2] != (self.height, self.width):
-            raise RetinaError(
-                f"the frame is {frame.shape[1]}x{frame.shape[0]} px but the calibration's camera "
-                f"is {self.width}x{self.height}: use the calibration of this camera"
-            )
-        return cv2.remap(
-            frame, self.map_xy, self.map_frac, self.interpolation, borderMode=cv2.BORDER_CONSTANT
-        )
+        super().__init__(map_x, map_y, interpolation, "use the calibration of this camera")

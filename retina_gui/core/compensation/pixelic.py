@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.errors import RetinaError
+from retina_gui.core.compensation.remap import PrecomputedRemap
 
 
 def upstream_screen_px(calibration: Calibration, targets_px: ArrayLike) -> NDArray[np.float64]:
@@ -38,28 +38,11 @@ def upstream_maps(calibration: Calibration) -> tuple[NDArray[np.float32], NDArra
     return p[:, :, 0].astype(np.float32), p[:, :, 1].astype(np.float32)
 
 
-class PixelicCompensator:
+class PixelicCompensator(PrecomputedRemap):
     """Remaps whole display images through the calibration; build once, apply per frame."""
 
     def __init__(self, calibration: Calibration, interpolation: int = cv2.INTER_LINEAR) -> None:
-        self.width, self.height = calibration.screen.width, calibration.screen.height
         map_x, map_y = upstream_maps(calibration)
-        self.map_xy, self.map_frac = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
-        self.interpolation = interpolation
-
-    def apply(self, image: NDArray) -> NDArray:
-        """The compensated display image (same dtype; black where the intended image ends)."""
-        image = np.asarray(image)
-        if image.shape[:2] != (self.height, self.width):
-            raise RetinaError(
-                f"the image is {image.shape[1]}x{image.shape[0]} px but the display is "
-                f"{self.width}x{self.height}: render the scene at the display's resolution"
-            )
-        return cv2.remap(
-            image,
-            self.map_xy,
-            self.map_frac,
-            self.interpolation,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=0,
+        super().__init__(
+            map_x, map_y, interpolation, "render the scene at the display's resolution"
         )
