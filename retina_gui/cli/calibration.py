@@ -31,6 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--robust", choices=ROBUST_CHOICES, default=None, help="IRLS loss")
     calibrate.add_argument("--intrinsics", type=Path, help="OpenCV camera calibration file")
     calibrate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
+    calibrate.add_argument("--save-frames", action="store_true", help="keep frames in --session")
     calibrate.add_argument("--report", type=Path, help="directory for PNG error figures")
     add_json_flag(calibrate)
     calibrate.set_defaults(func=_calibrate)
@@ -42,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     validate.add_argument("--mode", choices=MODES, default="subpixel", help="compensation")
     validate.add_argument("--points", type=int, default=2000, help="number of targets")
     validate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
+    validate.add_argument("--save-frames", action="store_true", help="keep frames in --session")
     validate.add_argument("--report", type=Path, help="directory for PNG error figures")
     add_json_flag(validate)
     validate.set_defaults(func=_validate)
@@ -67,6 +69,7 @@ def _calibrate(args: argparse.Namespace) -> dict:
             robust=args.robust,
             intrinsics=intrinsics,
             session_dir=args.session,
+            save_frames=args.save_frames,
         )
     finally:
         bench.close()
@@ -98,7 +101,14 @@ def _validate(args: argparse.Namespace) -> dict:
     calibration = load_calibration(args.calibration)
     bench = load_bench(args.bench, seed=args.seed)
     try:
-        run = validate_bench(bench, calibration, args.mode, args.points, session_dir=args.session)
+        run = validate_bench(
+            bench,
+            calibration,
+            args.mode,
+            args.points,
+            session_dir=args.session,
+            save_frames=args.save_frames,
+        )
     finally:
         bench.close()
     result = dict(run.statistics)

@@ -263,6 +263,7 @@ def calibrate_bench(
     session_dir: str | Path | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    save_frames: bool = False,
 ) -> CalibrationRun:
     """Calibrate a bench; `degree` None selects it by held-out error (section 5.2).
 
@@ -272,7 +273,7 @@ def calibrate_bench(
     plan = plan_calibration(bench, intrinsics, patterns)
     exposure_us = session_exposure(bench, plan.jobs[0].frame, session_dir)
     settings = {"profile": profile, "seed": seed, "exposure_us": exposure_us}
-    captures = acquire(bench, plan.jobs, session_dir, progress, cancel, settings=settings)
+    captures = acquire(bench, plan.jobs, session_dir, progress, cancel, save_frames, settings)
     return fit_calibration(
         plan,
         match_plan(plan, captures),

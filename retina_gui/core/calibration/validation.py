@@ -115,6 +115,7 @@ def validate_bench(
     session_dir: str | Path | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    save_frames: bool = False,
 ) -> ValidationRun:
     """Display compensated never-seen targets, acquire them and measure the LoS errors."""
     if mode not in MODES:
@@ -138,7 +139,7 @@ def validate_bench(
         shown_patterns.append(DotPattern(pattern.name, pattern.dots_px[drawn], pattern.ids[drawn]))
     exposure_us = session_exposure(bench, jobs[0].frame, session_dir)
     settings = {"mode": mode, "seed": seed, "exposure_us": exposure_us}
-    captures = acquire(bench, jobs, session_dir, progress, cancel, settings=settings)
+    captures = acquire(bench, jobs, session_dir, progress, cancel, save_frames, settings)
     matches = match_captures(
         shown_patterns,
         [capture.spots.xy_px for capture in captures],
