@@ -138,7 +138,11 @@ class AlignmentPanel(Panel):
         self.log_view.setMaximumBlockCount(500)
         log_box = QGroupBox("Session log")
         log_layout = QVBoxLayout(log_box)
-        self.log_path = QLabel()
+        self.log_path = QLabel(
+            "written to the session log as it happens"
+            if workbench.log_dir is not None
+            else "not written to disk: the workbench was started without a log directory"
+        )
         log_layout.addWidget(self.log_path)
         log_layout.addWidget(self.log_view)
 

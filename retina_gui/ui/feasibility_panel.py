@@ -32,6 +32,7 @@ from retina_gui.core.feasibility import (
     feasibility_map,
     fov_range_deg,
 )
+from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress, debouncer
@@ -163,6 +164,7 @@ class FeasibilityPanel(Panel):
         self.content.addLayout(row)
 
         self._debounce = debouncer(self, DEBOUNCE_MS, self.recompute)
+        workbench.bench_changed.connect(lambda _bench: self._debounce.start())
         for box in (*self.inputs.values(), self.grid_size):
             box.valueChanged.connect(lambda _value: self._debounce.start())
         scene = self.plot.scene()
@@ -177,7 +179,12 @@ class FeasibilityPanel(Panel):
         """The map the inputs ask for; RetinaError on impossible inputs."""
         v = {key: box.value() for key, box in self.inputs.items()}
         n = self.grid_size.value()
+        bench = self.workbench.bench
+        display = bench.display if bench is not None else None
         limits = FacilityLimits(
+            screen_height_mm=display.height * display.pixel_pitch_mm
+            if display
+            else SCREEN_HEIGHT_MM,
             relay_radius_mm=v["relay_radius_mm"],
             collimator_radius_mm=v["collimator_radius_mm"],
             pupil_mm=v["pupil_mm"],
