@@ -46,6 +46,7 @@ from retina_gui.core.calibration.projection import (
     screen_camera_for_bench,
 )
 from retina_gui.core.calibration.statistics import angular_error_arcsec, pixel_error, summary
+from retina_gui.core.compensation.radiometry import nominal_curve
 
 PATTERN_LEVEL = 1.0  # relative radiance of calibration dots (the display's full scale)
 
@@ -163,7 +164,7 @@ def plan_calibration(
     camera = intrinsics or bench.camera.intrinsics
     screen = screen_camera_for_bench(bench)
     dot_patterns = calibration_dot_patterns(screen, camera, patterns)
-    level = int(bench.display.radiometry.dn_for(PATTERN_LEVEL))
+    level = int(nominal_curve(bench.display).dn_for(PATTERN_LEVEL))
     dtype = bench.display.current_frame().dtype
     jobs = [
         DisplayJob(p.name, pattern_frame(p.dots_px, screen.width, screen.height, level, dtype))
