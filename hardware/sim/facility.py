@@ -151,10 +151,6 @@ class DisplayGeometry:
     height: int
     pixel_pitch_mm: float
 
-    @property
-    def height_mm(self) -> float:
-        return self.height * self.pixel_pitch_mm
-
 
 class FacilityModel:
     """The exact geometric map of one facility state, vectorised over points."""

@@ -9,6 +9,7 @@ from hardware.base import (
     STAGE_ROLES,
     Bench,
     DeviceNotFoundError,
+    FrameFormatError,
     HardwareError,
     ProfileError,
     SettingError,
@@ -169,3 +170,17 @@ def test_simulated_facility_with_a_manual_screen_stage(tmp_path):
     assert asked == ["screen"]
     after = truth.screen_to_camera(bench, [[959.5, 599.5]])
     assert not np.allclose(before, after)  # the twin follows the confirmed position
+
+
+def test_a_ten_bit_simulated_display_takes_uint16_frames(tmp_path):
+    bench = load_bench(write(tmp_path, SIM.replace("bit_depth = 8", "bit_depth = 10")), seed=0)
+    frame = np.zeros((1200, 1920), np.uint16)
+    frame[600, 960] = 1023
+    bench.display.show(frame)
+    assert bench.display.radiometry.dn_for(1.0) == 1023
+    assert bench.camera.grab().data.max() > 1000  # full radiance, like DN 255 on 8 bits
+    frame[600, 960] = 1024
+    with pytest.raises(FrameFormatError, match="10-bit range"):
+        bench.display.show(frame)
+    with pytest.raises(FrameFormatError, match="uint16"):
+        bench.display.show(frame.astype(np.uint8))
