@@ -58,3 +58,17 @@ def test_draws_one_to_one_on_a_hidpi_screen():
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
     )
     assert result.stdout.split() == ["2.0", "True"], result.stderr
+
+
+def test_frames_shown_from_a_worker_thread_are_drawn_by_the_gui_thread(qapp, qtbot, screen_size):
+    import threading
+
+    width, height = screen_size
+    display = QtDisplay("oled", 0, width, height, 0.0096, 8, 2.2)
+    frame = np.full((height, width), 77, np.uint8)
+    worker = threading.Thread(target=display.show, args=(frame,))
+    worker.start()
+    worker.join(5.0)
+    qtbot.waitUntil(lambda: display.rendered()[0, 0] == 77, timeout=2000)
+    assert np.array_equal(display.rendered(), frame)
+    display.close()
