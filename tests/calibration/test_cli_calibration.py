@@ -4,9 +4,11 @@ import cv2
 import numpy as np
 import pytest
 
+from hardware.profile import load_bench
 from retina_gui.cli import main
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.error_model import fit_error_model
+from retina_gui.core.calibration.intrinsics import save_opencv_intrinsics
 from retina_gui.core.calibration.projection import ScreenCamera
 
 from .synthetic import SyntheticFacility, camera_25mm, grid_los
@@ -26,10 +28,17 @@ def run_json(capsys, argv):
 def test_calibrate_validate_and_compensate(tmp_path, capsys):
     calib = tmp_path / "calib.json"
     report = tmp_path / "report"
+    bench = load_bench("sim", seed=5)
+    intrinsics = save_opencv_intrinsics(bench.camera.intrinsics, tmp_path / "camera.yaml")
+    bench.close()
     result = run_json(
         capsys,
         [
             "calibrate",
+            "--intrinsics",
+            str(intrinsics),
+            "--robust",
+            "huber",
             "--bench",
             "sim",
             "--seed",
@@ -54,6 +63,7 @@ def test_calibrate_validate_and_compensate(tmp_path, capsys):
     ]
     saved = json.loads(calib.read_text())
     assert saved["metadata"]["seed"] == 5 and saved["metadata"]["bench"] == "sim"
+    assert saved["metadata"]["robust"] == "huber"
     assert set(saved["metadata"]["stage_positions_mm"]) == {
         "screen",
         "relay",
