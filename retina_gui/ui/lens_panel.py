@@ -31,6 +31,15 @@ from PySide6.QtWidgets import (
 from hardware.base import Bench
 from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
+from retina_gui.core.design.facility import (
+    DESIGN_DIR,
+    LensGroup,
+    facility_spots,
+    focus_facility,
+    load_design,
+    spot_table,
+)
+from retina_gui.core.design.facility import FacilityDesign as TracedDesign
 from retina_gui.core.envelope import camera_envelope, sensor_diagonals_mm
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.facility_design import (
@@ -49,6 +58,9 @@ from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
 CUSTOM = "custom"
+NO_DESIGN = "—"
+WAVELENGTH_COLOURS = ((40, 80, 230), (20, 160, 40), (220, 30, 30))  # F, d, C lines
+SPOT_SPACING_UM = 120.0
 DEFAULT_CAMERA = "cam-25mm"
 PAPER_DESIGN = (82.8, 86.8)  # f_r, f_c of the final design (section 4.3)
 ENVELOPE_FOCAL_MM = np.linspace(8.0, 100.0, 93)
@@ -178,6 +190,12 @@ class LensPanel(Panel):
         catalogue_row.addWidget(QLabel("catalogue part"))
         catalogue_row.addWidget(self.catalog_parts, 1)
         systems_layout.addLayout(catalogue_row)
+        self.design_file = QComboBox()
+        self.design_file.addItems([NO_DESIGN, *sorted(p.stem for p in DESIGN_DIR.glob("*.toml"))])
+        design_row = QHBoxLayout()
+        design_row.addWidget(QLabel("design file"))
+        design_row.addWidget(self.design_file, 1)
+        systems_layout.addLayout(design_row)
 
         self.camera_preset = QComboBox()
         self.camera_preset.addItems([*shipped_names("cameras"), CUSTOM])
@@ -208,6 +226,7 @@ class LensPanel(Panel):
         self.schematic.setLabel("bottom", "rail position", units="mm")
         self.schematic.setLabel("left", "height", units="mm")
         self.schematic.setAspectLocked(False)
+        self.schematic.setMinimumHeight(260)
         self.envelope_plot = pg.PlotWidget(background="w", title="Camera envelope: L%max")
         self.envelope_plot.setLabel("bottom", "sensor diagonal", units="mm")
         self.envelope_plot.setLabel("left", "camera focal length", units="mm")
@@ -235,9 +254,21 @@ class LensPanel(Panel):
 
         results_row = QHBoxLayout()
         results_row.addWidget(self.results, 1)
-        plots = QHBoxLayout()
-        plots.addWidget(self.schematic, 3)
-        plots.addWidget(self.envelope_plot, 2)
+        self.spots_plot = pg.PlotWidget(background="w", title="Spot diagrams (ray traced)")
+        self.spots_plot.setLabel("bottom", "spot, offset per screen height", units="µm")
+        self.spots_plot.setLabel("left", "µm")
+        self.spots_plot.setAspectLocked(True)
+        self.spots_label = QLabel("ray tracing needs a catalogue part for every lens")
+        self.spots_label.setWordWrap(True)
+        spots_box = QVBoxLayout()
+        spots_box.addWidget(self.spots_plot, 1)
+        spots_box.addWidget(self.spots_label)
+        lower = QHBoxLayout()
+        lower.addLayout(spots_box, 3)
+        lower.addWidget(self.envelope_plot, 2)
+        plots = QVBoxLayout()
+        plots.addWidget(self.schematic, 1)
+        plots.addLayout(lower, 1)
         right = QVBoxLayout()
         right.addWidget(self.verdict)
         right.addLayout(results_row)
@@ -250,6 +281,7 @@ class LensPanel(Panel):
         self.relay_table.itemChanged.connect(lambda _item: self.recompute())
         self.collimator_table.itemChanged.connect(lambda _item: self.recompute())
         self.camera_preset.currentTextChanged.connect(self._on_preset)
+        self.design_file.currentTextChanged.connect(self.load_design_file)
         for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
             box.valueChanged.connect(self._on_camera_edited)
         workbench.focal_lengths_picked.connect(self.set_focal_lengths)
@@ -347,24 +379,45 @@ class LensPanel(Panel):
         self.catalog_parts.setCurrentIndex(-1)
         self.catalog_parts.lineEdit().setPlaceholderText(f"{len(catalog.lenses)} catalogue lenses")
 
-    def add_catalog_lens(self, table: LensTable) -> None:
-        part = self.catalog_parts.currentText().strip()
-        if self.catalog is None or not part:
-            self.banner.show_message(
-                "Choose a catalogue part first (the catalogue may be loading)."
-            )
+    def catalog_lens(self, part: str) -> LensElement:
+        """A catalogue part as a lens element: vendor EFL and largest clear semi-diameter."""
+        from retina_gui.core.design.catalog import bundled_catalog
+
+        catalog = self.catalog or bundled_catalog()
+        lens = catalog.get(part)
+        focal = catalog.nominal_efl_mm.get(part.split(":")[0], float("nan"))
+        if not np.isfinite(focal):
+            raise RetinaError(f"{part} has no nominal focal length in the catalogue")
+        return LensElement(focal, max(s.semi_diameter_mm for s in lens.surfaces), part)
+
+    def load_design_file(self, name: str) -> None:
+        """Fill both systems from a design file of resources/designs (catalogue parts)."""
+        if name == NO_DESIGN:
             return
         try:
-            lens = self.catalog.get(part)
-        except RetinaError as error:
+            traced = load_design(DESIGN_DIR / f"{name}.toml")
+            systems = [
+                LensSystem(tuple(self.catalog_lens(p) for p in group.parts), group.gaps_mm)
+                for group in (traced.relay, traced.collimator)
+            ]
+        except (ValueError, OSError) as error:
             self.banner.show_error(error)
             return
-        focal = self.catalog.nominal_efl_mm.get(part.split(":")[0], float("nan"))
-        if not np.isfinite(focal):
-            self.banner.show_message(f"{part} has no nominal focal length in the catalogue.")
+        self._updating = True
+        self.relay_table.set_system(systems[0])
+        self.collimator_table.set_system(systems[1])
+        self._updating = False
+        self.recompute()
+
+    def add_catalog_lens(self, table: LensTable) -> None:
+        part = self.catalog_parts.currentText().strip()
+        if not part:
+            self.banner.show_message("Choose a catalogue part first.")
             return
-        radius = max(surface.semi_diameter_mm for surface in lens.surfaces)
-        table.add_lens(LensElement(focal, radius, part))
+        try:
+            table.add_lens(self.catalog_lens(part))
+        except RetinaError as error:
+            self.banner.show_error(error)
 
     # -- results ---------------------------------------------------------------------------------
 
@@ -394,6 +447,7 @@ class LensPanel(Panel):
             lens_usage_pct=report.lens_usage_pct,
             violations=report.violations,
         )
+        self.trace_spots(design)
         if design.has_relay:
             f_r, f_c = float(report.relay.focal_mm), float(report.collimator.focal_mm)
             f_number, pitch = design.camera.f_number, design.camera
@@ -405,6 +459,62 @@ class LensPanel(Panel):
                 lambda envelope: self.show_envelope(envelope, pitch),
                 key="envelope",
             )
+
+    def trace_spots(self, design: FacilityDesign) -> None:
+        """Ray-trace the spot diagrams in a worker when every lens is a catalogue part."""
+        lenses = design.relay.lenses + design.collimator.lenses
+        if not design.has_relay or not all(lens.part for lens in lenses):
+            self.spots_plot.clear()
+            self.spots_label.setText("ray tracing needs a catalogue part for every lens")
+            return
+        traced = TracedDesign(
+            name="lens configuration",
+            relay=LensGroup(tuple(lens.part for lens in design.relay.lenses), design.relay.gaps_mm),
+            collimator=LensGroup(
+                tuple(lens.part for lens in design.collimator.lenses), design.collimator.gaps_mm
+            ),
+            sensor_height_mm=design.camera.sensor_height_mm,
+        )
+        camera = design.camera
+
+        def trace(progress):
+            progress(0.1, "focusing the screen")
+            model = focus_facility(traced, camera.focal_mm, camera.f_number)
+            progress(0.7, "spot diagrams")
+            return facility_spots(model), spot_table(model), model.screen_shift_mm
+
+        self.spots_label.setText("ray tracing…")
+        self.tasks.submit("ray trace", trace, self.show_spots, key="trace")
+
+    def show_spots(self, result) -> None:
+        spots, rows, focus_shift_mm = result
+        plot = self.spots_plot
+        plot.clear()
+        centroids = spots.centroid_mm()
+        for index, field in enumerate(spots.fields):
+            offset = index * SPOT_SPACING_UM
+            for w, colour in enumerate(WAVELENGTH_COLOURS[: len(spots.wavelengths_nm)]):
+                valid = spots.valid[index, w]
+                xy = 1000 * (spots.xy_mm[index, w][valid] - centroids[index])
+                plot.plot(
+                    xy[:, 0] + offset,
+                    xy[:, 1],
+                    pen=None,
+                    symbol="o",
+                    symbolSize=2,
+                    symbolPen=None,
+                    symbolBrush=colour,
+                )
+            text = f"{field:g} mm\n{rows[index]['rms_um']:.1f} µm"
+            label = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 0))
+            label.setPos(offset, -SPOT_SPACING_UM / 2.5)
+            plot.addItem(label)
+        worst = max(row["rms_um"] for row in rows)
+        self.spots_label.setText(
+            "RMS radius by screen height: "
+            + ", ".join(f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" for row in rows)
+            + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm)"
+        )
 
     def show_results(self, design: FacilityDesign, report: DesignReport) -> None:
         def eq(name: str, lens) -> str:
@@ -472,6 +582,8 @@ class LensPanel(Panel):
         for ray in extremal_rays_mm(design, report):
             plot.plot(ray[:, 0], ray[:, 1], pen=RAY_PEN)
         plot.setXRange(screen - 30, pupil + 60, padding=0)
+        top = max(lens.radius_mm for _, system, _ in systems for lens in system.lenses)
+        plot.setYRange(-top - 3, top + 8, padding=0)
         plot.addLine(y=0, pen=pg.mkPen((180, 180, 180), style=Qt.PenStyle.DotLine))
 
     @staticmethod
@@ -501,6 +613,9 @@ class LensPanel(Panel):
         return preset.width / preset.height
 
     # -- session and screenshot ------------------------------------------------------------------
+
+    def populate(self) -> None:
+        self.design_file.setCurrentText("retina-final")
 
     def session_state(self) -> dict[str, Any]:
         if self.design is None:

@@ -1,7 +1,10 @@
 """Lens configuration panel: edits drive the computed layout, picks and presets fill it."""
 
+from dataclasses import replace
+
 import pytest
 
+from retina_gui.core.design.facility import DESIGN_DIR, focus_facility, load_design, spot_table
 from retina_gui.core.facility_design import LensElement
 from retina_gui.core.lens_systems import two_lens_focal_mm
 from retina_gui.ui.lens_panel import LensPanel
@@ -84,3 +87,20 @@ def test_bench_design_targets_agree_with_the_bench_profile(qtbot, sim_bench):
             expected, abs=0.5
         ), role
     panel.shutdown()
+
+
+def test_a_design_file_fills_the_lists_and_is_ray_traced(panel, qtbot):
+    panel.design_file.setCurrentText("retina-final")
+    traced = load_design(DESIGN_DIR / "retina-final.toml")
+    parts = [panel.relay_table.item(r, 0).text() for r in range(panel.relay_table.rowCount())]
+    assert tuple(parts) == traced.relay.parts
+    qtbot.waitUntil(
+        lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
+    )
+    camera = panel.design.camera
+    same = replace(traced, sensor_height_mm=camera.sensor_height_mm)
+    rows = spot_table(focus_facility(same, camera.focal_mm, camera.f_number))
+    for row in rows:
+        assert f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" in panel.spots_label.text()
+    panel.relay_table.item(0, 0).setText("")  # a lens without a part: no trace
+    assert panel.spots_label.text() == "ray tracing needs a catalogue part for every lens"
