@@ -52,7 +52,8 @@ def test_searched_design_is_much_better_than_the_first(tables):
     for objective in (25.0, 50.0):
         first = max(r["rms_um"] for r in tables["first-design", objective])
         final = max(r["rms_um"] for r in tables["retina-final", objective])
-        assert final < first / 4, (objective, first, final)
+        # paper: 5-18 um for its final design; the shipped search result stays under 30 um
+        assert final < 30 and final < first / 5, (objective, first, final)
 
 
 def test_searched_design_matches_the_papers_focal_lengths():
