@@ -1,0 +1,58 @@
+"""Calibration sensitivity to temperature on a simulated bench with a daily thermal cycle."""
+
+import numpy as np
+import pytest
+
+from hardware.config import RESOURCES
+from hardware.profile import load_bench
+from hardware.sim import sim_clock, truth
+from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.calibration.thermal import fit_drift, monitor_drift
+from retina_gui.core.errors import RetinaError
+
+pytestmark = pytest.mark.slow
+
+HOUR_S = 3600.0
+
+
+@pytest.fixture
+def drifting_bench(tmp_path):
+    profile = (RESOURCES / "benches" / "sim.toml").read_text()
+    profile = profile.replace(
+        "celsius = 22.0\n", "celsius = 22.0\ndrift_amplitude_c = 1.5\ndrift_period_s = 86400.0\n"
+    ).replace('clock = "realtime"', 'clock = "manual"')
+    path = tmp_path / "sim-drift.toml"
+    path.write_text(profile)
+    bench = load_bench(str(path), seed=8)
+    yield bench
+    bench.close()
+
+
+def test_offset_follows_the_temperature_while_the_spread_stays(drifting_bench):
+    bench = drifting_bench
+    calibration = calibrate_bench(bench, profile="sim-drift", seed=8).calibration
+    clock = sim_clock(bench)
+    samples = monitor_drift(
+        bench, calibration, samples=5, interval_s=3 * HOUR_S, wait=clock.advance, n_points=200
+    )
+    temperatures = [s.temperature_c for s in samples]
+    assert np.ptp(temperatures) > 1.0  # the cycle moved the bench by more than a degree
+    fit = fit_drift(samples, calibration.metadata["temperature_c"])
+    true_slope = np.asarray(truth.hidden_errors(bench)["thermal_arcsec_per_c"])
+    print(
+        f"drift slope {fit.slope_arcsec_per_c} arcsec/C (truth {true_slope}), "
+        f"offsets {[np.round(s.mean_arcsec, 2) for s in samples]}"
+    )
+    # the twin's drift is a LoS shift in camera axes (up to the camera's small roll)
+    assert np.allclose(fit.slope_arcsec_per_c, true_slope, atol=0.3)
+    assert np.linalg.norm(fit.offset_at_calibration_arcsec) < 0.3
+    spreads = np.array([np.linalg.norm(s.std_arcsec) for s in samples])
+    assert spreads.max() < 1.5 * spreads.min()  # the precision is constant (paper section 5.4)
+
+
+def test_drift_fit_refuses_a_steady_temperature():
+    from retina_gui.core.calibration.thermal import DriftSample
+
+    steady = [DriftSample(t, 22.0, np.zeros(2), np.ones(2), 10) for t in (0.0, 1.0, 2.0)]
+    with pytest.raises(RetinaError, match="did not change"):
+        fit_drift(steady, 22.0)
