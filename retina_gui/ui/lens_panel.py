@@ -450,13 +450,18 @@ class LensPanel(Panel):
         self.trace_spots(design)
         if design.has_relay:
             f_r, f_c = float(report.relay.focal_mm), float(report.collimator.focal_mm)
-            f_number, pitch = design.camera.f_number, design.camera
+            camera = design.camera
             self.tasks.submit(
                 "camera envelope",
                 lambda _progress: camera_envelope(
-                    f_r, f_c, ENVELOPE_FOCAL_MM, ENVELOPE_DIAGONAL_MM, f_number, design.limits
+                    f_r,
+                    f_c,
+                    ENVELOPE_FOCAL_MM,
+                    ENVELOPE_DIAGONAL_MM,
+                    camera.f_number,
+                    design.limits,
                 ),
-                lambda envelope: self.show_envelope(envelope, pitch),
+                lambda envelope: self.show_envelope(envelope, camera),
                 key="envelope",
             )
 

@@ -38,7 +38,6 @@ class TaskHandle:
     key: str | None
     generation: int
     cancel_event: threading.Event = field(default_factory=threading.Event)
-    done: bool = False
 
     def cancel(self) -> None:
         self.cancel_event.set()
@@ -159,7 +158,6 @@ class TaskRunner(QObject):
     ) -> None:
         """Retire a task: run its callback (if `deliver`), then announce the outcome."""
         entry = self._active.pop(handle.generation, None)
-        handle.done = True
         if deliver is not None and entry is not None:
             deliver(entry[1])
         self.finished.emit(handle.name, outcome)

@@ -124,3 +124,22 @@ def test_uncaught_errors_are_logged_and_shown_readably(qtbot, monkeypatch, caplo
     assert box.text().startswith("Unexpected ZeroDivisionError: division by zero in a slot.")
     assert "Traceback" not in box.text()
     box.close()
+
+
+def test_layout_and_last_session_are_restored_on_start(qtbot, tmp_path):
+    from PySide6.QtCore import QSettings
+
+    settings = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+    first = MainWindow(settings=settings)
+    qtbot.addWidget(first)
+    first.panels["feasibility"].inputs["min_gap_mm"].setValue(75)
+    first.show_panel("lenses")
+    first.save_layout()
+    first.shutdown()
+    second = MainWindow(settings=settings)
+    qtbot.addWidget(second)
+    second.restore_layout()
+    assert second.panels["feasibility"].inputs["min_gap_mm"].value() == 75
+    assert second.current_panel_name() == "lenses"
+    assert settings.value("window/geometry") is not None
+    second.shutdown()
