@@ -178,48 +178,36 @@ class MainWindow(QMainWindow):
         )
 
     def self_test(self) -> None:
-        bench = self.workbench.bench
-        if bench is None:
-            show_error(self, "Self-test", "No bench is connected: use Bench ▸ Connect first.")
-            return
-        lock = self.workbench.device_lock
+        """Exercise every device of the profile (hardware.selftest) in a worker, then reconnect.
 
-        def run(progress):
-            lines = []
-            with lock:
-                progress(0.2, "camera")
-                frame = bench.camera.grab()
-                lines.append(
-                    f"camera {bench.camera.name}: frame {frame.data.shape[1]}×{frame.data.shape[0]}"
-                    f", max {int(frame.data.max())}"
-                )
-                progress(0.5, "display")
-                lines.append(
-                    f"display {bench.display.name}: {bench.display.width}×{bench.display.height}"
-                )
-                progress(0.7, "probe")
-                lines.append(f"probe {bench.probe.name}: {bench.probe.read().celsius:.2f} °C")
-                for name, stage in bench.stages.items():
-                    low, high = stage.limits_mm
-                    inside = low <= stage.position_mm <= high
-                    lines.append(
-                        f"stage {name} ({stage.kind}): {stage.position_mm:.2f} mm "
-                        f"{'within' if inside else 'OUTSIDE'} [{low:.0f}, {high:.0f}]"
-                    )
-            return "\n".join(lines)
+        The bench is released first: the self-test opens each device on its own.
+        """
+        from hardware.selftest import run_selftest
 
-        def report(text: str) -> None:
-            self.workbench.record("self_test", report=text)
-            box = QMessageBox(
-                QMessageBox.Icon.Information,
-                "Self-test passed",
-                text,
-                QMessageBox.StandardButton.Ok,
-                self,
-            )
-            box.open()
+        profile = self.workbench.profile or "sim"
+        seed, prompt = self.workbench.seed, self.operator_prompt
+        self.workbench.set_bench(None, profile, seed)
 
-        self.tasks.submit("self-test", run, report)
+        def report(result: dict) -> None:
+            self.workbench.record("self_test", result=result)
+            self.show_self_test(result)
+            self.connect_bench(profile, seed)
+
+        self.tasks.submit(
+            "self-test", lambda _progress: run_selftest(profile, seed, prompt), report
+        )
+
+    def show_self_test(self, result: dict) -> None:
+        lines = [result.get("error", "")] if "error" in result else []
+        for device, entry in result.get("devices", {}).items():
+            verdict = "ok" if entry["ok"] else f"FAILED: {entry['error']}"
+            lines.append(f"{device} ({entry.get('driver', '?')}): {verdict}")
+        title = "Self-test passed" if result["ok"] else "Self-test found problems"
+        icon = QMessageBox.Icon.Information if result["ok"] else QMessageBox.Icon.Warning
+        self.self_test_box = QMessageBox(
+            icon, title, "\n".join(lines), QMessageBox.StandardButton.Ok, self
+        )
+        self.self_test_box.open()
 
     # -- sessions --------------------------------------------------------------------------------
 

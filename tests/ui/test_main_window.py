@@ -143,3 +143,17 @@ def test_layout_and_last_session_are_restored_on_start(qtbot, tmp_path):
     assert second.current_panel_name() == "lenses"
     assert settings.value("window/geometry") is not None
     second.shutdown()
+
+
+def test_self_test_exercises_every_device_and_reconnects(qtbot, sim_bench):
+    window = MainWindow(bench=sim_bench, profile="sim", seed=1)
+    qtbot.addWidget(window)
+    window.self_test()
+    qtbot.waitUntil(lambda: hasattr(window, "self_test_box"), timeout=60000)
+    text = window.self_test_box.text()
+    assert window.self_test_box.windowTitle() == "Self-test passed"
+    for device in ("display", "camera", "probe", "stage.relay"):
+        assert f"{device} (sim): ok" in text
+    qtbot.waitUntil(lambda: window.workbench.bench is not None, timeout=20000)
+    assert window.workbench.bench is not sim_bench and window.workbench.seed == 1
+    window.shutdown()
