@@ -17,7 +17,6 @@ from PySide6.QtGui import QColor
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
-    QDoubleSpinBox,
     QGridLayout,
     QGroupBox,
     QHBoxLayout,
@@ -45,6 +44,7 @@ from retina_gui.core.display_patterns import dot_grid_px, dots, render_pattern
 from retina_gui.core.facility_design import DesignReport, FacilityDesign, evaluate
 from retina_gui.ui.lens_panel import bench_design
 from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.widgets import spin_box
 from retina_gui.ui.workbench import Workbench
 
 AIDS = ("dot grid", "centre cross", "grid", "edge markers")
@@ -80,11 +80,7 @@ class AlignmentPanel(Panel):
         self.positions: dict[str, float] = {}
         self.measurement: AlignmentMeasurement | None = None
 
-        self.origin = QDoubleSpinBox()
-        self.origin.setRange(-5000, 5000)
-        self.origin.setDecimals(2)
-        self.origin.setSuffix(" mm")
-        self.origin.setKeyboardTracking(False)
+        self.origin = spin_box(0.0, -5000, 5000, " mm", 2)
         self.table = QTableWidget(0, len(COLUMNS))
         self.table.setHorizontalHeaderLabels(COLUMNS)
         self.table.verticalHeader().setVisible(False)

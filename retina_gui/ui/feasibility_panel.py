@@ -13,7 +13,6 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtWidgets import (
-    QDoubleSpinBox,
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
@@ -34,6 +33,7 @@ from retina_gui.core.feasibility import (
 )
 from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
 from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.widgets import spin_box
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress, debouncer
 
@@ -84,16 +84,6 @@ def compute_map(request: MapRequest, progress: Progress) -> FeasibilityMap:
     )
 
 
-def _spin(value: float, low: float, high: float, suffix: str, decimals: int = 1) -> QDoubleSpinBox:
-    box = QDoubleSpinBox()
-    box.setRange(low, high)
-    box.setDecimals(decimals)
-    box.setValue(value)
-    box.setSuffix(suffix)
-    box.setKeyboardTracking(False)
-    return box
-
-
 class FeasibilityPanel(Panel):
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
@@ -101,17 +91,17 @@ class FeasibilityPanel(Panel):
         self.picked: tuple[float, float] | None = None
 
         self.inputs = {
-            "relay_radius_mm": _spin(INCH_MM, 1, 200, " mm", 2),
-            "collimator_radius_mm": _spin(INCH_MM, 1, 200, " mm", 2),
-            "pupil_mm": _spin(10.0, 0.5, 100, " mm"),
-            "rail_max_mm": _spin(850.0, 50, 5000, " mm", 0),
-            "min_gap_mm": _spin(100.0, 1, 1000, " mm", 0),
-            "fov_min_deg": _spin(4.0, 0.1, 170, " °", 2),
-            "fov_max_deg": _spin(22.0, 0.1, 170, " °", 2),
-            "fr_min_mm": _spin(20.0, 1, 5000, " mm", 0),
-            "fr_max_mm": _spin(200.0, 1, 5000, " mm", 0),
-            "fc_min_mm": _spin(20.0, 1, 5000, " mm", 0),
-            "fc_max_mm": _spin(250.0, 1, 5000, " mm", 0),
+            "relay_radius_mm": spin_box(INCH_MM, 1, 200, " mm", 2),
+            "collimator_radius_mm": spin_box(INCH_MM, 1, 200, " mm", 2),
+            "pupil_mm": spin_box(10.0, 0.5, 100, " mm"),
+            "rail_max_mm": spin_box(850.0, 50, 5000, " mm", 0),
+            "min_gap_mm": spin_box(100.0, 1, 1000, " mm", 0),
+            "fov_min_deg": spin_box(4.0, 0.1, 170, " °", 2),
+            "fov_max_deg": spin_box(22.0, 0.1, 170, " °", 2),
+            "fr_min_mm": spin_box(20.0, 1, 5000, " mm", 0),
+            "fr_max_mm": spin_box(200.0, 1, 5000, " mm", 0),
+            "fc_min_mm": spin_box(20.0, 1, 5000, " mm", 0),
+            "fc_max_mm": spin_box(250.0, 1, 5000, " mm", 0),
         }
         self.grid_size = QSpinBox()
         self.grid_size.setRange(10, 600)

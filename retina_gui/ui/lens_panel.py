@@ -15,7 +15,6 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QComboBox,
-    QDoubleSpinBox,
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
@@ -55,6 +54,7 @@ from retina_gui.core.facility_design import (
 from retina_gui.core.feasibility import INCH_MM
 from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
 from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.widgets import spin_box
 from retina_gui.ui.workbench import Workbench
 
 CUSTOM = "custom"
@@ -147,16 +147,6 @@ class LensTable(QTableWidget):
         return LensSystem(tuple(lenses), tuple(gaps[:-1]))
 
 
-def _spin(value: float, low: float, high: float, suffix: str, decimals: int) -> QDoubleSpinBox:
-    box = QDoubleSpinBox()
-    box.setRange(low, high)
-    box.setDecimals(decimals)
-    box.setSuffix(suffix)
-    box.setValue(value)
-    box.setKeyboardTracking(False)
-    return box
-
-
 class LensPanel(Panel):
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
@@ -199,10 +189,10 @@ class LensPanel(Panel):
 
         self.camera_preset = QComboBox()
         self.camera_preset.addItems([*shipped_names("cameras"), CUSTOM])
-        self.camera_focal = _spin(25.0, 1, 2000, " mm", 2)
-        self.camera_sensor = _spin(5.3, 0.5, 100, " mm", 3)
-        self.camera_pitch = _spin(3.45, 0.5, 50, " µm", 2)
-        self.camera_fnumber = _spin(2.8, 0.5, 32, "", 2)
+        self.camera_focal = spin_box(25.0, 1, 2000, " mm", 2)
+        self.camera_sensor = spin_box(5.3, 0.5, 100, " mm", 3)
+        self.camera_pitch = spin_box(3.45, 0.5, 50, " µm", 2)
+        self.camera_fnumber = spin_box(2.8, 0.5, 32, "", 2)
         camera_box = QGroupBox("Camera")
         camera_form = QFormLayout(camera_box)
         camera_form.addRow("preset", self.camera_preset)
