@@ -32,7 +32,7 @@ POINT_MODES = ("pixelic", "subpixel")
 LIMB_SAMPLES = 180  # limb directions probed on the lit side
 LIMB_REACH_PX = 8.0  # radial profile half-length, camera px
 LIMB_STEP_PX = 0.05
-LIT_FRACTION = 0.25  # a limb point is lit when the scene just inside it is this bright (of max)
+LIT_FRACTION = 0.5  # a limb point is lit when the scene just inside it is this bright (of max)
 
 
 def star_display_image(
@@ -159,6 +159,7 @@ def limb_errors(calibration: Calibration, moon: MoonScene, frame: NDArray) -> Li
     statistics = {
         "limb_points": len(offset),
         "mean_offset_px": float(offset.mean()),
+        "median_offset_px": float(np.median(offset)),
         "mean_offset_arcsec": float(offset_arcsec.mean()),
         "abs_offset_px": summary(np.abs(offset)),
         "abs_offset_arcsec": summary(np.abs(offset_arcsec)),

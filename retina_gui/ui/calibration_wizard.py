@@ -60,7 +60,13 @@ from retina_gui.core.calibration.validation import ValidationRun, validate_bench
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.error_reporting import user_message
 from retina_gui.ui.panels import Panel, register_panel
-from retina_gui.ui.wizard_plots import ErrorDistributionPlot, FrameView, PixelErrorPlot
+from retina_gui.ui.wizard_plots import (
+    ErrorDistributionPlot,
+    FrameView,
+    PixelErrorPlot,
+    Thumbnail,
+    make_thumbnail,
+)
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress, debouncer
 
@@ -396,7 +402,7 @@ class AcquisitionPage(WizardPage):
         self.cancel_event = threading.Event()
         self.resume_event = threading.Event()
         self.resume_event.set()
-        self._latest: tuple[str, np.ndarray] | None = None
+        self._latest: tuple[str, Thumbnail] | None = None
         self._shown = ""
         self._lock = threading.Lock()
         self.running = False
@@ -462,8 +468,9 @@ class AcquisitionPage(WizardPage):
                 def report(done: int, total: int, name: str) -> None:
                     frame = read_frame(session, name)
                     if frame is not None:
+                        thumb = make_thumbnail(frame)
                         with self._lock:
-                            self._latest = (name, frame)
+                            self._latest = (name, thumb)
                     progress(done / total, f"{done} of {total} patterns ({name})")
                     while not self.resume_event.wait(0.05):
                         progress(done / total, f"paused after {done} of {total}")
@@ -488,7 +495,7 @@ class AcquisitionPage(WizardPage):
             latest = self._latest
         if latest is not None and latest[0] != self._shown:
             self._shown = latest[0]
-            self.view.show_frame(latest[1])
+            self.view.show_thumbnail(latest[1])
 
     def finished(self, result) -> None:
         plan, captures, present = result
@@ -547,15 +554,16 @@ class ReviewPage(WizardPage):
             size = (plan.camera.width, plan.camera.height)
             association = associate(predicted, last.spots.xy_px, size)
             frame = read_frame(state.session_dir, last.name)
-            return matches, predicted, last, association, frame
+            thumb = None if frame is None else make_thumbnail(frame)
+            return matches, predicted, last, association, thumb
 
         self.panel.tasks.submit("association", review, self.show_review, self.fail, key="review")
 
     def show_review(self, result) -> None:
-        matches, predicted, last, association, frame = result
+        matches, predicted, last, association, thumb = result
         self.state.matches = matches
-        if frame is not None:
-            self.view.show_frame(frame)
+        if thumb is not None:
+            self.view.show_thumbnail(thumb)
         spots = last.spots.xy_px
         self.view.overlay("matched", spots[association.spot_index], (44, 160, 44))
         unmatched = predicted[association.unmatched_dots]

@@ -7,6 +7,8 @@ point overlays. Images are shown decimated: a panel never pushes a full frame pe
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 import pyqtgraph as pg
@@ -21,14 +23,40 @@ SCREEN_PEN = pg.mkPen((148, 103, 189), width=2, style=Qt.PenStyle.DashLine)
 THUMBNAIL_WIDTH = 640
 
 
-def thumbnail(frame: NDArray, width: int = THUMBNAIL_WIDTH) -> tuple[NDArray, float]:
-    """An area-averaged copy of `frame` at most `width` px wide, and its scale (thumb / frame)."""
+def thumbnail(
+    frame: NDArray, width: int = THUMBNAIL_WIDTH, peak: bool = False
+) -> tuple[NDArray, float]:
+    """A copy of `frame` at most `width` px wide, and its scale (thumbnail px / frame px).
+
+    Area-averaged, or with `peak` the maximum of each block so point sources stay visible.
+    """
     frame = np.asarray(frame, dtype=np.float32)
-    scale = min(1.0, width / frame.shape[1])
-    if scale == 1.0:
+    factor = int(np.ceil(frame.shape[1] / width))
+    if factor <= 1:
         return frame, 1.0
-    size = (round(frame.shape[1] * scale), round(frame.shape[0] * scale))
-    return cv2.resize(frame, size, interpolation=cv2.INTER_AREA), scale
+    size = (frame.shape[1] // factor, frame.shape[0] // factor)
+    if peak:  # OpenCV throughout: it releases the GIL, numpy's strided reductions do not
+        frame = cv2.dilate(frame, np.ones((factor, factor), np.uint8))
+        return cv2.resize(frame, size, interpolation=cv2.INTER_NEAREST), size[0] / frame.shape[1]
+    return cv2.resize(frame, size, interpolation=cv2.INTER_AREA), size[0] / frame.shape[1]
+
+
+@dataclass(frozen=True)
+class Thumbnail:
+    """A decimated, stretched frame ready to show: made in a worker, shown on the GUI thread."""
+
+    image: NDArray[np.float32]
+    scale: float  # thumbnail px per frame px
+    levels: tuple[float, float]
+
+
+def make_thumbnail(frame: NDArray, stretch: str = "linear", peak: bool = False) -> Thumbnail:
+    """Decimate (`thumbnail`) and stretch a frame; 'sqrt' lifts faint point sources."""
+    small, scale = thumbnail(frame, peak=peak)
+    if stretch == "sqrt":
+        small = np.sqrt(np.clip(small - np.percentile(small, 5), 0, None))
+    high = float(np.percentile(small, 99.95)) or 1.0
+    return Thumbnail(small, scale, (float(small.min()), high))
 
 
 class FrameView(pg.PlotWidget):
@@ -44,14 +72,15 @@ class FrameView(pg.PlotWidget):
         self.marker_counts: dict[str, int] = {}
         self.legend = self.addLegend(offset=(5, 5))
 
-    def show_frame(self, frame: NDArray, stretch: str = "linear") -> None:
-        """Show `frame` (full resolution coordinates kept); stretch 'sqrt' lifts faint points."""
-        small, scale = thumbnail(frame)
-        if stretch == "sqrt":
-            small = np.sqrt(np.clip(small - np.percentile(small, 5), 0, None))
-        high = float(np.percentile(small, 99.95)) or 1.0
-        self.image.setImage(small, levels=(float(small.min()), high))
-        self.image.setRect(0, 0, small.shape[1] / scale, small.shape[0] / scale)
+    def show_frame(self, frame: NDArray, stretch: str = "linear", peak: bool = False) -> None:
+        """Show `frame` decimated here (small frames; workers pass `Thumbnail`s instead)."""
+        self.show_thumbnail(make_thumbnail(frame, stretch, peak))
+
+    def show_thumbnail(self, thumb: Thumbnail) -> None:
+        """Show a decimated frame in the full frame's pixel coordinates."""
+        self.image.setImage(thumb.image, levels=thumb.levels)
+        height, width = thumb.image.shape[:2]
+        self.image.setRect(0, 0, width / thumb.scale, height / thumb.scale)
 
     def overlay(self, name: str, xy_px: NDArray, colour, symbol: str = "o", size: float = 9.0):
         """Markers at frame pixels `xy_px` under legend `name` (replaces the previous ones).
@@ -61,8 +90,7 @@ class FrameView(pg.PlotWidget):
         """
         if name not in self.overlays:
             item = pg.PlotCurveItem(pen=pg.mkPen(colour, width=1.5), name=name)
-            self.addItem(item)
-            self.legend.addItem(item, name)
+            self.addItem(item)  # a named item joins the legend
             self.overlays[name] = item
         xy = np.asarray(xy_px, dtype=float).reshape(-1, 2)
         self.marker_counts[name] = len(xy)
@@ -85,13 +113,20 @@ def marker_segments(xy: NDArray, size: float, symbol: str) -> tuple[NDArray, NDA
 
 
 class ErrorDistributionPlot(pg.PlotWidget):
-    """PDF (bars) and CDF (line, right scale 0-1) of angular errors, with the IFoV lines."""
+    """PDF (bars) and CDF (line, right scale 0-1) of angular errors, with the IFoV lines.
+
+    The error axis is logarithmic so sub-arcsec residuals and the ~30 arcsec IFoVs share one
+    readable plot; the PDF is per decade of error.
+    """
+
+    BINS = 50
 
     def __init__(self, title: str = "angular error", parent: QWidget | None = None):
         super().__init__(parent=parent, title=title)
-        self.setLabel("bottom", "error", units="arcsec")
-        self.setLabel("left", "PDF")
-        self.legend = self.addLegend(offset=(-5, 5))
+        self.setLabel("bottom", "error (arcsec, log scale)")
+        self.getAxis("bottom").setLogMode(True)
+        self.setLabel("left", "PDF (per decade)")
+        self.legend = self.addLegend(offset=(-10, -40))
         self.cdf_box = pg.ViewBox()
         self.showAxis("right")
         self.scene().addItem(self.cdf_box)
@@ -111,16 +146,21 @@ class ErrorDistributionPlot(pg.PlotWidget):
         camera_ifov_arcsec: float | None = None,
         screen_ifov_arcsec: float | None = None,
     ) -> None:
-        """One PDF/CDF per named error set, on shared bins."""
+        """One PDF/CDF per named error set, on shared log-spaced bins."""
         self.clear()
+        self.legend.clear()
         for item in self.curves:
             self.cdf_box.removeItem(item)
         self.curves = []
         colours = [(31, 119, 180), (44, 160, 44), (255, 127, 14)]
-        top = max(float(np.max(values)) for values in series.values())
-        edges = np.linspace(0, top * 1.02 or 1.0, 41)
+        pooled = np.concatenate([np.ravel(v) for v in series.values()])
+        ifovs = [v for v in (camera_ifov_arcsec, screen_ifov_arcsec) if v is not None]
+        low = max(float(np.percentile(pooled, 0.5)) / 2, 1e-3)
+        high = max([float(pooled.max()), *ifovs]) * 1.3
+        edges = np.logspace(np.log10(low), np.log10(high), self.BINS + 1)
         for (name, values), colour in zip(series.items(), colours, strict=False):
-            dist = distribution(np.clip(values, 0, edges[-1]), bins=edges)
+            log_values = np.log10(np.clip(values, low, high))
+            dist = distribution(log_values, bins=np.log10(edges))
             self.addItem(
                 pg.PlotDataItem(
                     dist.edges,
@@ -141,9 +181,13 @@ class ErrorDistributionPlot(pg.PlotWidget):
             (screen_ifov_arcsec, SCREEN_PEN, "screen IFoV"),
         ):
             if ifov is not None:
-                line = pg.InfiniteLine(ifov, angle=90, pen=pen, label=f"{label} {ifov:.1f}″")
-                line.label.setPosition(0.9)
+                line = pg.InfiniteLine(
+                    np.log10(ifov), angle=90, pen=pen, label=f"{label} {ifov:.1f}″"
+                )
+                line.label.setPosition(0.95 if label.startswith("camera") else 0.85)
+                line.label.setAnchor((1.05, 0.5))
                 self.addItem(line)
+        self.setXRange(np.log10(low), np.log10(high), padding=0.02)
         self._sync_views()
 
 
@@ -154,8 +198,10 @@ class PixelErrorPlot(pg.PlotWidget):
 
     def __init__(self, title: str = "2-D pixel error PDF", parent: QWidget | None = None):
         super().__init__(parent=parent, title=title)
-        self.setLabel("bottom", "x error", units="px")
-        self.setLabel("left", "y error", units="px")
+        self.setLabel("bottom", "x error (camera px)")
+        self.setLabel("left", "y error (camera px)")
+        for axis in ("bottom", "left"):
+            self.getAxis(axis).enableAutoSIPrefix(False)
         self.setAspectLocked(True)
         self.legend = self.addLegend(offset=(5, 5))
         self.image = pg.ImageItem(axisOrder="row-major")
@@ -166,11 +212,9 @@ class PixelErrorPlot(pg.PlotWidget):
         self.clear()
         self.legend.clear()
         error = np.asarray(error_px, dtype=float).reshape(-1, 2)
-        reach = max(
-            float(np.percentile(np.abs(error), 99.5)) if len(error) else 0.0,
-            (screen_pixel_px or 1.0) / 2,
-        )
-        reach *= 1.15
+        # zoom on the errors; the pixel boxes show when the errors reach them
+        reach = max(float(np.percentile(np.abs(error), 99.5)) if len(error) else 0.0, 0.05)
+        reach *= 1.3
         edges = np.linspace(-reach, reach, self.BINS + 1)
         density, _, _ = np.histogram2d(error[:, 1], error[:, 0], bins=(edges, edges), density=True)
         self.image.setImage(density, levels=(0, float(density.max()) or 1.0))
@@ -182,6 +226,7 @@ class PixelErrorPlot(pg.PlotWidget):
         ):
             if side is not None:
                 h = side / 2
-                box = pg.PlotDataItem([-h, h, h, -h, -h], [-h, -h, h, h, -h], pen=pen, name=label)
+                name = f"{label} ±{h:.2f} px" + (" (off scale)" if h > reach else "")
+                box = pg.PlotDataItem([-h, h, h, -h, -h], [-h, -h, h, h, -h], pen=pen, name=name)
                 self.addItem(box)
         self.setRange(xRange=(-reach, reach), yRange=(-reach, reach))

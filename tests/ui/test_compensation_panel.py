@@ -1,0 +1,111 @@
+"""The compensation preview on the simulated bench: star fields, the Moon limb, images."""
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+from PySide6.QtCore import QTimer
+
+from hardware.profile import load_bench
+from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.ui.compensation_panel import CompensationPanel
+from retina_gui.ui.workbench import Workbench
+
+STALL_LIMIT_S = 0.2
+SUBPIXEL_P99_ARCSEC = 6.0  # paper section 5.3: 99 % below 8 arcsec; the sim does better
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    """One calibration of the seed-1 bench, shared by the tests (each gets a fresh seed-1 bench)."""
+    bench = load_bench("sim", seed=1)
+    try:
+        return calibrate_bench(bench, "sim", 1).calibration
+    finally:
+        bench.close()
+
+
+@pytest.fixture
+def panel(qtbot, sim_bench):
+    panel = CompensationPanel(Workbench(sim_bench, "sim", 1))
+    qtbot.addWidget(panel)
+    panel.resize(1300, 850)
+    panel.show()
+    qtbot.waitExposed(panel)
+    yield panel
+    panel.shutdown()
+
+
+def run(panel, qtbot):
+    panel.result = None
+    panel.run_button.click()
+    qtbot.waitUntil(lambda: panel.result is not None, timeout=60000)
+    return panel.result
+
+
+def test_no_calibration_is_said_and_blocks_the_run(panel):
+    assert not panel.run_button.isEnabled()
+    assert "No calibration is loaded" in panel.calibration_label.text()
+
+
+def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, calibration):
+    panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
+    assert panel.run_button.isEnabled()
+    beats = []
+    heartbeat = QTimer()
+    heartbeat.setInterval(10)
+    heartbeat.timeout.connect(lambda: beats.append(time.monotonic()))
+    heartbeat.start()
+    panel.mode.setCurrentIndex(0)  # sub-pixel
+    result = run(panel, qtbot)
+    subpixel = panel.last_statistics
+    assert result.mode == "subpixel"
+    assert subpixel["matched"] >= 0.9 * 300
+    assert subpixel["error_arcsec"]["p99"] < SUBPIXEL_P99_ARCSEC
+    assert f"p99 {subpixel['error_arcsec']['p99']:.2f}″" in panel.statistics.text()
+    assert panel.heat_image.image is not None and panel.heat_image.image.max() > 0
+
+    panel.mode.setCurrentIndex(1)  # pixelic
+    assert run(panel, qtbot).mode == "pixelic"
+    pixelic = panel.last_statistics
+    heartbeat.stop()
+    screen_ifov = calibration.statistics["screen_ifov_arcsec"]
+    # one lit pixel per star: errors spread over the screen pixel (section 5.2), not below it
+    assert subpixel["error_arcsec"]["p99"] < pixelic["error_arcsec"]["p99"] <= screen_ifov
+    assert pixelic["error_arcsec"]["p50"] > 3 * subpixel["error_arcsec"]["p50"]
+    assert max(b - a for a, b in zip(beats, beats[1:], strict=False)) < STALL_LIMIT_S
+
+
+def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration):
+    panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
+    panel.scene.setCurrentText("Moon")
+    panel.phase.setValue(0.0)  # a full Lommel-Seeliger Moon: a flat disc, an unbiased edge
+    result = run(panel, qtbot)
+    stats = panel.last_statistics
+    assert result.scene == "Moon" and stats["limb_points"] > 100
+    ifov = calibration.statistics
+    camera_px_per_screen_px = ifov["screen_ifov_arcsec"] / ifov["camera_ifov_arcsec"]
+    # pixelic compensation of a resolved target: the limb within a fraction of a screen pixel
+    assert abs(stats["median_offset_px"]) < 0.25 * camera_px_per_screen_px
+    assert stats["abs_offset_px"]["p95"] < 0.5 * camera_px_per_screen_px
+    assert "Moon limb" in panel.statistics.text()
+
+
+def test_image_files_are_compensated_or_refused_with_the_size(panel, qtbot, calibration, tmp_path):
+    panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
+    image = np.zeros((1200, 1920), np.uint8)
+    cv2.circle(image, (960, 600), 150, 200, -1)
+    good = tmp_path / "disc.png"
+    cv2.imwrite(str(good), image)
+    panel.scene.setCurrentText("image file")
+    panel.image_path.setText(str(good))
+    result = run(panel, qtbot)
+    assert result.errors is None and result.display.max() > 0.7
+    assert not np.array_equal(result.display > 0.4, result.intended > 0.4)  # remapped
+    wrong = tmp_path / "small.png"
+    cv2.imwrite(str(wrong), image[:600, :800])
+    panel.image_path.setText(str(wrong))
+    panel.run_button.click()
+    qtbot.waitUntil(lambda: "800x600" in panel.banner.label.text(), timeout=30000)
+    assert "display's resolution" in panel.banner.label.text()
