@@ -40,7 +40,7 @@ class ErrorScales:
     decentre_mm: float = 0.5
     tilt_deg: float = 0.5
     placement_mm: float = 0.3
-    distortion_k1: float = 2e-3  # |k1| drawn in [0.5, 1] x scale, either sign; k2 in +-scale/5
+    distortion_k1: float = 2e-3  # |k1| drawn in [0.5, 1] x scale, either sign; k2 in +-scale/20
     distortion_p: float = 3e-4
     thermal_arcsec_per_c: float = 4.0
     intrinsics_scale: float = 1e-5  # relative focal-length residual of the true camera
@@ -95,7 +95,7 @@ class FacilityErrors:
                 for role in ("screen", "relay", "collimator", "camera")
             },
             distortion=np.array(
-                [k1, sym(scales.distortion_k1 / 5), *sym(scales.distortion_p, 2)], dtype=float
+                [k1, sym(scales.distortion_k1 / 20), *sym(scales.distortion_p, 2)], dtype=float
             ),
             thermal_los_rad_per_c=thermal,
             intrinsics_residual=np.array(
