@@ -50,6 +50,7 @@ from retina_gui.core.feasibility import (
 )
 
 FAILED_RMS_UM = 5000.0  # cost of a placement that cannot be traced (overlap, all rays lost)
+RMS_SCALE_UM = 20.0  # scale of the refinement residuals
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ class SearchSpace:
     collimator_lenses: tuple[int, int] = (1, 2)
     both_orientations: bool = True
     initial_gap_mm: float = 2.0
-    gap_bounds_mm: tuple[float, float] = (0.5, 40.0)
+    gap_bounds_mm: tuple[float, float] = (0.5, 80.0)
     objectives_mm: tuple[float, ...] = (25.0, 50.0)
     fnum: float = 2.8
     screen_mm: tuple[float, ...] = TABLE_SCREEN_MM
@@ -203,11 +204,13 @@ def refine_gaps(
     start = np.clip([*relay.gaps_mm, *collimator.gaps_mm], low, high)
 
     def residuals(gaps: np.ndarray) -> np.ndarray:
+        # squared RMS radii as residuals: least squares then minimises the sum of RMS^4, which
+        # leans on the worst spots (towards the minimax the search ranks by)
         r, c = with_gaps(relay, gaps[:n_r]), with_gaps(collimator, gaps[n_r:])
         costs = spot_costs(r, c, catalog, space).ravel()
         if not is_feasible(r, c, catalog, space.limits):
             costs = costs + FAILED_RMS_UM / 10
-        return costs
+        return (costs / RMS_SCALE_UM) ** 2
 
     best = None
     for x0 in (start, np.full_like(start, (low + high) / 2)):  # two starts: as given, mid-range
