@@ -67,6 +67,7 @@ from retina_gui.ui.wizard_plots import (
     Thumbnail,
     make_thumbnail,
 )
+from retina_gui.ui.wizard_workers import one_blas_thread
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress, debouncer
 
@@ -487,7 +488,7 @@ class AcquisitionPage(WizardPage):
             return plan, captures, present
 
         self.panel.tasks.submit(
-            "acquisition", run, self.finished, on_error=self.failed, key="acquisition"
+            "acquisition", one_blas_thread(run), self.finished, self.failed, key="acquisition"
         )
 
     def show_latest(self) -> None:
@@ -557,7 +558,9 @@ class ReviewPage(WizardPage):
             thumb = None if frame is None else make_thumbnail(frame)
             return matches, predicted, last, association, thumb
 
-        self.panel.tasks.submit("association", review, self.show_review, self.fail, key="review")
+        self.panel.tasks.submit(
+            "association", one_blas_thread(review), self.show_review, self.fail, key="review"
+        )
 
     def show_review(self, result) -> None:
         matches, predicted, last, association, thumb = result
@@ -644,7 +647,7 @@ class FitPage(WizardPage):
                 state.plan, state.matches, metadata, degree, robust=robust, folds=state.folds
             )
 
-        self.panel.tasks.submit("fit", fit, self.show_fit, self.fail, key="fit")
+        self.panel.tasks.submit("fit", one_blas_thread(fit), self.show_fit, self.fail, key="fit")
 
     def show_fit(self, run: CalibrationRun) -> None:
         self.message.clear()
@@ -666,7 +669,8 @@ class FitPage(WizardPage):
             stats["screen_ifov_arcsec"],
         )
         screen_px = stats["screen_ifov_arcsec"] / stats["camera_ifov_arcsec"]
-        self.errors_2d.show_errors(run.residual_px, screen_px)
+        # the second plot on a later turn of the event loop: two plot rebuilds per turn stall it
+        QTimer.singleShot(0, lambda: self.errors_2d.show_errors(run.residual_px, screen_px))
         self.panel.workbench.set_calibration(
             f"fitted, degree {stats['degree']}", calibration=run.calibration
         )
@@ -722,7 +726,11 @@ class ValidationPage(WizardPage):
             return results
 
         self.panel.tasks.submit(
-            "validation", run, self.show_validation, self.validation_failed, key="validation"
+            "validation",
+            one_blas_thread(run),
+            self.show_validation,
+            self.validation_failed,
+            key="validation",
         )
 
     def validation_failed(self, error: Exception) -> None:

@@ -52,6 +52,7 @@ from retina_gui.core.hil_preview import (
 from retina_gui.core.scenes import moon_scene, render_star_field, star_field
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.wizard_plots import FrameView, Thumbnail, make_thumbnail
+from retina_gui.ui.wizard_workers import one_blas_thread
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress
 
@@ -277,7 +278,9 @@ class CompensationPanel(Panel):
             )
 
         self.run_button.setEnabled(False)
-        self.tasks.submit(f"compensation preview ({scene})", work, self.show_result, self.failed)
+        self.tasks.submit(
+            f"compensation preview ({scene})", one_blas_thread(work), self.show_result, self.failed
+        )
 
     def preview(
         self,
@@ -421,7 +424,7 @@ class CompensationPanel(Panel):
             self.workbench.set_calibration("fitted for the preview", calibration=run.calibration)
             self.run()
 
-        self.tasks.submit("calibration", calibrate, calibrated)
+        self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
 
 
 register_panel("compensation", "Compensation preview", CompensationPanel)
