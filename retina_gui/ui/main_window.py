@@ -118,7 +118,7 @@ class MainWindow(QMainWindow):
         bench_menu = self.menuBar().addMenu("&Bench")
         self._action(bench_menu, "Choose &profile…", self.choose_profile)
         self._action(bench_menu, "&Connect", lambda: self.connect_bench(self.workbench.profile))
-        self._action(bench_menu, "&Disconnect", lambda: self.workbench.set_bench(None))
+        self._action(bench_menu, "&Disconnect", self.disconnect_bench)
         self._action(bench_menu, "&Self-test", self.self_test)
 
         help_menu = self.menuBar().addMenu("&Help")
@@ -173,9 +173,17 @@ class MainWindow(QMainWindow):
         self.tasks.submit(
             f"connect {profile}",
             connect,
-            lambda bench: self.workbench.set_bench(bench, profile, seed),
+            lambda bench: self._release(self.workbench.set_bench(bench, profile, seed)),
             key="connect",
         )
+
+    def disconnect_bench(self) -> None:
+        self._release(self.workbench.set_bench(None))
+
+    def _release(self, bench: Bench | None) -> None:
+        """Close a bench the workbench no longer uses, in a worker."""
+        if bench is not None:
+            self.tasks.submit(f"close {bench.name}", lambda _progress: bench.close())
 
     def self_test(self) -> None:
         """Exercise every device of the profile (hardware.selftest) in a worker, then reconnect.
@@ -186,7 +194,7 @@ class MainWindow(QMainWindow):
 
         profile = self.workbench.profile or "sim"
         seed, prompt = self.workbench.seed, self.operator_prompt
-        self.workbench.set_bench(None, profile, seed)
+        self._release(self.workbench.set_bench(None, profile, seed))
 
         def report(result: dict) -> None:
             self.workbench.record("self_test", result=result)

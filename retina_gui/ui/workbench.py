@@ -56,14 +56,18 @@ class Workbench(QObject):
         if self.log is not None:
             self.log.record(event, **fields)
 
-    def set_bench(self, bench: Bench | None, profile: str = "", seed: int | None = None) -> None:
-        if self.bench is not None and self.bench is not bench:
-            self.bench.close()
+    def set_bench(
+        self, bench: Bench | None, profile: str = "", seed: int | None = None
+    ) -> Bench | None:
+        """Switch to `bench`; the previous bench is returned for the caller to close (in a
+        worker: closing waits on the devices)."""
+        previous = self.bench if self.bench is not bench else None
         self.bench = bench
         self.profile = profile or (bench.name if bench is not None else "")
         self.seed = seed
         self.record("bench", profile=self.profile, seed=seed, connected=bench is not None)
         self.bench_changed.emit(bench)
+        return previous
 
     def set_design(self, design: Any) -> None:
         self.design = design
