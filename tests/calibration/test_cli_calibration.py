@@ -138,3 +138,15 @@ def test_compensate_refuses_an_image_of_the_wrong_size(tmp_path, capsys):
         ]
     )
     assert code == 2 and "display's resolution" in capsys.readouterr().err
+
+
+def test_validate_refuses_too_few_points(tmp_path, capsys):
+    los = grid_los(20)
+    model, _ = fit_error_model(los, SyntheticFacility().forward(los), degree=3)
+    calib = Calibration(ScreenCamera(1920, 1200, -5661.0), camera_25mm(), model).save(
+        tmp_path / "c.json"
+    )
+    code = main(
+        ["validate", "--bench", "sim", "--seed", "1", "--calibration", str(calib), "--points", "5"]
+    )
+    assert code == 2 and "at least 50 targets" in capsys.readouterr().err

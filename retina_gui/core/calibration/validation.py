@@ -52,6 +52,7 @@ from retina_gui.core.compensation.subpixel import render_point_sources
 from retina_gui.core.errors import RetinaError
 
 MODES = ("pixelic", "subpixel", "downstream", "none")
+MIN_POINTS = 50
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,11 @@ def validate_bench(
     """Display compensated never-seen targets, acquire them and measure the LoS errors."""
     if mode not in MODES:
         raise RetinaError(f"validation mode must be one of {MODES}, got {mode!r}")
+    if n_points < MIN_POINTS:
+        raise RetinaError(
+            f"validation needs at least {MIN_POINTS} targets for robust association and "
+            f"percentiles, got {n_points}"
+        )
     screen, camera = calibration.screen, calibration.camera
     if (screen.width, screen.height) != (bench.display.width, bench.display.height):
         raise RetinaError(
