@@ -21,7 +21,7 @@ from hardware.presets import SensorNoise
 from hardware.sim.facility import FacilityModel
 
 SQRT_2PI = np.sqrt(2.0 * np.pi)
-SPARSE_CHUNK = 8192  # lit pixels rendered per batch (bounds memory)
+SPARSE_CHUNK = 4096  # lit pixels rendered per batch (bounds memory)
 SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
 MAP_STEP_PX = 8  # spacing of the exactly inverted nodes of the dense maps
 NOISE_POOL = 1 << 23  # standard normal samples drawn once per camera, read at random offsets
