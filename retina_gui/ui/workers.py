@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -74,7 +73,7 @@ class _Task(QRunnable):
         except TaskCancelled:
             self.signals.result.emit(self.handle, _CANCELLED)
         except Exception as error:  # delivered to the GUI thread as a readable message
-            log.debug("task %s failed:\n%s", self.handle.name, traceback.format_exc())
+            log.warning("task %s failed", self.handle.name, exc_info=True)
             self.signals.error.emit(self.handle, error)
         else:
             self.signals.result.emit(self.handle, value)
