@@ -180,7 +180,9 @@ class CompensationPanel(Panel):
         self.heat = pg.PlotWidget(title="error heat map")
         self.heat.invertY(True)
         self.heat_image = pg.ImageItem(axisOrder="row-major")
-        self.heat_bar = pg.ColorBarItem(values=(0, 1), colorMap=pg.colormap.get("inferno"))
+        self.heat_bar = pg.ColorBarItem(
+            values=(0, 1), colorMap=pg.colormap.get("inferno"), interactive=False, rounding=0.01
+        )
         self.heat_bar.setImageItem(self.heat_image, insert_in=self.heat.getPlotItem())
         grid = QGridLayout()
         grid.addWidget(self.intended_view, 0, 0)
@@ -381,7 +383,7 @@ class CompensationPanel(Panel):
         self.heat.addItem(self.heat_image)
         self.heat_image.setImage(np.nan_to_num(heat, nan=0.0))
         self.heat_image.setRect(0, 0, heat.shape[1] * HEAT_CELL_PX, heat.shape[0] * HEAT_CELL_PX)
-        self.heat_bar.setLevels((0.0, top))
+        self.heat_bar.setLevels(low=0.0, high=top)
         self.heat_bar.setVisible(True)
 
     def show_limb_errors(self, errors: LimbErrors) -> None:
