@@ -23,6 +23,8 @@ from hardware.checks import check_stage_target
 HOST, USB_UNIT = 0x01, 0x50
 CHANNEL_1 = 0x01
 
+HW_RESPONSE = 0x0080  # the controller reports a fault (header only)
+HW_RICHRESPONSE = 0x0081  # ... with a code and a text
 MOD_SET_CHANENABLESTATE = 0x0210
 MOT_MOVE_HOME = 0x0443
 MOT_MOVE_HOMED = 0x0444
@@ -126,6 +128,11 @@ class AptController:
             message_id, data = self.receive()
             if message_id == reply_id:
                 return data
+            if message_id in (HW_RESPONSE, HW_RICHRESPONSE):
+                raise HardwareError(
+                    f"APT controller '{self.name}' reports a fault: {_fault_text(data)}; check "
+                    "the actuator cable and the stage's travel, then home it"
+                )
             if message_id in (MOT_MOVE_COMPLETED, MOT_MOVE_HOMED, MOT_MOVE_STOPPED):
                 self.completions.append(message_id)
         raise DeviceLostError(
@@ -134,6 +141,14 @@ class AptController:
 
     def close(self) -> None:
         self._transport.close()
+
+
+def _fault_text(data: bytes) -> str:
+    if len(data) < 4:
+        return "no details"
+    _message, code = struct.unpack("<HH", data[:4])
+    notes = data[4:].split(b"\0", 1)[0].decode("ascii", "replace").strip()
+    return f"code {code}" + (f" ({notes})" if notes else "")
 
 
 class AptStage:

@@ -1,8 +1,10 @@
 """The APT driver speaks the Thorlabs protocol byte for byte, checked against a fake controller."""
 
+import struct
+
 import pytest
 
-from hardware.base import DeviceLostError, DeviceTimeoutError
+from hardware.base import DeviceLostError, DeviceTimeoutError, HardwareError
 from hardware.drivers.apt_stage import COUNTS_PER_MM, AptStage, header, move_absolute
 
 from .fakes import FakeAptController
@@ -85,4 +87,12 @@ def test_silent_controller_is_a_lost_device():
     fake.unplugged = False
     fake.read = lambda size: b""  # answers nothing
     with pytest.raises(DeviceLostError, match="stopped answering"):
+        _ = stage.position_mm
+
+
+def test_controller_faults_are_reported_with_their_text():
+    stage, fake = new_stage()
+    notes = b"Motor overcurrent".ljust(64, b"\0")
+    fake._reply(0x0081, struct.pack("<HH", 0x0453, 25) + notes)  # HW_RICHRESPONSE
+    with pytest.raises(HardwareError, match=r"fault: code 25 \(Motor overcurrent\)"):
         _ = stage.position_mm
