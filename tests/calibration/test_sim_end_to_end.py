@@ -128,3 +128,25 @@ def test_calibration_of_another_seed_gives_far_larger_errors(runs, validations):
     print(f"calibration of seed {SEEDS[0]} on seed {SEEDS[1]}: {stats['error_arcsec']}")
     assert stats["error_arcsec"]["p50"] > 20 * own["error_arcsec"]["p99"]
     assert stats["error_arcsec"]["p50"] > stats["screen_ifov_arcsec"]
+
+
+@pytest.mark.parametrize(
+    ("profile", "ifov_arcsec"), [("sim-50mm", 14.2), ("sim-single-lens", 28.5)]
+)
+def test_other_facilities_calibrate_and_compensate(profile, ifov_arcsec):
+    bench = load_bench(profile, seed=3)
+    try:
+        run = calibrate_bench(bench, profile=profile, seed=3)
+        stats = run.calibration.statistics
+        validated = validate_bench(bench, run.calibration, "subpixel", 300).statistics
+    finally:
+        bench.close()
+    print(
+        f"{profile}: calibration p99 {stats['residual_arcsec']['p99']:.2f}, "
+        f"sub-pixel p99 {validated['error_arcsec']['p99']:.2f} arcsec"
+    )
+    assert np.isclose(stats["camera_ifov_arcsec"], ifov_arcsec, rtol=0.01)
+    assert stats["residual_arcsec"]["p99"] <= 5.0
+    assert validated["error_arcsec"]["p99"] <= 6.0
+    # the single-lens facility shows the screen upright: K_s keeps a positive focal length
+    assert (run.calibration.screen.focal_px > 0) == (profile == "sim-single-lens")
