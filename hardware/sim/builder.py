@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,11 +19,14 @@ from hardware.sim.probe import SimProbe
 from hardware.sim.stage import SimStage
 from hardware.sim.twin import SimTwin
 
+if TYPE_CHECKING:
+    from hardware.profile import ProfileContext
+
 
 class SimBuilder:
     """Parses [sim] and the sim devices' tables; draws the hidden errors from the seed."""
 
-    def __init__(self, ctx: Any) -> None:
+    def __init__(self, ctx: ProfileContext) -> None:
         self.ctx = ctx
         self.section = ctx.root.table("sim", {})
         mode = self.section.get("clock", str, "realtime", check=one_of(("manual", "realtime")))
@@ -42,7 +46,7 @@ class SimBuilder:
     def _fail(self, what: str) -> ProfileError:
         return ProfileError(f"{self.ctx.path}: {what}")
 
-    def display(self, section: Section, role: str):
+    def display(self, section: Section, role: str) -> Callable[[], SimDisplay]:
         from hardware.profile import display_settings
 
         settings = display_settings(section, "simulated OLED microdisplay")
@@ -90,7 +94,7 @@ class SimBuilder:
         target = self.layout.as_dict()[role]
         return target, (target - 25.0, target + 25.0)
 
-    def stage(self, section: Section, role: str):
+    def stage(self, section: Section, role: str) -> Callable[[], SimStage]:
         target, default_limits = self.stage_defaults(role)
         limits = section.floats("limits_mm", 2, default_limits)
         settings = {
@@ -102,7 +106,7 @@ class SimBuilder:
         }
         return lambda: SimStage(clock=self.clock, **settings)
 
-    def probe(self, section: Section, role: str):
+    def probe(self, section: Section, role: str) -> Callable[[], SimProbe]:
         settings = {
             "name": section.get("name", str, "simulated probe"),
             "celsius": section.get("celsius", float, 22.0),
@@ -111,7 +115,7 @@ class SimBuilder:
         }
         return lambda: SimProbe(clock=self.clock, **settings)
 
-    def camera(self, section: Section, role: str):
+    def camera(self, section: Section, role: str) -> Callable[[], SimCamera]:
         if self.ctx.drivers.get("display") != "sim":
             raise self._fail(
                 "[camera] driver 'sim' renders the simulated display; use [display] sim"
