@@ -7,7 +7,9 @@ import numpy as np
 from hardware.base import FrameFormatError, SettingError, SoftLimitError
 
 
-def check_display_frame(frame: np.ndarray, name: str, width: int, height: int, bit_depth: int):
+def check_display_frame(
+    frame: np.ndarray, name: str, width: int, height: int, bit_depth: int
+) -> None:
     """A display frame must be exactly (height, width), uint8 for 8-bit panels, else uint16."""
     dtype = np.uint8 if bit_depth <= 8 else np.uint16
     if not isinstance(frame, np.ndarray):
@@ -26,7 +28,11 @@ def check_display_frame(frame: np.ndarray, name: str, width: int, height: int, b
 
 
 def check_setting(device: str, setting: str, value: float, limits: tuple[float, float]) -> float:
-    value = float(value)
+    """The value as a float when inside [low, high]; SettingError naming the range otherwise."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError) as error:
+        raise SettingError(f"{device}: {setting} must be a number, got {value!r}") from error
     low, high = limits
     if not np.isfinite(value) or not low <= value <= high:
         raise SettingError(
@@ -37,7 +43,13 @@ def check_setting(device: str, setting: str, value: float, limits: tuple[float, 
 
 
 def check_stage_target(name: str, target_mm: float, limits_mm: tuple[float, float]) -> float:
-    target = float(target_mm)
+    """The target as a float when inside the soft limits; SoftLimitError (nothing moved) else."""
+    try:
+        target = float(target_mm)
+    except (TypeError, ValueError) as error:
+        raise SoftLimitError(
+            f"stage '{name}': target must be a number of mm, got {target_mm!r}"
+        ) from error
     low, high = limits_mm
     if not np.isfinite(target) or not low <= target <= high:
         raise SoftLimitError(
