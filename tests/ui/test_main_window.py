@@ -157,3 +157,20 @@ def test_self_test_exercises_every_device_and_reconnects(qtbot, sim_bench):
     qtbot.waitUntil(lambda: window.workbench.bench is not None, timeout=20000)
     assert window.workbench.bench is not sim_bench and window.workbench.seed == 1
     window.shutdown()
+
+
+def test_a_design_picked_on_the_map_flows_to_lenses_and_alignment(qtbot, sim_bench):
+    window = MainWindow(bench=sim_bench)
+    qtbot.addWidget(window)
+    feasibility = window.panels["feasibility"]
+    qtbot.waitUntil(lambda: feasibility.map is not None, timeout=20000)
+    feasibility.pick(70.0, 60.0)
+    report = window.panels["lenses"].report
+    assert float(report.relay.focal_mm) == pytest.approx(70.0)
+    assert float(report.collimator.focal_mm) == pytest.approx(60.0)
+    alignment = window.panels["alignment"]
+    origin = sim_bench.settings["paraxial_targets_mm"]["screen"]
+    assert alignment.targets_mm()["relay"] == pytest.approx(
+        origin + report.stage_targets_mm["relay"]
+    )
+    window.shutdown()
