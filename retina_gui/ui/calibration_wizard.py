@@ -67,7 +67,7 @@ from retina_gui.ui.wizard_plots import (
     Thumbnail,
     make_thumbnail,
 )
-from retina_gui.ui.wizard_workers import one_blas_thread
+from retina_gui.ui.wizard_workers import one_blas_thread, restore_widget_values, widget_values
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress, debouncer
 
@@ -813,7 +813,7 @@ class SavePage(WizardPage):
         except OSError as error:
             self.fail(f"could not write {path}: {error}")
             return False
-        self.state.saved_path = path
+        self.state.saved_path = self.panel.calibration_path = path
         self.panel.workbench.set_calibration(path.name, calibration=calibration)
         self.panel.saved.emit(str(path))
         return True
@@ -827,6 +827,7 @@ class CalibrationPanel(Panel):
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
         self.state = CalibrationState()
+        self.calibration_path: Path | None = None  # the file saved or loaded last
         self.no_bench = QLabel("No bench is connected: use Bench ▸ Connect, then calibrate.")
         load = QPushButton("Load calibration file…")
         load.clicked.connect(self.choose_calibration)
@@ -895,7 +896,33 @@ class CalibrationPanel(Panel):
         except RetinaError as error:
             self.banner.show_message(str(error))
             return
+        self.calibration_path = path
         self.workbench.set_calibration(path.name, calibration=calibration)
+
+    def session_widgets(self) -> dict[str, QWidget]:
+        patterns, fit = self.pages["patterns"], self.pages["fit"]
+        return {
+            "step_px": patterns.step,
+            "split": patterns.split,
+            "copies": patterns.copies,
+            "held_out_fraction": patterns.held_out,
+            "degree": fit.degree,
+            "robust": fit.robust,
+            "validation_points": self.pages["validation"].points,
+        }
+
+    def session_state(self) -> dict[str, Any]:
+        state = widget_values(self.session_widgets())
+        if self.calibration_path is not None:
+            state["calibration_file"] = str(self.calibration_path)
+        return state
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        """The wizard's inputs, and the calibration file of the session when it still exists."""
+        restore_widget_values(self.session_widgets(), state)
+        path = state.get("calibration_file")
+        if isinstance(path, str) and Path(path).is_file():
+            self.load_calibration(Path(path))
 
     def page(self, name: str) -> WizardPage:
         return self.pages[name]

@@ -52,7 +52,7 @@ from retina_gui.core.hil_preview import (
 from retina_gui.core.scenes import moon_scene, render_star_field, star_field
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.wizard_plots import FrameView, Thumbnail, make_thumbnail
-from retina_gui.ui.wizard_workers import one_blas_thread
+from retina_gui.ui.wizard_workers import one_blas_thread, restore_widget_values, widget_values
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress
 
@@ -405,6 +405,28 @@ class CompensationPanel(Panel):
         self.heat.getPlotItem().invertY(False)
         self.heat.plot(angle[order], errors.offset_px[order], pen=None, symbol="o", symbolSize=4)
         self.heat.setLabel("bottom", "position angle in the camera (deg)")
+
+    def session_widgets(self) -> dict[str, QWidget]:
+        return {
+            "scene": self.scene,
+            "n_stars": self.n_stars,
+            "bright_magnitude": self.bright,
+            "faint_magnitude": self.faint,
+            "seed": self.seed,
+            "min_separation_px": self.separation,
+            "angular_radius_deg": self.radius,
+            "phase_angle_deg": self.phase,
+            "sun_position_angle_deg": self.sun_angle,
+            "shading": self.shading,
+            "mode": self.mode,
+            "image_path": self.image_path,
+        }
+
+    def session_state(self) -> dict[str, Any]:
+        return widget_values(self.session_widgets())
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        restore_widget_values(self.session_widgets(), state)
 
     def populate(self) -> None:
         """For a screenshot: calibrate if needed, then a sub-pixel star field on the bench."""

@@ -156,3 +156,26 @@ def test_opencv_intrinsics_file_is_checked(panel, sim_bench, tmp_path):
     assert page.isComplete() and "7246.4" in page.summary.text()
     assert page.validatePage() and panel.state.intrinsics is not None
     assert panel.state.intrinsics_source.startswith("OpenCV file")
+
+
+def test_session_keeps_the_inputs_and_the_calibration_file(panel, qtbot, sim_bench, tmp_path):
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+
+    path = calibrate_bench(sim_bench, "sim", 1).calibration.save(tmp_path / "calibration.json")
+    panel.load_calibration(path)
+    panel.page("patterns").step.setValue(24.0)
+    panel.page("fit").degree.setCurrentText("4")
+    state = panel.session_state()
+    assert state["step_px"] == 24.0 and state["degree"] == "4"
+    assert state["calibration_file"] == str(path)
+
+    other = CalibrationPanel(Workbench(sim_bench, "sim", 1))
+    qtbot.addWidget(other)
+    other.restore_session({**state, "copies": "many", "unknown": 1})
+    assert other.page("patterns").step.value() == 24.0
+    assert other.page("fit").degree.currentText() == "4"
+    assert other.page("patterns").copies.value() == 1  # a wrong type is ignored
+    assert other.workbench.calibration is not None
+    assert other.workbench.calibration_label == "calibration.json"
+    panel.load_calibration(tmp_path / "missing.json")
+    assert "does not exist" in panel.banner.label.text()

@@ -109,3 +109,15 @@ def test_image_files_are_compensated_or_refused_with_the_size(panel, qtbot, cali
     panel.run_button.click()
     qtbot.waitUntil(lambda: "800x600" in panel.banner.label.text(), timeout=30000)
     assert "display's resolution" in panel.banner.label.text()
+
+
+def test_session_keeps_the_scene(panel, qtbot, sim_bench):
+    panel.scene.setCurrentText("Moon")
+    panel.phase.setValue(45.0)
+    panel.n_stars.setValue(120)
+    state = panel.session_state()
+    other = CompensationPanel(Workbench(sim_bench, "sim", 1))
+    qtbot.addWidget(other)
+    other.restore_session(state)
+    assert other.scene.currentText() == "Moon" and other.phase.value() == 45.0
+    assert other.n_stars.value() == 120 and other.parameters.currentIndex() == 1
