@@ -51,13 +51,13 @@ def test_lit_pixel_flux_is_radiance_times_exposure_times_gain(sim_bench):
         data = sim_bench.camera.grab().data[window].astype(np.float64)
         return (data - noise.dark_level_dn).sum()
 
-    full = flux_dn(255, 1000.0, 0.0)
+    full = flux_dn(255, 4000.0, 0.0)
     peak_rate = 14.0  # e-/us of a full-DN pixel (sim.toml)
-    assert full == pytest.approx(noise.conversion_gain_dn_per_e * peak_rate * 1000.0, rel=0.02)
-    assert flux_dn(255, 2000.0, 0.0) / full == pytest.approx(2.0, rel=0.02)
-    assert flux_dn(255, 1000.0, 20 * np.log10(2)) / full == pytest.approx(2.0, rel=0.02)
+    assert full == pytest.approx(noise.conversion_gain_dn_per_e * peak_rate * 4000.0, rel=0.02)
+    assert flux_dn(255, 8000.0, 0.0) / full == pytest.approx(2.0, rel=0.02)
+    assert flux_dn(255, 4000.0, 20 * np.log10(2)) / full == pytest.approx(2.0, rel=0.02)
     # the true panel curve is gamma-like, near the nominal 2.2 the profile states
-    half = flux_dn(128, 4000.0, 0.0) / (4 * full)
+    half = flux_dn(128, 16000.0, 0.0) / (4 * full)
     nominal = sim_bench.display.radiometry.radiance(128)
     assert half == pytest.approx(nominal, rel=0.05)
     assert half != pytest.approx(nominal, rel=1e-3)  # but not exactly (a hidden residual)
