@@ -879,6 +879,7 @@ class CalibrationPanel(Panel):
     def restart(self) -> None:
         """Back to the first page with a fresh state (after Finish)."""
         self.state = CalibrationState()
+        self.pages["acquisition"].session.setText(str(default_session_dir()))
         self.wizard.restart()
 
     def show_current(self) -> None:

@@ -4,12 +4,15 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QWizard
 
-from retina_gui.core.calibration.calibration_file import load_calibration
+from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
+from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.intrinsics import save_opencv_intrinsics
+from retina_gui.core.calibration.projection import screen_camera_for_bench
 from retina_gui.ui.calibration_wizard import CalibrationPanel
 from retina_gui.ui.workbench import Workbench
 
@@ -159,9 +162,12 @@ def test_opencv_intrinsics_file_is_checked(panel, sim_bench, tmp_path):
 
 
 def test_session_keeps_the_inputs_and_the_calibration_file(panel, qtbot, sim_bench, tmp_path):
-    from retina_gui.core.calibration.pipeline import calibrate_bench
-
-    path = calibrate_bench(sim_bench, "sim", 1).calibration.save(tmp_path / "calibration.json")
+    los = np.stack(np.meshgrid(np.linspace(-0.1, 0.1, 9), np.linspace(-0.07, 0.07, 7)), -1)
+    los = los.reshape(-1, 2)
+    model, _ = fit_error_model(los, 1.002 * los, 2)
+    screen = screen_camera_for_bench(sim_bench)
+    calibration = Calibration(screen, sim_bench.camera.intrinsics, model)
+    path = calibration.save(tmp_path / "calibration.json")
     panel.load_calibration(path)
     panel.page("patterns").step.setValue(24.0)
     panel.page("fit").degree.setCurrentText("4")
