@@ -41,7 +41,7 @@ from PySide6.QtWidgets import (
 from hardware.base import Bench, CameraIntrinsics, HardwareError
 from retina_gui.core.calibration.acquisition import MANIFEST, Capture, acquire, auto_expose
 from retina_gui.core.calibration.association import associate
-from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
+from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.patterns import predicted_camera_px, visible_region
 from retina_gui.core.calibration.pipeline import (
@@ -67,7 +67,13 @@ from retina_gui.ui.wizard_plots import (
     Thumbnail,
     make_thumbnail,
 )
-from retina_gui.ui.wizard_workers import one_blas_thread, restore_widget_values, widget_values
+from retina_gui.ui.wizard_workers import (
+    choose_calibration,
+    one_blas_thread,
+    open_calibration,
+    restore_widget_values,
+    widget_values,
+)
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress, debouncer
 
@@ -887,18 +893,11 @@ class CalibrationPanel(Panel):
         self.current.setText(f"current calibration: {label}" if label else "no calibration yet")
 
     def choose_calibration(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Open calibration", "", "Calibrations (*.json)")
-        if path:
-            self.load_calibration(Path(path))
+        self.calibration_path = choose_calibration(self) or self.calibration_path
 
     def load_calibration(self, path: Path) -> None:
-        try:
-            calibration = load_calibration(path)
-        except RetinaError as error:
-            self.banner.show_message(str(error))
-            return
-        self.calibration_path = path
-        self.workbench.set_calibration(path.name, calibration=calibration)
+        if open_calibration(self, path):
+            self.calibration_path = path
 
     def session_widgets(self) -> dict[str, QWidget]:
         patterns, fit = self.pages["patterns"], self.pages["fit"]

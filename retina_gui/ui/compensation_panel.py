@@ -36,7 +36,7 @@ from PySide6.QtWidgets import (
 from hardware.base import Bench
 from retina_gui.core import auto_exposure
 from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
-from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
+from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.errors import RetinaError
@@ -52,7 +52,12 @@ from retina_gui.core.hil_preview import (
 from retina_gui.core.scenes import moon_scene, render_star_field, star_field
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.wizard_plots import FrameView, Thumbnail, make_thumbnail
-from retina_gui.ui.wizard_workers import one_blas_thread, restore_widget_values, widget_values
+from retina_gui.ui.wizard_workers import (
+    choose_calibration,
+    one_blas_thread,
+    restore_widget_values,
+    widget_values,
+)
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress
 
@@ -105,7 +110,7 @@ class CompensationPanel(Panel):
         self.calibration_label = QLabel()
         self.calibration_label.setWordWrap(True)
         load = QPushButton("Load calibration…")
-        load.clicked.connect(self.choose_calibration)
+        load.clicked.connect(lambda: choose_calibration(self))
         calibration_box = QGroupBox("Calibration")
         calibration_layout = QVBoxLayout(calibration_box)
         calibration_layout.addWidget(self.calibration_label)
@@ -224,19 +229,6 @@ class CompensationPanel(Panel):
             text += " No bench is connected: use Bench ▸ Connect."
         self.calibration_label.setText(text)
         self.run_button.setEnabled(calibration is not None and bench is not None)
-
-    def choose_calibration(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Open calibration", "", "Calibrations (*.json)")
-        if path:
-            self.load_calibration(Path(path))
-
-    def load_calibration(self, path: Path) -> None:
-        try:
-            calibration = load_calibration(path)
-        except RetinaError as error:
-            self.banner.show_message(str(error))
-            return
-        self.workbench.set_calibration(path.name, calibration=calibration)
 
     def choose_image(self) -> None:
         path, _ = QFileDialog.getOpenFileName(

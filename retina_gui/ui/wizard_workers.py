@@ -1,14 +1,18 @@
-"""Helpers the calibration wizard and the compensation panel share: worker wrapping and the
-widget values they keep in session files."""
+"""Helpers the calibration wizard and the compensation panel share: worker wrapping, opening a
+calibration file, and the widget values they keep in session files."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
-from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QLineEdit, QSpinBox, QWidget
+from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QFileDialog, QLineEdit, QSpinBox, QWidget
 from threadpoolctl import threadpool_limits
 
+from retina_gui.core.calibration.calibration_file import load_calibration
+from retina_gui.core.errors import RetinaError
+from retina_gui.ui.panels import Panel
 from retina_gui.ui.workers import Progress
 
 
@@ -50,3 +54,22 @@ def restore_widget_values(widgets: dict[str, QWidget], state: dict[str, Any]) ->
                 widget.setCurrentIndex(index)
         elif isinstance(widget, QLineEdit) and isinstance(value, str):
             widget.setText(value)
+
+
+def open_calibration(panel: Panel, path: Path) -> bool:
+    """Make the calibration file `path` the workbench's current one; the banner says why not."""
+    try:
+        calibration = load_calibration(path)
+    except RetinaError as error:
+        panel.banner.show_message(str(error))
+        return False
+    panel.workbench.set_calibration(Path(path).name, calibration=calibration)
+    return True
+
+
+def choose_calibration(panel: Panel) -> Path | None:
+    """Ask for a calibration file and open it; the path when one was opened."""
+    path, _ = QFileDialog.getOpenFileName(panel, "Open calibration", "", "Calibrations (*.json)")
+    if path and open_calibration(panel, Path(path)):
+        return Path(path)
+    return None
