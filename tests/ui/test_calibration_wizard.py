@@ -129,8 +129,12 @@ def test_cancelled_acquisition_resumes_without_acquiring_again(panel, qtbot, tmp
     assert panel.state.loaded_from_session == first
     assert panel.state.acquired_this_run == 9 - first
     calibration = fit_from_acquisition(panel, qtbot)
-    assert calibration.statistics["residual_arcsec"]["p99"] <= PAPER_RESIDUAL_P99_ARCSEC
+    stats = calibration.statistics
+    assert stats["residual_arcsec"]["p99"] <= PAPER_RESIDUAL_P99_ARCSEC
     assert calibration.metadata["patterns"] == 9
+    # as good as an uninterrupted run: every dot the camera saw, in all nine patterns, matched
+    shown = sum(len(pattern) for pattern in panel.state.plan.patterns) - stats["outside_dots"]
+    assert stats["points"] >= 0.995 * shown
 
 
 def test_pause_holds_the_acquisition_until_resumed(panel, qtbot, tmp_path):
