@@ -189,3 +189,17 @@ def test_session_keeps_the_inputs_and_the_calibration_file(panel, qtbot, sim_ben
     assert other.workbench.calibration_label == "calibration.json"
     panel.load_calibration(tmp_path / "missing.json")
     assert "does not exist" in panel.banner.label.text()
+
+
+def test_a_session_of_other_patterns_is_refused_with_the_fix(panel, qtbot, tmp_path):
+    session = tmp_path / "other"
+    session.mkdir()
+    manifest = {"format_version": 1, "jobs": {"x": "0"}, "settings": {"exposure_us": 8000.0}}
+    (session / "session.json").write_text(json.dumps(manifest))
+    go_to_acquisition(panel, qtbot, session, split=2)
+    acquisition = panel.page("acquisition")
+    acquisition.start_button.click()
+    qtbot.waitUntil(lambda: not acquisition.running, timeout=30000)
+    assert "different acquisition" in acquisition.message.text()
+    assert "new session directory" in acquisition.message.text()
+    assert not acquisition.isComplete() and acquisition.start_button.isEnabled()
