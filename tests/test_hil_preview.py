@@ -15,6 +15,7 @@ from retina_gui.core.hil_preview import (
     limb_errors,
     lit_limb_points,
     star_display_image,
+    visible_stars,
 )
 from retina_gui.core.scenes import StarField, moon_scene
 
@@ -96,3 +97,12 @@ def test_limb_of_an_ideal_frame_has_no_offset(calibration):
     crescent = moon_scene(SCREEN, (900.0, 650.0), 0.6, 120.0, sun_position_angle_deg=0.0)
     lit = lit_limb_points(crescent) - crescent.limb.centre_px
     assert np.all(lit[:, 0] > 0.3 * crescent.limb.radii_px[1])  # only the limb towards the Sun
+
+
+def test_only_stars_the_camera_sees_are_kept(calibration):
+    # 0.15 rad is on the display (x ~ 226 px) but beyond the camera frame (x ~ 2110 px)
+    inside, beyond = SCREEN.pixels(np.array([[0.01, 0.01], [0.15, 0.0]]))
+    assert 0 < beyond[0] < SCREEN.width
+    field = StarField(np.array([inside, beyond]), np.array([2.0, 3.0]), np.array([1.0, 0.4]))
+    kept = visible_stars(calibration, field)
+    assert kept.xy_px.tolist() == [inside.tolist()] and kept.flux.tolist() == [1.0]

@@ -57,6 +57,21 @@ def star_display_image(
     return image
 
 
+def visible_stars(calibration: Calibration, field: StarField, margin_px: float = 10.0) -> StarField:
+    """The stars the facility can show and the camera can see once compensated: the compensated
+    screen position is on the display and the intended LoS lands `margin_px` inside the frame."""
+    screen, camera = calibration.screen, calibration.camera
+    shown = upstream_screen_px(calibration, field.xy_px)
+    seen = project_distorted(screen.los(field.xy_px), camera)
+    keep = np.all((shown >= 1) & (shown <= [screen.width - 2, screen.height - 2]), axis=1)
+    keep &= np.all(
+        (seen >= margin_px)
+        & (seen <= [camera.width - 1 - margin_px, camera.height - 1 - margin_px]),
+        axis=1,
+    )
+    return StarField(field.xy_px[keep], field.magnitude[keep], field.flux[keep])
+
+
 def display_frame(image: NDArray, curve: RadiometricCurve) -> NDArray:
     """Display DN of a relative-intensity image (brighter than the display can show: clipped)."""
     return intensity_to_dn(np.clip(image, 0.0, None), curve, clip=True)

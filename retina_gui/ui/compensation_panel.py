@@ -48,6 +48,7 @@ from retina_gui.core.hil_preview import (
     limb_errors,
     star_display_image,
     star_errors,
+    visible_stars,
 )
 from retina_gui.core.scenes import moon_scene, render_star_field, star_field
 from retina_gui.ui.panels import Panel, register_panel
@@ -294,7 +295,7 @@ class CompensationPanel(Panel):
         field = moon_truth = None
         if scene == "star field":
             region = visible_region(screen, calibration.camera, STAR_MARGIN_PX)
-            field = star_field(region, **stars)
+            field = visible_stars(calibration, star_field(region, **stars))
             intended = render_star_field(field, screen.width, screen.height)
             display = star_display_image(calibration, field, mode)
         else:
@@ -360,7 +361,7 @@ class CompensationPanel(Panel):
         self.last_statistics = stats
         arcsec, px = stats["error_arcsec"], stats["error_px"]
         self.statistics.setText(
-            f"{result.mode}: {stats['matched']} of {stats['stars']} stars matched "
+            f"{result.mode}: {stats['matched']} of the {stats['stars']} stars in view matched "
             f"({stats['unmatched_stars']} unmatched). Centroid error vs intended LoS: p50 "
             f"{arcsec['p50']:.2f}″, p95 {arcsec['p95']:.2f}″, p99 {arcsec['p99']:.2f}″, max "
             f"{arcsec['max']:.2f}″; p99 {px['p99']:.3f} px"

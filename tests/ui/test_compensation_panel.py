@@ -61,7 +61,7 @@ def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, cali
     result = run(panel, qtbot)
     subpixel = panel.last_statistics
     assert result.mode == "subpixel"
-    assert subpixel["matched"] >= 0.9 * 300
+    assert subpixel["stars"] >= 0.9 * 300 and subpixel["matched"] >= 0.97 * subpixel["stars"]
     assert subpixel["error_arcsec"]["p99"] < SUBPIXEL_P99_ARCSEC
     assert f"p99 {subpixel['error_arcsec']['p99']:.2f}″" in panel.statistics.text()
     assert panel.heat_image.image is not None and panel.heat_image.image.max() > 0
