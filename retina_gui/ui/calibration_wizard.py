@@ -43,7 +43,7 @@ from retina_gui.core.calibration.acquisition import MANIFEST, Capture, acquire, 
 from retina_gui.core.calibration.association import associate
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
-from retina_gui.core.calibration.patterns import predicted_camera_px, visible_region
+from retina_gui.core.calibration.patterns import DotPattern, predicted_camera_px, visible_region
 from retina_gui.core.calibration.pipeline import (
     CalibrationPlan,
     CalibrationRun,
@@ -84,7 +84,9 @@ PREVIEW_SCALE = 3  # screen px per preview pixel
 PATTERN_COLOURS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
 
 
-def layout_image(patterns, width: int, height: int, scale: int = PREVIEW_SCALE) -> pg.ImageItem:
+def layout_image(
+    patterns: list[DotPattern], width: int, height: int, scale: int = PREVIEW_SCALE
+) -> pg.ImageItem:
     """The dot layout as a decimated RGB image, one colour per sub-pattern."""
     rgb = np.zeros((height // scale + 1, width // scale + 1, 3), np.uint8)
     for index, pattern in enumerate(patterns):
