@@ -50,7 +50,7 @@ from retina_gui.core.feasibility import (
 )
 
 FAILED_RMS_UM = 5000.0  # cost of a placement that cannot be traced (overlap, all rays lost)
-RMS_SCALE_UM = 20.0  # scale of the refinement residuals
+RMS_SCALE_UM = 20.0  # scale of the gap-refinement residuals
 
 
 @dataclass(frozen=True)
@@ -196,35 +196,39 @@ def is_feasible(
 def refine_gaps(
     relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
 ) -> tuple[LensGroup, LensGroup]:
-    """Air gaps minimising the RMS spots (least squares), bounded by `space.gap_bounds_mm`."""
+    """Air gaps minimising the RMS spots, bounded by `space.gap_bounds_mm`: least squares on the
+    RMS radii from two starts (as given, mid-range), then a polish of the better fit on the
+    squared radii (the sum of RMS^4 leans on the worst spots, towards the minimax the search
+    ranks by)."""
     n_r, n_c = len(relay.gaps_mm), len(collimator.gaps_mm)
     if n_r + n_c == 0:
         return relay, collimator
     low, high = space.gap_bounds_mm
     start = np.clip([*relay.gaps_mm, *collimator.gaps_mm], low, high)
 
-    def residuals(gaps: np.ndarray) -> np.ndarray:
-        # squared RMS radii as residuals: least squares then minimises the sum of RMS^4, which
-        # leans on the worst spots (towards the minimax the search ranks by)
+    def costs(gaps: np.ndarray) -> np.ndarray:
         r, c = with_gaps(relay, gaps[:n_r]), with_gaps(collimator, gaps[n_r:])
-        costs = spot_costs(r, c, catalog, space).ravel()
+        found = spot_costs(r, c, catalog, space).ravel()
         if not is_feasible(r, c, catalog, space.limits):
-            costs = costs + FAILED_RMS_UM / 10
-        return (costs / RMS_SCALE_UM) ** 2
+            found = found + FAILED_RMS_UM / 10
+        return found / RMS_SCALE_UM
 
-    best = None
-    for x0 in (start, np.full_like(start, (low + high) / 2)):  # two starts: as given, mid-range
-        fit = least_squares(
+    def fit(residuals, x0: np.ndarray) -> np.ndarray:
+        return least_squares(
             residuals,
             x0,
             bounds=(low, high),
             diff_step=1e-3,
             max_nfev=space.max_nfev,
             x_scale=5.0,
-        )
-        if best is None or fit.cost < best.cost:
-            best = fit
-    return with_gaps(relay, best.x[:n_r]), with_gaps(collimator, best.x[n_r:])
+        ).x
+
+    fits = [fit(costs, x0) for x0 in (start, np.full_like(start, (low + high) / 2))]
+    best = min(fits, key=lambda x: float(np.max(costs(x))))
+    polished = fit(lambda x: costs(x) ** 2, best)
+    if np.max(costs(polished)) < np.max(costs(best)):
+        best = polished
+    return with_gaps(relay, best[:n_r]), with_gaps(collimator, best[n_r:])
 
 
 def _run(
