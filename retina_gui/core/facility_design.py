@@ -1,10 +1,15 @@
 """A facility configuration: relay and collimator lens systems, the camera, and what they give.
 
-The lens systems reduce to equivalent thick lenses (ABCD, section 4.3); the camera's short-side FoV
-sets the magnification (section 4.1); the design is checked against the gap, length and vignetting
-constraints at the optimal s_cam (section 4.2); stage targets put the paraxial distances between
-principal planes. A collimator-only facility (no relay lenses) puts the screen in the collimator's
-front focal plane. Rail positions are in mm from the screen, increasing towards the camera.
+A lens is either a catalogue part, which enters as its real prescription (surfaces, glasses and
+vertex thicknesses at 587.6 nm), or a thin lens of a typed focal length; the gaps between lenses
+run from one lens's last vertex to the next one's first, as in the design files. Each system
+reduces to its equivalent thick lens by ABCD matrices (section 4.3); the camera's short-side FoV
+sets the magnification (section 4.1); the configuration is checked against the gap, length and
+vignetting constraints at the optimal s_cam (section 4.2); the paraxial distances hold between
+principal planes, and the stage targets are the systems' first vertices, where the ray tracer's
+facility model (`design.facility.build_facility`) places them. A collimator-only facility (no
+relay lenses) puts the screen in the collimator's front focal plane. Rail positions are in mm from
+the screen, increasing towards the camera.
 """
 
 from __future__ import annotations
@@ -14,25 +19,49 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hardware.base import FacilityOptics
+from retina_gui.core.design.catalog import LensCatalog, load_catalog
+from retina_gui.core.design.facility import (
+    IDEAL_PREFIX,
+    FacilityDesign,
+    LensGroup,
+    group_equivalent,
+    group_surfaces,
+)
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.feasibility import DEFAULT_LIMITS, FacilityLimits, evaluate_design
-from retina_gui.core.lens_systems import EquivalentLens, stage_positions, thin_lens_equivalent
-from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
+from retina_gui.core.lens_systems import EquivalentLens, free_space, stage_positions, thin_lens
+from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, single_lens_fov_deg
 from retina_gui.core.vignetting import cast_extremal_rays
 
 
 @dataclass(frozen=True)
 class LensElement:
-    """One lens of a system: thin-lens focal length, clear radius, optional catalogue part."""
+    """One lens of a system: a catalogue `part` (its prescription decides; `catalog_element`
+    fills `focal_mm` and `radius_mm` from it), or without a part a thin lens of `focal_mm`."""
 
     focal_mm: float
     radius_mm: float
     part: str = ""
 
+    @property
+    def traced_part(self) -> str:
+        """The part the design module reads: the catalogue part, or an ideal lens of focal_mm."""
+        return self.part or f"{IDEAL_PREFIX}{float(self.focal_mm)!r}"
+
+
+def catalog_element(part: str, catalog: LensCatalog | None = None) -> LensElement:
+    """A catalogue part (':R' reversed) with its prescription's paraxial EFL at 587.6 nm and its
+    smallest clear semi-diameter (the tracer's aperture of the lens)."""
+    group = LensGroup((part.strip(),))
+    catalog = catalog or load_catalog()
+    surfaces = group_surfaces(group, catalog)
+    focal = float(group_equivalent(group, catalog).focal_mm)
+    return LensElement(focal, min(s.semi_diameter_mm for s in surfaces), part.strip())
+
 
 @dataclass(frozen=True)
 class LensSystem:
-    """Lenses in light order with the gaps between them (one fewer than lenses)."""
+    """Lenses in light order with the vertex-to-vertex air gaps between them (one fewer)."""
 
     lenses: tuple[LensElement, ...]
     gaps_mm: tuple[float, ...] = ()
@@ -50,10 +79,33 @@ class LensSystem:
     def single(cls, focal_mm: float, radius_mm: float, part: str = "") -> LensSystem:
         return cls((LensElement(focal_mm, radius_mm, part),))
 
-    def equivalent(self) -> EquivalentLens:
+    @property
+    def all_catalogue(self) -> bool:
+        """Every lens is a catalogue part (the system can be ray traced as built)."""
+        return bool(self.lenses) and all(lens.part for lens in self.lenses)
+
+    def group(self) -> LensGroup:
+        """The system as the design module's lens group (thin lenses as ideal lenses)."""
         if not self.lenses:
             raise RetinaError("the lens system is empty: add at least one lens")
-        return thin_lens_equivalent([lens.focal_mm for lens in self.lenses], list(self.gaps_mm))
+        return LensGroup(tuple(lens.traced_part for lens in self.lenses), self.gaps_mm)
+
+    def equivalent(self, catalog: LensCatalog | None = None) -> EquivalentLens:
+        """Equivalent thick lens: ABCD through every real surface and thin lens (section 4.3)."""
+        return group_equivalent(self.group(), catalog or load_catalog())
+
+    def vertices_mm(
+        self, first_vertex_mm: float, catalog: LensCatalog | None = None
+    ) -> list[tuple[float, float]]:
+        """(first, last) vertex of each lens on the rail when the system starts at
+        `first_vertex_mm` (the two are equal for a thin lens)."""
+        catalog = catalog or load_catalog()
+        vertices, z = [], first_vertex_mm
+        for number, lens in enumerate(self.lenses):
+            surfaces = group_surfaces(LensGroup((lens.traced_part,)), catalog, z)
+            vertices.append((surfaces[0].z_mm, surfaces[-1].z_mm))
+            z = surfaces[-1].z_mm + (self.gaps_mm[number] if number < len(self.gaps_mm) else 0.0)
+        return vertices
 
     @property
     def radius_mm(self) -> float:
@@ -93,7 +145,9 @@ class CameraSpec:
 
 
 @dataclass(frozen=True)
-class FacilityDesign:
+class FacilityConfig:
+    """What the lens configuration holds: both lens systems, the camera and the facility limits."""
+
     relay: LensSystem
     collimator: LensSystem
     camera: CameraSpec
@@ -104,16 +158,39 @@ class FacilityDesign:
     def has_relay(self) -> bool:
         return bool(self.relay.lenses)
 
+    def traced_design(self, name: str = "lens configuration") -> FacilityDesign:
+        """The configuration as a design of the ray tracer (thin lenses as ideal lenses)."""
+        if not self.has_relay:
+            raise RetinaError("the ray-traced facility needs a relay: add a relay lens")
+        return FacilityDesign(
+            name=name,
+            relay=self.relay.group(),
+            collimator=self.collimator.group(),
+            sensor_height_mm=self.camera.sensor_height_mm,
+        )
+
+
+def config_from_design(
+    design: FacilityDesign, camera: CameraSpec, catalog: LensCatalog | None = None
+) -> FacilityConfig:
+    """A design file's lens groups (catalogue parts, or IDEAL:<focal> thin lenses) with a camera."""
+    catalog = catalog or load_catalog()
+    systems = [
+        LensSystem(tuple(catalog_element(part, catalog) for part in group.parts), group.gaps_mm)
+        for group in (design.relay, design.collimator)
+    ]
+    return FacilityConfig(systems[0], systems[1], camera)
+
 
 @dataclass(frozen=True)
 class DesignReport:
-    """What a design gives: equivalent lenses, magnification, stage targets, s_cam, L%max."""
+    """What a configuration gives: equivalent lenses, magnification, stage targets, s_cam, L%max."""
 
     relay: EquivalentLens | None
     collimator: EquivalentLens
     fov_deg: float
     magnification: float
-    stage_targets_mm: dict[str, float]  # screen, relay, collimator, camera (pupil)
+    stage_targets_mm: dict[str, float]  # screen, relay and collimator first vertex, camera pupil
     principal_planes_mm: dict[str, tuple[float, float]]  # front, back, rail positions
     camera_distance_mm: float  # s_cam, pupil to the collimator's back principal plane
     lens_usage_pct: float  # L%max
@@ -127,43 +204,59 @@ class DesignReport:
 
     @property
     def total_length_mm(self) -> float:
-        return self.stage_targets_mm["collimator"] - self.stage_targets_mm["screen"]
+        """Screen to the collimator's front principal plane (the paraxial s_sc)."""
+        return self.principal_planes_mm["collimator"][0] - self.stage_targets_mm["screen"]
 
 
 def _scalar(value) -> float:
     return float(np.asarray(value))
 
 
-def evaluate(design: FacilityDesign) -> DesignReport:
-    """The design's equivalent lenses, layout, stage targets and constraint check."""
-    collimator = design.collimator.equivalent()
-    f_c = _scalar(collimator.focal_mm)
-    fov = design.camera.fov_deg
+def _principal_planes(lens: EquivalentLens, first_vertex_mm: float) -> tuple[float, float]:
+    """Rail positions of the front and back principal planes of a system placed on the rail."""
+    last_vertex = first_vertex_mm + _scalar(lens.length_mm)
+    return (
+        first_vertex_mm + _scalar(lens.front_principal_mm),
+        last_vertex + _scalar(lens.back_principal_mm),
+    )
+
+
+def _converging(name: str, system: LensSystem, catalog: LensCatalog) -> EquivalentLens:
+    lens = system.equivalent(catalog)
+    if _scalar(lens.focal_mm) <= 0:
+        raise RetinaError(
+            f"the {name} system diverges (f = {_scalar(lens.focal_mm):.1f} mm); it must converge"
+        )
+    return lens
+
+
+def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> DesignReport:
+    """The configuration's equivalent lenses, layout, stage targets and constraint check."""
+    catalog = catalog or load_catalog()
+    if not config.collimator.lenses:
+        raise RetinaError("the collimator lens system is empty: add at least one lens")
+    collimator = _converging("collimator", config.collimator, catalog)
+    fov = config.camera.fov_deg
     limits = replace(
-        design.limits,
-        collimator_radius_mm=design.collimator.radius_mm,
-        pupil_mm=design.camera.pupil_mm,
-        screen_height_mm=design.screen_height_mm,
-        relay_radius_mm=design.relay.radius_mm
-        if design.has_relay
-        else design.limits.relay_radius_mm,
+        config.limits,
+        collimator_radius_mm=config.collimator.radius_mm,
+        pupil_mm=config.camera.pupil_mm,
+        screen_height_mm=config.screen_height_mm,
+        relay_radius_mm=config.relay.radius_mm
+        if config.has_relay
+        else config.limits.relay_radius_mm,
     )
-    if f_c <= 0:
-        raise RetinaError(f"the collimator system diverges (f = {f_c:.1f} mm); it must converge")
-    if not design.has_relay:
-        return _evaluate_single_lens(design, collimator, fov, limits)
-    relay = design.relay.equivalent()
-    f_r = _scalar(relay.focal_mm)
-    if f_r <= 0:
-        raise RetinaError(f"the relay system diverges (f = {f_r:.1f} mm); it must converge")
-    found = evaluate_design(f_r, f_c, fov, limits)
-    positions = stage_positions(relay, collimator, fov, design.screen_height_mm)
-    relay_front = _scalar(positions.relay_first_vertex_mm + relay.front_principal_mm)
-    relay_back = _scalar(
-        positions.relay_first_vertex_mm + relay.length_mm + relay.back_principal_mm
-    )
-    collimator_front = _scalar(positions.collimator_first_vertex_mm + collimator.front_principal_mm)
-    collimator_back = _scalar(positions.collimator_last_vertex_mm + collimator.back_principal_mm)
+    if not config.has_relay:
+        return _evaluate_single_lens(config, collimator, fov, limits)
+    relay = _converging("relay", config.relay, catalog)
+    found = evaluate_design(relay.focal_mm, collimator.focal_mm, fov, limits)
+    positions = stage_positions(relay, collimator, fov, config.screen_height_mm)
+    relay_vertex = _scalar(positions.relay_first_vertex_mm)
+    collimator_vertex = _scalar(positions.collimator_first_vertex_mm)
+    planes = {
+        "relay": _principal_planes(relay, relay_vertex),
+        "collimator": _principal_planes(collimator, collimator_vertex),
+    }
     s_cam = _scalar(found.rays.camera_distance_mm)
     return DesignReport(
         relay=relay,
@@ -172,14 +265,11 @@ def evaluate(design: FacilityDesign) -> DesignReport:
         magnification=_scalar(found.layout.magnification),
         stage_targets_mm={
             "screen": _scalar(positions.screen_mm),
-            "relay": relay_front,
-            "collimator": collimator_front,
-            "camera": collimator_back + s_cam,
+            "relay": relay_vertex,
+            "collimator": collimator_vertex,
+            "camera": planes["collimator"][1] + s_cam,
         },
-        principal_planes_mm={
-            "relay": (relay_front, relay_back),
-            "collimator": (collimator_front, collimator_back),
-        },
+        principal_planes_mm=planes,
         camera_distance_mm=s_cam,
         lens_usage_pct=_scalar(found.rays.lens_usage_pct),
         collimator_ray_height_mm=_scalar(found.rays.collimator_ray_height_mm),
@@ -189,16 +279,16 @@ def evaluate(design: FacilityDesign) -> DesignReport:
 
 
 def _evaluate_single_lens(
-    design: FacilityDesign, collimator: EquivalentLens, fov: float, limits: FacilityLimits
+    config: FacilityConfig, collimator: EquivalentLens, fov: float, limits: FacilityLimits
 ) -> DesignReport:
     """Collimator only: screen in the front focal plane; the screen must fill the FoV itself."""
     f_c = _scalar(collimator.focal_mm)
     rays = cast_extremal_rays(fov, limits.pupil_mm, f_c, limits.collimator_radius_mm)
-    front = f_c  # the screen (at 0) sits one focal length before the front principal plane
-    back = front + _scalar(collimator.back_principal_mm - collimator.front_principal_mm)
-    back += _scalar(collimator.length_mm)
+    # the screen (at 0) sits one focal length before the front principal plane
+    vertex = f_c - _scalar(collimator.front_principal_mm)
+    front, back = _principal_planes(collimator, vertex)
     s_cam = _scalar(rays.camera_distance_mm)
-    served = np.degrees(2 * np.arctan(design.screen_height_mm / (2 * f_c)))
+    served = _scalar(single_lens_fov_deg(f_c, config.screen_height_mm))
     violations = ["vignetting"] if bool(np.any(rays.vignetted)) else []
     if front > limits.rail_max_mm:
         violations.insert(0, "length")
@@ -209,7 +299,7 @@ def _evaluate_single_lens(
         collimator=collimator,
         fov_deg=fov,
         magnification=float(np.tan(np.radians(fov) / 2) / np.tan(np.radians(served) / 2)),
-        stage_targets_mm={"screen": 0.0, "collimator": front, "camera": back + s_cam},
+        stage_targets_mm={"screen": 0.0, "collimator": vertex, "camera": back + s_cam},
         principal_planes_mm={"collimator": (front, back)},
         camera_distance_mm=s_cam,
         lens_usage_pct=_scalar(rays.lens_usage_pct),
@@ -219,16 +309,16 @@ def _evaluate_single_lens(
     )
 
 
-def design_from_optics(
+def config_from_optics(
     optics: FacilityOptics, camera: CameraSpec, screen_height_mm: float = SCREEN_HEIGHT_MM
-) -> FacilityDesign:
-    """The design a bench profile declares (each system as its equivalent thin lens)."""
+) -> FacilityConfig:
+    """The configuration a bench profile declares (each system as its equivalent thin lens)."""
     relay = (
         LensSystem.single(optics.relay.focal_mm, optics.relay.radius_mm)
         if optics.relay is not None
         else LensSystem(())
     )
-    return FacilityDesign(
+    return FacilityConfig(
         relay=relay,
         collimator=LensSystem.single(optics.collimator.focal_mm, optics.collimator.radius_mm),
         camera=camera,
@@ -236,29 +326,32 @@ def design_from_optics(
     )
 
 
-def extremal_rays_mm(design: FacilityDesign, report: DesignReport) -> np.ndarray:
+def extremal_rays_mm(config: FacilityConfig, report: DesignReport) -> np.ndarray:
     """The four extremal rays (pupil edge x field edge) cast back from the camera pupil.
 
     Returns (4, K, 2) polylines of (rail position, height) from the pupil through the collimator
-    (and relay) to the screen plane, thin equivalent lenses at their principal planes.
+    (and relay) to the screen plane, each system as its equivalent lens: a ray keeps its height
+    from the back to the front principal plane.
     """
     half = np.tan(np.radians(report.fov_deg) / 2)
-    h = design.camera.pupil_mm / 2
-    y = np.array([-h, -h, h, h], dtype=float)
-    u = np.array([-half, half, -half, half])  # forward slopes dy/dz at the pupil
+    h = config.camera.pupil_mm / 2
+    rays = np.array([[-h, -h, h, h], [-half, half, -half, half]])  # (y, forward slope) columns
     z = report.stage_targets_mm["camera"]
-    points = [np.column_stack([np.full(4, z), y])]
-    planes = [("collimator", _scalar(report.collimator.focal_mm))]
+    points = [rays[0]]
+    planes = [z]
+    systems = [("collimator", report.collimator)]
     if report.relay is not None:
-        planes.append(("relay", _scalar(report.relay.focal_mm)))
-    for name, focal in planes:
+        systems.append(("relay", report.relay))
+    for name, lens in systems:
         front, back = report.principal_planes_mm[name]
-        y = y - u * (z - back)
-        points.append(np.column_stack([np.full(4, back), y]))
+        rays = free_space(back - z) @ rays  # backwards: a negative distance
+        points.append(rays[0])
+        rays = thin_lens(-_scalar(lens.focal_mm)) @ rays  # the inverse of the lens
+        points.append(rays[0])
+        planes += [back, front]
         z = front
-        u = u + y / focal  # undo the thin lens: forward it gives u_after = u_before - y/f
-        points.append(np.column_stack([np.full(4, front), y]))
-    screen = report.stage_targets_mm["screen"]
-    y = y - u * (z - screen)
-    points.append(np.column_stack([np.full(4, screen), y]))
-    return np.stack(points, axis=1)
+    rays = free_space(report.stage_targets_mm["screen"] - z) @ rays
+    points.append(rays[0])
+    planes.append(report.stage_targets_mm["screen"])
+    heights = np.stack(points, axis=1)  # (4, K)
+    return np.stack([np.broadcast_to(np.asarray(planes), heights.shape), heights], axis=-1)

@@ -41,8 +41,8 @@ from retina_gui.core.alignment import (
 from retina_gui.core.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
 from retina_gui.core.display_patterns import dot_grid_px, dots, render_pattern
-from retina_gui.core.facility_design import DesignReport, FacilityDesign, evaluate
-from retina_gui.ui.lens_panel import bench_design
+from retina_gui.core.facility_design import DesignReport, FacilityConfig, evaluate
+from retina_gui.ui.lens_panel import bench_config
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.widgets import spin_box
 from retina_gui.ui.workbench import Workbench
@@ -180,14 +180,14 @@ class AlignmentPanel(Panel):
             self.refresh_positions()
             self.poll.start()
 
-    def design(self) -> tuple[FacilityDesign, DesignReport] | None:
+    def design(self) -> tuple[FacilityConfig, DesignReport] | None:
         """The lens configuration's design, else the one the bench profile declares."""
         if self.workbench.design is not None:
             return self.workbench.design
         bench = self.workbench.bench
         if bench is None:
             return None
-        design = bench_design(bench)
+        design = bench_config(bench)
         return design, evaluate(design)
 
     def targets_mm(self) -> dict[str, float]:

@@ -2,11 +2,14 @@
 
 Shows the equivalent focal lengths and principal planes, magnification, stage targets, s_cam,
 L%max and the vignetting verdict; a to-scale schematic of screen, lenses and camera pupil with the
-extremal rays; and the camera envelope of the configuration (section 4.3).
+extremal rays; and the camera envelope of the configuration (section 4.3). A catalogue part enters
+as its real prescription: its focal length and radius cells show the prescription's and are read
+only; clearing the part leaves a thin lens of that focal length.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,24 +33,25 @@ from PySide6.QtWidgets import (
 from hardware.base import Bench
 from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
+from retina_gui.core.design.catalog import load_catalog
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
-    LensGroup,
     facility_spots,
     focus_facility,
     load_design,
     spot_table,
 )
-from retina_gui.core.design.facility import FacilityDesign as TracedDesign
 from retina_gui.core.envelope import camera_envelope, sensor_diagonals_mm
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.facility_design import (
     CameraSpec,
     DesignReport,
-    FacilityDesign,
+    FacilityConfig,
     LensElement,
     LensSystem,
-    design_from_optics,
+    catalog_element,
+    config_from_design,
+    config_from_optics,
     evaluate,
     extremal_rays_mm,
 )
@@ -66,6 +70,7 @@ PAPER_DESIGN = (82.8, 86.8)  # f_r, f_c of the final design (section 4.3)
 ENVELOPE_FOCAL_MM = np.linspace(8.0, 100.0, 93)
 ENVELOPE_DIAGONAL_MM = np.linspace(4.0, 20.0, 81)
 RAY_PEN = pg.mkPen((255, 140, 0), width=1.5)  # the paper's orange extremal rays
+PRESCRIPTION_TIP = "from the catalogue prescription (587.6 nm); clear the part for a thin lens"
 
 
 def camera_from_preset(name: str) -> CameraSpec:
@@ -79,11 +84,11 @@ def camera_from_preset(name: str) -> CameraSpec:
     )
 
 
-def bench_design(bench: Bench) -> FacilityDesign:
-    """The design a bench profile declares, with its camera preset and its screen's height."""
+def bench_config(bench: Bench) -> FacilityConfig:
+    """The configuration a bench profile declares, with its camera preset and screen height."""
     screen_height_mm = bench.display.height * bench.display.pixel_pitch_mm
     camera = camera_from_preset(bench.optics.camera_preset)
-    return design_from_optics(bench.optics, camera, screen_height_mm)
+    return config_from_optics(bench.optics, camera, screen_height_mm)
 
 
 class LensTable(QTableWidget):
@@ -116,10 +121,37 @@ class LensTable(QTableWidget):
     def _append(self, lens: LensElement, gap_mm: float) -> None:
         row = self.rowCount()
         self.insertRow(row)
-        for column, value in enumerate(
-            (lens.part, f"{lens.focal_mm:g}", f"{lens.radius_mm:g}", f"{gap_mm:g}")
-        ):
-            self.setItem(row, column, QTableWidgetItem(value))
+        self._set_lens_cells(row, lens.part, f"{lens.focal_mm:g}", f"{lens.radius_mm:g}")
+        self.setItem(row, 3, QTableWidgetItem(f"{gap_mm:g}"))
+
+    def _set_lens_cells(self, row: int, part: str, focal: str, radius: str) -> None:
+        """Part, focal length and radius; a catalogue part's focal length and radius read only."""
+        for column, text in enumerate((part, focal, radius)):
+            item = self.item(row, column)
+            new = item is None
+            item = QTableWidgetItem(text) if new else item
+            item.setText(text)
+            if column:
+                editable = item.flags() | Qt.ItemFlag.ItemIsEditable
+                item.setFlags(editable & ~Qt.ItemFlag.ItemIsEditable if part else editable)
+                item.setToolTip(PRESCRIPTION_TIP if part else "")
+            if new:
+                self.setItem(row, column, item)
+
+    def refresh_part(self, row: int, element: Callable[[str], LensElement]) -> None:
+        """After the part of `row` was edited: show the new part's prescription values, or make
+        the cells editable again when the part was cleared (a thin lens of the shown focal)."""
+        part = self.item(row, 0).text().strip() if self.item(row, 0) else ""
+        texts = [self.item(row, c).text() if self.item(row, c) else "" for c in (1, 2)]
+        if part:
+            try:
+                lens = element(part)
+            except RetinaError:
+                return  # the recomputation names the unknown part
+            texts = [f"{lens.focal_mm:g}", f"{lens.radius_mm:g}"]
+        self.blockSignals(True)
+        self._set_lens_cells(row, part, *texts)
+        self.blockSignals(False)
 
     def remove_selected(self) -> None:
         rows = sorted({index.row() for index in self.selectedIndexes()}, reverse=True)
@@ -128,8 +160,9 @@ class LensTable(QTableWidget):
                 self.removeRow(row)
         self.itemChanged.emit(None)
 
-    def system(self, name: str) -> LensSystem:
-        """The lenses as typed; RetinaError naming the cell that is not a number."""
+    def system(self, name: str, element: Callable[[str], LensElement]) -> LensSystem:
+        """The lenses as typed, catalogue parts through `element`; RetinaError naming the cell
+        that is not a number or the part that is not in the catalogue."""
         lenses, gaps = [], []
         for row in range(self.rowCount()):
             values = []
@@ -141,8 +174,11 @@ class LensTable(QTableWidget):
                     raise RetinaError(
                         f"{name} lens {row + 1}: {self.COLUMNS[column]} {text!r} is not a number"
                     ) from None
-            part = self.item(row, 0).text() if self.item(row, 0) else ""
-            lenses.append(LensElement(values[0], values[1], part))
+            part = self.item(row, 0).text().strip() if self.item(row, 0) else ""
+            try:
+                lenses.append(element(part) if part else LensElement(values[0], values[1]))
+            except RetinaError as error:
+                raise RetinaError(f"{name} lens {row + 1}: {error}") from None
             gaps.append(values[2])
         return LensSystem(tuple(lenses), tuple(gaps[:-1]))
 
@@ -150,7 +186,7 @@ class LensTable(QTableWidget):
 class LensPanel(Panel):
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
-        self.design: FacilityDesign | None = None
+        self.design: FacilityConfig | None = None
         self.report: DesignReport | None = None
         self.catalog = None
         self.screen_height_mm = SCREEN_HEIGHT_MM
@@ -268,8 +304,8 @@ class LensPanel(Panel):
         row.addLayout(right, 1)
         self.content.addLayout(row)
 
-        self.relay_table.itemChanged.connect(lambda _item: self.recompute())
-        self.collimator_table.itemChanged.connect(lambda _item: self.recompute())
+        for table in (self.relay_table, self.collimator_table):
+            table.itemChanged.connect(lambda item, t=table: self._on_lens_edited(t, item))
         self.camera_preset.currentTextChanged.connect(self._on_preset)
         self.design_file.currentTextChanged.connect(self.load_design_file)
         for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
@@ -284,7 +320,7 @@ class LensPanel(Panel):
 
     # -- inputs ----------------------------------------------------------------------------------
 
-    def set_design(self, design: FacilityDesign) -> None:
+    def set_design(self, design: FacilityConfig) -> None:
         self._updating = True
         self.relay_table.set_system(design.relay)
         self.collimator_table.set_system(design.collimator)
@@ -296,13 +332,13 @@ class LensPanel(Panel):
         """Start from the bench's declared optics, or the paper's final design without a bench."""
         bench = self.workbench.bench
         if bench is not None:
-            design = bench_design(bench)
+            design = bench_config(bench)
             self.screen_height_mm = design.screen_height_mm
             self.set_design(design)
             return
         self.screen_height_mm = SCREEN_HEIGHT_MM
         self.set_design(
-            FacilityDesign(
+            FacilityConfig(
                 LensSystem.single(PAPER_DESIGN[0], INCH_MM),
                 LensSystem.single(PAPER_DESIGN[1], INCH_MM),
                 camera_from_preset(DEFAULT_CAMERA),
@@ -369,16 +405,13 @@ class LensPanel(Panel):
         self.catalog_parts.setCurrentIndex(-1)
         self.catalog_parts.lineEdit().setPlaceholderText(f"{len(catalog.lenses)} catalogue lenses")
 
-    def catalog_lens(self, part: str) -> LensElement:
-        """A catalogue part as a lens element: vendor EFL and largest clear semi-diameter."""
-        from retina_gui.core.design.catalog import bundled_catalog
+    def lens_catalog(self):
+        """The catalogue (loaded in a worker at start; read here if that has not finished)."""
+        return self.catalog or load_catalog()
 
-        catalog = self.catalog or bundled_catalog()
-        lens = catalog.get(part)
-        focal = catalog.nominal_efl_mm.get(part.split(":")[0], float("nan"))
-        if not np.isfinite(focal):
-            raise RetinaError(f"{part} has no nominal focal length in the catalogue")
-        return LensElement(focal, max(s.semi_diameter_mm for s in lens.surfaces), part)
+    def catalog_lens(self, part: str) -> LensElement:
+        """A catalogue part as a lens element: its prescription's EFL and clear radius."""
+        return catalog_element(part, self.lens_catalog())
 
     def load_design_file(self, name: str) -> None:
         """Fill both systems from a design file of resources/designs (catalogue parts)."""
@@ -386,16 +419,13 @@ class LensPanel(Panel):
             return
         try:
             traced = load_design(DESIGN_DIR / f"{name}.toml")
-            systems = [
-                LensSystem(tuple(self.catalog_lens(p) for p in group.parts), group.gaps_mm)
-                for group in (traced.relay, traced.collimator)
-            ]
+            config = config_from_design(traced, self.camera(), self.lens_catalog())
         except (ValueError, OSError) as error:
             self.banner.show_error(error)
             return
         self._updating = True
-        self.relay_table.set_system(systems[0])
-        self.collimator_table.set_system(systems[1])
+        self.relay_table.set_system(config.relay)
+        self.collimator_table.set_system(config.collimator)
         self._updating = False
         self.recompute()
 
@@ -411,17 +441,22 @@ class LensPanel(Panel):
 
     # -- results ---------------------------------------------------------------------------------
 
+    def _on_lens_edited(self, table: LensTable, item: QTableWidgetItem | None) -> None:
+        if item is not None and item.column() == 0:
+            table.refresh_part(item.row(), self.catalog_lens)
+        self.recompute()
+
     def recompute(self) -> None:
         if self._updating:
             return
         try:
-            design = FacilityDesign(
-                relay=self.relay_table.system("relay"),
-                collimator=self.collimator_table.system("collimator"),
+            design = FacilityConfig(
+                relay=self.relay_table.system("relay", self.catalog_lens),
+                collimator=self.collimator_table.system("collimator", self.catalog_lens),
                 camera=self.camera(),
                 screen_height_mm=self.screen_height_mm,
             )
-            report = evaluate(design)
+            report = evaluate(design, self.lens_catalog())
         except ValueError as error:
             self.banner.show_error(error)
             self.verdict.setText("<b style='color:#b00'>design not valid</b>")
@@ -455,26 +490,19 @@ class LensPanel(Panel):
                 key="envelope",
             )
 
-    def trace_spots(self, design: FacilityDesign) -> None:
+    def trace_spots(self, design: FacilityConfig) -> None:
         """Ray-trace the spot diagrams in a worker when every lens is a catalogue part."""
-        lenses = design.relay.lenses + design.collimator.lenses
-        if not design.has_relay or not all(lens.part for lens in lenses):
+        if not (design.relay.all_catalogue and design.collimator.all_catalogue):
             self.spots_plot.clear()
             self.spots_label.setText("ray tracing needs a catalogue part for every lens")
             return
-        traced = TracedDesign(
-            name="lens configuration",
-            relay=LensGroup(tuple(lens.part for lens in design.relay.lenses), design.relay.gaps_mm),
-            collimator=LensGroup(
-                tuple(lens.part for lens in design.collimator.lenses), design.collimator.gaps_mm
-            ),
-            sensor_height_mm=design.camera.sensor_height_mm,
-        )
+        traced = design.traced_design()
         camera = design.camera
+        catalog = self.lens_catalog()
 
         def trace(progress):
             progress(0.1, "focusing the screen")
-            model = focus_facility(traced, camera.focal_mm, camera.f_number)
+            model = focus_facility(traced, camera.focal_mm, camera.f_number, catalog)
             progress(0.7, "spot diagrams")
             return facility_spots(model), spot_table(model), model.screen_shift_mm
 
@@ -511,7 +539,7 @@ class LensPanel(Panel):
             + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm)"
         )
 
-    def show_results(self, design: FacilityDesign, report: DesignReport) -> None:
+    def show_results(self, design: FacilityConfig, report: DesignReport) -> None:
         def eq(name: str, lens) -> str:
             if lens is None:
                 return f"<tr><td>{name}</td><td colspan=3>none (collimator-only facility)</td></tr>"
@@ -535,7 +563,7 @@ class LensPanel(Panel):
             f"<tr><td>magnification</td><td>M = {report.magnification:.4f}</td>"
             f"<td>s_cam = {report.camera_distance_mm:.1f} mm</td>"
             f"<td>L%max = {report.lens_usage_pct:.1f} %</td></tr>"
-            f"<tr><td>stage targets</td>{targets}</tr>"
+            f"<tr><td>stage targets<br>(first vertex)</td>{targets}</tr>"
             "</table>"
         )
         if report.violations:
@@ -549,7 +577,9 @@ class LensPanel(Panel):
                 f"length {length:.0f} mm)</b>"
             )
 
-    def draw_schematic(self, design: FacilityDesign, report: DesignReport) -> None:
+    def draw_schematic(self, design: FacilityConfig, report: DesignReport) -> None:
+        """Screen, each lens from its first to its last vertex, the principal planes (dotted),
+        the camera pupil and the extremal rays of the equivalent lenses."""
         plot = self.schematic
         plot.clear()
         half_screen = design.screen_height_mm / 2
@@ -559,16 +589,19 @@ class LensPanel(Panel):
         systems = [("collimator", design.collimator, (40, 90, 200))]
         if design.has_relay:
             systems.insert(0, ("relay", design.relay, (40, 150, 60)))
+        catalog = self.lens_catalog()
         for name, system, colour in systems:
-            front, back = report.principal_planes_mm[name]
+            vertices = system.vertices_mm(report.stage_targets_mm[name], catalog)
+            pen = pg.mkPen(colour, width=3)
+            for lens, (first, last) in zip(system.lenses, vertices, strict=True):
+                r = lens.radius_mm
+                plot.plot([first, last, last, first, first], [-r, -r, r, r, -r], pen=pen)
+            planes = pg.mkPen(colour, width=1, style=Qt.PenStyle.DotLine)
+            for plane in report.principal_planes_mm[name]:
+                plot.plot([plane, plane], [-system.radius_mm, system.radius_mm], pen=planes)
             equivalent = report.relay if name == "relay" else report.collimator
-            first_vertex = front - float(equivalent.front_principal_mm)
-            z = first_vertex
-            for index, lens in enumerate(system.lenses):
-                plot.plot([z, z], [-lens.radius_mm, lens.radius_mm], pen=pg.mkPen(colour, width=3))
-                if index < len(system.gaps_mm):
-                    z += system.gaps_mm[index]
-            self._label(plot, f"{name} f={float(equivalent.focal_mm):.1f}", front, system.radius_mm)
+            front = report.principal_planes_mm[name][0]
+            self._label(plot, f"{name} f={float(equivalent.focal_mm):.2f}", front, system.radius_mm)
         pupil = report.stage_targets_mm["camera"]
         half_pupil = design.camera.pupil_mm / 2
         plot.plot([pupil, pupil], [half_pupil, half_pupil * 2.5], pen=pg.mkPen("k", width=3))
@@ -640,7 +673,8 @@ class LensPanel(Panel):
             systems = [
                 LensSystem(
                     tuple(
-                        LensElement(float(f), float(r), str(p)) for p, f, r in state[key]["lenses"]
+                        self.catalog_lens(str(p)) if p else LensElement(float(f), float(r))
+                        for p, f, r in state[key]["lenses"]
                     ),
                     tuple(float(g) for g in state[key]["gaps_mm"]),
                 )
@@ -650,13 +684,13 @@ class LensPanel(Panel):
             camera = CameraSpec(
                 str(name), float(focal), float(sensor), float(pitch), float(f_number)
             )
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError) as error:
             self.banner.show_message(
-                "The session's lens configuration was unreadable; kept the current one."
+                f"The session's lens configuration was unreadable ({error}); kept the current one."
             )
             return
         self.set_design(
-            FacilityDesign(systems[0], systems[1], camera, screen_height_mm=self.screen_height_mm)
+            FacilityConfig(systems[0], systems[1], camera, screen_height_mm=self.screen_height_mm)
         )
 
 

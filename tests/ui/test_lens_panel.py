@@ -3,9 +3,16 @@
 from dataclasses import replace
 
 import pytest
+from PySide6.QtCore import Qt
 
-from retina_gui.core.design.facility import DESIGN_DIR, focus_facility, load_design, spot_table
-from retina_gui.core.facility_design import LensElement
+from retina_gui.core.design.facility import (
+    DESIGN_DIR,
+    build_facility,
+    focus_facility,
+    load_design,
+    spot_table,
+)
+from retina_gui.core.facility_design import LensElement, catalog_element
 from retina_gui.core.lens_systems import two_lens_focal_mm
 from retina_gui.ui.lens_panel import LensPanel
 from retina_gui.ui.workbench import Workbench
@@ -94,13 +101,47 @@ def test_a_design_file_fills_the_lists_and_is_ray_traced(panel, qtbot):
     traced = load_design(DESIGN_DIR / "retina-final.toml")
     parts = [panel.relay_table.item(r, 0).text() for r in range(panel.relay_table.rowCount())]
     assert tuple(parts) == traced.relay.parts
+    # the numbers are the thick lenses' that the tracer places
+    camera = panel.design.camera
+    same = replace(traced, sensor_height_mm=camera.sensor_height_mm)
+    model = build_facility(same, camera.focal_mm, camera.f_number)
+    report = panel.report
+    assert float(report.relay.focal_mm) == pytest.approx(model.relay_focal_mm, abs=0.01)
+    assert float(report.collimator.focal_mm) == pytest.approx(model.collimator_focal_mm, abs=0.01)
+    for role, z in (
+        ("relay", model.relay_z_mm),
+        ("collimator", model.collimator_z_mm),
+        ("camera", model.camera_z_mm),
+    ):
+        assert report.stage_targets_mm[role] == pytest.approx(z, abs=0.1), role
+        assert f"{role} <b>{z:.2f}</b> mm" in panel.results.text()
+    assert f"f = {model.relay_focal_mm:.2f} mm" in panel.results.text()
     qtbot.waitUntil(
         lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
     )
-    camera = panel.design.camera
-    same = replace(traced, sensor_height_mm=camera.sensor_height_mm)
     rows = spot_table(focus_facility(same, camera.focal_mm, camera.f_number))
     for row in rows:
         assert f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" in panel.spots_label.text()
     panel.relay_table.item(0, 0).setText("")  # a lens without a part: no trace
     assert panel.spots_label.text() == "ray tracing needs a catalogue part for every lens"
+
+
+def test_a_typed_catalogue_part_enters_as_its_prescription(panel):
+    panel.relay_table.item(0, 0).setText("AC508-100-A")
+    lens = catalog_element("AC508-100-A")
+    focal_cell = panel.relay_table.item(0, 1)
+    assert focal_cell.text() == f"{lens.focal_mm:g}"
+    assert not focal_cell.flags() & Qt.ItemFlag.ItemIsEditable
+    relay = panel.report.relay
+    assert float(relay.focal_mm) == pytest.approx(lens.focal_mm)
+    front = panel.report.principal_planes_mm["relay"][0]
+    assert front - panel.report.stage_targets_mm["relay"] == pytest.approx(
+        float(relay.front_principal_mm)
+    )
+    assert abs(float(relay.front_principal_mm)) > 1.0  # an achromat's plane is not its vertex
+    panel.relay_table.item(0, 0).setText("AC508-101-A")
+    assert "relay lens 1: unknown lens 'AC508-101-A'" in panel.banner.text
+    panel.relay_table.item(0, 0).setText("")  # no part: a thin lens of the shown focal length
+    assert panel.relay_table.item(0, 1).flags() & Qt.ItemFlag.ItemIsEditable
+    assert float(panel.report.relay.focal_mm) == pytest.approx(float(f"{lens.focal_mm:g}"))
+    assert float(panel.report.relay.front_principal_mm) == 0.0
