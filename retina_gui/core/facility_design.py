@@ -84,6 +84,12 @@ class LensSystem:
         """Every lens is a catalogue part (the system can be ray traced as built)."""
         return bool(self.lenses) and all(lens.part for lens in self.lenses)
 
+    def catalog(self, catalog: LensCatalog | None = None) -> LensCatalog:
+        """`catalog`, else the bundled one when a lens is a catalogue part (read only then)."""
+        if catalog is not None:
+            return catalog
+        return load_catalog() if any(lens.part for lens in self.lenses) else LensCatalog({}, {})
+
     def group(self) -> LensGroup:
         """The system as the design module's lens group (thin lenses as ideal lenses)."""
         if not self.lenses:
@@ -92,14 +98,14 @@ class LensSystem:
 
     def equivalent(self, catalog: LensCatalog | None = None) -> EquivalentLens:
         """Equivalent thick lens: ABCD through every real surface and thin lens (section 4.3)."""
-        return group_equivalent(self.group(), catalog or load_catalog())
+        return group_equivalent(self.group(), self.catalog(catalog))
 
     def vertices_mm(
         self, first_vertex_mm: float, catalog: LensCatalog | None = None
     ) -> list[tuple[float, float]]:
         """(first, last) vertex of each lens on the rail when the system starts at
         `first_vertex_mm` (the two are equal for a thin lens)."""
-        catalog = catalog or load_catalog()
+        catalog = self.catalog(catalog)
         vertices, z = [], first_vertex_mm
         for number, lens in enumerate(self.lenses):
             surfaces = group_surfaces(LensGroup((lens.traced_part,)), catalog, z)
@@ -221,7 +227,7 @@ def _principal_planes(lens: EquivalentLens, first_vertex_mm: float) -> tuple[flo
     )
 
 
-def _converging(name: str, system: LensSystem, catalog: LensCatalog) -> EquivalentLens:
+def _converging(name: str, system: LensSystem, catalog: LensCatalog | None) -> EquivalentLens:
     lens = system.equivalent(catalog)
     if _scalar(lens.focal_mm) <= 0:
         raise RetinaError(
@@ -232,7 +238,6 @@ def _converging(name: str, system: LensSystem, catalog: LensCatalog) -> Equivale
 
 def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> DesignReport:
     """The configuration's equivalent lenses, layout, stage targets and constraint check."""
-    catalog = catalog or load_catalog()
     if not config.collimator.lenses:
         raise RetinaError("the collimator lens system is empty: add at least one lens")
     collimator = _converging("collimator", config.collimator, catalog)

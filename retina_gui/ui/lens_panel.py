@@ -33,7 +33,6 @@ from PySide6.QtWidgets import (
 from hardware.base import Bench
 from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
-from retina_gui.core.design.catalog import load_catalog
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
     facility_spots,
@@ -405,13 +404,9 @@ class LensPanel(Panel):
         self.catalog_parts.setCurrentIndex(-1)
         self.catalog_parts.lineEdit().setPlaceholderText(f"{len(catalog.lenses)} catalogue lenses")
 
-    def lens_catalog(self):
-        """The catalogue (loaded in a worker at start; read here if that has not finished)."""
-        return self.catalog or load_catalog()
-
     def catalog_lens(self, part: str) -> LensElement:
         """A catalogue part as a lens element: its prescription's EFL and clear radius."""
-        return catalog_element(part, self.lens_catalog())
+        return catalog_element(part, self.catalog)
 
     def load_design_file(self, name: str) -> None:
         """Fill both systems from a design file of resources/designs (catalogue parts)."""
@@ -419,7 +414,7 @@ class LensPanel(Panel):
             return
         try:
             traced = load_design(DESIGN_DIR / f"{name}.toml")
-            config = config_from_design(traced, self.camera(), self.lens_catalog())
+            config = config_from_design(traced, self.camera(), self.catalog)
         except (ValueError, OSError) as error:
             self.banner.show_error(error)
             return
@@ -456,7 +451,7 @@ class LensPanel(Panel):
                 camera=self.camera(),
                 screen_height_mm=self.screen_height_mm,
             )
-            report = evaluate(design, self.lens_catalog())
+            report = evaluate(design, self.catalog)
         except ValueError as error:
             self.banner.show_error(error)
             self.verdict.setText("<b style='color:#b00'>design not valid</b>")
@@ -498,19 +493,26 @@ class LensPanel(Panel):
             return
         traced = design.traced_design()
         camera = design.camera
-        catalog = self.lens_catalog()
+        catalog = self.catalog
+        # the tracer places the facility for the paper's screen height
+        note = (
+            ""
+            if np.isclose(design.screen_height_mm, SCREEN_HEIGHT_MM)
+            else f"; placed for a {SCREEN_HEIGHT_MM:g} mm screen, the bench's is "
+            f"{design.screen_height_mm:.2f} mm"
+        )
 
         def trace(progress):
             progress(0.1, "focusing the screen")
             model = focus_facility(traced, camera.focal_mm, camera.f_number, catalog)
             progress(0.7, "spot diagrams")
-            return facility_spots(model), spot_table(model), model.screen_shift_mm
+            return facility_spots(model), spot_table(model), model.screen_shift_mm, note
 
         self.spots_label.setText("ray tracing…")
         self.tasks.submit("ray trace", trace, self.show_spots, key="trace")
 
     def show_spots(self, result) -> None:
-        spots, rows, focus_shift_mm = result
+        spots, rows, focus_shift_mm, note = result
         plot = self.spots_plot
         plot.clear()
         centroids = spots.centroid_mm()
@@ -536,7 +538,7 @@ class LensPanel(Panel):
         self.spots_label.setText(
             "RMS radius by screen height: "
             + ", ".join(f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" for row in rows)
-            + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm)"
+            + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm{note})"
         )
 
     def show_results(self, design: FacilityConfig, report: DesignReport) -> None:
@@ -562,7 +564,8 @@ class LensPanel(Panel):
             f"<td>IFoV {design.camera.ifov_arcsec:.1f}″</td></tr>"
             f"<tr><td>magnification</td><td>M = {report.magnification:.4f}</td>"
             f"<td>s_cam = {report.camera_distance_mm:.1f} mm</td>"
-            f"<td>L%max = {report.lens_usage_pct:.1f} %</td></tr>"
+            f"<td>L%max = {report.lens_usage_pct:.1f} %</td>"
+            f"<td>screen h_s = {design.screen_height_mm:.2f} mm</td></tr>"
             f"<tr><td>stage targets<br>(first vertex)</td>{targets}</tr>"
             "</table>"
         )
@@ -589,9 +592,8 @@ class LensPanel(Panel):
         systems = [("collimator", design.collimator, (40, 90, 200))]
         if design.has_relay:
             systems.insert(0, ("relay", design.relay, (40, 150, 60)))
-        catalog = self.lens_catalog()
         for name, system, colour in systems:
-            vertices = system.vertices_mm(report.stage_targets_mm[name], catalog)
+            vertices = system.vertices_mm(report.stage_targets_mm[name], self.catalog)
             pen = pg.mkPen(colour, width=3)
             for lens, (first, last) in zip(system.lenses, vertices, strict=True):
                 r = lens.radius_mm
