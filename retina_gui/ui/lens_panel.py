@@ -106,7 +106,7 @@ class LensTable(QTableWidget):
     def set_system(self, system: LensSystem) -> None:
         self.blockSignals(True)
         self.setRowCount(0)
-        gaps = list(system.gaps_mm) + [0.0]
+        gaps = [*system.gaps_mm, 0.0] if system.lenses else []
         for lens, gap in zip(system.lenses, gaps, strict=True):
             self._append(lens, gap)
         self.blockSignals(False)

@@ -5,6 +5,7 @@ from dataclasses import replace
 import pytest
 from PySide6.QtCore import Qt
 
+from hardware.profile import load_bench
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
     build_facility,
@@ -145,3 +146,21 @@ def test_a_typed_catalogue_part_enters_as_its_prescription(panel):
     assert panel.relay_table.item(0, 1).flags() & Qt.ItemFlag.ItemIsEditable
     assert float(panel.report.relay.focal_mm) == pytest.approx(float(f"{lens.focal_mm:g}"))
     assert float(panel.report.relay.front_principal_mm) == 0.0
+
+
+def test_a_single_lens_bench_starts_without_a_relay(qtbot):
+    bench = load_bench("sim-single-lens", seed=1)
+    panel = LensPanel(Workbench(bench))
+    qtbot.addWidget(panel)
+    try:
+        assert panel.relay_table.rowCount() == 0
+        assert panel.report.relay is None
+        assert panel.report.stage_targets_mm["collimator"] == pytest.approx(
+            bench.settings["paraxial_targets_mm"]["collimator"]
+            - bench.settings["paraxial_targets_mm"]["screen"],
+            abs=0.5,
+        )
+        assert "collimator-only facility" in panel.results.text()
+    finally:
+        panel.shutdown()
+        bench.close()
