@@ -1,5 +1,6 @@
 """The calibration wizard on the simulated bench: a full run to a saved file, cancel and resume."""
 
+import gc
 import json
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ class Heartbeat:
     """A 10 ms timer; the longest gap between its beats bounds any stall of the event loop."""
 
     def __init__(self):
+        gc.collect()  # earlier tests' garbage is not this panel's stall
         self.beats = []
         self.timer = QTimer()
         self.timer.setInterval(10)

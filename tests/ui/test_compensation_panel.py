@@ -1,5 +1,6 @@
 """The compensation preview on the simulated bench: star fields, the Moon limb, images."""
 
+import gc
 import time
 
 import cv2
@@ -52,6 +53,7 @@ def test_no_calibration_is_said_and_blocks_the_run(panel):
 def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, calibration):
     panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
     assert panel.run_button.isEnabled()
+    gc.collect()  # earlier tests' garbage is not this panel's stall
     beats = []
     heartbeat = QTimer()
     heartbeat.setInterval(10)

@@ -1,0 +1,88 @@
+"""The calibration wizard's gathered state and its session-directory helpers."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QStandardPaths
+
+from hardware.base import CameraIntrinsics
+from retina_gui.core.calibration.acquisition import MANIFEST, Capture
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.calibration.pipeline import (
+    CalibrationPlan,
+    CalibrationRun,
+    Matches,
+    PatternSettings,
+)
+from retina_gui.core.calibration.validation import ValidationRun
+from retina_gui.core.errors import RetinaError
+
+
+def default_session_dir() -> Path:
+    base = Path(QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation))
+    return base / "calibration-sessions" / time.strftime("session-%Y%m%d-%H%M%S")
+
+
+class CalibrationState:
+    """What the wizard has gathered so far (plain data, filled page by page)."""
+
+    def __init__(self) -> None:
+        self.intrinsics: CameraIntrinsics | None = None  # None: the bench camera's preset
+        self.intrinsics_source = "camera preset"
+        self.settings = PatternSettings()
+        self.held_out_fraction = 0.2
+        self.session_dir: Path | None = None
+        self.plan: CalibrationPlan | None = None
+        self.captures: list[Capture] = []
+        self.acquired_this_run = 0
+        self.loaded_from_session = 0
+        self.matches: Matches | None = None
+        self.run: CalibrationRun | None = None
+        self.validations: dict[str, ValidationRun] = {}
+        self.saved_path: Path | None = None
+
+    @property
+    def folds(self) -> int:
+        return max(2, round(1 / self.held_out_fraction))
+
+    def calibration(self) -> Calibration | None:
+        """The fitted calibration, with the validation statistics when there are some."""
+        if self.run is None:
+            return None
+        calibration = self.run.calibration
+        if not self.validations:
+            return calibration
+        statistics = dict(calibration.statistics)
+        statistics["validation"] = {m: v.statistics for m, v in self.validations.items()}
+        return dataclasses.replace(calibration, statistics=statistics)
+
+
+def frame_path(session_dir: Path, job_name: str) -> Path:
+    return session_dir / f"{job_name}.frame.npz"
+
+
+def read_frame(session_dir: Path, job_name: str) -> np.ndarray | None:
+    """The camera frame the acquisition saved for a job, when there is one."""
+    path = frame_path(session_dir, job_name)
+    if not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        return data["data"]
+
+
+def session_exposure_us(session_dir: Path) -> float | None:
+    """The exposure an earlier, interrupted acquisition in `session_dir` used (to resume it)."""
+    path = session_dir / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        return float(json.loads(path.read_text())["settings"]["exposure_us"])
+    except (ValueError, KeyError, TypeError):
+        raise RetinaError(
+            f"{path} is not a readable acquisition manifest; choose a new session directory"
+        ) from None
