@@ -3,7 +3,8 @@
 What it models (see hardware.sim.facility for the geometric chain, hardware.sim.render for images):
 - an OLED microdisplay (1920 x 1200 at 9.6 um by default: 18.43 x 11.52 mm active; the paper
   quotes 18.7 x 11.75) with no backlight leakage and a gamma-like DN -> radiance curve whose true
-  exponent differs slightly from the nominal one the profile states (`display.radiometry`);
+  exponent differs from the nominal one the profile states (`display.radiometry`) by 0.02-0.05,
+  1.4-3.4 % in radiance at mid grey (panel ageing and drive-electronics spread);
 - the relay and the collimator as equivalent thin lenses at their stages' positions, so
   magnification and focus follow the stages (a relay 5 mm off its paraxial position shrinks the
   image by ~7 % and blurs a point to a ~15 px sigma, against ~2 px in focus);
@@ -18,6 +19,19 @@ What it models (see hardware.sim.facility for the geometric chain, hardware.sim.
 - vignetting: rays from each screen point to samples of the camera pupil must pass both lenses
   within their radii (paper section 4.2); the design fills the pupil, misplaced stages dim the
   field edge;
+- the error sources no calibration model holds, each drawn from the seed at the real facility's
+  size (ErrorScales; together they put the calibration residual p99 at ~2 arcsec and the
+  sub-pixel compensation p99 at ~2.5 arcsec on the 25 mm camera, against 5 and 8 in the paper):
+  * OLED emission non-uniformity: every panel pixel emits 1 + 3 % RMS (Gaussian, fixed pattern)
+    of the nominal radiance (TFT threshold and OLED efficiency spread), so a three-pixel
+    sub-pixel split lands slightly off (truth.emission gives the pattern);
+  * mid-spatial-frequency distortion: four plane waves of LoS displacement, each 0.25-0.5 arcsec
+    with a period of 1/6-1/12 of the field height, summing to ~0.02 camera px RMS and ~0.045 px
+    at most (lens surface irregularity, mount stress); a degree-5 polynomial cannot follow it,
+    the truth map holds it (FacilityModel._distort);
+  * frame-to-frame LoS jitter: a common shift per frame of 0.6 arcsec RMS per axis (0.02 camera
+    px, 0.03 px in 2-D; bench vibration and air moving in the enclosure) plus 0.1 arcsec per
+    axis per lit pixel on the sparse path (differential turbulence); it is not in the truth;
 - the camera: field-dependent Gaussian spot from the preset's spot table (the paper's final
   design) plus defocus from stage errors, shot and read noise, dark level, full well, gain and
   exposure, ADC quantisation. Few lit pixels are rendered exactly (sparse path), whole frames by

@@ -34,10 +34,12 @@ class SimBuilder:
         scale = self.section.get("error_scale", float, 1.0, check=non_negative)
         self.rail_origin_mm = self.section.get("rail_origin_mm", float, 100.0)
         self.sparse_limit = self.section.get("sparse_limit", int, 20000, check=non_negative)
-        errors_seq, noise_seq = np.random.SeedSequence(ctx.seed).spawn(2)
+        errors_seq, noise_seq, panel_seq, jitter_seq = np.random.SeedSequence(ctx.seed).spawn(4)
         rng = np.random.default_rng(errors_seq)
         self.errors = FacilityErrors.draw(rng, ErrorScales.scaled(scale))
         self.noise_rng = np.random.default_rng(noise_seq)
+        self.panel_seq = panel_seq  # the panel's fixed pattern: the same whenever it opens
+        self.jitter_rng = np.random.default_rng(jitter_seq)
         self.display_settings: dict[str, Any] | None = None
         self.display_device: SimDisplay | None = None
         self.twin: SimTwin | None = None
@@ -145,6 +147,8 @@ class SimBuilder:
                 self.errors,
                 self.clock,
                 self.noise_rng,
+                np.random.default_rng(self.panel_seq),
+                self.jitter_rng,
                 d.radiometry.gamma,
                 self.peak_rate,
                 sparse_limit=self.sparse_limit,

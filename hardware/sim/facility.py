@@ -45,11 +45,53 @@ class ErrorScales:
     thermal_arcsec_per_c: float = 4.0
     intrinsics_scale: float = 1e-5  # relative focal-length residual of the true camera
     intrinsics_centre_px: float = 0.03
-    gamma: float = 0.05  # true display gamma = nominal +- this
+    gamma: float = 0.05  # true display gamma = nominal +- [0.4, 1] x this
+    ripple_arcsec: float = 0.5  # amplitude of each mid-spatial-frequency distortion wave
+    emission_rms: float = 0.03  # OLED pixel-to-pixel emission non-uniformity (relative)
+    jitter_arcsec: float = 0.6  # per-axis RMS of the common LoS shift of a frame
+    spot_jitter_arcsec: float = 0.1  # per-axis RMS of each spot's own shift in a frame
 
     @classmethod
     def scaled(cls, factor: float) -> ErrorScales:
         return cls(**{f.name: getattr(cls, f.name) * factor for f in fields(cls)})
+
+
+@dataclass(frozen=True)
+class Ripple:
+    """Mid-spatial-frequency LoS distortion: a few plane waves across the field.
+
+    Each wave k displaces the LoS by a_k sin(2 pi w_k . rho + phi_k), rho the LoS in units of the
+    reference field (the half-height of the camera FoV), with periods of 1/6 to 1/12 of the
+    field height: lens surface irregularity and mount stress that no degree-5 polynomial follows.
+    """
+
+    wavevectors: np.ndarray  # (K, 2) cycles per unit of rho
+    phases_rad: np.ndarray  # (K,)
+    amplitudes_rad: np.ndarray  # (K, 2) LoS displacement of each wave
+
+    WAVES = 4
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, amplitude_rad: float) -> Ripple:
+        k = cls.WAVES
+        # the field height is 2 units of rho: periods 2/12 .. 2/6, i.e. 3 .. 6 cycles per unit
+        frequency = rng.uniform(3.0, 6.0, k)
+        direction = rng.uniform(0.0, 2.0 * np.pi, (2, k))
+        size = amplitude_rad * rng.uniform(0.5, 1.0, k)
+        return cls(
+            wavevectors=frequency[:, None] * np.column_stack(_unit(direction[0])),
+            phases_rad=rng.uniform(0.0, 2.0 * np.pi, k),
+            amplitudes_rad=size[:, None] * np.column_stack(_unit(direction[1])),
+        )
+
+    def displacement(self, rho: np.ndarray) -> np.ndarray:
+        """LoS displacement (N, 2) rad at field positions rho (N, 2)."""
+        phase = 2.0 * np.pi * (rho @ self.wavevectors.T) + self.phases_rad
+        return np.sin(phase) @ self.amplitudes_rad
+
+
+def _unit(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.cos(angle), np.sin(angle)
 
 
 @dataclass(frozen=True)
@@ -70,6 +112,10 @@ class FacilityErrors:
     thermal_los_rad_per_c: np.ndarray  # (x, y)
     intrinsics_residual: np.ndarray  # (dfx/fx, dfy/fy, dcx px, dcy px)
     gamma_offset: float
+    ripple: Ripple
+    emission_rms: float
+    jitter_rad: float
+    spot_jitter_rad: float
 
     @classmethod
     def draw(cls, rng: np.random.Generator, scales: ErrorScales) -> FacilityErrors:
@@ -101,7 +147,11 @@ class FacilityErrors:
             intrinsics_residual=np.array(
                 [*sym(scales.intrinsics_scale, 2), *sym(scales.intrinsics_centre_px, 2)]
             ),
-            gamma_offset=float(sym(scales.gamma)),
+            gamma_offset=float(rng.uniform(0.4, 1.0) * scales.gamma * rng.choice([-1.0, 1.0])),
+            ripple=Ripple.draw(rng, scales.ripple_arcsec * ARCSEC),
+            emission_rms=scales.emission_rms,
+            jitter_rad=scales.jitter_arcsec * ARCSEC,
+            spot_jitter_rad=scales.spot_jitter_arcsec * ARCSEC,
         )
 
 
@@ -222,11 +272,13 @@ class FacilityModel:
         radial = k1 * r2 + k2 * r2 * r2
         dx = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
         dy = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        return los + self._field_ref * np.stack([dx, dy], axis=1)
+        ripple = self._errors.ripple.displacement(rho)
+        return los + self._field_ref * np.stack([dx, dy], axis=1) + ripple
 
     def _undistort(self, los_d: np.ndarray) -> np.ndarray:
         los = los_d.copy()
-        for _ in range(8):  # displacements are ~1e-3 of the field: converges to 1e-15 quickly
+        # displacements are ~1e-3 of the field and the ripple's slope ~1e-3: converges quickly
+        for _ in range(8):
             los += los_d - self._distort(los)
         return los
 

@@ -2,10 +2,12 @@
 
 Dense path: the whole display frame (radiance) is warped with cv2.remap maps camera pixel -> screen
 pixel, scaled by each camera pixel's area on the screen and by vignetting, blurred with the
-field-dependent spot (two Gaussian blurs blended by field), then turned into electrons and DN.
+field-dependent spot (two Gaussian blurs blended by field), then turned into electrons and DN; the
+frame's LoS jitter moves the maps by its screen equivalent.
 Sparse path (few lit pixels): every lit screen pixel is rendered exactly as its box footprint
 (the pixel's square mapped into the camera) convolved with the local Gaussian spot, integrated
-over each camera pixel in closed form, so its centroid is where the truth map says.
+over each camera pixel in closed form, so its centroid is where the truth map says (plus the
+frame's jitter, which the caller draws).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class DenseMaps:
     weight_high: np.ndarray  # blend weight of the wider blur
     sigma_low_px: float
     sigma_high_px: float
+    screen_per_camera_px: np.ndarray  # (2, 2) mean d(screen x, y) / d(camera x, y)
 
 
 def dense_maps(model: FacilityModel) -> DenseMaps:
@@ -69,14 +72,20 @@ def dense_maps(model: FacilityModel) -> DenseMaps:
     weight = (sigma - low) / max(high - low, 1e-9)
     weight_full = RectBivariateSpline(rows, cols, weight, kx=1, ky=1)(fine_r, fine_c)
     weight_full = weight_full.astype(np.float32)
-    return DenseMaps(map_x, map_y, area, weight_full, low, high)
+    slope = np.array([[dxdc.mean(), dxdr.mean()], [dydc.mean(), dydr.mean()]])
+    return DenseMaps(map_x, map_y, area, weight_full, low, high, slope)
 
 
-def render_dense(radiance: np.ndarray, maps: DenseMaps) -> np.ndarray:
-    """Photo-electron rate image (e-/us) of a whole radiance frame (e-/us per screen pixel)."""
-    warped = cv2.remap(
-        radiance, maps.map_x, maps.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
-    )
+def render_dense(
+    radiance: np.ndarray, maps: DenseMaps, shift_px: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
+    """Photo-electron rate image (e-/us) of a whole radiance frame (e-/us per screen pixel),
+    moved by shift_px (x, y) camera px (the frame's LoS jitter)."""
+    map_x, map_y = maps.map_x, maps.map_y
+    if any(shift_px):  # the image at c - shift: maps at c less their mean slope times shift
+        dx, dy = maps.screen_per_camera_px @ np.asarray(shift_px, dtype=np.float64)
+        map_x, map_y = cv2.subtract(map_x, float(dx)), cv2.subtract(map_y, float(dy))
+    warped = cv2.remap(radiance, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     cv2.multiply(warped, maps.area, warped)
     low = cv2.GaussianBlur(warped, (0, 0), maps.sigma_low_px)
     extra = np.sqrt(maps.sigma_high_px**2 - maps.sigma_low_px**2)
@@ -104,15 +113,19 @@ def box_gaussian_cdf(x: np.ndarray, width: np.ndarray, sigma: np.ndarray) -> np.
 
 
 def render_sparse(
-    model: FacilityModel, xy_screen_px: np.ndarray, rate_e_per_us: np.ndarray
+    model: FacilityModel,
+    xy_screen_px: np.ndarray,
+    rate_e_per_us: np.ndarray,
+    shift_px: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Photo-electron rate image (e-/us) of isolated lit screen pixels, each rendered exactly."""
+    """Photo-electron rate image (e-/us) of isolated lit screen pixels, each rendered exactly,
+    its spot moved by shift_px ((2,) or (N, 2) camera px: the frame's LoS jitter) when given."""
     cam = model.camera
     n = len(xy_screen_px)
     offsets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
     stencil = (xy_screen_px[:, None, :] + offsets[None]).reshape(-1, 2)
     mapped = model.screen_to_camera(stencil).reshape(n, 5, 2)
-    centre = mapped[:, 0]
+    centre = mapped[:, 0] if shift_px is None else mapped[:, 0] + shift_px
     edge_u = mapped[:, 1] - mapped[:, 2]  # the pixel's edge vectors in the camera
     edge_v = mapped[:, 3] - mapped[:, 4]
     # per camera axis, a box with the second moment of the pixel's parallelogram footprint

@@ -57,9 +57,15 @@ def transmission(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
     return _twin(bench).model().transmission(_points(xy_screen_px, "xy_screen_px"))
 
 
+def emission(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
+    """Relative emission of the screen pixels at these positions (the panel's fixed pattern)."""
+    return _twin(bench).emission(_points(xy_screen_px, "xy_screen_px"))
+
+
 def hidden_errors(bench: Bench) -> dict:
     """The drawn facility errors, in JSON-friendly form (degrees, mm, arcsec per deg C)."""
     e = _twin(bench)._errors
+    to_arcsec = np.degrees(1.0) * 3600
     return {
         "screen_rotation_deg": float(np.degrees(e.screen_rotation_rad)),
         "screen_decentre_mm": e.screen_decentre_mm.tolist(),
@@ -72,7 +78,13 @@ def hidden_errors(bench: Bench) -> dict:
         "camera_rotation_deg": np.degrees(e.camera_rotation_rad).tolist(),
         "placement_mm": dict(e.placement_mm),
         "distortion_k1_k2_p1_p2": e.distortion.tolist(),
-        "thermal_arcsec_per_c": (np.degrees(e.thermal_los_rad_per_c) * 3600).tolist(),
+        "thermal_arcsec_per_c": (e.thermal_los_rad_per_c * to_arcsec).tolist(),
         "intrinsics_residual": e.intrinsics_residual.tolist(),
         "display_gamma": _twin(bench)._true_gamma,
+        "ripple_wavevectors_per_field": e.ripple.wavevectors.tolist(),
+        "ripple_phases_rad": e.ripple.phases_rad.tolist(),
+        "ripple_amplitudes_arcsec": (e.ripple.amplitudes_rad * to_arcsec).tolist(),
+        "emission_rms": e.emission_rms,
+        "jitter_arcsec": e.jitter_rad * to_arcsec,
+        "spot_jitter_arcsec": e.spot_jitter_rad * to_arcsec,
     }

@@ -28,6 +28,8 @@ class SimTwin:
         errors: FacilityErrors,
         clock: SimClock,
         noise_rng: np.random.Generator,
+        panel_rng: np.random.Generator,
+        jitter_rng: np.random.Generator,
         nominal_gamma: float,
         peak_rate_e_per_us: float,
         sparse_limit: int,
@@ -36,6 +38,13 @@ class SimTwin:
         self._errors = errors
         self._sensor = SensorModel(camera.noise, camera.bit_depth, noise_rng)
         self._true_gamma = nominal_gamma + errors.gamma_offset
+        # fixed pattern of the panel: each OLED pixel's emission relative to the nominal one
+        shape = (display.height, display.width)
+        self._emission = 1.0 + errors.emission_rms * panel_rng.standard_normal(shape, np.float32)
+        self._jitter_rng = jitter_rng
+        ifov_rad = camera.pixel_pitch_mm / camera.focal_length_mm
+        self._jitter_px = errors.jitter_rad / ifov_rad
+        self._spot_jitter_px = errors.spot_jitter_rad / ifov_rad
         self._peak_rate = peak_rate_e_per_us
         self.sparse_limit = sparse_limit
         self.stages: dict[str, Stage] = {}
@@ -74,13 +83,22 @@ class SimTwin:
                 )
             return self._model
 
+    def emission(self, xy_px: np.ndarray) -> np.ndarray:
+        """Relative emission of the screen pixels containing these points (1: nominal)."""
+        cols, rows = np.rint(xy_px).astype(np.int64).T
+        inside = (cols >= 0) & (cols < self.display.width) & (rows >= 0)
+        inside &= rows < self.display.height
+        out = np.zeros(len(cols), dtype=np.float64)
+        out[inside] = self._emission[rows[inside], cols[inside]]
+        return out
+
     def _dense_maps(self, model: FacilityModel) -> DenseMaps:
         if self._maps is None or self._maps[0] != model.state:
             self._maps = (model.state, dense_maps(model))
         return self._maps[1]
 
     def radiance_rate(self, dn: np.ndarray, bit_depth: int) -> np.ndarray:
-        """Photo-electrons per microsecond at 0 dB from screen pixels at these DN (true curve)."""
+        """Photo-electrons per microsecond at 0 dB from a nominal pixel at these DN (true curve)."""
         level = dn.astype(np.float32) / np.float32((1 << bit_depth) - 1)
         return np.float32(self._peak_rate) * level ** np.float32(self._true_gamma)
 
@@ -91,16 +109,22 @@ class SimTwin:
         with self._lock:
             model = self.model()
             lit = np.flatnonzero(frame)
+            # the frame's LoS jitter (vibration, air in the enclosure): common to all spots
+            shift = self._jitter_rng.normal(0.0, self._jitter_px, 2)
             if len(lit) <= self.sparse_limit:
                 rows, cols = np.divmod(lit, frame.shape[1])
                 xy = np.column_stack([cols, rows]).astype(np.float64)
-                rate = render_sparse(model, xy, self.radiance_rate(frame.ravel()[lit], bit_depth))
+                rate = self.radiance_rate(frame.ravel()[lit], bit_depth)
+                rate *= self._emission.ravel()[lit]
+                shift = shift + self._jitter_rng.normal(0.0, self._spot_jitter_px, (len(lit), 2))
+                rate = render_sparse(model, xy, rate, shift)
             else:
                 if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
                     lut = self.radiance_rate(np.arange(256), bit_depth)
                     radiance = cv2.LUT(frame, lut.reshape(1, 256))
                 else:
                     radiance = self.radiance_rate(frame, bit_depth)
-                rate = render_dense(radiance, self._dense_maps(model))
+                cv2.multiply(radiance, self._emission, radiance)
+                rate = render_dense(radiance, self._dense_maps(model), tuple(shift))
             electrons = rate * np.float32(exposure_us)
             return self._sensor.readout(electrons, gain_db)

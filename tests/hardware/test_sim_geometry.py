@@ -20,8 +20,10 @@ def test_single_lit_pixel_lands_where_truth_says(sim_bench):
     expected = truth.screen_to_camera(sim_bench, FIELD.astype(float))
     dark = sim_bench.camera.preset.noise.dark_level_dn
     frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
-    measured = weighted_centroids(np.mean(frames, axis=0), expected, dark)
-    error = np.hypot(*(measured - expected).T)
+    offset = weighted_centroids(np.mean(frames, axis=0), expected, dark) - expected
+    common = offset.mean(axis=0)  # the frames' LoS jitter, averaged over 4 frames (~0.01 px)
+    error = np.hypot(*(offset - common).T)
+    assert np.hypot(*common) < 0.05
     assert np.median(error) < 0.01
     assert error.max() < 0.02
 
@@ -55,7 +57,8 @@ def _poly_design(xy, degree):
 
 @pytest.mark.parametrize("seed", [1, 7])
 def test_map_is_smooth_polynomial_of_degree_5(seed):
-    """The calibration's premise: a degree-5 polynomial fits the true map to well below 5 arcsec."""
+    """The calibration's premise: a degree-5 polynomial fits the true map to well below 5 arcsec
+    (what it leaves is the mid-frequency ripple, test_sim_error_budget)."""
     bench = load_bench("sim", seed=seed)
     grid = np.stack(np.meshgrid(np.linspace(0, 1919, 60), np.linspace(0, 1199, 40)), -1)
     screen = grid.reshape(-1, 2)
@@ -67,7 +70,7 @@ def test_map_is_smooth_polynomial_of_degree_5(seed):
     residual_px = np.hypot(*(design @ coeffs - camera[seen]).T)
     ifov_arcsec = bench.camera.preset.ifov_arcsec
     assert 27.5 < ifov_arcsec < 29.0  # the paper's 25 mm camera IFoV is ~28.5 arcsec
-    assert np.percentile(residual_px, 99) * ifov_arcsec < 1.0
+    assert np.percentile(residual_px, 99) * ifov_arcsec < 2.0
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -144,18 +147,22 @@ def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
     frame = np.zeros((1200, 1920), np.uint8)
     for pixels, dn in zip(groups, levels, strict=True):
         frame[pixels[:, 1], pixels[:, 0]] = dn
+    reference = np.array([[1400, 900]])  # a lone pixel: the frames' common jitter
+    frame[reference[:, 1], reference[:, 0]] = 255
     sim_bench.display.show(frame)
     gamma = truth.hidden_errors(sim_bench)["display_gamma"]
     expected = []
     for pixels, dn in zip(groups, levels, strict=True):
-        weights = (dn / 255.0) ** gamma
+        # the panel's true curve and each pixel's own emission weigh the split
+        weights = (dn / 255.0) ** gamma * truth.emission(sim_bench, pixels.astype(float))
         cams = truth.screen_to_camera(sim_bench, pixels.astype(float))
         expected.append(weights @ cams / weights.sum())
         assert np.hypot(*(expected[-1] - cams[0])) > 0.3  # well away from the brightest pixel
+    expected.append(truth.screen_to_camera(sim_bench, reference.astype(float))[0])
     dark = sim_bench.camera.preset.noise.dark_level_dn
     frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
-    measured = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark)
-    assert np.hypot(*(measured - expected).T).max() < 0.02
+    offset = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark) - expected
+    assert np.hypot(*(offset[:2] - offset[2]).T).max() < 0.02
 
 
 @pytest.mark.parametrize("seed", [3, 9])

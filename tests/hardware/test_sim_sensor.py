@@ -52,7 +52,8 @@ def test_lit_pixel_flux_is_radiance_times_exposure_times_gain(sim_bench):
         return (data - noise.dark_level_dn).sum()
 
     full = flux_dn(255, 4000.0, 0.0)
-    peak_rate = 14.0  # e-/us of a full-DN pixel (sim.toml)
+    peak_rate = 14.0  # e-/us of a nominal full-DN pixel (sim.toml), times this pixel's emission
+    peak_rate *= truth.emission(sim_bench, point.astype(float))[0]
     assert full == pytest.approx(noise.conversion_gain_dn_per_e * peak_rate * 4000.0, rel=0.02)
     assert flux_dn(255, 8000.0, 0.0) / full == pytest.approx(2.0, rel=0.02)
     assert flux_dn(255, 4000.0, 20 * np.log10(2)) / full == pytest.approx(2.0, rel=0.02)
