@@ -33,7 +33,7 @@ from PySide6.QtWidgets import (
 )
 
 from hardware.base import CameraIntrinsics, HardwareError
-from retina_gui.core.calibration.acquisition import acquire, auto_expose
+from retina_gui.core.calibration.acquisition import acquire, session_exposure
 from retina_gui.core.calibration.association import associate
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.patterns import DotPattern, predicted_camera_px, visible_region
@@ -57,12 +57,7 @@ from retina_gui.ui.wizard_plots import (
     Thumbnail,
     make_thumbnail,
 )
-from retina_gui.ui.wizard_state import (
-    CalibrationState,
-    default_session_dir,
-    read_frame,
-    session_exposure_us,
-)
+from retina_gui.ui.wizard_state import CalibrationState, default_session_dir, read_frame
 from retina_gui.ui.wizard_workers import one_blas_thread
 from retina_gui.ui.workers import Progress, debouncer
 
@@ -394,12 +389,8 @@ class AcquisitionPage(WizardPage):
                 plan = plan_calibration(bench, state.intrinsics, state.settings)
                 session.mkdir(parents=True, exist_ok=True)
                 present = sum((session / f"{job.name}.npz").exists() for job in plan.jobs)
-                exposure = session_exposure_us(session)
                 progress(0.0, "exposure")
-                if exposure is None:
-                    exposure = auto_expose(bench, plan.jobs[0].frame)
-                else:
-                    bench.camera.set_exposure(exposure)
+                exposure = session_exposure(bench, plan.jobs[0].frame, session)
 
                 def report(done: int, total: int, name: str) -> None:
                     frame = read_frame(session, name)

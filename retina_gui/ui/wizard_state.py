@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
@@ -11,7 +10,7 @@ import numpy as np
 from PySide6.QtCore import QStandardPaths
 
 from hardware.base import CameraIntrinsics
-from retina_gui.core.calibration.acquisition import MANIFEST, Capture
+from retina_gui.core.calibration.acquisition import Capture
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.pipeline import (
     CalibrationPlan,
@@ -20,7 +19,6 @@ from retina_gui.core.calibration.pipeline import (
     PatternSettings,
 )
 from retina_gui.core.calibration.validation import ValidationRun
-from retina_gui.core.errors import RetinaError
 
 
 def default_session_dir() -> Path:
@@ -73,16 +71,3 @@ def read_frame(session_dir: Path, job_name: str) -> np.ndarray | None:
         return None
     with np.load(path, allow_pickle=False) as data:
         return data["data"]
-
-
-def session_exposure_us(session_dir: Path) -> float | None:
-    """The exposure an earlier, interrupted acquisition in `session_dir` used (to resume it)."""
-    path = session_dir / MANIFEST
-    if not path.exists():
-        return None
-    try:
-        return float(json.loads(path.read_text())["settings"]["exposure_us"])
-    except (ValueError, KeyError, TypeError):
-        raise RetinaError(
-            f"{path} is not a readable acquisition manifest; choose a new session directory"
-        ) from None
