@@ -32,8 +32,9 @@ def test_offset_follows_the_temperature_while_the_spread_stays(drifting_bench):
     bench = drifting_bench
     calibration = calibrate_bench(bench, profile="sim-drift", seed=8).calibration
     clock = sim_clock(bench)
+    # 13 samples over a day: each sample is one frame and carries that frame's LoS jitter
     samples = monitor_drift(
-        bench, calibration, samples=5, interval_s=3 * HOUR_S, wait=clock.advance, n_points=200
+        bench, calibration, samples=13, interval_s=2 * HOUR_S, wait=clock.advance, n_points=200
     )
     temperatures = [s.temperature_c for s in samples]
     assert np.ptp(temperatures) > 1.0  # the cycle moved the bench by more than a degree
