@@ -19,6 +19,7 @@ from retina_gui.core.lens_systems import (
     two_lens_focal_mm,
 )
 from retina_gui.core.paraxial import paraxial_layout
+from retina_gui.core.vignetting import cast_extremal_rays
 
 # Converging or diverging lenses of 25-500 mm and gaps up to 60 mm; systems of 2 to 5 lenses.
 signed_focal = st.one_of(st.floats(25.0, 500.0), st.floats(-500.0, -25.0))
@@ -140,3 +141,24 @@ def test_bad_systems_are_explained():
     diverging = thin_lens_equivalent([-100.0])
     with pytest.raises(RetinaError, match="relay equivalent focal"):
         stage_positions(diverging, thin_lens_equivalent([86.8]), 10.0)
+
+
+def test_the_camera_pupil_sits_s_cam_after_the_collimator():
+    relay, collimator = thin_lens_equivalent([82.8]), thin_lens_equivalent([86.8])
+    positions = stage_positions(relay, collimator, 20.0, screen_position_mm=5.0)
+    layout = paraxial_layout(82.8, 86.8, 20.0)
+    # the README's paraxial example: s_cam 102.38 mm at the optimum, L%max 90.76 %
+    assert positions.camera_distance_mm == pytest.approx(102.38, abs=0.01)
+    assert positions.camera_pupil_mm == pytest.approx(
+        5.0 + layout.screen_to_collimator_mm + 102.38, abs=0.01
+    )
+    rays = cast_extremal_rays(20.0, 10.0, 86.8, 25.4, layout.relay_to_image_mm, 25.4)
+    assert positions.camera_distance_mm == pytest.approx(rays.camera_distance_mm)
+    # thick collimator: measured from its back principal plane, not its last vertex
+    thick = thin_lens_equivalent([160.0, 190.0], [8.0])
+    placed = stage_positions(relay, thick, 14.0, camera_distance_mm=40.0)
+    back_plane = placed.collimator_last_vertex_mm + thick.back_principal_mm
+    assert thick.back_principal_mm < -1.0
+    assert placed.camera_pupil_mm == pytest.approx(back_plane + 40.0)
+    with pytest.raises(RetinaError, match="camera pupil"):
+        stage_positions(relay, thick, 14.0, camera_distance_mm=-1.0)

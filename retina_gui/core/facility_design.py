@@ -255,14 +255,16 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
         return _evaluate_single_lens(config, collimator, fov, limits)
     relay = _converging("relay", config.relay, catalog)
     found = evaluate_design(relay.focal_mm, collimator.focal_mm, fov, limits)
-    positions = stage_positions(relay, collimator, fov, config.screen_height_mm)
+    s_cam = _scalar(found.rays.camera_distance_mm)
+    positions = stage_positions(
+        relay, collimator, fov, config.screen_height_mm, camera_distance_mm=s_cam
+    )
     relay_vertex = _scalar(positions.relay_first_vertex_mm)
     collimator_vertex = _scalar(positions.collimator_first_vertex_mm)
     planes = {
         "relay": _principal_planes(relay, relay_vertex),
         "collimator": _principal_planes(collimator, collimator_vertex),
     }
-    s_cam = _scalar(found.rays.camera_distance_mm)
     return DesignReport(
         relay=relay,
         collimator=collimator,
@@ -272,7 +274,7 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
             "screen": _scalar(positions.screen_mm),
             "relay": relay_vertex,
             "collimator": collimator_vertex,
-            "camera": planes["collimator"][1] + s_cam,
+            "camera": _scalar(positions.camera_pupil_mm),
         },
         principal_planes_mm=planes,
         camera_distance_mm=s_cam,

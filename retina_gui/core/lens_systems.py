@@ -15,7 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.feasibility import DEFAULT_LIMITS
 from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, check_positive, paraxial_layout
+from retina_gui.core.vignetting import optimal_camera_distance_mm
 
 
 def _matrix(a: ArrayLike, b: ArrayLike, c: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
@@ -170,6 +172,8 @@ class StagePositions:
     collimator_first_vertex_mm: NDArray[np.float64]
     collimator_mount_mm: NDArray[np.float64]
     collimator_last_vertex_mm: NDArray[np.float64]
+    camera_pupil_mm: NDArray[np.float64]  # s_cam after the collimator's back principal plane
+    camera_distance_mm: NDArray[np.float64]  # s_cam
     magnification: NDArray[np.float64]
 
 
@@ -181,11 +185,17 @@ def stage_positions(
     screen_position_mm: ArrayLike = 0.0,
     relay_mount_offset_mm: ArrayLike = 0.0,
     collimator_mount_offset_mm: ArrayLike = 0.0,
+    camera_distance_mm: ArrayLike | None = None,
+    pupil_mm: ArrayLike = DEFAULT_LIMITS.pupil_mm,
+    relay_radius_mm: ArrayLike = DEFAULT_LIMITS.relay_radius_mm,
+    collimator_radius_mm: ArrayLike = DEFAULT_LIMITS.collimator_radius_mm,
 ) -> StagePositions:
-    """Screen, relay and collimator positions that serve `fov_deg` with real lens systems.
+    """Screen, relay, collimator and camera positions that serve `fov_deg` with real lens systems.
 
     The paraxial distances hold between principal planes; each mount offset is the position of the
-    mount's reference point relative to its system's first vertex.
+    mount's reference point relative to its system's first vertex. The camera pupil goes s_cam
+    after the collimator's back principal plane: `camera_distance_mm`, or by default the s_cam
+    that least vignettes a pupil of `pupil_mm` through lenses of the given clear radii (4.2).
     """
     check_positive("relay equivalent focal length", relay.focal_mm)
     check_positive("collimator equivalent focal length", collimator.focal_mm)
@@ -195,6 +205,21 @@ def stage_positions(
     relay_vertex = relay_front - relay.front_principal_mm
     image = relay_vertex + relay.length_mm + relay.back_principal_mm + layout.relay_to_image_mm
     collimator_vertex = image + layout.image_to_collimator_mm - collimator.front_principal_mm
+    if camera_distance_mm is None:
+        camera_distance_mm = optimal_camera_distance_mm(
+            fov_deg,
+            pupil_mm,
+            layout.relay_to_image_mm,
+            collimator.focal_mm,
+            relay_radius_mm,
+            collimator_radius_mm,
+        )
+    s_cam = np.broadcast_to(np.asarray(camera_distance_mm, dtype=float), image.shape)
+    if not np.all(s_cam >= 0):
+        raise RetinaError(
+            f"the camera pupil must be >= 0 mm after the collimator, got {camera_distance_mm!r}"
+        )
+    collimator_back_plane = collimator_vertex + collimator.length_mm + collimator.back_principal_mm
     return StagePositions(
         screen_mm=np.broadcast_to(screen, image.shape),
         relay_first_vertex_mm=relay_vertex,
@@ -203,5 +228,7 @@ def stage_positions(
         collimator_first_vertex_mm=collimator_vertex,
         collimator_mount_mm=collimator_vertex + collimator_mount_offset_mm,
         collimator_last_vertex_mm=collimator_vertex + collimator.length_mm,
+        camera_pupil_mm=collimator_back_plane + s_cam,
+        camera_distance_mm=s_cam,
         magnification=layout.magnification,
     )
