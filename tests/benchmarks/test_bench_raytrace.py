@@ -59,6 +59,7 @@ def test_bench_trace_per_ray_loop(benchmark, model, starts):
         positions, trace(model.system, starts, FRAUNHOFER_NM).position[picks], atol=1e-12
     )
     benchmark.extra_info["subset_rays"] = SUBSET
-    benchmark.extra_info["scaled_full_bundle_s"] = (
-        benchmark.stats.stats.mean * len(starts.valid) / SUBSET
-    )
+    if benchmark.stats is not None:  # None under --benchmark-disable
+        benchmark.extra_info["scaled_full_bundle_s"] = (
+            benchmark.stats.stats.mean * len(starts.valid) / SUBSET
+        )
