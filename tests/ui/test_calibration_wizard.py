@@ -1,13 +1,10 @@
 """The calibration wizard on the simulated bench: a full run to a saved file, cancel and resume."""
 
-import gc
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QWizard
 
 from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
@@ -17,24 +14,8 @@ from retina_gui.core.calibration.projection import screen_camera_for_bench
 from retina_gui.ui.calibration_wizard import CalibrationPanel
 from retina_gui.ui.workbench import Workbench
 
-STALL_LIMIT_S = 0.2
 PAPER_RESIDUAL_P99_ARCSEC = 5.0  # section 5.2: > 99 % of the points below 5 arcsec
 SUBPIXEL_P99_ARCSEC = 6.0  # section 5.3 gives 8 arcsec; the simulated bench does better
-
-
-class Heartbeat:
-    """A 10 ms timer; the longest gap between its beats bounds any stall of the event loop."""
-
-    def __init__(self):
-        gc.collect()  # earlier tests' garbage is not this panel's stall
-        self.beats = []
-        self.timer = QTimer()
-        self.timer.setInterval(10)
-        self.timer.timeout.connect(lambda: self.beats.append(time.monotonic()))
-        self.timer.start()
-
-    def longest_gap_s(self) -> float:
-        return max(b - a for a, b in zip(self.beats, self.beats[1:], strict=False))
 
 
 @pytest.fixture
@@ -74,8 +55,8 @@ def fit_from_acquisition(panel, qtbot):
     return panel.state.run.calibration
 
 
-def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_path):
-    heartbeat = Heartbeat()
+def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_path, heartbeat):
+    heartbeat.start()
     session = tmp_path / "session"
     go_to_acquisition(panel, qtbot, session, split=2)
     acquisition = panel.page("acquisition")
@@ -100,7 +81,7 @@ def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_pa
         panel.wizard.button(QWizard.WizardButton.FinishButton).click()
     path = Path(saved.args[0])
     assert path == default and panel.workbench.calibration is not None
-    assert heartbeat.longest_gap_s() < STALL_LIMIT_S
+    heartbeat.assert_no_stall()
 
     calibration = load_calibration(path)
     stats = calibration.statistics

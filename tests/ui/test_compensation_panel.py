@@ -1,19 +1,14 @@
 """The compensation preview on the simulated bench: star fields, the Moon limb, images."""
 
-import gc
-import time
-
 import cv2
 import numpy as np
 import pytest
-from PySide6.QtCore import QTimer
 
 from hardware.profile import load_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.ui.compensation_panel import CompensationPanel
 from retina_gui.ui.workbench import Workbench
 
-STALL_LIMIT_S = 0.2
 SUBPIXEL_P99_ARCSEC = 6.0  # paper section 5.3: 99 % below 8 arcsec; the sim does better
 
 
@@ -50,14 +45,9 @@ def test_no_calibration_is_said_and_blocks_the_run(panel):
     assert "No calibration is loaded" in panel.calibration_label.text()
 
 
-def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, calibration):
+def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, calibration, heartbeat):
     panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
     assert panel.run_button.isEnabled()
-    gc.collect()  # earlier tests' garbage is not this panel's stall
-    beats = []
-    heartbeat = QTimer()
-    heartbeat.setInterval(10)
-    heartbeat.timeout.connect(lambda: beats.append(time.monotonic()))
     heartbeat.start()
     panel.mode.setCurrentIndex(0)  # sub-pixel
     result = run(panel, qtbot)
@@ -71,12 +61,11 @@ def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, cali
     panel.mode.setCurrentIndex(1)  # pixelic
     assert run(panel, qtbot).mode == "pixelic"
     pixelic = panel.last_statistics
-    heartbeat.stop()
+    heartbeat.assert_no_stall()
     screen_ifov = calibration.statistics["screen_ifov_arcsec"]
     # one lit pixel per star: errors spread over the screen pixel (section 5.2), not below it
     assert subpixel["error_arcsec"]["p99"] < pixelic["error_arcsec"]["p99"] <= screen_ifov
     assert pixelic["error_arcsec"]["p50"] > 3 * subpixel["error_arcsec"]["p50"]
-    assert max(b - a for a, b in zip(beats, beats[1:], strict=False)) < STALL_LIMIT_S
 
 
 def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration):
