@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from hardware.profile import load_bench
-from retina_gui.core.auto_exposure import auto_expose, percentile_level
+from retina_gui.core.auto_exposure import auto_expose, percentile_level, spot_peak_level
+from retina_gui.core.calibration.patterns import pattern_frame
 from retina_gui.core.display_patterns import render_pattern
 from retina_gui.core.errors import RetinaError
 
@@ -46,3 +47,42 @@ def test_bad_targets_are_refused(bench):
         auto_expose(bench.camera, target_level=1.2)
     with pytest.raises(RetinaError, match="percentile"):
         auto_expose(bench.camera, percentile=0)
+
+
+def sparse_dots(display) -> np.ndarray:
+    x, y = np.meshgrid(np.arange(700, 1200, 60), np.arange(300, 900, 60))
+    return pattern_frame(
+        np.column_stack([x.ravel(), y.ravel()]), display.width, display.height, 255
+    )
+
+
+@pytest.mark.parametrize("start_us", [300.0, 200000.0])  # dim, saturated
+def test_the_spot_criterion_brings_sparse_dot_peaks_to_the_target(bench, start_us):
+    display = bench.display
+    image = sparse_dots(display)
+    bench.camera.set_exposure(start_us)
+
+    def show_and_grab():
+        display.show(image)
+        return bench.camera.grab()
+
+    result = auto_expose(bench.camera, 0.6, tolerance=0.1, criterion="spots", grab=show_and_grab)
+    assert result.converged, result.reason
+    level, saturated = spot_peak_level(result.frame, 95.0)
+    assert level == pytest.approx(result.level) and level == pytest.approx(0.6, rel=0.1)
+    assert not saturated
+    # a frame percentile would read the dark background between the sparse dots
+    assert percentile_level(result.frame, 99.9) < 0.3
+    assert bench.camera.exposure_us == pytest.approx(result.exposure_us)
+
+
+def test_the_spot_criterion_names_a_blank_display(bench):
+    display = bench.display
+    display.show(np.zeros((display.height, display.width), dtype=np.uint8))
+    try:
+        with pytest.raises(RetinaError, match="no spot is visible"):
+            auto_expose(bench.camera, criterion="spots")
+        with pytest.raises(RetinaError, match="criterion"):
+            auto_expose(bench.camera, criterion="edges")
+    finally:
+        display.show(render_pattern("grid", display.width, display.height, display.bit_depth))

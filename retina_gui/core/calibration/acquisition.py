@@ -20,12 +20,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.base import Bench, DeviceLostError, Frame, OperationCancelledError
+from retina_gui.core import auto_exposure
 from retina_gui.core.calibration.centroids import Spots, detect_spots
 from retina_gui.core.errors import RetinaError
 
 FORMAT_VERSION = 1
 MANIFEST = "session.json"
 Progress = Callable[[int, int, str], None]  # (done, total, job name)
+SPOT_TOLERANCE = 0.2  # relative: spot peaks vary from dot to dot more than a frame percentile
 SPOT_ARRAYS = ("xy_px", "flux_dn", "peak_dn", "area_px", "snr", "rejected_xy_px", "rejected_reason")
 
 
@@ -74,36 +76,16 @@ def show_and_grab(bench: Bench, image: NDArray, settle_s: float = 0.0) -> Frame:
 def auto_expose(
     bench: Bench, image: NDArray, target_fraction: float = 0.6, max_steps: int = 6
 ) -> float:
-    """Set the exposure so the brightest spots of `image` peak near target_fraction of full
-    scale; returns the exposure (us)."""
-    camera = bench.camera
-    low, high = camera.exposure_range_us
-    for _ in range(max_steps):
-        frame = show_and_grab(bench, image)
-        full_scale = (1 << frame.bit_depth) - 1
-        spots = detect_spots(frame.data)
-        if len(spots) == 0:
-            blended = int(np.sum(spots.rejected_reason == "merged"))
-            if blended:
-                raise RetinaError(
-                    f"no isolated spot in the camera frame, {blended} blended ones: the bench "
-                    "looks out of focus (check the stage positions) or the dots are too close "
-                    "(raise PatternSettings.min_spacing_camera_px)"
-                )
-            raise RetinaError(
-                "no spot is visible in the camera: check that the display is on, the pattern is "
-                "in the camera's field of view and the camera is not capped"
-            )
-        peak = float(np.percentile(spots.peak_dn, 95)) - spots.background_dn
-        saturated = spots.peak_dn.max() >= full_scale
-        ratio = 0.5 if saturated else target_fraction * full_scale / max(peak, 1.0)
-        if not saturated and 0.8 < ratio < 1.25:
-            break
-        exposure = float(np.clip(camera.exposure_us * ratio, low, high))
-        if exposure == camera.exposure_us:
-            break
-        camera.set_exposure(exposure)
-    return camera.exposure_us
+    """Show `image` and set the exposure so the brightest spots peak near target_fraction of full
+    scale (the spot criterion of `auto_exposure.auto_expose`); returns the exposure (us)."""
+    return auto_exposure.auto_expose(
+        bench.camera,
+        target_fraction,
+        tolerance=SPOT_TOLERANCE,
+        max_iterations=max_steps,
+        criterion="spots",
+        grab=lambda: show_and_grab(bench, image),
+    ).exposure_us
 
 
 def session_exposure(bench: Bench, image: NDArray, session_dir: str | Path | None) -> float:
