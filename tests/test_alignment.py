@@ -8,6 +8,7 @@ from hardware.sim import truth
 from retina_gui.core.alignment import (
     AlignmentMeasurement,
     AlignmentTolerances,
+    alignment_dots_px,
     chief_ray_slope,
     measure_alignment,
     predicted_magnification_error_pct,
@@ -24,7 +25,7 @@ from retina_gui.core.errors import RetinaError
 def bench():
     bench = load_bench("sim", seed=1)
     display = bench.display
-    grid = dot_grid_px(display.width, display.height)
+    grid = alignment_dots_px(display.width, display.height)
     display.show(dots(display.width, display.height, grid, bit_depth=display.bit_depth))
     bench.camera.set_exposure(3000)
     yield bench, grid
@@ -78,6 +79,42 @@ def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, rol
     assert np.sign(measured) == np.sign(predicted)
     assert measured == pytest.approx(predicted, rel=0.1)
     assert after.spot_sigma_px > 1.5 * before.spot_sigma_px  # and it defocuses
+
+
+@pytest.mark.parametrize(
+    ("role", "delta_mm", "rel"),
+    [("relay", 5.0, 0.15), ("relay", -5.0, 0.15), ("screen", -5.0, 1.0), ("relay", 10.0, 0.15)],
+)
+def test_a_stage_set_5_mm_off_still_measures_with_the_right_sign(bench, role, delta_mm, rel):
+    bench, grid = bench
+    targets = {name: stage.position_mm for name, stage in bench.stages.items()}
+    before = measure(bench, grid)
+    move(bench, role, targets[role] + delta_mm)
+    try:
+        after = measure(bench, grid)
+        positions = {name: stage.position_mm for name, stage in bench.stages.items()}
+    finally:
+        move(bench, role, targets[role])
+    predicted = predicted_magnification_error_pct(positions, targets, 86.8, 82.8)
+    measured = after.magnification_error_pct - before.magnification_error_pct
+    # 5 mm is ~7 % of scale: the outer dots move by a third of a spacing, and they blur (the
+    # screen's defocused dots break up, so only the sign is graded there); 10 mm moves them by
+    # more than half a spacing, past where nearest-neighbour matching pairs the wrong dots
+    assert abs(predicted) > 5.0
+    assert after.matched_dots >= 20
+    assert np.sign(measured) == np.sign(predicted)
+    assert measured == pytest.approx(predicted, rel=rel)
+
+
+def test_jittered_grid_keeps_the_layout_and_breaks_its_period():
+    grid = alignment_dots_px(1920, 1200)
+    assert grid.shape == (63, 2)
+    assert np.all(grid == np.rint(grid))
+    assert np.all((grid >= 0) & (grid <= [1919, 1199]))
+    assert np.array_equal(grid, alignment_dots_px(1920, 1200))  # seeded: the same every time
+    regular = dot_grid_px(1920, 1200)
+    offset = np.abs(grid - regular)
+    assert offset.max() <= 0.15 * 160 + 0.5 and offset.std() > 5.0
 
 
 def test_moving_the_camera_along_a_collimated_beam_keeps_the_scale():

@@ -1,10 +1,12 @@
-"""Bench alignment measurements from a camera frame of a dot grid shown on the display.
+"""Bench alignment measurements from a camera frame of a jittered dot grid shown on the display.
 
 The nominal facility maps a screen pixel p to the camera LoS l_s = K_s^-1 p (section 5.1, the
 screen camera with the camera's FoV); a perfectly aligned bench shows each dot at the camera pixel
 F(l_s). Fitting the similarity l_f = s R(theta) l_s + t between the detected and the nominal LoSes
 gives the alignment errors: magnification error 100 (s - 1) %, rotation theta, boresight offset
-(where the screen centre lands, in camera pixels, from the principal point). The focus metric is
+(where the screen centre lands, in camera pixels, from the principal point). The dots are matched
+by the calibration's association, so a bench far from its design (stages millimetres off, a
+boresight several dot spacings away, a degree of roll) still measures. The focus metric is
 the median Gaussian-equivalent spot sigma sqrt(flux / (2 pi peak)) (px) of the unsaturated spots:
 it grows with defocus.
 """
@@ -17,9 +19,9 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from hardware.base import CameraIntrinsics
+from retina_gui.core.calibration.association import associate
 from retina_gui.core.calibration.centroids import detect_spots
 from retina_gui.core.calibration.projection import (
     ScreenCamera,
@@ -27,11 +29,12 @@ from retina_gui.core.calibration.projection import (
     ideal_camera_matrix,
     project_distorted,
 )
+from retina_gui.core.display_patterns import dot_grid_px
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.lens_systems import compose, free_space, thin_lens
 
-MIN_MATCHED_DOTS = 4
-MATCH_GATE_FRACTION = 0.35  # of the smallest nominal dot spacing in the camera
+MIN_MATCHED_DOTS = 8  # the association's minimum
+ALIGNMENT_JITTER = 0.15  # of the dot spacing: distinct neighbourhoods for the shift vote
 
 
 @dataclass(frozen=True)
@@ -69,27 +72,22 @@ class AlignmentMeasurement:
         return asdict(self)
 
 
-def _match(
-    expected_px: NDArray[np.float64], detected_px: NDArray[np.float64]
-) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Pairs (expected index, detected index): nearest neighbours after removing the median shift.
-
-    Two passes: the first estimates the common offset (a boresight error of up to half a dot
-    spacing), the second gates each match at a fraction of the dot spacing.
-    """
-    spacing = cKDTree(expected_px).query(expected_px, k=2)[0][:, 1].min()
-    tree = cKDTree(detected_px)
-    distance, index = tree.query(expected_px)
-    close = distance < spacing / 2
-    if not close.any():
-        return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
-    shift = np.median(detected_px[index[close]] - expected_px[close], axis=0)
-    distance, index = tree.query(expected_px + shift)
-    good = distance < MATCH_GATE_FRACTION * spacing
-    # one detected spot may not serve two dots
-    unique_detected, first = np.unique(index[good], return_index=True)
-    expected_index = np.flatnonzero(good)[first]
-    return expected_index, unique_detected
+def alignment_dots_px(
+    width: int,
+    height: int,
+    columns: int = 9,
+    rows: int = 7,
+    margin_frac: float = 0.1,
+    seed: int = 0,
+) -> NDArray[np.float64]:
+    """Dot centres (N, 2) on integer pixels for the measurement: the display's dot grid with each
+    dot jittered by up to ALIGNMENT_JITTER of the smaller spacing, so that the association finds
+    a shift of several spacings (a periodic grid has no unique one)."""
+    grid = dot_grid_px(width, height, columns, rows, margin_frac)
+    spacing = min(np.ptp(grid[:, 0]) / max(columns - 1, 1), np.ptp(grid[:, 1]) / max(rows - 1, 1))
+    rng = np.random.default_rng(seed)
+    jittered = grid + rng.uniform(-ALIGNMENT_JITTER, ALIGNMENT_JITTER, grid.shape) * spacing
+    return np.clip(np.rint(jittered), 0, [width - 1, height - 1])
 
 
 def spot_sigma_px(flux_dn: ArrayLike, peak_above_background_dn: ArrayLike) -> NDArray:
@@ -118,13 +116,15 @@ def measure_alignment(
         )
     screen_los = screen_camera.los(dots)
     expected_px = project_distorted(screen_los, intrinsics)
-    expected_index, detected_index = _match(expected_px, spots.xy_px)
-    if len(expected_index) < MIN_MATCHED_DOTS:
+    height, width = np.shape(image)[:2]
+    try:
+        matched = associate(expected_px, spots.xy_px, (width, height))
+    except RetinaError as error:
         raise RetinaError(
-            f"only {len(expected_index)} of {len(dots)} dots matched their nominal place: the "
-            "bench is far from the design (more than a third of a dot spacing); set the stages to "
-            "their targets first"
-        )
+            f"the dots could not be matched to their nominal places ({error}); set the stages "
+            "near their targets and check that the camera sees the screen"
+        ) from None
+    expected_index, detected_index = matched.dot_index, matched.spot_index
     measured_los = camera_los(spots.xy_px[detected_index], intrinsics)
     nominal_los = screen_los[expected_index]
     transform, _ = cv2.estimateAffinePartial2D(

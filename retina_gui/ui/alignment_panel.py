@@ -34,13 +34,14 @@ from hardware.base import Bench
 from retina_gui.core.alignment import (
     AlignmentMeasurement,
     AlignmentTolerances,
+    alignment_dots_px,
     measure_alignment,
     predicted_magnification_error_pct,
     stage_differences_mm,
 )
 from retina_gui.core.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
-from retina_gui.core.display_patterns import dot_grid_px, dots, render_pattern
+from retina_gui.core.display_patterns import dots, render_pattern
 from retina_gui.core.facility_design import DesignReport, FacilityConfig, evaluate
 from retina_gui.ui.lens_panel import bench_config
 from retina_gui.ui.panels import Panel, register_panel
@@ -307,8 +308,9 @@ class AlignmentPanel(Panel):
         self.log("display_aid", aid=name)
 
     def dot_grid(self):
+        """The jittered dot grid the measurement associates (robust to a bench far off)."""
         display = self.workbench.bench.display
-        return dot_grid_px(display.width, display.height)
+        return alignment_dots_px(display.width, display.height)
 
     def expected_screen_camera(self):
         """K_s of the configuration (its collimator and camera FoV), else the bench's nominal."""
