@@ -76,6 +76,29 @@ def dense_maps(model: FacilityModel) -> DenseMaps:
     return DenseMaps(map_x, map_y, area, weight_full, low, high, slope)
 
 
+def moved_maps(maps: DenseMaps, model: FacilityModel, nodes: int = 9) -> DenseMaps:
+    """Maps of another state to first order: the affine change of the screen point each camera
+    pixel sees, fitted at nodes x nodes exact inversions of `model` and applied to `maps`
+    (the magnification and shift of a moving stage; blur and vignetting stay as they were)."""
+    height, width = maps.map_x.shape
+    rows = np.linspace(0, (height - 1) // MAP_STEP_PX, nodes).round().astype(int) * MAP_STEP_PX
+    cols = np.linspace(0, (width - 1) // MAP_STEP_PX, nodes).round().astype(int) * MAP_STEP_PX
+    grid_r, grid_c = (axis.ravel() for axis in np.meshgrid(rows, cols, indexing="ij"))
+    ones = np.ones(len(grid_r))
+    old = np.column_stack([maps.map_x[grid_r, grid_c], maps.map_y[grid_r, grid_c], ones])
+    new = model.camera_to_screen(np.column_stack([grid_c, grid_r]).astype(np.float64))
+    coef = np.linalg.lstsq(old, new, rcond=None)[0]  # new = [x, y, 1] @ coef
+    linear = coef[:2].T  # d(new screen) / d(old screen)
+    map_x, map_y = (
+        cv2.addWeighted(maps.map_x, coef[0, k], maps.map_y, coef[1, k], coef[2, k]) for k in (0, 1)
+    )
+    area = maps.area * np.float32(abs(np.linalg.det(linear)))
+    return DenseMaps(
+        map_x, map_y, area, maps.weight_high, maps.sigma_low_px, maps.sigma_high_px,
+        linear @ maps.screen_per_camera_px,
+    )  # fmt: skip
+
+
 def render_dense(
     radiance: np.ndarray, maps: DenseMaps, shift_px: tuple[float, float] = (0.0, 0.0)
 ) -> np.ndarray:

@@ -41,6 +41,11 @@ class SimStage:
         return start + (target - start) * (now - t0) / (t1 - t0)
 
     @property
+    def target_mm(self) -> float:
+        """Where the current move ends (the position once the stage has settled)."""
+        return self._move[1]
+
+    @property
     def is_moving(self) -> bool:
         return self._clock.now() < self._move[3]
 

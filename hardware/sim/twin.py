@@ -12,7 +12,15 @@ from hardware.base import FacilityOptics, Stage
 from hardware.presets import CameraPreset
 from hardware.sim.clock import SimClock
 from hardware.sim.facility import DisplayGeometry, FacilityErrors, FacilityModel, FacilityState
-from hardware.sim.render import DenseMaps, SensorModel, dense_maps, render_dense, render_sparse
+from hardware.sim.render import (
+    DenseMaps,
+    SensorModel,
+    dense_maps,
+    moved_maps,
+    render_dense,
+    render_sparse,
+)
+from hardware.sim.stage import SimStage
 
 DEFAULT_CELSIUS = 20.0  # the room, when the probe is not simulated
 
@@ -51,7 +59,9 @@ class SimTwin:
         self._reference_celsius = DEFAULT_CELSIUS
         self._true_celsius: Callable[[float], float] = lambda t: DEFAULT_CELSIUS
         self._model: FacilityModel | None = None
-        self._maps: tuple[FacilityState, DenseMaps] | None = None
+        self._maps: tuple[FacilityState, DenseMaps] | None = None  # the newest exact maps
+        self._building: FacilityState | None = None  # exact maps being built in the background
+        self._maps_ready = threading.Condition()
         self._lock = threading.RLock()
 
     def attach(
@@ -68,20 +78,27 @@ class SimTwin:
         positions = tuple((role, float(stage.position_mm)) for role, stage in self.stages.items())
         return FacilityState(positions, round(self._true_celsius(self.clock.now()), 2))
 
+    def settled_state(self) -> FacilityState:
+        """The state once every moving stage has reached its target (temperature as it is now)."""
+        now = self.state()
+        positions = tuple(
+            (role, float(stage.target_mm) if isinstance(stage, SimStage) else position)
+            for (role, position), stage in zip(now.positions_mm, self.stages.values(), strict=True)
+        )
+        return FacilityState(positions, now.celsius)
+
     def model(self) -> FacilityModel:
         """The exact map of the current state (rebuilt when a stage or the temperature moved)."""
         with self._lock:
             state = self.state()
             if self._model is None or self._model.state != state:
-                self._model = FacilityModel(
-                    self.display,
-                    self.optics,
-                    self.camera,
-                    self._errors,
-                    state,
-                    self._reference_celsius,
-                )
+                self._model = self._model_of(state)
             return self._model
+
+    def _model_of(self, state: FacilityState) -> FacilityModel:
+        return FacilityModel(
+            self.display, self.optics, self.camera, self._errors, state, self._reference_celsius
+        )
 
     def emission(self, xy_px: np.ndarray) -> np.ndarray:
         """Relative emission of the screen pixels containing these points (1: nominal)."""
@@ -93,9 +110,44 @@ class SimTwin:
         return out
 
     def _dense_maps(self, model: FacilityModel) -> DenseMaps:
-        if self._maps is None or self._maps[0] != model.state:
-            self._maps = (model.state, dense_maps(model))
-        return self._maps[1]
+        """The exact maps of the model's state: the background build of it when one runs."""
+        with self._maps_ready:
+            while self._building == model.state:
+                self._maps_ready.wait()
+            if self._maps is not None and self._maps[0] == model.state:
+                return self._maps[1]
+        maps = dense_maps(model)
+        with self._maps_ready:
+            self._maps = (model.state, maps)
+        return maps
+
+    def _moving_maps(self, model: FacilityModel) -> DenseMaps:
+        """Maps for a frame while stages move, in far less than a rebuild: the newest exact maps
+        moved to this state to first order (render.moved_maps), while the exact maps of the
+        state the stages are heading for are built on a background thread."""
+        with self._maps_ready:
+            newest = self._maps
+            if newest is not None and newest[0] == model.state:
+                return newest[1]
+            settled = self.settled_state()
+            if self._building is None and (newest is None or newest[0] != settled):
+                self._building = settled
+                threading.Thread(
+                    target=self._build_maps, args=(self._model_of(settled),), daemon=True
+                ).start()
+        if newest is None:  # nothing to move from yet (the first frame of the twin)
+            return self._dense_maps(model)
+        return moved_maps(newest[1], model)
+
+    def _build_maps(self, model: FacilityModel) -> None:
+        try:
+            maps = dense_maps(model)
+            with self._maps_ready:
+                self._maps = (model.state, maps)
+        finally:
+            with self._maps_ready:
+                self._building = None
+                self._maps_ready.notify_all()
 
     def radiance_rate(self, dn: np.ndarray, bit_depth: int) -> np.ndarray:
         """Photo-electrons per microsecond at 0 dB from a nominal pixel at these DN (true curve)."""
@@ -125,6 +177,8 @@ class SimTwin:
                 else:
                     radiance = self.radiance_rate(frame, bit_depth)
                 cv2.multiply(radiance, self._emission, radiance)
-                rate = render_dense(radiance, self._dense_maps(model), tuple(shift))
+                moving = any(stage.is_moving for stage in self.stages.values())
+                maps = self._moving_maps(model) if moving else self._dense_maps(model)
+                rate = render_dense(radiance, maps, tuple(shift))
             electrons = rate * np.float32(exposure_us)
             return self._sensor.readout(electrons, gain_db)
