@@ -3,6 +3,10 @@
 The controller is an FTDI serial link (115200 8N1, RTS/CTS). APT messages are a 6-byte header
 (message id LE, then two parameter bytes or a data length LE, destination, source) and, when the
 destination has bit 0x80 set, a data packet. Positions are encoder counts: mm x counts_per_mm.
+While a move runs, wait() polls the DC status, answers each status update with the USB
+"server alive" acknowledge (MOT_ACK_DCSTATUSUPDATE, at least once a second, or the controller
+stops answering), and returns on the controller's own end-of-move message (MOVE_COMPLETED,
+MOVE_HOMED or MOVE_STOPPED), checking the limit switches in the status it carries.
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ MOT_REQ_STATUSBITS = 0x0429
 MOT_GET_STATUSBITS = 0x042A
 MOT_REQ_DCSTATUSUPDATE = 0x0490
 MOT_GET_DCSTATUSUPDATE = 0x0491
+MOT_ACK_DCSTATUSUPDATE = 0x0492
+END_OF_MOVE = (MOT_MOVE_COMPLETED, MOT_MOVE_HOMED, MOT_MOVE_STOPPED)
 
 STOP_PROFILED = 0x02
 # DC servo status bits
@@ -65,6 +71,10 @@ class Transport(Protocol):
 
     def read(self, size: int) -> bytes: ...
 
+    @property
+    def in_waiting(self) -> int:
+        """Bytes received and not read yet."""
+
     def close(self) -> None: ...
 
 
@@ -87,11 +97,12 @@ def move_relative(counts: int) -> bytes:
 
 
 class AptController:
-    """Message framing over a transport; unsolicited 'move completed' replies are remembered."""
+    """Message framing over a transport; unsolicited end-of-move messages are remembered."""
 
     def __init__(self, transport: Transport, name: str) -> None:
         self._transport, self.name = transport, name
-        self.completions: list[int] = []
+        # (message id, data) of each end-of-move message received and not handled yet
+        self.completions: list[tuple[int, bytes]] = []
 
     def send(self, message: bytes) -> None:
         try:
@@ -121,6 +132,16 @@ class AptController:
             return message_id, self._read_exact(length)
         return message_id, raw[2:4]
 
+    def _note(self, message_id: int, data: bytes) -> None:
+        """Remember an end-of-move message; raise on a fault report; skip anything else."""
+        if message_id in (HW_RESPONSE, HW_RICHRESPONSE):
+            raise HardwareError(
+                f"APT controller '{self.name}' reports a fault: {_fault_text(data)}; check "
+                "the actuator cable and the stage's travel, then home it"
+            )
+        if message_id in END_OF_MOVE:
+            self.completions.append((message_id, data))
+
     def request(self, message: bytes, reply_id: int) -> bytes:
         """Send and return the data of the reply reply_id, noting completions that arrive first."""
         self.send(message)
@@ -128,19 +149,28 @@ class AptController:
             message_id, data = self.receive()
             if message_id == reply_id:
                 return data
-            if message_id in (HW_RESPONSE, HW_RICHRESPONSE):
-                raise HardwareError(
-                    f"APT controller '{self.name}' reports a fault: {_fault_text(data)}; check "
-                    "the actuator cable and the stage's travel, then home it"
-                )
-            if message_id in (MOT_MOVE_COMPLETED, MOT_MOVE_HOMED, MOT_MOVE_STOPPED):
-                self.completions.append(message_id)
+            self._note(message_id, data)
         raise DeviceLostError(
             f"APT controller '{self.name}' never answered message 0x{reply_id:04x}; reconnect it"
         )
 
+    def read_pending(self) -> None:
+        """Read every message that has already arrived (unsolicited ones), without blocking."""
+        try:
+            while self._transport.in_waiting >= 6:
+                self._note(*self.receive())
+        except OSError as error:
+            raise DeviceLostError(f"APT controller '{self.name}': read failed ({error})") from error
+
     def close(self) -> None:
         self._transport.close()
+
+
+def _dc_status(data: bytes) -> tuple[int, int]:
+    """(position counts, status bits) of a DC servo status packet (channel, position, velocity,
+    motor current, status bits: 14 bytes, as GET_DCSTATUSUPDATE and MOVE_COMPLETED carry)."""
+    _chan, position, _velocity, _current, bits = struct.unpack("<HlHhL", data)
+    return position, bits
 
 
 def _fault_text(data: bytes) -> str:
@@ -172,8 +202,7 @@ class AptStage:
     def _status(self) -> tuple[int, int]:
         """(position counts, status bits) from a DC status update."""
         data = self._apt.request(header(MOT_REQ_DCSTATUSUPDATE, CHANNEL_1), MOT_GET_DCSTATUSUPDATE)
-        _chan, position, _velocity, _current, bits = struct.unpack("<HlHhL", data)
-        return position, bits
+        return _dc_status(data)
 
     @property
     def position_mm(self) -> float:
@@ -190,38 +219,57 @@ class AptStage:
     def _counts(self, mm: float) -> int:
         return round(mm * self.counts_per_mm)
 
+    def _start(self, message: bytes) -> None:
+        """Send a move; end-of-move messages of earlier moves no longer count."""
+        self._apt.read_pending()
+        self._apt.completions.clear()
+        self._apt.send(message)
+
     def move_to(self, target_mm: float) -> None:
         target = check_stage_target(self.name, target_mm, self.limits_mm)
-        self._apt.send(move_absolute(self._counts(target)))
+        self._start(move_absolute(self._counts(target)))
 
     def move_by(self, delta_mm: float) -> None:
         here = self.position_mm
         check_stage_target(self.name, here + delta_mm, self.limits_mm)
-        self._apt.send(move_relative(self._counts(delta_mm)))
+        self._start(move_relative(self._counts(delta_mm)))
 
     def home(self) -> None:
-        self._apt.send(header(MOT_MOVE_HOME, CHANNEL_1))
+        self._start(header(MOT_MOVE_HOME, CHANNEL_1))
 
     def stop(self) -> None:
         self._apt.send(header(MOT_MOVE_STOP, CHANNEL_1, STOP_PROFILED))
 
     def wait(self, timeout_s: float | None = None) -> None:
+        """Return on the controller's end-of-move message (or a status that shows no motion)."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         while True:
-            position, bits = self._status()
-            if bits & (STATUS_FORWARD_LIMIT | STATUS_REVERSE_LIMIT) and not bits & STATUS_MOVING:
-                raise SoftLimitError(
-                    f"stage '{self.name}' stopped on a hardware limit switch at "
-                    f"{position / self.counts_per_mm:.4f} mm; check limits_mm in the profile"
-                )
-            if not bits & STATUS_MOVING:
+            self._apt.read_pending()
+            if self._apt.completions:
+                message_id, data = self._apt.completions.pop()
                 self._apt.completions.clear()
+                if message_id != MOT_MOVE_HOMED:  # MOVE_HOMED is a header without status
+                    self._check_limit_switches(*_dc_status(data))
                 return
+            position, bits = self._status()
+            if self._apt.completions:  # it arrived ahead of the status reply
+                continue
+            if not bits & STATUS_MOVING:
+                self._check_limit_switches(position, bits)
+                return
+            self._apt.send(header(MOT_ACK_DCSTATUSUPDATE))  # USB "server alive"
             if deadline is not None and time.monotonic() > deadline:
                 raise DeviceTimeoutError(
                     f"stage '{self.name}' still moving after {timeout_s:g} s; wait longer or stop"
                 )
             time.sleep(self._poll)
+
+    def _check_limit_switches(self, position: int, bits: int) -> None:
+        if bits & (STATUS_FORWARD_LIMIT | STATUS_REVERSE_LIMIT):
+            raise SoftLimitError(
+                f"stage '{self.name}' stopped on a hardware limit switch at "
+                f"{position / self.counts_per_mm:.4f} mm; check limits_mm in the profile"
+            )
 
     def close(self) -> None:
         self._apt.close()

@@ -13,8 +13,10 @@ from hardware.drivers import apt_stage as apt
 class FakeAptController:
     """A KDC101 on the other end of the serial link: parses every message and replies like it.
 
-    Moves take `steps_per_move` status polls; the controller then sends MOVE_COMPLETED (or
-    MOVE_HOMED) unsolicited. `written` keeps every message the driver sent, for byte checks.
+    Moves take `steps_per_move` status polls or "server alive" acknowledges (the time the host
+    spends between them); the controller then sends MOVE_COMPLETED (or MOVE_HOMED) unsolicited,
+    and MOVE_STOPPED after a stop. `switches` holds the limit-switch bits the stage is on.
+    `written` keeps every message the driver sent, for byte checks.
     """
 
     def __init__(self, position_counts: int = 0, steps_per_move: int = 3) -> None:
@@ -24,6 +26,7 @@ class FakeAptController:
         self.remaining = 0
         self.homing = False
         self.enabled = False
+        self.switches = 0
         self.written: list[bytes] = []
         self._buffer = b""
         self._out = b""
@@ -51,6 +54,10 @@ class FakeAptController:
         data, self._out = self._out[:size], self._out[size:]
         return data
 
+    @property
+    def in_waiting(self) -> int:
+        return 0 if self.unplugged else len(self._out)
+
     def close(self) -> None:
         pass
 
@@ -73,6 +80,9 @@ class FakeAptController:
             self._start(0, homing=True)
         elif message_id == apt.MOT_MOVE_STOP:
             self.target, self.remaining = self.position, 0
+            self._reply(apt.MOT_MOVE_STOPPED, self._status_data())
+        elif message_id == apt.MOT_ACK_DCSTATUSUPDATE:
+            self._advance()
         elif message_id == apt.MOT_REQ_DCSTATUSUPDATE:
             self._advance()
             self._reply(apt.MOT_GET_DCSTATUSUPDATE, self._status_data())
@@ -85,7 +95,7 @@ class FakeAptController:
         bits = apt.STATUS_ENABLED if self.enabled else 0
         if self.remaining:
             bits |= 0x200 if self.homing else (0x10 if self.target > self.position else 0x20)
-        return bits | apt.STATUS_HOMED
+        return bits | apt.STATUS_HOMED | self.switches
 
     def _status_data(self) -> bytes:
         return struct.pack("<HlHhL", 1, self.position, 0, 0, self._bits())

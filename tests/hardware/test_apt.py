@@ -4,7 +4,7 @@ import struct
 
 import pytest
 
-from hardware.base import DeviceLostError, DeviceTimeoutError, HardwareError
+from hardware.base import DeviceLostError, DeviceTimeoutError, HardwareError, SoftLimitError
 from hardware.drivers.apt_stage import COUNTS_PER_MM, AptStage, header, move_absolute
 
 from .fakes import FakeAptController
@@ -96,3 +96,56 @@ def test_controller_faults_are_reported_with_their_text():
     fake._reply(0x0081, struct.pack("<HH", 0x0453, 25) + notes)  # HW_RICHRESPONSE
     with pytest.raises(HardwareError, match=r"fault: code 25 \(Motor overcurrent\)"):
         _ = stage.position_mm
+
+
+STATUS_REQUEST = bytes.fromhex("900401005001")  # REQ_DCSTATUSUPDATE, channel 1
+SERVER_ALIVE = bytes.fromhex("920400005001")  # ACK_DCSTATUSUPDATE
+
+
+def test_wait_acknowledges_each_status_and_returns_on_move_completed():
+    stage, fake = new_stage(steps=4)
+    stage.move_to(7.0)
+    sent = len(fake.written)
+    stage.wait(5.0)
+    # poll, ack, poll, ack: the last ack's step ends the move and MOVE_COMPLETED (0x0464)
+    # arrives unsolicited; wait returns on it without polling again
+    assert fake.written[sent:] == [STATUS_REQUEST, SERVER_ALIVE] * 2
+    assert fake.read(1) == b""  # nothing left unread
+    assert stage.position_mm == pytest.approx(7.0, abs=0.5 / CPM)
+
+
+def test_wait_returns_on_move_homed():
+    stage, fake = new_stage(steps=2)
+    stage.home()
+    assert fake.written[-1] == bytes.fromhex("430401005001")
+    stage.wait(5.0)
+    assert fake.written[-2:] == [STATUS_REQUEST, SERVER_ALIVE]  # then MOVE_HOMED 44 04 01 00
+    assert stage.position_mm == 0.0
+
+
+def test_wait_returns_on_move_stopped():
+    stage, fake = new_stage(steps=10**6)
+    stage.move_to(20.0)
+    stage.stop()  # the controller answers MOVE_STOPPED (0x0466) with its status
+    sent = len(fake.written)
+    stage.wait(5.0)
+    assert fake.written[sent:] == []
+    assert 5.0 <= stage.position_mm < 20.0 and not stage.is_moving
+
+
+def test_completion_of_an_earlier_move_does_not_end_the_next_wait():
+    stage, fake = new_stage(steps=1)
+    stage.move_to(7.0)
+    _ = stage.position_mm  # the move ends here: MOVE_COMPLETED comes ahead of the status reply
+    stage.move_to(9.0)
+    stage.wait(5.0)
+    assert stage.position_mm == pytest.approx(9.0, abs=0.5 / CPM)
+
+
+def test_move_completed_on_a_limit_switch_is_a_limit_error():
+    stage, fake = new_stage(steps=2)
+    stage.move_to(24.0)
+    fake.switches = 0x01  # the forward limit switch trips: MOVE_COMPLETED carries its bit
+    with pytest.raises(SoftLimitError, match="hardware limit switch"):
+        stage.wait(5.0)
+    assert fake.written[-1] == SERVER_ALIVE  # raised on the completion, not on a later poll
