@@ -21,63 +21,39 @@ from retina_gui.core.feasibility import (
 )
 from retina_gui.core.figures import envelope_png, feasibility_png
 
+# (option, FacilityLimits field, help): one table for the parser and for reading the arguments
+LIMIT_OPTIONS = (
+    ("--screen-height", "screen_height_mm", "screen short side"),
+    ("--relay-radius", "relay_radius_mm", "relay lens radius R_r"),
+    ("--collimator-radius", "collimator_radius_mm", "collimator lens radius R_c"),
+    ("--pupil", "pupil_mm", "camera pupil diameter d_cam"),
+    ("--rail-max", "rail_max_mm", "maximum screen-to-collimator length"),
+    ("--min-gap", "min_gap_mm", "minimum gap between stages"),
+)
+
 
 def _add_limits(parser: argparse.ArgumentParser, pupil: bool = True) -> None:
-    defaults = DEFAULT_LIMITS
     group = parser.add_argument_group("facility limits (mm)")
-    group.add_argument(
-        "--screen-height",
-        type=float,
-        default=defaults.screen_height_mm,
-        metavar="MM",
-        help="screen short side (default %(default)s)",
-    )
-    group.add_argument(
-        "--relay-radius",
-        type=float,
-        default=defaults.relay_radius_mm,
-        metavar="MM",
-        help="relay lens radius R_r (default %(default)s)",
-    )
-    group.add_argument(
-        "--collimator-radius",
-        type=float,
-        default=defaults.collimator_radius_mm,
-        metavar="MM",
-        help="collimator lens radius R_c (default %(default)s)",
-    )
-    if pupil:
+    for option, field, text in LIMIT_OPTIONS:
+        if field == "pupil_mm" and not pupil:
+            continue
         group.add_argument(
-            "--pupil",
+            option,
+            dest=field,
             type=float,
-            default=defaults.pupil_mm,
+            default=getattr(DEFAULT_LIMITS, field),
             metavar="MM",
-            help="camera pupil diameter d_cam (default %(default)s)",
+            help=f"{text} (default %(default)s)",
         )
-    group.add_argument(
-        "--rail-max",
-        type=float,
-        default=defaults.rail_max_mm,
-        metavar="MM",
-        help="maximum screen-to-collimator length (default %(default)s)",
-    )
-    group.add_argument(
-        "--min-gap",
-        type=float,
-        default=defaults.min_gap_mm,
-        metavar="MM",
-        help="minimum gap between stages (default %(default)s)",
-    )
 
 
 def _limits(args: argparse.Namespace) -> FacilityLimits:
+    """The limits given on the command line; those a command has no option for keep defaults."""
     return FacilityLimits(
-        screen_height_mm=args.screen_height,
-        relay_radius_mm=args.relay_radius,
-        collimator_radius_mm=args.collimator_radius,
-        pupil_mm=getattr(args, "pupil", DEFAULT_LIMITS.pupil_mm),
-        rail_max_mm=args.rail_max,
-        min_gap_mm=args.min_gap,
+        **{
+            field: getattr(args, field, getattr(DEFAULT_LIMITS, field))
+            for _, field, _ in LIMIT_OPTIONS
+        }
     )
 
 
