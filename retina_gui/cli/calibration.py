@@ -21,30 +21,31 @@ from retina_gui.core.errors import RetinaError
 TIFF_SUFFIXES = (".tif", ".tiff")
 
 
+def _add_bench_run(parser: argparse.ArgumentParser) -> None:
+    """Options of a run on a bench: the bench, its seed, the session directory, the figures."""
+    parser.add_argument("--bench", default="sim", help="profile name or .toml path")
+    parser.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    parser.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
+    parser.add_argument("--save-frames", action="store_true", help="keep frames in --session")
+    parser.add_argument("--report", type=Path, help="directory for PNG error figures")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate = subparsers.add_parser("calibrate", help="geometric calibration of a bench")
-    calibrate.add_argument("--bench", default="sim", help="profile name or .toml path")
-    calibrate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
     calibrate.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
     calibrate.add_argument("--degree", type=int, default=None, help="polynomial degree (auto)")
     calibrate.add_argument("--model", choices=("polynomial", "homography"), default="polynomial")
     calibrate.add_argument("--robust", choices=ROBUST_CHOICES, default=None, help="IRLS loss")
     calibrate.add_argument("--intrinsics", type=Path, help="OpenCV camera calibration file")
-    calibrate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
-    calibrate.add_argument("--save-frames", action="store_true", help="keep frames in --session")
-    calibrate.add_argument("--report", type=Path, help="directory for PNG error figures")
+    _add_bench_run(calibrate)
     add_json_flag(calibrate)
     calibrate.set_defaults(func=_calibrate)
 
     validate = subparsers.add_parser("validate", help="compensation on never-seen patterns")
-    validate.add_argument("--bench", default="sim", help="profile name or .toml path")
-    validate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
     validate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
     validate.add_argument("--mode", choices=MODES, default="subpixel", help="compensation")
     validate.add_argument("--points", type=int, default=2000, help="number of targets")
-    validate.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
-    validate.add_argument("--save-frames", action="store_true", help="keep frames in --session")
-    validate.add_argument("--report", type=Path, help="directory for PNG error figures")
+    _add_bench_run(validate)
     add_json_flag(validate)
     validate.set_defaults(func=_validate)
 
