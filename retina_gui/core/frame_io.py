@@ -15,6 +15,7 @@ import tifffile
 
 from hardware.base import Frame
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.file_format import OTHER_VERSION_ADVICE, check_document
 
 FORMAT_VERSION = 1
 KIND = "retina-frame"
@@ -58,11 +59,5 @@ def load_frame_tiff(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
         raise RetinaError(
             f"{path} has no workbench frame metadata; it was not saved by RETINA"
         ) from None
-    if not isinstance(metadata, dict) or metadata.get("kind") != KIND:
-        raise RetinaError(f"{path} is not a workbench frame (no kind {KIND!r})")
-    if metadata.get("format_version") != FORMAT_VERSION:
-        raise RetinaError(
-            f"{path} has frame format_version {metadata.get('format_version')!r}; this workbench "
-            f"reads {FORMAT_VERSION}"
-        )
+    check_document(metadata, KIND, FORMAT_VERSION, path, "workbench frame", OTHER_VERSION_ADVICE)
     return data, metadata

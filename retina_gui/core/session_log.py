@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.file_format import OTHER_VERSION_ADVICE, check_document
 
 FORMAT_VERSION = 1
 KIND = "retina-session-log"
@@ -61,12 +62,6 @@ def read_session_log(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         raise RetinaError(
             f"{path} is not a session log (line {error.lineno}: {error.msg})"
         ) from None
-    if not entries or entries[0].get("kind") != KIND:
-        raise RetinaError(f"{path} is not a session log: its first line has no kind {KIND!r}")
-    version = entries[0].get("format_version")
-    if version != FORMAT_VERSION:
-        raise RetinaError(
-            f"{path} has session-log format_version {version!r}; this workbench reads "
-            f"{FORMAT_VERSION}. Open it with a matching workbench version."
-        )
+    header = entries[0] if entries else None
+    check_document(header, KIND, FORMAT_VERSION, path, "session log", OTHER_VERSION_ADVICE)
     return entries[0], entries[1:]

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.file_format import OTHER_VERSION_ADVICE, check_document
 
 FORMAT_VERSION = 1
 KIND = "retina-workbench-session"
@@ -44,14 +45,7 @@ def load_session(path: Path) -> Session:
         raise RetinaError(
             f"{path} is not a session file: {error.msg} at line {error.lineno}"
         ) from None
-    if not isinstance(document, dict) or document.get("kind") != KIND:
-        raise RetinaError(f"{path} is not a workbench session file (no kind {KIND!r})")
-    version = document.get("format_version")
-    if version != FORMAT_VERSION:
-        raise RetinaError(
-            f"{path} has session format_version {version!r}; this workbench reads "
-            f"{FORMAT_VERSION}. Open it with a matching workbench version."
-        )
+    check_document(document, KIND, FORMAT_VERSION, path, "session file", OTHER_VERSION_ADVICE)
     bench = document.get("bench") or {}
     panels = document.get("panels") or {}
     if not isinstance(bench, dict) or not isinstance(panels, dict):

@@ -16,6 +16,7 @@ from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.error_model import ErrorModel, error_model_from_dict
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.file_format import check_document
 
 FORMAT_VERSION = 1
 KIND = "retina-calibration"
@@ -68,14 +69,14 @@ def _section(data: dict, key: str, path: Path) -> dict:
 def calibration_from_dict(data: dict, path: Path | str = "<calibration>") -> Calibration:
     """Rebuild a Calibration from `to_dict` output, checking version and content."""
     path = Path(path)
-    if not isinstance(data, dict) or data.get("kind") != KIND:
-        raise RetinaError(f"{path} is not a RETINA calibration file (kind must be '{KIND}')")
-    version = data.get("format_version")
-    if version != FORMAT_VERSION:
-        raise RetinaError(
-            f"{path} has format_version {version!r}; this workbench reads version "
-            f"{FORMAT_VERSION}: recalibrate, or open it with the workbench that wrote it"
-        )
+    check_document(
+        data,
+        KIND,
+        FORMAT_VERSION,
+        path,
+        "RETINA calibration file",
+        "recalibrate, or open it with the workbench that wrote it",
+    )
     screen, camera = _section(data, "screen", path), _section(data, "camera", path)
     try:
         screen_camera = ScreenCamera(
