@@ -62,9 +62,9 @@ def test_boresight_and_scale_match_the_twin_truth(bench):
     assert result.spot_sigma_px > 0
 
 
-@pytest.mark.parametrize(("role", "delta_mm"), [("relay", 2.0), ("relay", -2.0), ("screen", 2.0)])
-def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, role, delta_mm):
-    bench, grid = bench
+def offset_measurement(bench, grid, role, delta_mm):
+    """Measurements before and after moving one stage by delta_mm, and the predicted and
+    measured change of the magnification error (%)."""
     targets = {name: stage.position_mm for name, stage in bench.stages.items()}
     before = measure(bench, grid)
     move(bench, role, targets[role] + delta_mm)
@@ -74,7 +74,12 @@ def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, rol
     finally:
         move(bench, role, targets[role])
     predicted = predicted_magnification_error_pct(positions, targets, 86.8, 82.8)
-    measured = after.magnification_error_pct - before.magnification_error_pct
+    return before, after, predicted, after.magnification_error_pct - before.magnification_error_pct
+
+
+@pytest.mark.parametrize(("role", "delta_mm"), [("relay", 2.0), ("relay", -2.0), ("screen", 2.0)])
+def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, role, delta_mm):
+    before, after, predicted, measured = offset_measurement(*bench, role, delta_mm)
     assert abs(predicted) > 2.0  # 2 mm on the relay is a few per cent (section 4.2's driver)
     assert np.sign(measured) == np.sign(predicted)
     assert measured == pytest.approx(predicted, rel=0.1)
@@ -86,17 +91,7 @@ def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, rol
     [("relay", 5.0, 0.15), ("relay", -5.0, 0.15), ("screen", -5.0, 1.0), ("relay", 10.0, 0.15)],
 )
 def test_a_stage_set_5_mm_off_still_measures_with_the_right_sign(bench, role, delta_mm, rel):
-    bench, grid = bench
-    targets = {name: stage.position_mm for name, stage in bench.stages.items()}
-    before = measure(bench, grid)
-    move(bench, role, targets[role] + delta_mm)
-    try:
-        after = measure(bench, grid)
-        positions = {name: stage.position_mm for name, stage in bench.stages.items()}
-    finally:
-        move(bench, role, targets[role])
-    predicted = predicted_magnification_error_pct(positions, targets, 86.8, 82.8)
-    measured = after.magnification_error_pct - before.magnification_error_pct
+    _, after, predicted, measured = offset_measurement(*bench, role, delta_mm)
     # 5 mm is ~7 % of scale: the outer dots move by a third of a spacing, and they blur (the
     # screen's defocused dots break up, so only the sign is graded there); 10 mm moves them by
     # more than half a spacing, past where nearest-neighbour matching pairs the wrong dots
