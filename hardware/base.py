@@ -73,6 +73,65 @@ class CameraIntrinsics:
 
 
 @dataclass(frozen=True)
+class CameraOptics:
+    """A camera's optical description: objective focal length and F#, sensor pixels and pitch.
+
+    What the facility design needs of a camera (paper section 4: FoV, pupil, IFoV). A camera
+    preset is one (hardware.presets.CameraPreset); the core may build one for a custom camera.
+    """
+
+    focal_length_mm: float
+    f_number: float
+    width: int  # pixels
+    height: int  # pixels; the sensor's short side, which the screen's short side fills
+    pixel_pitch_mm: float
+
+    def __post_init__(self) -> None:
+        for key in ("focal_length_mm", "f_number", "pixel_pitch_mm", "width", "height"):
+            value = getattr(self, key)
+            if not (np.isfinite(value) and value > 0):
+                raise SettingError(
+                    f"camera optics: {key} must be a positive number, got {value!r}; "
+                    "fix the camera preset or the camera entered"
+                )
+        for key in ("width", "height"):
+            if int(getattr(self, key)) != getattr(self, key):
+                raise SettingError(
+                    f"camera optics: {key} is a pixel count, got {getattr(self, key)!r}; "
+                    "give a whole number of pixels"
+                )
+
+    @property
+    def sensor_width_mm(self) -> float:
+        return self.width * self.pixel_pitch_mm
+
+    @property
+    def sensor_height_mm(self) -> float:
+        return self.height * self.pixel_pitch_mm
+
+    @property
+    def fov_deg(self) -> float:
+        """Full FoV across the sensor's height (the FoV the facility is designed for)."""
+        return float(
+            np.degrees(2.0 * np.arctan(self.sensor_height_mm / (2.0 * self.focal_length_mm)))
+        )
+
+    @property
+    def pupil_mm(self) -> float:
+        """Entrance pupil diameter, f / F#."""
+        return self.focal_length_mm / self.f_number
+
+    @property
+    def ifov_rad(self) -> float:
+        """Angle one pixel subtends (small-angle: pitch / f)."""
+        return self.pixel_pitch_mm / self.focal_length_mm
+
+    @property
+    def ifov_arcsec(self) -> float:
+        return float(np.degrees(self.ifov_rad) * 3600.0)
+
+
+@dataclass(frozen=True)
 class TemperatureReading:
     celsius: float
     timestamp: float

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware.base import CameraIntrinsics, ProfileError
+from hardware.base import CameraIntrinsics, CameraOptics, ProfileError
 from hardware.config import Section, non_negative, positive, read_toml, resource_file
 
 
@@ -21,13 +21,10 @@ class SensorNoise:
 
 
 @dataclass(frozen=True)
-class CameraPreset:
+class CameraPreset(CameraOptics):
+    """A camera preset: its optics (CameraOptics) plus sensor, intrinsics, noise and spot size."""
+
     name: str
-    focal_length_mm: float
-    f_number: float
-    width: int
-    height: int
-    pixel_pitch_mm: float
     bit_depth: int
     intrinsics: CameraIntrinsics
     noise: SensorNoise
@@ -35,18 +32,6 @@ class CameraPreset:
     gain_range_db: tuple[float, float]
     spot_field_mm: tuple[float, ...]  # detector radius of each tabulated spot
     spot_rms_radius_um: tuple[float, ...]  # RMS spot radius of the facility + objective
-
-    @property
-    def sensor_height_mm(self) -> float:
-        return self.height * self.pixel_pitch_mm
-
-    @property
-    def pupil_mm(self) -> float:
-        return self.focal_length_mm / self.f_number
-
-    @property
-    def ifov_arcsec(self) -> float:
-        return float(np.degrees(self.pixel_pitch_mm / self.focal_length_mm) * 3600.0)
 
 
 def load_camera_preset(name_or_path: str) -> CameraPreset:

@@ -214,8 +214,6 @@ def _lens_system(section: Section) -> LensSystemSpec:
 
 
 def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
-    from hardware.sim.optics import fill_fov_deg
-
     section = root.table("optics")
     preset = load_camera_preset(section.get("camera_preset", str))
     collimator = _lens_system(section.table("collimator"))
@@ -223,7 +221,7 @@ def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
     fov = section.get(
         "design_fov_deg",
         float,
-        fill_fov_deg(preset.sensor_height_mm, preset.focal_length_mm),
+        preset.fov_deg,
         check=lambda v: None if 0 < v < 90 else "must be in (0, 90)",
     )
     section.done()

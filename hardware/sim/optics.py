@@ -31,11 +31,6 @@ def magnification(collimator_focal_mm: float, fov_deg: float, screen_height_mm: 
     return -2.0 * collimator_focal_mm / screen_height_mm * np.tan(np.radians(fov_deg) / 2.0)
 
 
-def fill_fov_deg(sensor_height_mm: float, camera_focal_mm: float) -> float:
-    """Camera FoV across the sensor's short side: the screen's short side is made to fill it."""
-    return float(np.degrees(2.0 * np.arctan(sensor_height_mm / (2.0 * camera_focal_mm))))
-
-
 @dataclass(frozen=True)
 class ParaxialLayout:
     """Rail coordinates (mm) of the screen, relay, collimator and camera pupil."""

@@ -3,7 +3,10 @@
 Dense path: the whole display frame (radiance) is warped with cv2.remap maps camera pixel -> screen
 pixel, scaled by each camera pixel's area on the screen and by vignetting, blurred with the
 field-dependent spot (two Gaussian blurs blended by field), then turned into electrons and DN; the
-frame's LoS jitter moves the maps by its screen equivalent.
+frame's LoS jitter moves the maps by its screen equivalent. Building the maps takes 0.3-0.6 s, so
+while a stage moves the twin renders with the newest exact maps moved to the current state to
+first order (moved_maps: 0.03 screen px at most after a 3 mm move) and builds the exact maps of
+the settled state on a background thread (SimTwin).
 Sparse path (few lit pixels): every lit screen pixel is rendered exactly as its box footprint
 (the pixel's square mapped into the camera) convolved with the local Gaussian spot, integrated
 over each camera pixel in closed form, so its centroid is where the truth map says (plus the

@@ -50,9 +50,8 @@ class SimTwin:
         shape = (display.height, display.width)
         self._emission = 1.0 + errors.emission_rms * panel_rng.standard_normal(shape, np.float32)
         self._jitter_rng = jitter_rng
-        ifov_rad = camera.pixel_pitch_mm / camera.focal_length_mm
-        self._jitter_px = errors.jitter_rad / ifov_rad
-        self._spot_jitter_px = errors.spot_jitter_rad / ifov_rad
+        self._jitter_px = errors.jitter_rad / camera.ifov_rad
+        self._spot_jitter_px = errors.spot_jitter_rad / camera.ifov_rad
         self._peak_rate = peak_rate_e_per_us
         self.sparse_limit = sparse_limit
         self.stages: dict[str, Stage] = {}
