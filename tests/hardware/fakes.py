@@ -15,7 +15,8 @@ class FakeAptController:
 
     Moves take `steps_per_move` status polls or "server alive" acknowledges (the time the host
     spends between them); the controller then sends MOVE_COMPLETED (or MOVE_HOMED) unsolicited,
-    and MOVE_STOPPED after a stop. `switches` holds the limit-switch bits the stage is on.
+    and MOVE_STOPPED after a stop (none of them when `sends_completions` is False).
+    `switches` holds the limit-switch bits the stage is on.
     `written` keeps every message the driver sent, for byte checks.
     """
 
@@ -27,6 +28,7 @@ class FakeAptController:
         self.homing = False
         self.enabled = False
         self.switches = 0
+        self.sends_completions = True
         self.written: list[bytes] = []
         self._buffer = b""
         self._out = b""
@@ -80,7 +82,8 @@ class FakeAptController:
             self._start(0, homing=True)
         elif message_id == apt.MOT_MOVE_STOP:
             self.target, self.remaining = self.position, 0
-            self._reply(apt.MOT_MOVE_STOPPED, self._status_data())
+            if self.sends_completions:
+                self._reply(apt.MOT_MOVE_STOPPED, self._status_data())
         elif message_id == apt.MOT_ACK_DCSTATUSUPDATE:
             self._advance()
         elif message_id == apt.MOT_REQ_DCSTATUSUPDATE:
@@ -107,6 +110,8 @@ class FakeAptController:
         self.position += (self.target - self.position) // (self.remaining + 1)
         if not self.remaining:
             self.position = self.target
+            if not self.sends_completions:
+                return
             done = apt.MOT_MOVE_HOMED if self.homing else apt.MOT_MOVE_COMPLETED
             if done == apt.MOT_MOVE_HOMED:  # header-only message
                 self._out += struct.pack("<HBBBB", done, 1, 0, apt.HOST, apt.USB_UNIT)

@@ -149,3 +149,14 @@ def test_move_completed_on_a_limit_switch_is_a_limit_error():
     with pytest.raises(SoftLimitError, match="hardware limit switch"):
         stage.wait(5.0)
     assert fake.written[-1] == SERVER_ALIVE  # raised on the completion, not on a later poll
+
+
+def test_without_completion_messages_wait_ends_on_the_status_bits():
+    stage, fake = new_stage(steps=3)
+    fake.sends_completions = False
+    stage.move_to(8.0)
+    sent = len(fake.written)
+    stage.wait(5.0)
+    # poll (3 -> 2 steps), ack (-> 1), poll (-> 0: at rest, no MOVE_COMPLETED): done
+    assert fake.written[sent:] == [STATUS_REQUEST, SERVER_ALIVE, STATUS_REQUEST]
+    assert stage.position_mm == pytest.approx(8.0, abs=0.5 / CPM)
