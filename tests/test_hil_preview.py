@@ -6,18 +6,18 @@ import pytest
 from hardware.base import CameraIntrinsics, RadiometricCurve
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.error_model import fit_error_model
-from retina_gui.core.calibration.projection import project_distorted, screen_camera
+from retina_gui.core.calibration.projection import ScreenCamera, project_distorted, screen_camera
 from retina_gui.core.compensation.pixelic import upstream_screen_px
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil_preview import (
     display_frame,
     error_heat_map,
+    fit_limb,
     limb_errors,
-    lit_limb_points,
     star_display_image,
     visible_stars,
 )
-from retina_gui.core.scenes import StarField, moon_scene
+from retina_gui.core.scenes import Ellipse, StarField, moon_scene
 
 SCREEN = screen_camera(1920, 1200, 0.0096, 86.8, 14.0, inverted=True)
 CAMERA = CameraIntrinsics(
@@ -78,25 +78,67 @@ def test_heat_map_averages_values_per_cell():
     assert np.isnan(heat[1, 3])
 
 
-def test_limb_of_an_ideal_frame_has_no_offset(calibration):
-    """A camera frame of the intended limb itself (the camera has no distortion here, so the
-    limb is K_f K_s^-1 of the truth ellipse: an ellipse scaled by f_f / |f_s|) measures none."""
-    moon = moon_scene(SCREEN, (900.0, 650.0), 0.6, 0.0, shading="lommel-seeliger")
-    centre = project_distorted(SCREEN.los(moon.limb.centre_px), CAMERA)[0]
-    radii = moon.limb.radii_px * CAMERA.camera_matrix[0, 0] / abs(SCREEN.focal_px)
+def disc_frame(centre, radii, angle_deg):
+    """A flat elliptical disc on a dark sky in a camera frame, anti-aliased."""
     rows, cols = np.mgrid[0:1536, 0:2048].astype(float)
-    t = np.radians(moon.limb.angle_deg)
+    t = np.radians(angle_deg)
     u = (cols - centre[0]) * np.cos(t) + (rows - centre[1]) * np.sin(t)
     v = -(cols - centre[0]) * np.sin(t) + (rows - centre[1]) * np.cos(t)
     inside_px = (1 - np.sqrt((u / radii[0]) ** 2 + (v / radii[1]) ** 2)) * radii.mean()
-    frame = 100 + 2000 * np.clip(inside_px + 0.5, 0, 1)  # a flat disc, anti-aliased
+    return 100 + 2000 * np.clip(inside_px + 0.5, 0, 1)
+
+
+@pytest.mark.parametrize("shift_px", [(0.0, 0.0), (0.6, -0.3)])
+def test_limb_of_an_ideal_frame_measures_its_shift(calibration, shift_px):
+    """A camera frame of the intended limb itself (the camera has no distortion here, so the
+    limb is K_f K_s^-1 of the truth ellipse: an ellipse scaled by f_f / |f_s|), moved by
+    shift_px: the measured limb is the truth moved by as much."""
+    moon = moon_scene(SCREEN, (900.0, 650.0), 0.6, 0.0, shading="lommel-seeliger")
+    centre = project_distorted(SCREEN.los(moon.limb.centre_px), CAMERA)[0]
+    radii = moon.limb.radii_px * CAMERA.camera_matrix[0, 0] / abs(SCREEN.focal_px)
+    frame = disc_frame(centre + shift_px, radii, moon.limb.angle_deg)
     errors = limb_errors(calibration, moon, frame)
-    assert errors.statistics["limb_points"] >= 150
-    assert abs(errors.statistics["median_offset_px"]) < 0.05
-    assert errors.statistics["abs_offset_px"]["max"] < 0.1
-    crescent = moon_scene(SCREEN, (900.0, 650.0), 0.6, 120.0, sun_position_angle_deg=0.0)
-    lit = lit_limb_points(crescent) - crescent.limb.centre_px
-    assert np.all(lit[:, 0] > 0.3 * crescent.limb.radii_px[1])  # only the limb towards the Sun
+    stats = errors.statistics
+    assert stats["limb_points"] >= 150
+    assert errors.truth.centre_px == pytest.approx(centre, abs=1e-3)
+    assert errors.truth.radii_px == pytest.approx(np.sort(radii)[::-1], abs=1e-3)
+    assert stats["centre_shift_px"] == pytest.approx(shift_px, abs=0.05)
+    assert abs(stats["radius_change_px"]) < 0.05
+    if shift_px == (0.0, 0.0):
+        assert abs(stats["mean_offset_px"]) < 0.05 and stats["abs_offset_px"]["max"] < 0.2
+    with pytest.raises(RetinaError, match="limb edge points"):
+        limb_errors(calibration, moon, np.full((1536, 2048), 100.0))  # no Moon in the frame
+
+
+# the camera itself as the screen camera: scenes rendered straight into camera pixels
+CAMERA_AS_SCREEN = ScreenCamera(2048, 1536, 7246.4)
+
+
+@pytest.mark.parametrize("sun_deg", [30.0, -135.0])
+@pytest.mark.parametrize("phase_deg", [0.0, 20.0, 30.0, 60.0, 90.0])
+def test_lit_limb_fit_is_unbiased_at_every_phase(phase_deg, sun_deg):
+    """Scan lines from the Sun find only the lit limb; its points lie on the truth ellipse
+    (bias < 0.1 px, none beyond 0.5 px) from a prediction 3 px and 2 % off (section 6.2)."""
+    moon = moon_scene(
+        CAMERA_AS_SCREEN, (1100.3, 700.7), 0.8, phase_deg, sun_deg, "lommel-seeliger", 0.5, 8
+    )
+    frame = np.random.default_rng(1).poisson(80 + 3000 * moon.image).astype(np.uint16)
+    truth = moon.limb
+    predicted = Ellipse(truth.centre_px + [2.5, -1.5], 1.02 * truth.radii_px, truth.angle_deg)
+    fit = fit_limb(frame, predicted, sun_deg)
+    offset = truth.radial_offset(fit.points_px)
+    assert len(offset) >= 170 and fit.inliers.sum() >= 170
+    assert abs(offset[fit.inliers].mean()) < 0.1
+    assert np.abs(offset).max() < 0.5  # every edge point found, not only the inliers
+    sunward = fit.points_px - truth.centre_px
+    sun = np.array([np.cos(np.radians(sun_deg)), np.sin(np.radians(sun_deg))])
+    assert np.all(sunward @ sun > 0.3 * truth.radii_px[1])  # the limb towards the Sun only
+    # the fitted ellipse runs on the truth along the lit limb it was fitted to (on half a limb
+    # its centre and radii trade off: they are only good to about half a pixel each)
+    arc = fit.ellipse.points(720)
+    arc = arc[(arc - truth.centre_px) @ sun > 0.5 * truth.radii_px[1]]
+    assert np.abs(truth.radial_offset(arc)).max() < 0.25
+    assert fit.ellipse.centre_px == pytest.approx(truth.centre_px, abs=1.0)
 
 
 def test_only_stars_the_camera_sees_are_kept(calibration):

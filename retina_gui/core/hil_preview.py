@@ -14,25 +14,34 @@ from typing import Literal
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter1d
 
 from hardware.base import RadiometricCurve
 from retina_gui.core.calibration.association import associate
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.calibration.centroids import detect_spots
+from retina_gui.core.calibration.centroids import MAD_TO_SIGMA, detect_spots
 from retina_gui.core.calibration.projection import camera_los, project_distorted
 from retina_gui.core.calibration.statistics import angular_error_arcsec, pixel_error, summary
 from retina_gui.core.compensation.pixelic import pixelic_points, upstream_screen_px
 from retina_gui.core.compensation.radiometry import intensity_to_dn
 from retina_gui.core.compensation.subpixel import PixelSplit, accumulate, three_pixel_split
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.scenes import MoonScene, StarField
+from retina_gui.core.scenes import Ellipse, MoonScene, StarField, fit_ellipse
 
 PointMode = Literal["pixelic", "subpixel"]
 POINT_MODES = ("pixelic", "subpixel")
-LIMB_SAMPLES = 180  # limb directions probed on the lit side
-LIMB_REACH_PX = 8.0  # radial profile half-length, camera px
-LIMB_STEP_PX = 0.05
-LIT_FRACTION = 0.5  # a limb point is lit when the scene just inside it is this bright (of max)
+LIMB_LINES = 181  # scan lines parallel to the Sun direction across the lit limb
+LIMB_SPAN = 0.9  # they cross the disc within this fraction of its radius of the Sun line
+LIMB_SEARCH_PX = 15.0  # each line searches this far either side of the predicted limb
+LIMB_STEP_PX = 0.25  # sampling step along a line
+LIMB_SIGMA_PX = 1.0  # Gaussian smoothing of the gradient
+LIMB_MIN_SNR = 5.0  # an edge's step must stand this many sky noise sigmas above the sky
+LIMB_MIN_CONTRAST = 0.3  # an edge is kept when its step is this fraction of the median step
+LIMB_MIN_POINTS = 12
+LIMB_FIT_ROUNDS = 10
+LIMB_REJECT_MAD = 3.5  # points beyond this many robust sigmas of the fit are outliers...
+LIMB_REJECT_FLOOR_PX = 0.1  # ...but never closer than this to it
+LIMB_TRUTH_POINTS = 720
 
 
 def star_display_image(
@@ -113,73 +122,141 @@ def star_errors(calibration: Calibration, field: StarField, frame: NDArray, bit_
 
 
 @dataclass(frozen=True)
-class LimbErrors:
-    """Radial offsets of the acquired Moon limb from the intended one, along lit directions."""
+class LimbFit:
+    """Limb edge points found in a frame and the ellipse fitted robustly to them."""
 
-    limb_px: NDArray[np.float64]  # intended limb points in the camera frame (N, 2)
-    offset_px: NDArray[np.float64]  # measured minus intended radius, camera px (+ outwards)
-    offset_arcsec: NDArray[np.float64]  # the same as an angle (signed)
-    statistics: dict
-
-
-def lit_limb_points(moon: MoonScene, n: int = LIMB_SAMPLES) -> NDArray[np.float64]:
-    """Points of the truth limb (screen px) where the disc just inside is lit."""
-    limb = moon.limb.points(4 * n)
-    inside = moon.limb.centre_px + 0.92 * (limb - moon.limb.centre_px)
-    level = cv2.remap(
-        moon.image.astype(np.float32),
-        inside[:, 0].astype(np.float32).reshape(1, -1),
-        inside[:, 1].astype(np.float32).reshape(1, -1),
-        cv2.INTER_LINEAR,
-    ).ravel()
-    lit = limb[level >= LIT_FRACTION * moon.image.max()]
-    return lit[:: max(len(lit) // n, 1)]
+    points_px: NDArray[np.float64]  # (N, 2) sub-pixel edge points, one per scan line that found one
+    inliers: NDArray[np.bool_]  # (N,) the points the ellipse was fitted to
+    ellipse: Ellipse
 
 
-def limb_errors(calibration: Calibration, moon: MoonScene, frame: NDArray) -> LimbErrors:
-    """Where the acquired limb is along rays from the intended centre (half-level crossing)."""
-    screen, camera = calibration.screen, calibration.camera
-    limb_screen = lit_limb_points(moon)
-    if len(limb_screen) < 8:
-        raise RetinaError("the Moon shows almost no lit limb; lower the phase angle")
-    limb = project_distorted(screen.los(limb_screen), camera)
-    centre = project_distorted(screen.los(moon.limb.centre_px), camera)[0]
-    outward = limb - centre
-    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
-    steps = np.arange(-LIMB_REACH_PX, LIMB_REACH_PX + LIMB_STEP_PX / 2, LIMB_STEP_PX)
-    samples = limb[:, None, :] + steps[None, :, None] * outward[:, None, :]
+def limb_edge_points(
+    frame: NDArray, predicted: Ellipse, sun_angle_deg: float, n_lines: int = LIMB_LINES
+) -> NDArray[np.float64]:
+    """Edge points of the lit limb along scan lines parallel to the Sun direction (section 6.2).
+
+    The lines cross the predicted disc within LIMB_SPAN of its radius either side of the Sun line
+    and run from the sky on the Sun side inwards, so the first rise they meet is the lit limb and
+    never the terminator. The edge is the maximum of the Gaussian-smoothed gradient, to sub-pixel by
+    a parabola through its three samples: on a blurred step it is the step itself, whatever the
+    blur (a half-level crossing moves with the blur wherever the disc is not flat).
+    """
+    sun = np.array([np.cos(np.radians(sun_angle_deg)), np.sin(np.radians(sun_angle_deg))])
+    across = np.array([-sun[1], sun[0]])
+    radius = float(predicted.radius_towards(np.radians(sun_angle_deg)))
+    offset = np.linspace(-LIMB_SPAN, LIMB_SPAN, n_lines) * radius
+    depth = np.sqrt(radius**2 - offset**2)  # where each line meets the predicted limb
+    inward = np.arange(-LIMB_SEARCH_PX, LIMB_SEARCH_PX + LIMB_STEP_PX / 2, LIMB_STEP_PX)
+    start = predicted.centre_px + offset[:, None] * across + depth[:, None] * sun
+    samples = start[:, None, :] - inward[None, :, None] * sun
     profile = cv2.remap(
         np.asarray(frame, dtype=np.float32),
         samples[..., 0].astype(np.float32),
         samples[..., 1].astype(np.float32),
-        cv2.INTER_LINEAR,
+        cv2.INTER_CUBIC,
+        borderMode=cv2.BORDER_REPLICATE,
     ).astype(np.float64)
-    k = len(steps) // 8
-    inner, outer = profile[:, :k].mean(axis=1), profile[:, -k:].mean(axis=1)
-    half = (inner + outer) / 2
-    below = profile < half[:, None]
-    # first sample below half level walking outwards from the inner end
-    first = np.argmax(below, axis=1)
-    valid = below.any(axis=1) & (first > 0) & (inner - outer > 0)
-    i = np.clip(first, 1, len(steps) - 1)
-    rows = np.arange(len(limb))
-    p0, p1 = profile[rows, i - 1], profile[rows, i]
-    fraction = (p0 - half) / np.where(p0 != p1, p0 - p1, 1.0)
-    offset = steps[i - 1] + fraction * LIMB_STEP_PX
-    limb, offset, outward = limb[valid], offset[valid], outward[valid]
-    if len(offset) == 0:
-        raise RetinaError("no limb edge found in the camera frame; check exposure and calibration")
-    seen = camera_los(limb + offset[:, None] * outward, camera)
-    offset_arcsec = np.sign(offset) * angular_error_arcsec(camera_los(limb, camera), seen)
+    gradient = gaussian_filter1d(profile, LIMB_SIGMA_PX / LIMB_STEP_PX, axis=1, order=1)
+    peak = np.clip(np.argmax(gradient, axis=1), 1, len(inward) - 2)
+    rows = np.arange(n_lines)
+    g0, g1, g2 = gradient[rows, peak - 1], gradient[rows, peak], gradient[rows, peak + 1]
+    curvature = g0 - 2 * g1 + g2
+    edge = inward[peak] + 0.5 * (g0 - g2) / np.where(curvature < 0, curvature, -1.0) * LIMB_STEP_PX
+    # an edge counts when its step stands out of the sky's noise and is not much weaker than most
+    window = int(round(3 * LIMB_SIGMA_PX / LIMB_STEP_PX))
+    index = np.arange(len(inward))[None, :]
+    outside = np.where(index < np.maximum(peak - window, 1)[:, None], profile, np.nan)
+    sky = np.nanmedian(outside, axis=1)
+    # the sky's robust noise, never below the quantisation of whole DN (1 / sqrt(12))
+    noise = np.maximum(
+        MAD_TO_SIGMA * np.nanmedian(np.abs(outside - sky[:, None]), axis=1), 12**-0.5
+    )
+    near = np.clip(peak[:, None] + np.arange(window + 1), 0, len(inward) - 1)
+    contrast = profile[rows[:, None], near].max(axis=1) - sky
+    valid = (peak > 2 * window) & (curvature < 0) & (contrast > LIMB_MIN_SNR * noise)
+    if valid.any():
+        valid &= contrast > LIMB_MIN_CONTRAST * np.median(contrast[valid])
+    return (start - edge[:, None] * sun)[valid]
+
+
+def fit_limb(frame: NDArray, predicted: Ellipse, sun_angle_deg: float) -> LimbFit:
+    """The lit limb's edge points and the ellipse through them, outliers trimmed iteratively
+    (refit on the points within LIMB_REJECT_MAD robust sigmas of the last fit)."""
+    points = limb_edge_points(frame, predicted, sun_angle_deg)
+    if len(points) < LIMB_MIN_POINTS:
+        raise RetinaError(
+            f"only {len(points)} limb edge points found in the camera frame; check the exposure, "
+            "the calibration and that the Moon is in view"
+        )
+    inliers = np.ones(len(points), dtype=bool)
+    for _ in range(LIMB_FIT_ROUNDS):
+        ellipse = fit_ellipse(points[inliers])
+        residual = ellipse.radial_offset(points)
+        spread = MAD_TO_SIGMA * np.median(np.abs(residual[inliers]))
+        keep = np.abs(residual) <= max(LIMB_REJECT_MAD * spread, LIMB_REJECT_FLOOR_PX)
+        if np.array_equal(keep, inliers) or keep.sum() < LIMB_MIN_POINTS:
+            break
+        inliers = keep
+    return LimbFit(points, inliers, fit_ellipse(points[inliers]))
+
+
+@dataclass(frozen=True)
+class LimbErrors:
+    """The acquired Moon limb against the intended one, in the camera frame."""
+
+    limb_px: NDArray[np.float64]  # the edge points the limb ellipse was fitted to (N, 2)
+    offset_px: NDArray[np.float64]  # their signed distance from the intended limb (+ outwards)
+    offset_arcsec: NDArray[np.float64]  # the same as an angle (signed)
+    truth: Ellipse  # the intended limb in the camera
+    fitted: Ellipse  # the ellipse fitted to the acquired limb
+    statistics: dict
+
+
+def camera_limb(calibration: Calibration, moon: MoonScene) -> tuple[Ellipse, float]:
+    """The intended limb in the camera frame (the truth limb through K_s^-1 and the camera) and
+    the image direction of the Sun there (degrees from +x towards +y)."""
+    screen, camera = calibration.screen, calibration.camera
+    limb = project_distorted(screen.los(moon.limb.points(LIMB_TRUTH_POINTS)), camera)
+    psi = np.radians(moon.sun_position_angle_deg)
+    towards = moon.limb.centre_px + 0.5 * moon.limb.radii_px[1] * np.array(
+        [np.cos(psi), np.sin(psi)]
+    )
+    centre, sunward = project_distorted(screen.los([moon.limb.centre_px, towards]), camera)
+    return fit_ellipse(limb), float(np.degrees(np.arctan2(*(sunward - centre)[::-1])))
+
+
+def limb_shift(offset_px: NDArray, outward: NDArray) -> dict[str, list[float] | float]:
+    """The intended limb's shift and radius change that best explain the offsets, least squares
+    of offset_i = n_i . dc + dr (the Moon's shape is known: its centre is the observable)."""
+    design = np.column_stack([outward, np.ones(len(outward))])
+    (dx, dy, dr), *_ = np.linalg.lstsq(design, offset_px, rcond=None)
+    return {"centre_shift_px": [float(dx), float(dy)], "radius_change_px": float(dr)}
+
+
+def limb_errors(calibration: Calibration, moon: MoonScene, frame: NDArray) -> LimbErrors:
+    """Fit the acquired lit limb (fit_limb) and compare it with the intended limb ellipse."""
+    truth, sun_angle_deg = camera_limb(calibration, moon)
+    fit = fit_limb(frame, truth, sun_angle_deg)
+    points = fit.points_px[fit.inliers]
+    offset = truth.radial_offset(points)
+    camera = calibration.camera
+    outward = points - truth.centre_px
+    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+    on_truth = points - offset[:, None] * outward
+    offset_arcsec = np.sign(offset) * angular_error_arcsec(
+        camera_los(on_truth, camera), camera_los(points, camera)
+    )
     statistics = {
-        "limb_points": len(offset),
+        "limb_points": int(fit.inliers.sum()),
+        "rejected_points": int((~fit.inliers).sum()),
         "mean_offset_px": float(offset.mean()),
         "median_offset_px": float(np.median(offset)),
         "mean_offset_arcsec": float(offset_arcsec.mean()),
         "abs_offset_px": summary(np.abs(offset)),
         "abs_offset_arcsec": summary(np.abs(offset_arcsec)),
+        **limb_shift(offset, outward),
     }
-    return LimbErrors(limb, offset, offset_arcsec, statistics)
+    return LimbErrors(points, offset, offset_arcsec, truth, fit.ellipse, statistics)
 
 
 def error_heat_map(

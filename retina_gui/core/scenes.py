@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -121,6 +122,26 @@ class Ellipse:
         phi = np.asarray(direction_rad, dtype=float) - np.radians(self.angle_deg)
         a, b = self.radii_px
         return a * b / np.sqrt((b * np.cos(phi)) ** 2 + (a * np.sin(phi)) ** 2)
+
+    def radial_offset(self, xy_px: ArrayLike) -> NDArray[np.float64]:
+        """Signed distance of points from the ellipse along rays from its centre (+ outside)."""
+        rel = np.asarray(xy_px, dtype=float) - self.centre_px
+        return np.hypot(rel[:, 0], rel[:, 1]) - self.radius_towards(
+            np.arctan2(rel[:, 1], rel[:, 0])
+        )
+
+
+def fit_ellipse(xy_px: ArrayLike) -> Ellipse:
+    """The least-squares ellipse through >= 5 points (OpenCV's direct fit, Fitzgibbon's)."""
+    points = np.asarray(xy_px, dtype=np.float64).reshape(-1, 2)
+    if len(points) < 5:
+        raise RetinaError(f"an ellipse needs at least 5 points, got {len(points)}")
+    origin = points.mean(axis=0)  # OpenCV fits in float32: keep the coordinates small
+    (cx, cy), (width, height), angle = cv2.fitEllipseDirect((points - origin).astype(np.float32))
+    if height > width:
+        width, height, angle = height, width, angle + 90.0
+    radii = np.array([width, height], dtype=float) / 2
+    return Ellipse(origin + [cx, cy], radii, (angle + 90.0) % 180.0 - 90.0)
 
 
 @dataclass(frozen=True)

@@ -384,14 +384,18 @@ class CompensationPanel(Panel):
         self.last_statistics = stats
         absolute = stats["abs_offset_arcsec"]
         self.statistics.setText(
-            f"Moon limb, {stats['limb_points']} lit-limb points: offset mean "
-            f"{stats['mean_offset_px']:+.3f} px ({stats['mean_offset_arcsec']:+.2f}″), median "
-            f"{stats['median_offset_px']:+.3f} px; |offset| "
-            f"p50 {absolute['p50']:.2f}″, p95 {absolute['p95']:.2f}″, max {absolute['max']:.2f}″"
+            f"Moon limb, {stats['limb_points']} lit-limb edge points ({stats['rejected_points']} "
+            f"rejected): offset from the intended limb mean {stats['mean_offset_px']:+.3f} px "
+            f"({stats['mean_offset_arcsec']:+.2f}″), median {stats['median_offset_px']:+.3f} px; "
+            f"|offset| p50 {absolute['p50']:.2f}″, p95 {absolute['p95']:.2f}″, max "
+            f"{absolute['max']:.2f}″. Limb centre shifted by "
+            f"{np.hypot(*stats['centre_shift_px']):.2f} px, radius by "
+            f"{stats['radius_change_px']:+.2f} px"
         )
-        self.camera_view.overlay("intended limb", errors.limb_px, (214, 39, 40), "+", 10.0)
-        centre = errors.limb_px.mean(axis=0)
-        angle = np.degrees(np.arctan2(*(errors.limb_px - centre).T[::-1]))
+        self.camera_view.overlay("intended limb", errors.truth.points(360), (214, 39, 40), "+", 6.0)
+        self.camera_view.overlay("limb edge points", errors.limb_px, (44, 160, 44), "o", 8.0)
+        rel = errors.limb_px - errors.truth.centre_px
+        angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
         order = np.argsort(angle)
         self.heat.setTitle("limb offset along the lit limb (camera px, + outwards)")
         self.heat_bar.setVisible(False)

@@ -68,19 +68,25 @@ def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, cali
     assert pixelic["error_arcsec"]["p50"] > 3 * subpixel["error_arcsec"]["p50"]
 
 
-def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration):
+@pytest.mark.parametrize("phase_deg", [0.0, 60.0])
+def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration, phase_deg):
     panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
     panel.scene.setCurrentText("Moon")
-    panel.phase.setValue(0.0)  # a full Lommel-Seeliger Moon: a flat disc, an unbiased edge
+    panel.phase.setValue(phase_deg)
     result = run(panel, qtbot)
     stats = panel.last_statistics
-    assert result.scene == "Moon" and stats["limb_points"] > 100
+    assert result.scene == "Moon" and stats["limb_points"] > 150
     ifov = calibration.statistics
     camera_px_per_screen_px = ifov["screen_ifov_arcsec"] / ifov["camera_ifov_arcsec"]
     # pixelic compensation of a resolved target: the limb within a fraction of a screen pixel
-    assert abs(stats["median_offset_px"]) < 0.25 * camera_px_per_screen_px
-    assert stats["abs_offset_px"]["p95"] < 0.5 * camera_px_per_screen_px
+    # (the blur spreads a gibbous Moon's bright rim outwards: +0.29 camera px at 60 deg, p95
+    # 0.75, against +0.04 and p95 0.33 on the full Moon)
+    assert abs(stats["mean_offset_px"]) < 0.25 * camera_px_per_screen_px
+    assert stats["abs_offset_px"]["p95"] < 0.7 * camera_px_per_screen_px
+    if phase_deg == 0:  # on a full Moon the whole offset is the limb's shift
+        assert np.hypot(*stats["centre_shift_px"]) < 0.25 * camera_px_per_screen_px
     assert "Moon limb" in panel.statistics.text()
+    assert panel.camera_view.marker_counts["limb edge points"] == stats["limb_points"]
 
 
 def test_image_files_are_compensated_or_refused_with_the_size(panel, qtbot, calibration, tmp_path):
