@@ -52,6 +52,19 @@ def test_subpixel_stars_sit_at_their_compensated_positions(calibration):
         assert position == pytest.approx([x, y], abs=1e-9) and total == pytest.approx(flux)
 
 
+@pytest.mark.parametrize("mode", ["subpixel", "pixelic"])
+def test_defocused_stars_are_spots_at_their_compensated_positions(calibration, mode):
+    field = StarField(np.array([[600.3, 400.7], [1300.8, 900.2]]), np.zeros(2), np.array([1, 0.3]))
+    image = star_display_image(calibration, field, mode, psf_sigma_px=1.5)
+    shown = upstream_screen_px(calibration, field.xy_px)
+    if mode == "pixelic":
+        shown = np.rint(shown)
+    for (x, y), flux in zip(shown, field.flux, strict=True):
+        position, total = centroid(image, int(round(x)), int(round(y)), r=8)
+        assert position == pytest.approx([x, y], abs=1e-4) and total == pytest.approx(flux)
+        assert image[int(round(y)), int(round(x))] < 0.1 * flux  # spread over ~40 pixels
+
+
 def test_pixelic_stars_light_one_pixel_each(calibration):
     field = StarField(np.array([[600.3, 400.7], [1300.8, 900.2]]), np.zeros(2), np.array([1, 0.3]))
     image = star_display_image(calibration, field, "pixelic")

@@ -67,6 +67,34 @@ def test_rendered_stars_keep_flux_and_centroid():
         assert image_centroid(patch) == pytest.approx([x, y], abs=1e-9)
 
 
+@pytest.mark.parametrize("sigma_px", [0.6, 2.5])
+def test_defocused_stars_keep_flux_centroid_and_spread(sigma_px):
+    field = star_field(REGION, 40, magnitude_range=(2.0, 4.0), min_separation_px=40.0, seed=3)
+    image = render_star_field(field, 1920, 1200, psf_sigma_px=sigma_px)
+    assert image.sum() == pytest.approx(field.flux.sum(), rel=1e-12)
+    reach = int(np.ceil(5 * sigma_px)) + 1
+    rows, cols = np.indices(image.shape)
+    for (x, y), flux in zip(field.xy_px[:8], field.flux[:8], strict=True):
+        c, r = int(round(x)), int(round(y))
+        patch = np.zeros_like(image)
+        patch[r - reach : r + reach + 1, c - reach : c + reach + 1] = image[
+            r - reach : r + reach + 1, c - reach : c + reach + 1
+        ]
+        assert patch.sum() == pytest.approx(flux, rel=1e-12)
+        centre = image_centroid(patch)
+        # pixels sample the spot: its centroid aliases by at most exp(-2 pi^2 sigma^2) / pi
+        assert centre == pytest.approx(
+            [x, y], abs=np.exp(-2 * np.pi**2 * sigma_px**2) / np.pi + 1e-5
+        )
+        # a Gaussian integrated over pixels: variance sigma^2 plus the pixel's 1/12 (aliased too)
+        variance = (patch * (cols - centre[0]) ** 2).sum() / patch.sum()
+        assert variance == pytest.approx(sigma_px**2 + 1 / 12, rel=5e-3)
+    peak = render_star_field(field, 1920, 1200).max()
+    assert image.max() < peak  # spread, not a point source
+    with pytest.raises(RetinaError, match="PSF sigma"):
+        render_star_field(field, 1920, 1200, psf_sigma_px=-1.0)
+
+
 def test_bad_star_fields_are_refused():
     with pytest.raises(RetinaError, match="bright <= faint"):
         star_field(REGION, 10, magnitude_range=(6.0, 2.0))

@@ -26,7 +26,7 @@ from retina_gui.core.compensation.pixelic import pixelic_points, upstream_screen
 from retina_gui.core.compensation.radiometry import intensity_to_dn
 from retina_gui.core.compensation.subpixel import PixelSplit, accumulate, three_pixel_split
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.scenes import Ellipse, MoonScene, StarField, fit_ellipse
+from retina_gui.core.scenes import Ellipse, MoonScene, StarField, fit_ellipse, gaussian_split
 
 PointMode = Literal["pixelic", "subpixel"]
 POINT_MODES = ("pixelic", "subpixel")
@@ -45,12 +45,13 @@ LIMB_TRUTH_POINTS = 720
 
 
 def star_display_image(
-    calibration: Calibration | None, field: StarField, mode: PointMode
+    calibration: Calibration | None, field: StarField, mode: PointMode, psf_sigma_px: float = 0.0
 ) -> NDArray[np.float64]:
     """Relative-intensity display image of the stars, compensated upstream (None: uncompensated).
 
-    pixelic: each star's flux in the nearest pixel of its compensated position; subpixel: the
-    three-pixel split at the compensated sub-pixel position (section 5.3).
+    pixelic: each star at the nearest pixel of its compensated position; subpixel: at the
+    compensated sub-pixel position (section 5.3). Point sources (psf_sigma_px 0) light that one
+    pixel or the three-pixel split; defocused stars are Gaussian spots centred there.
     """
     if mode not in POINT_MODES:
         raise RetinaError(f"point-source mode must be one of {POINT_MODES}, got {mode!r}")
@@ -58,10 +59,15 @@ def star_display_image(
         raise RetinaError("no calibration is loaded: calibrate the bench or load a calibration")
     screen = calibration.screen
     if mode == "subpixel":
-        split = three_pixel_split(upstream_screen_px(calibration, field.xy_px), field.flux)
+        shown = upstream_screen_px(calibration, field.xy_px)
     else:
-        nearest = pixelic_points(calibration, field.xy_px)[:, None, :]
-        split = PixelSplit(nearest, field.flux[:, None])
+        shown = pixelic_points(calibration, field.xy_px).astype(np.float64)
+    if psf_sigma_px > 0:
+        split = gaussian_split(shown, field.flux, psf_sigma_px)
+    elif mode == "subpixel":
+        split = three_pixel_split(shown, field.flux)
+    else:
+        split = PixelSplit(shown.astype(np.int64)[:, None, :], field.flux[:, None])
     image, _ = accumulate(split, screen.width, screen.height)
     return image
 

@@ -15,14 +15,16 @@ from typing import Literal
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import ndtr
 
 from retina_gui.core.calibration.patterns import ScreenRegion, jittered_grid
-from retina_gui.core.calibration.projection import ScreenCamera
-from retina_gui.core.compensation.subpixel import accumulate, three_pixel_split
+from retina_gui.core.calibration.projection import ScreenCamera, as_points
+from retina_gui.core.compensation.subpixel import PixelSplit, accumulate, three_pixel_split
 from retina_gui.core.errors import RetinaError
 
 Shading = Literal["lambert", "lommel-seeliger"]
 SHADINGS = ("lambert", "lommel-seeliger")
+PSF_REACH_SIGMA = 5.0  # a defocused star's pixels reach this many sigmas (beyond: < 1e-6 of it)
 
 
 def magnitude_to_flux(
@@ -94,10 +96,39 @@ def star_field(
     return StarField(xy, magnitude, magnitude_to_flux(magnitude, m_bright))
 
 
-def render_star_field(field: StarField, width: int, height: int) -> NDArray[np.float64]:
-    """Relative-intensity image of the stars as point sources (three-pixel split, section 5.3):
-    each star's pixels sum to its flux and their centroid is its position."""
-    image, _ = accumulate(three_pixel_split(field.xy_px, field.flux), width, height)
+def gaussian_split(xy_px: ArrayLike, flux: ArrayLike, sigma_px: float) -> PixelSplit:
+    """Each source as a Gaussian spot of `sigma_px` (screen px) integrated over the pixels within
+    PSF_REACH_SIGMA sigmas: the pixels of a source sum to its flux, their centroid is its
+    position and their variance sigma^2 + 1/12 per axis (the pixel's own)."""
+    if not sigma_px > 0:
+        raise RetinaError(f"a defocused star needs a PSF sigma > 0 px, got {sigma_px}")
+    xy = as_points(xy_px, "star positions")
+    flux = np.broadcast_to(np.asarray(flux, dtype=np.float64), (len(xy),))
+    half = int(np.ceil(PSF_REACH_SIGMA * sigma_px))
+    reach = np.arange(-half, half + 1)
+    base = np.rint(xy).astype(np.int64)
+    edge = (base[:, :, None] + reach - xy[:, :, None]) / sigma_px  # (N, 2, k) pixel centres
+    share = ndtr(edge + 0.5 / sigma_px) - ndtr(edge - 0.5 / sigma_px)  # per axis, per pixel
+    weights = share[:, 1, :, None] * share[:, 0, None, :]  # (N, k_y, k_x)
+    weights *= (flux / weights.sum(axis=(1, 2)))[:, None, None]
+    dx, dy = np.meshgrid(reach, reach)
+    pixels = base[:, None, None, :] + np.stack([dx, dy], axis=-1)
+    return PixelSplit(pixels.reshape(len(xy), -1, 2), weights.reshape(len(xy), -1))
+
+
+def render_star_field(
+    field: StarField, width: int, height: int, psf_sigma_px: float = 0.0
+) -> NDArray[np.float64]:
+    """Relative-intensity image of the stars: point sources (three-pixel split, section 5.3) or,
+    with psf_sigma_px > 0, defocused Gaussian spots (gaussian_split). Each star's pixels sum to its
+    flux and their centroid is its position; stars reaching off the image are left out."""
+    if psf_sigma_px < 0:
+        raise RetinaError(f"the PSF sigma must be >= 0 px (0: point sources), got {psf_sigma_px}")
+    if psf_sigma_px == 0:
+        split = three_pixel_split(field.xy_px, field.flux)
+    else:
+        split = gaussian_split(field.xy_px, field.flux, psf_sigma_px)
+    image, _ = accumulate(split, width, height)
     return image
 
 

@@ -124,6 +124,10 @@ class CompensationPanel(Panel):
         self.faint = QDoubleSpinBox(minimum=-2, maximum=12, value=6.0, singleStep=0.5)
         self.seed = QSpinBox(minimum=0, maximum=1_000_000, value=0)
         self.separation = QDoubleSpinBox(minimum=2, maximum=200, value=20.0, suffix=" px")
+        self.psf_sigma = QDoubleSpinBox(minimum=0, maximum=5, value=0.0, singleStep=0.25)
+        self.psf_sigma.setSuffix(" px")
+        self.psf_sigma.setSpecialValueText("point sources")
+        self.psf_sigma.setToolTip("Gaussian sigma of defocused stars on the screen (0: points)")
         stars = QWidget()
         star_form = QFormLayout(stars)
         star_form.addRow("stars", self.n_stars)
@@ -131,6 +135,7 @@ class CompensationPanel(Panel):
         star_form.addRow("faintest magnitude", self.faint)
         star_form.addRow("seed", self.seed)
         star_form.addRow("min separation", self.separation)
+        star_form.addRow("defocus (PSF sigma)", self.psf_sigma)
         self.radius = QDoubleSpinBox(minimum=0.05, maximum=5, value=0.8, singleStep=0.1)
         self.radius.setSuffix(" °")
         self.phase = QDoubleSpinBox(minimum=0, maximum=150, value=30.0, suffix=" °")
@@ -258,6 +263,7 @@ class CompensationPanel(Panel):
             min_separation_px=self.separation.value(),
             seed=self.seed.value(),
         )
+        psf_sigma_px = self.psf_sigma.value()
         moon = dict(
             angular_radius_deg=self.radius.value(),
             phase_angle_deg=self.phase.value(),
@@ -269,7 +275,16 @@ class CompensationPanel(Panel):
 
         def work(progress: Progress) -> PreviewResult:
             return self.preview(
-                progress, bench, calibration, scene, mode, stars, moon, image_path, lock
+                progress,
+                bench,
+                calibration,
+                scene,
+                mode,
+                stars,
+                moon,
+                image_path,
+                lock,
+                psf_sigma_px=psf_sigma_px,
             )
 
         self.run_button.setEnabled(False)
@@ -288,6 +303,7 @@ class CompensationPanel(Panel):
         moon: dict,
         image_path: Path,
         lock,
+        psf_sigma_px: float = 0.0,
     ) -> PreviewResult:
         """Worker side: render, compensate, show, grab and measure."""
         screen, curve = calibration.screen, bench.display.radiometry
@@ -296,8 +312,8 @@ class CompensationPanel(Panel):
         if scene == "star field":
             region = visible_region(screen, calibration.camera, STAR_MARGIN_PX)
             field = visible_stars(calibration, star_field(region, **stars))
-            intended = render_star_field(field, screen.width, screen.height)
-            display = star_display_image(calibration, field, mode)
+            intended = render_star_field(field, screen.width, screen.height, psf_sigma_px)
+            display = star_display_image(calibration, field, mode, psf_sigma_px)
         else:
             if scene == "Moon":
                 moon_truth = moon_scene(screen, screen.centre_px, **moon)
@@ -411,6 +427,7 @@ class CompensationPanel(Panel):
             "faint_magnitude": self.faint,
             "seed": self.seed,
             "min_separation_px": self.separation,
+            "star_psf_sigma_px": self.psf_sigma,
             "angular_radius_deg": self.radius,
             "phase_angle_deg": self.phase,
             "sun_position_angle_deg": self.sun_angle,

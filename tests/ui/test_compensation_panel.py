@@ -68,6 +68,17 @@ def test_subpixel_star_field_beats_pixelic_and_meets_6_arcsec(panel, qtbot, cali
     assert pixelic["error_arcsec"]["p50"] > 3 * subpixel["error_arcsec"]["p50"]
 
 
+def test_defocused_stars_are_compensated_too(panel, qtbot, calibration):
+    panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
+    panel.n_stars.setValue(120)
+    panel.psf_sigma.setValue(1.5)
+    result = run(panel, qtbot)
+    stats = panel.last_statistics
+    assert result.mode == "subpixel" and result.intended.max() < 0.1  # spread, not points
+    assert stats["matched"] >= 0.97 * stats["stars"]
+    assert stats["error_arcsec"]["p99"] < SUBPIXEL_P99_ARCSEC
+
+
 @pytest.mark.parametrize("phase_deg", [0.0, 60.0])
 def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration, phase_deg):
     panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
