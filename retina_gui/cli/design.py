@@ -19,6 +19,8 @@ from retina_gui.core.design.analysis import (
 )
 from retina_gui.core.design.catalog import load_catalog
 from retina_gui.core.design.facility import (
+    CAMERA_PLACEMENTS,
+    FOCUS_CRITERIA,
     build_facility,
     focus_facility,
     load_design,
@@ -82,7 +84,16 @@ def _facility_spot(args: argparse.Namespace) -> dict:
     design = load_design(args.design)
     catalog = load_catalog(args.lens_file or ())
     if args.focus == "best":
-        model = focus_facility(design, args.objective, args.fnum, catalog)
+        model = focus_facility(
+            design,
+            args.objective,
+            args.fnum,
+            catalog,
+            camera=args.camera,
+            criterion=args.criterion,
+        )
+    elif args.camera != "vignetting" or args.criterion != "sum":
+        raise RetinaError("--camera best and --criterion worst fit the placement: add --focus best")
     else:
         model = build_facility(design, args.objective, args.fnum, catalog)
     result = {
@@ -97,6 +108,7 @@ def _facility_spot(args: argparse.Namespace) -> dict:
         "relay_z_mm": model.relay_z_mm,
         "collimator_z_mm": model.collimator_z_mm,
         "camera_z_mm": model.camera_z_mm,
+        "camera_shift_mm": model.camera_shift_mm,
         "rows": spot_table(model, rings=args.rings),
     }
     if args.png:
@@ -160,6 +172,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     spot.add_argument("--design", metavar="FILE.toml", help="facility design file")
     spot.add_argument("--objective", type=float, metavar="MM", help="camera focal length")
     spot.add_argument("--fnum", type=float, metavar="N", help="camera f-number")
+    spot.add_argument(
+        "--camera",
+        choices=CAMERA_PLACEMENTS,
+        default="vignetting",
+        help="facility camera pupil: least-vignetting distance, or fitted with --focus best",
+    )
+    spot.add_argument(
+        "--criterion",
+        choices=FOCUS_CRITERIA,
+        default="sum",
+        help="--focus best on a facility: summed squared spots, or the worst field's",
+    )
     spot.add_argument("--png", metavar="FILE", help="write the facility spot diagram as PNG")
     spot.add_argument("--rings", type=int, default=12, help="hexapolar pupil rings (default 12)")
     spot.add_argument(

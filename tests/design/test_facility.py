@@ -3,18 +3,23 @@
 import numpy as np
 import pytest
 
+from retina_gui.core.design.catalog import load_catalog
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
     FacilityDesign,
     LensGroup,
     build_facility,
+    camera_range_mm,
     design_to_toml,
     focus_facility,
+    group_equivalent,
     load_design,
     spot_png,
     spot_table,
 )
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.paraxial import paraxial_layout
+from retina_gui.core.vignetting import cast_extremal_rays
 
 IDEAL = FacilityDesign("ideal", LensGroup(("IDEAL:82.8",)), LensGroup(("IDEAL:86.8",)))
 
@@ -52,8 +57,61 @@ def test_searched_design_is_much_better_than_the_first(tables):
     for objective in (25.0, 50.0):
         first = max(r["rms_um"] for r in tables["first-design", objective])
         final = max(r["rms_um"] for r in tables["retina-final", objective])
-        # paper: 5-18 um for its final design; the shipped search result stays under 30 um
-        assert final < 30 and final < first / 5, (objective, first, final)
+        # paper: 5-18 um for its final design; with the camera at its least-vignetting distance
+        # the shipped design measures 25.9 (25 mm) and 24.4 um (50 mm) at the field edge
+        assert final < 27 and final < first / 5, (objective, first, final)
+
+
+# measured at rings 12 with the placement fitted at rings 6: the paper's final design gets
+# 10.4, 7.7, 5.0, 17.3 (25 mm) and 12.0, 11.8, 12.6, 17.6 um (50 mm)
+FITTED_CAMERA_RMS_UM = {
+    (25.0, "sum"): [13.4, 9.5, 4.7, 19.3],
+    (25.0, "worst"): [16.7, 12.8, 4.1, 16.1],
+    (50.0, "sum"): [18.7, 18.0, 16.8, 17.6],
+}
+
+
+@pytest.mark.parametrize(("objective", "criterion"), list(FITTED_CAMERA_RMS_UM))
+def test_fitting_the_camera_distance_flattens_the_field(objective, criterion):
+    design = load_design(DESIGN_DIR / "retina-final.toml")
+    model = focus_facility(design, objective, 2.8, camera="best", criterion=criterion)
+    low, high = camera_range_mm(design, objective, 2.8)
+    assert low < model.camera_shift_mm < high and abs(model.camera_shift_mm) > 10
+    rows = spot_table(model)
+    assert max(r["vignetted_fraction"] for r in rows) == 0.0
+    np.testing.assert_allclose(
+        [r["rms_um"] for r in rows], FITTED_CAMERA_RMS_UM[objective, criterion], atol=0.6
+    )
+    edge = rows[-1]["rms_um"]
+    # the field edge reaches the paper's 17.3/17.6 um (within 2 um), down from 25.9/24.4 um
+    assert edge < {25.0: 19.5, 50.0: 18.0}[objective]
+
+
+def test_camera_range_is_the_vignetting_limit():
+    design = load_design(DESIGN_DIR / "retina-final.toml")
+    catalog = load_catalog()
+    for objective in (25.0, 50.0):
+        low, high = camera_range_mm(design, objective, 2.8, catalog)
+        model = build_facility(design, objective, 2.8, catalog)
+        relay = group_equivalent(design.relay, catalog)
+        collimator = group_equivalent(design.collimator, catalog)
+        s_ri = paraxial_layout(relay.focal_mm, collimator.focal_mm, model.fov_deg)
+        s_cam = model.camera_z_mm - model.collimator_z_mm - float(collimator.length_mm)
+        s_cam -= float(collimator.back_principal_mm)
+        usage = cast_extremal_rays(
+            model.fov_deg,
+            objective / 2.8,
+            collimator.focal_mm,
+            25.4,
+            s_ri.relay_to_image_mm,
+            25.4,
+            np.array([s_cam + low, s_cam, s_cam + high, s_cam + high + 1]),
+        ).lens_usage_pct
+        assert low < 0 < high
+        assert usage[1] < 100 and usage[3] > 100  # inside the range, and past its far end
+        assert usage[2] == pytest.approx(100, abs=1e-6)
+    with pytest.raises(RetinaError, match="camera placement"):
+        focus_facility(design, 25.0, 2.8, camera="moved")
 
 
 def test_searched_design_matches_the_papers_focal_lengths():

@@ -82,4 +82,20 @@ def test_spot_costs_penalise_impossible_placements():
     relay, collimator = group_options(["AC254-050-A"], 1, 1, False)[0], None
     collimator = group_options(["AC254-050-A"], 1, 1, False)[0]
     costs = spot_costs(relay, collimator, catalog, TINY)
-    assert costs.shape == (2, 2, 3)
+    assert costs.shape == (2, 2)  # objectives x fields, polychromatic
+    assert costs.max() > 100
+
+
+def test_refinement_fits_the_camera_inside_the_vignetting_limit():
+    result = design_search(TINY)
+    refined = [c for c in result.ranked if c.camera_shifts_mm and any(c.camera_shifts_mm)]
+    assert refined, "the refinement moved no camera"
+    best = refined[0]
+    catalog = load_catalog()
+    fixed = spot_costs(best.relay, best.collimator, catalog, TINY)
+    moved = spot_costs(best.relay, best.collimator, catalog, TINY, best.camera_shifts_mm)
+    assert moved.max() <= fixed.max() + 1e-9
+    assert best.worst_rms_um == pytest.approx(moved.max(), rel=1e-9)
+    assert result.design().notes["camera_shifts_mm"] == [
+        round(v, 3) for v in result.best.camera_shifts_mm
+    ]

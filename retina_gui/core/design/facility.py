@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import tomllib
-from scipy.optimize import minimize_scalar
+from numpy.typing import NDArray
+from scipy.optimize import minimize, minimize_scalar
 
 from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, SpotDiagram, spot_diagram
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
@@ -33,6 +34,9 @@ DESIGN_DIR = Path(__file__).resolve().parents[3] / "resources" / "designs"
 TABLE_SCREEN_MM = (0.0, 3.2, 6.4, 9.6)
 SENSOR_HEIGHT_MM = SCREEN_HEIGHT_MM * 4.41 / 9.6
 CAMERA_CLEARANCE_MM = 2.0  # the camera pupil sits at least this far behind the collimator
+CAMERA_PLACEMENTS = ("vignetting", "best")  # least-vignetting pupil distance, or spot-fitted
+FOCUS_CRITERIA = ("sum", "worst")  # summed squared field spots, or the worst field's (minimax)
+VIGNETTING_PENALTY_UM2 = 1e6  # focus cost of losing every ray of one field
 
 
 @dataclass(frozen=True)
@@ -181,6 +185,7 @@ class FacilityModel:
     collimator_z_mm: float
     camera_z_mm: float
     screen_shift_mm: float = 0.0
+    camera_shift_mm: float = 0.0
 
     @property
     def detector_z_mm(self) -> float:
@@ -198,9 +203,12 @@ def build_facility(
     fnum: float,
     catalog: LensCatalog | None = None,
     screen_shift_mm: float = 0.0,
+    camera_shift_mm: float = 0.0,
 ) -> FacilityModel:
     """Place `design` for a camera of focal `objective_mm` at f/`fnum`; the screen stays at z = 0
-    and `screen_shift_mm` moves the lenses and camera away from it (the focusing adjustment)."""
+    and `screen_shift_mm` moves the lenses and camera away from it (the focusing adjustment);
+    `camera_shift_mm` moves the camera pupil from its least-vignetting distance (camera_range_mm
+    gives the shifts the paraxial vignetting limit allows)."""
     if not (objective_mm > 0 and fnum > 0):
         raise RetinaError(
             f"objective focal length and f-number must be > 0, got {objective_mm}, {fnum}"
@@ -229,7 +237,7 @@ def build_facility(
     )
     collimator_end = collimator_z + float(collimator.length_mm)
     camera_z = max(
-        collimator_end + float(collimator.back_principal_mm) + s_cam,
+        collimator_end + float(collimator.back_principal_mm) + s_cam + camera_shift_mm,
         collimator_end + CAMERA_CLEARANCE_MM,
     )
     surfaces = [
@@ -251,7 +259,35 @@ def build_facility(
         collimator_z,
         camera_z,
         screen_shift_mm,
+        camera_z - (collimator_end + float(collimator.back_principal_mm) + s_cam),
     )
+
+
+def camera_range_mm(
+    design: FacilityDesign, objective_mm: float, fnum: float, catalog: LensCatalog | None = None
+) -> tuple[float, float]:
+    """Camera shifts (mm, from the least-vignetting pupil distance) that keep L%max <= 100: the
+    s_cam interval where the extremal rays clear both groups (section 4.2, r_c <= R_c and
+    r_r <= R_r) and the pupil stays CAMERA_CLEARANCE_MM behind the collimator."""
+    catalog = catalog or load_catalog()
+    model = build_facility(design, objective_mm, fnum, catalog)
+    relay = group_equivalent(design.relay, catalog)
+    collimator = group_equivalent(design.collimator, catalog)
+    t = math.tan(math.radians(model.fov_deg) / 2)
+    h = objective_mm / fnum / 2
+    f_c = float(collimator.focal_mm)
+    s_ri = float(paraxial_layout(relay.focal_mm, f_c, model.fov_deg).relay_to_image_mm)
+    k, gap = s_ri / f_c, s_ri + f_c
+    radius_r = min(s.semi_diameter_mm for s in group_surfaces(design.relay, catalog))
+    radius_c = min(s.semi_diameter_mm for s in group_surfaces(design.collimator, catalog))
+    s_cam = model.camera_z_mm - (model.collimator_z_mm + float(collimator.length_mm))
+    s_cam -= float(collimator.back_principal_mm)
+    clearance = CAMERA_CLEARANCE_MM - float(collimator.back_principal_mm)
+    low = max((gap - (radius_r - k * h) / t) / k, 0.0, clearance)
+    high = min((radius_c - h) / t, (gap + (radius_r - k * h) / t) / k)
+    if not low <= s_cam <= high:
+        return (0.0, 0.0)  # already vignetting: the camera stays where it vignettes least
+    return (low - s_cam, high - s_cam)
 
 
 def facility_spots(
@@ -274,21 +310,69 @@ def focus_facility(
     screen_mm: Sequence[float] = TABLE_SCREEN_MM,
     rings: int = 6,
     range_mm: float = 20.0,
+    camera: str = "vignetting",
+    criterion: str = "sum",
 ) -> FacilityModel:
     """The placement whose screen distance minimises the summed squared polychromatic RMS spot
-    over `screen_mm` (focusing the screen stage, as an operator does on the bench)."""
+    over `screen_mm` (focusing the screen stage, as an operator does on the bench). With `camera`
+    "best" the camera pupil distance is fitted too, inside camera_range_mm and with no traced ray
+    vignetted ("vignetting" keeps the least-vignetting distance); with `criterion` "worst" the
+    summed fit is then refined to the smallest worst-field spot (minimax)."""
+    if camera not in CAMERA_PLACEMENTS:
+        raise RetinaError(f"camera placement must be one of {CAMERA_PLACEMENTS}, got {camera!r}")
+    if criterion not in FOCUS_CRITERIA:
+        raise RetinaError(f"focus criterion must be one of {FOCUS_CRITERIA}, got {criterion!r}")
     catalog = catalog or load_catalog()
 
-    def cost(shift: float) -> float:
-        spots = facility_spots(
-            build_facility(design, objective_mm, fnum, catalog, shift), screen_mm, rings
-        )
-        return float(np.sum(spots.polychromatic_rms_um() ** 2))
+    def spots(shift: float, camera_shift: float = 0.0) -> SpotDiagram:
+        model = build_facility(design, objective_mm, fnum, catalog, shift, camera_shift)
+        return facility_spots(model, screen_mm, rings)
+
+    least_lost = spots(0.0).vignetted_fraction()
+
+    def spot_radii(shift: float, camera_shift: float = 0.0) -> NDArray[np.float64]:
+        """Per-field RMS radii squared (um^2), plus a penalty for each ray lost beyond those the
+        least-vignetting placement loses."""
+        try:
+            found = spots(shift, camera_shift)
+        except RetinaError:  # a field is lost entirely
+            return np.full(len(screen_mm), VIGNETTING_PENALTY_UM2)
+        extra = np.maximum(found.vignetted_fraction() - least_lost, 0.0)
+        return found.polychromatic_rms_um() ** 2 + VIGNETTING_PENALTY_UM2 * extra
+
+    def summed(x) -> float:
+        return float(np.sum(spot_radii(*np.atleast_1d(x))))
+
+    def worst(x) -> float:
+        return float(np.max(spot_radii(*np.atleast_1d(x))))
 
     best = minimize_scalar(
-        cost, bounds=(-range_mm, range_mm), method="bounded", options={"xatol": 1e-3}
+        summed, bounds=(-range_mm, range_mm), method="bounded", options={"xatol": 1e-3}
     )
-    return build_facility(design, objective_mm, fnum, catalog, float(best.x))
+    x, bounds = np.array([best.x]), [(-range_mm, range_mm)]
+    low, high = camera_range_mm(design, objective_mm, fnum, catalog)
+    if camera == "best" and high > low:
+        bounds.append((low, high))
+        fitted = minimize(
+            summed,
+            [best.x, 0.0],
+            method="Powell",
+            bounds=bounds,
+            options={"xtol": 1e-3, "ftol": 1e-6},
+        )
+        x = fitted.x if fitted.fun < best.fun else np.array([best.x, 0.0])
+    if criterion == "worst":
+        step = np.diag([0.3, 5.0][: len(x)])
+        fitted = minimize(
+            worst,
+            x,
+            method="Nelder-Mead",
+            bounds=bounds,
+            options={"xatol": 1e-3, "fatol": 1e-3, "initial_simplex": [x, *(x + step)]},
+        )
+        if fitted.fun < worst(x):
+            x = fitted.x
+    return build_facility(design, objective_mm, fnum, catalog, *(float(v) for v in x))
 
 
 def spot_table(

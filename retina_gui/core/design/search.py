@@ -8,13 +8,16 @@ each lens either way round. The search runs in three stages:
 2. pairing: the best-screened groups are paired, pairs whose equivalent focal lengths (f_r, f_c)
    fall outside the feasible region (feasibility map: rail, minimum gaps, vignetting over the
    FoV range) are dropped, and the rest are traced together;
-3. refinement: the air gaps of the best pairs are fitted by scipy.optimize.least_squares on the
-   RMS spots of every field, wavelength and objective; the winner is the lowest worst-case RMS,
-   preferring longer focal lengths among designs within `prefer_within` of it.
+3. refinement: the air gaps of the best pairs (and, with `fit_camera`, each objective's camera
+   pupil distance) are fitted by scipy.optimize.least_squares on the RMS spots of every field and
+   objective; the winner is the lowest worst-case RMS, preferring longer focal lengths among
+   designs within `prefer_within` of it.
 
-Spot costs refocus the detector in closed form (analysis.best_focus_z), a cheap stand-in for
-focusing the screen stage. Work items are independent, so they run in-process (with a progress
-callback and a cancel flag) or on a Dask distributed cluster given its scheduler address.
+Spot costs are polychromatic RMS radii (the spot table's) on a detector refocused in closed form
+(analysis.best_focus_z), a cheap stand-in for focusing the screen stage; a vignetted ray costs
+its share of FAILED_RMS_UM, so a fitted camera stays inside the vignetting limit. Work items are
+independent, so they run in-process (with a progress callback and a cancel flag) or on a Dask
+distributed cluster given its scheduler address.
 """
 
 from __future__ import annotations
@@ -29,13 +32,14 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from hardware.base import OperationCancelledError
-from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, best_focus_z, trace_bundle
+from retina_gui.core.design.analysis import ObjectSpec, best_focus_z, trace_bundle
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
     TABLE_SCREEN_MM,
     FacilityDesign,
     LensGroup,
     build_facility,
+    camera_range_mm,
     group_equivalent,
     group_surfaces,
 )
@@ -72,6 +76,7 @@ class SearchSpace:
     shortlist: int = 8
     refine: int = 6
     max_nfev: int = 40
+    fit_camera: bool = True
     prefer_within: float = 0.1
     limits: FacilityLimits = DEFAULT_LIMITS
 
@@ -93,6 +98,7 @@ class Candidate:
     relay_focal_mm: float = math.nan
     collimator_focal_mm: float = math.nan
     feasible: bool = True
+    camera_shifts_mm: tuple[float, ...] = ()  # per objective, from the least-vignetting distance
 
     @property
     def worst_rms_um(self) -> float:
@@ -112,6 +118,7 @@ class SearchResult:
             "worst_rms_um": round(best.worst_rms_um, 3),
             "relay_focal_mm": round(best.relay_focal_mm, 3),
             "collimator_focal_mm": round(best.collimator_focal_mm, 3),
+            "camera_shifts_mm": [round(v, 3) for v in best.camera_shifts_mm],
             **self.notes,
         }
         return FacilityDesign(name, best.relay, best.collimator, description, notes=notes)
@@ -134,37 +141,45 @@ def with_gaps(group: LensGroup, gap_mm: float | Sequence[float]) -> LensGroup:
 
 
 def spot_costs(
-    relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
+    relay: LensGroup,
+    collimator: LensGroup,
+    catalog: LensCatalog,
+    space: SearchSpace,
+    camera_shifts_mm: Sequence[float] | None = None,
 ) -> np.ndarray:
-    """RMS spot radii (um) at the refocused detector: (objectives x fields x wavelengths)."""
+    """Polychromatic RMS spot radii (um) at the refocused detector, (objectives x fields), with
+    each objective's camera moved `camera_shifts_mm` from its least-vignetting distance."""
     design = FacilityDesign("candidate", relay, collimator)
     pupil = hexapolar(space.rings)
+    shifts = camera_shifts_mm if camera_shifts_mm is not None else [0.0] * len(space.objectives_mm)
     costs = []
-    for objective in space.objectives_mm:
+    for objective, camera_shift in zip(space.objectives_mm, shifts, strict=True):
         try:
-            model = build_facility(design, objective, space.fnum, catalog)
+            model = build_facility(design, objective, space.fnum, catalog, 0.0, camera_shift)
             rays, shape = trace_bundle(model.system, ObjectSpec(space.screen_mm, 0.0), pupil)
             z = best_focus_z(rays, shape)
-            xy = rays.at_z(z).reshape(*shape, 2)
-            valid = rays.valid.reshape(shape)
-            count = np.maximum(valid.sum(axis=2), 1)
+            xy = rays.at_z(z).reshape(shape[0], -1, 2)
+            valid = rays.valid.reshape(shape[0], -1)
+            count = np.maximum(valid.sum(axis=1), 1)
             xy = np.where(valid[..., None], xy, 0.0)
-            centroid = np.where(valid[..., None], xy, 0).sum(axis=2) / count[..., None]
-            r2 = np.where(valid, np.sum((xy - centroid[:, :, None]) ** 2, axis=-1), 0)
-            rms = 1000 * np.sqrt(r2.sum(axis=2) / count)
-            lost = valid.sum(axis=2) < 0.5 * shape[2]  # a field that loses half its rays fails
-            costs.append(np.where(lost | ~np.isfinite(rms), FAILED_RMS_UM, rms))
+            centroid = xy.sum(axis=1) / count[:, None]
+            r2 = np.where(valid, np.sum((xy - centroid[:, None]) ** 2, axis=-1), 0)
+            rms = 1000 * np.sqrt(r2.sum(axis=1) / count)
+            lost = 1 - valid.mean(axis=1)
+            failed = (lost > 0.5) | ~np.isfinite(rms)  # a field that loses half its rays fails
+            costs.append(np.where(failed, FAILED_RMS_UM, rms + FAILED_RMS_UM * lost))
         except RetinaError:
-            costs.append(np.full((len(space.screen_mm), len(FRAUNHOFER_NM)), FAILED_RMS_UM))
+            costs.append(np.full(len(space.screen_mm), FAILED_RMS_UM))
     return np.array(costs)
 
 
 def _evaluate(task: tuple) -> Candidate:
     """One work item: trace a pair as it is ('pair') or fit its gaps ('refine')."""
     kind, relay, collimator, catalog, space = task
+    shifts = (0.0,) * len(space.objectives_mm)
     if kind == "refine":
-        relay, collimator = refine_gaps(relay, collimator, catalog, space)
-    costs = spot_costs(relay, collimator, catalog, space).ravel()
+        relay, collimator, shifts = refine_gaps(relay, collimator, catalog, space)
+    costs = spot_costs(relay, collimator, catalog, space, shifts).ravel()
     f_r = float(group_equivalent(relay, catalog).focal_mm)
     f_c = float(group_equivalent(collimator, catalog).focal_mm)
     return Candidate(
@@ -174,6 +189,7 @@ def _evaluate(task: tuple) -> Candidate:
         f_r,
         f_c,
         is_feasible(relay, collimator, catalog, space.limits),
+        tuple(float(v) for v in shifts),
     )
 
 
@@ -195,20 +211,36 @@ def is_feasible(
 
 def refine_gaps(
     relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
-) -> tuple[LensGroup, LensGroup]:
-    """Air gaps minimising the RMS spots, bounded by `space.gap_bounds_mm`: least squares on the
-    RMS radii from two starts (as given, mid-range), then a polish of the better fit on the
-    squared radii (the sum of RMS^4 leans on the worst spots, towards the minimax the search
-    ranks by)."""
+) -> tuple[LensGroup, LensGroup, tuple[float, ...]]:
+    """Air gaps (bounded by `space.gap_bounds_mm`) and, with `space.fit_camera`, the camera shift
+    per objective (inside the starting placement's camera_range_mm) minimising the RMS spots:
+    least squares on the RMS radii from two starts (as given, mid-range), then a polish of the
+    better fit on the squared radii (the sum of RMS^4 leans on the worst spots, towards the
+    minimax the search ranks by)."""
     n_r, n_c = len(relay.gaps_mm), len(collimator.gaps_mm)
-    if n_r + n_c == 0:
-        return relay, collimator
-    low, high = space.gap_bounds_mm
-    start = np.clip([*relay.gaps_mm, *collimator.gaps_mm], low, high)
+    n_cam = len(space.objectives_mm) if space.fit_camera else 0
+    if n_r + n_c + n_cam == 0:
+        return relay, collimator, ()
+    low = [space.gap_bounds_mm[0]] * (n_r + n_c)
+    high = [space.gap_bounds_mm[1]] * (n_r + n_c)
+    if n_cam:
+        design = FacilityDesign("candidate", relay, collimator)
+        try:
+            ranges = [camera_range_mm(design, f, space.fnum, catalog) for f in space.objectives_mm]
+        except RetinaError:
+            ranges = [(0.0, 0.0)] * n_cam
+        # a vignetting start leaves no range: its camera may still move a millimetre either way
+        low += [min(r[0], -1.0) for r in ranges]
+        high += [max(r[1], 1.0) for r in ranges]
+    low, high = np.array(low), np.array(high)
+    start = np.clip([*relay.gaps_mm, *collimator.gaps_mm, *[0.0] * n_cam], low, high)
 
-    def costs(gaps: np.ndarray) -> np.ndarray:
-        r, c = with_gaps(relay, gaps[:n_r]), with_gaps(collimator, gaps[n_r:])
-        found = spot_costs(r, c, catalog, space).ravel()
+    def split(x: np.ndarray) -> tuple[LensGroup, LensGroup, np.ndarray]:
+        return with_gaps(relay, x[:n_r]), with_gaps(collimator, x[n_r : n_r + n_c]), x[n_r + n_c :]
+
+    def costs(x: np.ndarray) -> np.ndarray:
+        r, c, shifts = split(x)
+        found = spot_costs(r, c, catalog, space, shifts if n_cam else None).ravel()
         if not is_feasible(r, c, catalog, space.limits):
             found = found + FAILED_RMS_UM / 10
         return found / RMS_SCALE_UM
@@ -223,12 +255,14 @@ def refine_gaps(
             x_scale=5.0,
         ).x
 
-    fits = [fit(costs, x0) for x0 in (start, np.full_like(start, (low + high) / 2))]
+    mid_gaps = np.full(n_r + n_c, sum(space.gap_bounds_mm) / 2)
+    fits = [fit(costs, x0) for x0 in (start, np.concatenate([mid_gaps, start[n_r + n_c :]]))]
     best = min(fits, key=lambda x: float(np.max(costs(x))))
     polished = fit(lambda x: costs(x) ** 2, best)
     if np.max(costs(polished)) < np.max(costs(best)):
         best = polished
-    return with_gaps(relay, best[:n_r]), with_gaps(collimator, best[n_r:])
+    r, c, shifts = split(best)
+    return r, c, tuple(float(v) for v in shifts)
 
 
 def _run(
