@@ -1,5 +1,6 @@
 """The HIL preview's compensated star frames, heat maps and limb measurement, on synthetic truth."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -13,6 +14,7 @@ from retina_gui.core.hil_preview import (
     display_frame,
     error_heat_map,
     fit_limb,
+    intended_scene,
     limb_errors,
     star_display_image,
     visible_stars,
@@ -91,34 +93,29 @@ def test_heat_map_averages_values_per_cell():
     assert np.isnan(heat[1, 3])
 
 
-def disc_frame(centre, radii, angle_deg):
-    """A flat elliptical disc on a dark sky in a camera frame, anti-aliased."""
-    rows, cols = np.mgrid[0:1536, 0:2048].astype(float)
-    t = np.radians(angle_deg)
-    u = (cols - centre[0]) * np.cos(t) + (rows - centre[1]) * np.sin(t)
-    v = -(cols - centre[0]) * np.sin(t) + (rows - centre[1]) * np.cos(t)
-    inside_px = (1 - np.sqrt((u / radii[0]) ** 2 + (v / radii[1]) ** 2)) * radii.mean()
-    return 100 + 2000 * np.clip(inside_px + 0.5, 0, 1)
-
-
 @pytest.mark.parametrize("shift_px", [(0.0, 0.0), (0.6, -0.3)])
 def test_limb_of_an_ideal_frame_measures_its_shift(calibration, shift_px):
-    """A camera frame of the intended limb itself (the camera has no distortion here, so the
-    limb is K_f K_s^-1 of the truth ellipse: an ellipse scaled by f_f / |f_s|), moved by
-    shift_px: the measured limb is the truth moved by as much."""
-    moon = moon_scene(SCREEN, (900.0, 650.0), 0.6, 0.0, shading="lommel-seeliger")
+    """A camera frame of the intended scene itself, blurred by a 1.5 px spot and moved by
+    shift_px: the camera has no distortion here, so the limb is K_f K_s^-1 of the truth ellipse
+    (scaled by f_f / |f_s|), and the measured limb is that ellipse moved by shift_px."""
+    moon = moon_scene(SCREEN, (900.0, 650.0), 0.6, 30.0, 20.0, shading="lommel-seeliger")
     centre = project_distorted(SCREEN.los(moon.limb.centre_px), CAMERA)[0]
     radii = moon.limb.radii_px * CAMERA.camera_matrix[0, 0] / abs(SCREEN.focal_px)
-    frame = disc_frame(centre + shift_px, radii, moon.limb.angle_deg)
+    pixels = np.stack(np.mgrid[0:1536, 0:2048][::-1], axis=-1).astype(float)
+    seen = intended_scene(calibration, moon.image)(pixels - shift_px)
+    frame = 100 + 4000 * cv2.GaussianBlur(seen, (0, 0), 1.5)
     errors = limb_errors(calibration, moon, frame)
     stats = errors.statistics
-    assert stats["limb_points"] >= 150
+    assert stats["limb_points"] >= 150 and stats["edge_blur_sigma_px"] == pytest.approx(
+        1.5, abs=0.3
+    )
     assert errors.truth.centre_px == pytest.approx(centre, abs=1e-3)
     assert errors.truth.radii_px == pytest.approx(np.sort(radii)[::-1], abs=1e-3)
-    assert stats["centre_shift_px"] == pytest.approx(shift_px, abs=0.05)
-    assert abs(stats["radius_change_px"]) < 0.05
+    # on half a limb the shift along the Sun trades off against the radius: to 0.1 px
+    assert stats["centre_shift_px"] == pytest.approx(shift_px, abs=0.1)
+    assert abs(stats["radius_change_px"]) < 0.1
     if shift_px == (0.0, 0.0):
-        assert abs(stats["mean_offset_px"]) < 0.05 and stats["abs_offset_px"]["max"] < 0.2
+        assert abs(stats["mean_offset_px"]) < 0.03 and stats["abs_offset_px"]["max"] < 0.2
     with pytest.raises(RetinaError, match="limb edge points"):
         limb_errors(calibration, moon, np.full((1536, 2048), 100.0))  # no Moon in the frame
 
@@ -161,3 +158,21 @@ def test_only_stars_the_camera_sees_are_kept(calibration):
     field = StarField(np.array([inside, beyond]), np.array([2.0, 3.0]), np.array([1.0, 0.4]))
     kept = visible_stars(calibration, field)
     assert kept.xy_px.tolist() == [inside.tolist()] and kept.flux.tolist() == [1.0]
+
+
+def test_blur_correction_takes_the_bright_rim_out():
+    """Blurred, a gibbous Moon's bright rim moves the gradient maximum outwards; with the scene's
+    own image blurred to the frame's edge length the edges are back on the limb."""
+    moon = moon_scene(CAMERA_AS_SCREEN, (1100.3, 700.7), 0.8, 60.0, 30.0, "lommel-seeliger", 0.5, 8)
+    blurred = cv2.GaussianBlur(moon.image, (0, 0), 1.6)
+    frame = np.random.default_rng(2).poisson(80 + 3000 * blurred).astype(np.uint16)
+
+    def scene(xy_px):
+        col, row = np.rint(xy_px).astype(np.int64).transpose(-1, *range(xy_px.ndim - 1))
+        return moon.image[np.clip(row, 0, 1535), np.clip(col, 0, 2047)]
+
+    raw = fit_limb(frame, moon.limb, 30.0)
+    corrected = fit_limb(frame, moon.limb, 30.0, scene)
+    assert raw.blur_sigma_px is None and corrected.blur_sigma_px == pytest.approx(1.6, abs=0.3)
+    assert moon.limb.radial_offset(raw.points_px).mean() > 0.1
+    assert abs(moon.limb.radial_offset(corrected.points_px).mean()) < 0.05

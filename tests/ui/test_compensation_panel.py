@@ -89,13 +89,14 @@ def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration, phase_d
     assert result.scene == "Moon" and stats["limb_points"] > 150
     ifov = calibration.statistics
     camera_px_per_screen_px = ifov["screen_ifov_arcsec"] / ifov["camera_ifov_arcsec"]
-    # pixelic compensation of a resolved target: the limb within a fraction of a screen pixel
-    # (the blur spreads a gibbous Moon's bright rim outwards: +0.29 camera px at 60 deg, p95
-    # 0.75, against +0.04 and p95 0.33 on the full Moon)
-    assert abs(stats["mean_offset_px"]) < 0.25 * camera_px_per_screen_px
-    assert stats["abs_offset_px"]["p95"] < 0.7 * camera_px_per_screen_px
-    if phase_deg == 0:  # on a full Moon the whole offset is the limb's shift
-        assert np.hypot(*stats["centre_shift_px"]) < 0.25 * camera_px_per_screen_px
+    # pixelic compensation of a resolved target: the limb within a fraction of a screen pixel;
+    # the edges corrected for the blur that spreads a gibbous Moon's bright rim outwards (seed 1,
+    # phases 0-90: mean offsets within +-0.07 camera px, p95 0.51-0.65, from +0.24-0.32 at 30-90
+    # degrees before the correction)
+    assert stats["edge_blur_sigma_px"] == pytest.approx(2.4, abs=0.6)
+    assert abs(stats["mean_offset_px"]) < 0.15
+    assert stats["abs_offset_px"]["p95"] < 0.6 * camera_px_per_screen_px
+    assert np.hypot(*stats["centre_shift_px"]) < 0.4 * camera_px_per_screen_px
     assert "Moon limb" in panel.statistics.text()
     assert panel.camera_view.marker_counts["limb edge points"] == stats["limb_points"]
 
