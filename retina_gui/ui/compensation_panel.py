@@ -411,13 +411,15 @@ class CompensationPanel(Panel):
         self.camera_view.overlay("intended limb", errors.truth.points(360), (214, 39, 40), "+", 6.0)
         self.camera_view.overlay("limb edge points", errors.limb_px, (44, 160, 44), "o", 8.0)
         rel = errors.limb_px - errors.truth.centre_px
-        angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+        rel /= np.linalg.norm(rel, axis=1, keepdims=True)
+        towards = rel.sum(axis=0)  # the middle of the lit limb: towards the Sun
+        angle = np.degrees(np.arctan2(rel @ [-towards[1], towards[0]], rel @ towards))
         order = np.argsort(angle)
         self.heat.setTitle("limb offset along the lit limb (camera px, + outwards)")
         self.heat_bar.setVisible(False)
         self.heat.getPlotItem().invertY(False)
         self.heat.plot(angle[order], errors.offset_px[order], pen=None, symbol="o", symbolSize=4)
-        self.heat.setLabel("bottom", "position angle in the camera (deg)")
+        self.heat.setLabel("bottom", "position angle from the Sun direction, camera (deg)")
 
     def session_widgets(self) -> dict[str, QWidget]:
         return {
@@ -443,9 +445,11 @@ class CompensationPanel(Panel):
         restore_widget_values(self.session_widgets(), state)
 
     def populate(self) -> None:
-        """For a screenshot: calibrate if needed, then a sub-pixel star field on the bench."""
+        """For a screenshot: calibrate if needed, then a 60-degree Moon on the bench."""
         if self.workbench.bench is None:
             return
+        self.scene.setCurrentText("Moon")
+        self.phase.setValue(60.0)
         if self.calibration() is not None:
             self.run()
             return
