@@ -359,6 +359,7 @@ class CompensationPanel(Panel):
         views = (self.intended_view, self.display_view, self.camera_view)
         for view, thumb in zip(views, result.thumbnails, strict=True):
             view.show_thumbnail(thumb)
+            view.clear_overlays()  # markers of an earlier scene
         errors = result.errors
         self.heat.getPlotItem().clear()
         if isinstance(errors, StarErrors):

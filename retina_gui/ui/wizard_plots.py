@@ -82,6 +82,12 @@ class FrameView(pg.PlotWidget):
         height, width = thumb.image.shape[:2]
         self.image.setRect(0, 0, width / thumb.scale, height / thumb.scale)
 
+    def clear_overlays(self) -> None:
+        """Empty every overlay (their legend entries stay)."""
+        for name, item in self.overlays.items():
+            item.setData([], [])
+            self.marker_counts[name] = 0
+
     def overlay(self, name: str, xy_px: NDArray, colour, symbol: str = "o", size: float = 9.0):
         """Markers at frame pixels `xy_px` under legend `name` (replaces the previous ones).
 

@@ -77,6 +77,10 @@ def test_defocused_stars_are_compensated_too(panel, qtbot, calibration):
     assert result.mode == "subpixel" and result.intended.max() < 0.1  # spread, not points
     assert stats["matched"] >= 0.97 * stats["stars"]
     assert stats["error_arcsec"]["p99"] < SUBPIXEL_P99_ARCSEC
+    assert panel.camera_view.marker_counts["matched stars"] == stats["matched"]
+    panel.scene.setCurrentText("Moon")
+    run(panel, qtbot)
+    assert panel.camera_view.marker_counts["matched stars"] == 0  # no stale markers
 
 
 @pytest.mark.parametrize("phase_deg", [0.0, 60.0])
