@@ -291,6 +291,10 @@ class MainWindow(QMainWindow):
         geometry = self.settings.value("window/geometry")
         if geometry is not None:
             self.restoreGeometry(geometry)
+        elif self.screen() is not None:
+            # first start: most of the screen, so every panel's plots and readouts fit
+            available = self.screen().availableGeometry()
+            self.resize(int(available.width() * 0.85), int(available.height() * 0.85))
         state = self.settings.value("window/state")
         if state is not None:
             self.restoreState(state)

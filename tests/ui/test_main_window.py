@@ -174,3 +174,16 @@ def test_a_design_picked_on_the_map_flows_to_lenses_and_alignment(qtbot, sim_ben
         origin + report.stage_targets_mm["relay"]
     )
     window.shutdown()
+
+
+def test_first_start_takes_most_of_the_screen(qtbot, tmp_path):
+    from PySide6.QtCore import QSettings
+
+    settings = QSettings(str(tmp_path / "fresh.ini"), QSettings.Format.IniFormat)
+    window = MainWindow(settings=settings)
+    qtbot.addWidget(window)
+    window.restore_layout()
+    available = window.screen().availableGeometry()
+    assert window.width() == int(available.width() * 0.85)
+    assert window.height() == int(available.height() * 0.85)
+    window.shutdown()
