@@ -32,6 +32,7 @@ from retina_gui.core.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.calibration.centroids import detect_spots
 from retina_gui.core.display_patterns import PATTERNS, render_pattern
 from retina_gui.core.frame_io import save_frame_tiff
+from retina_gui.ui.error_reporting import user_message
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
@@ -85,6 +86,7 @@ class LiveViewPanel(Panel):
         self.frame: Frame | None = None
         self.frames_shown = 0
         self.spots = None
+        self.stream_started = False  # the camera's stream is up (not only asked for)
 
         self.view = pg.ImageView()  # column-major like pyqtgraph's default: frames go in as .T
         self.view.ui.roiBtn.hide()
@@ -216,7 +218,12 @@ class LiveViewPanel(Panel):
         camera = bench.camera
         if on and not self.timer.isActive():  # a real camera may take a while to start acquiring
             mailbox = self.mailbox
-            self.tasks.submit("start live", lambda _progress: camera.start_stream(mailbox.put))
+            self.stream_started = False
+            self.tasks.submit(
+                "start live",
+                lambda _progress: camera.start_stream(mailbox.put),
+                lambda _none: setattr(self, "stream_started", True),
+            )
             self.timer.start()
             self.workbench.record("live", streaming=True)
         elif not on and self.timer.isActive():
@@ -303,6 +310,20 @@ class LiveViewPanel(Panel):
             self.show_frame(frame)
         rate = self.mailbox.rate_hz()
         self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
+        bench = self.workbench.bench
+        if self.stream_started and bench is not None and not bench.camera.is_streaming:
+            self._on_stream_lost(getattr(bench.camera, "stream_error", None))
+
+    def _on_stream_lost(self, error: BaseException | None) -> None:
+        """The camera's stream ended by itself (unplugged, powered off): stop and say what to do."""
+        self.stream_started = False
+        self.set_live(False)
+        cause = user_message(error) if error is not None else "the camera stopped streaming"
+        self.banner.show_message(
+            f"Live view stopped: {cause}. Check the camera's cable and power, then press "
+            "Start live again (or Bench ▸ Connect to reopen the bench)."
+        )
+        self.workbench.record("live", streaming=False, lost=cause)
 
     def show_frame(self, frame: Frame) -> None:
         first = self.frame is None
