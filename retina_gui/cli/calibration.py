@@ -1,13 +1,18 @@
-"""`retina calibrate`, `retina validate` and `retina compensate` (paper section 5)."""
+"""`retina calibrate`, `validate`, `compensate` and `drift` (paper section 5)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from hardware.base import Bench, HardwareError
 from hardware.profile import load_bench
+from hardware.sim import sim_clock
 from retina_gui.cli import add_json_flag
 from retina_gui.core.calibration.calibration_file import load_calibration
 from retina_gui.core.calibration.error_model import ROBUST_CHOICES
@@ -15,10 +20,13 @@ from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import project_ideal
 from retina_gui.core.calibration.report import write_error_figures
+from retina_gui.core.calibration.thermal import fit_drift, monitor_drift
 from retina_gui.core.calibration.validation import MODES, validate_bench
 from retina_gui.core.errors import RetinaError
 
 TIFF_SUFFIXES = (".tif", ".tiff")
+DRIFT_KIND = "retina-drift"
+DRIFT_FORMAT_VERSION = 1
 
 
 def _add_bench_run(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +56,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_bench_run(validate)
     add_json_flag(validate)
     validate.set_defaults(func=_validate)
+
+    drift = subparsers.add_parser("drift", help="thermal stability of a calibration (5.4)")
+    drift.add_argument("--bench", default="sim", help="profile name or .toml path")
+    drift.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    drift.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
+    drift.add_argument("--samples", type=int, required=True, help="validations (>= 3)")
+    drift.add_argument("--interval-s", type=float, required=True, help="seconds between them")
+    drift.add_argument("--mode", choices=("subpixel", "pixelic"), default="subpixel")
+    drift.add_argument("--points", type=int, default=300, help="targets per validation")
+    drift.add_argument("--out", type=Path, help="JSON file for the samples and the fit")
+    add_json_flag(drift)
+    drift.set_defaults(func=_drift)
 
     compensate = subparsers.add_parser("compensate", help="pixelic upstream remap of an image")
     compensate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
@@ -125,6 +145,59 @@ def _validate(args: argparse.Namespace) -> dict:
             project_ideal(intended, calibration.camera),
         )
         result["report"] = [str(p) for p in figures]
+    return result
+
+
+def _bench_wait(bench: Bench) -> Callable[[float], None]:
+    """A simulated bench lets its simulated time pass; real hardware waits in real time."""
+    try:
+        return sim_clock(bench).advance
+    except HardwareError:
+        return time.sleep
+
+
+def _drift(args: argparse.Namespace) -> dict:
+    if args.samples < 3:
+        raise RetinaError(f"--samples {args.samples}: a drift fit needs at least 3 samples")
+    calibration = load_calibration(args.calibration)
+    bench = load_bench(args.bench, seed=args.seed)
+    try:
+        samples = monitor_drift(
+            bench,
+            calibration,
+            args.samples,
+            args.interval_s,
+            wait=_bench_wait(bench),
+            mode=args.mode,
+            n_points=args.points,
+        )
+    finally:
+        bench.close()
+    calibration_temperature_c = calibration.metadata.get("temperature_c")
+    if calibration_temperature_c is None:
+        raise RetinaError(
+            f"{args.calibration} records no temperature_c: recalibrate with `retina calibrate`"
+        )
+    fit = fit_drift(samples, float(calibration_temperature_c))
+    result = {
+        "samples": [
+            {
+                "time_s": s.time_s - samples[0].time_s,
+                "temperature_c": s.temperature_c,
+                "mean_arcsec": s.mean_arcsec.tolist(),
+                "std_arcsec": s.std_arcsec.tolist(),
+            }
+            for s in samples
+        ],
+        "slope_arcsec_per_c": fit.slope_arcsec_per_c.tolist(),
+        "offset_at_calibration_arcsec": fit.offset_at_calibration_arcsec.tolist(),
+        "derivative_correlation": fit.derivative_correlation,
+    }
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        document = {"kind": DRIFT_KIND, "format_version": DRIFT_FORMAT_VERSION, **result}
+        args.out.write_text(json.dumps(document, indent=1))
+        result["out"] = str(args.out)
     return result
 
 

@@ -150,3 +150,67 @@ def test_validate_refuses_too_few_points(tmp_path, capsys):
         ["validate", "--bench", "sim", "--seed", "1", "--calibration", str(calib), "--points", "5"]
     )
     assert code == 2 and "at least 50 targets" in capsys.readouterr().err
+
+
+def test_drift_recovers_the_thermal_slope_of_a_drifting_sim_bench(tmp_path, capsys):
+    from hardware.config import RESOURCES
+    from hardware.sim import truth
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+
+    profile = (RESOURCES / "benches" / "sim.toml").read_text()
+    profile = profile.replace(
+        "celsius = 22.0\n", "celsius = 22.0\ndrift_amplitude_c = 1.5\ndrift_period_s = 86400.0\n"
+    ).replace('clock = "realtime"', 'clock = "manual"')
+    path = tmp_path / "sim-drift.toml"
+    path.write_text(profile)
+    bench = load_bench(str(path), seed=8)
+    try:
+        calib = calibrate_bench(bench, profile=str(path), seed=8).calibration.save(
+            tmp_path / "calib.json"
+        )
+        true_slope = np.asarray(truth.hidden_errors(bench)["thermal_arcsec_per_c"])
+    finally:
+        bench.close()
+    out = tmp_path / "drift.json"
+    result = run_json(
+        capsys,
+        [
+            "drift",
+            "--bench",
+            str(path),
+            "--seed",
+            "8",
+            "--calibration",
+            str(calib),
+            "--samples",
+            "7",
+            "--interval-s",
+            "14400",
+            "--points",
+            "150",
+            "--out",
+            str(out),
+            "--json",
+        ],
+    )
+    samples = result["samples"]
+    assert len(samples) == 7
+    # simulated time advanced 4 h per sample (plus the exposures): a day of drift in no real time
+    expected_s = [4 * 3600.0 * i for i in range(7)]
+    assert [s["time_s"] for s in samples] == pytest.approx(expected_s, abs=5.0)
+    assert np.ptp([s["temperature_c"] for s in samples]) > 1.0
+    assert all(len(s["mean_arcsec"]) == 2 and len(s["std_arcsec"]) == 2 for s in samples)
+    assert np.allclose(result["slope_arcsec_per_c"], true_slope, atol=0.4)
+    # each sample is one frame with 0.6" RMS LoS jitter per axis: 7 of them fix the offset to ~0.25"
+    assert np.linalg.norm(result["offset_at_calibration_arcsec"]) < 0.8
+    assert -1.0 <= result["derivative_correlation"] <= 1.0
+    saved = json.loads(out.read_text())
+    assert saved["kind"] == "retina-drift" and saved["format_version"] == 1
+    assert saved["slope_arcsec_per_c"] == result["slope_arcsec_per_c"]
+
+
+def test_drift_refuses_too_few_samples(tmp_path, capsys):
+    code = main(
+        ["drift", "--calibration", str(tmp_path / "c.json"), "--samples", "2", "--interval-s", "1"]
+    )
+    assert code == 2 and "at least 3 samples" in capsys.readouterr().err
