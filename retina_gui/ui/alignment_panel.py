@@ -263,9 +263,27 @@ class AlignmentPanel(Panel):
             self.move_stage(name, targets[name])
 
     def move_all_to_targets(self) -> None:
-        for name, target in self.targets_mm().items():
-            if self.workbench.bench is not None and name in self.workbench.bench.stages:
-                self.move_stage(name, target)
+        """Move every stage to its target; none moves when any target is outside its limits."""
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        targets = {n: t for n, t in self.targets_mm().items() if n in bench.stages}
+        outside = [
+            f"stage '{name}' target {target:.2f} mm is outside its soft limits "
+            f"[{low:g}, {high:g}] mm"
+            for name, target in targets.items()
+            for low, high in [bench.stages[name].limits_mm]
+            if not low <= target <= high
+        ]
+        if outside:
+            self.banner.show_message(
+                "No stage moved: " + "; ".join(outside) + ". Change the screen stage origin so "
+                "every target fits, or widen limits_mm in the bench profile if the mechanics "
+                "allow it."
+            )
+            return
+        for name, target in targets.items():
+            self.move_stage(name, target)
 
     def move_stage(self, name: str, target_mm: float) -> None:
         """Move (or have the operator set) stage `name` to `target_mm`, in a worker."""

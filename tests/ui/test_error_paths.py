@@ -36,3 +36,90 @@ def test_camera_lost_mid_stream_stops_live_view_with_the_fix_and_restarts(window
     assert camera.is_streaming
     panel.live_button.click()
     qtbot.waitUntil(lambda: not camera.is_streaming, timeout=5000)
+
+
+def stage_positions(bench):
+    return {name: stage.position_mm for name, stage in bench.stages.items()}
+
+
+def test_a_target_past_a_soft_limit_names_stage_limit_and_fix_and_moves_nothing(window, qtbot):
+    panel = window.show_panel("alignment")
+    bench = window.workbench.bench
+    qtbot.waitUntil(lambda: set(panel.positions) == set(bench.stages), timeout=5000)
+    before = stage_positions(bench)
+    low, high = bench.stages["collimator"].limits_mm
+    panel.origin.setValue(panel.origin.value() + (high - low) + 50.0)  # every target past its end
+    panel.move_all.click()
+    text = panel.banner.text
+    assert text.startswith("No stage moved: ")
+    assert f"stage 'collimator' target {panel.targets_mm()['collimator']:.2f} mm" in text
+    assert f"soft limits [{low:g}, {high:g}] mm" in text
+    assert "Change the screen stage origin" in text
+    assert stage_positions(bench) == before
+
+    panel.banner.hide()
+    panel.move_to_target("relay")  # one stage from its row's button: the driver's own check
+    qtbot.waitUntil(lambda: panel.banner.text != "", timeout=5000)
+    low, high = bench.stages["relay"].limits_mm
+    assert "move relay: stage 'relay'" in panel.banner.text
+    assert f"outside its soft limits [{low:g}, {high:g}] mm; nothing moved" in panel.banner.text
+    assert "Choose a target inside them" in panel.banner.text
+    assert stage_positions(bench) == before
+
+
+@pytest.fixture
+def manual_relay_window(qtbot, tmp_path):
+    from hardware.config import resource_file
+
+    text = resource_file("benches", "sim").read_text()
+    sim_relay = '[stages.relay]\ndriver = "sim"'
+    assert sim_relay in text
+    profile = tmp_path / "manual-relay.toml"
+    profile.write_text(text.replace(sim_relay, '[stages.relay]\ndriver = "manual"'))
+    settings = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+    window = MainWindow(bench=None, seed=1, settings=settings)
+    qtbot.addWidget(window)
+    window.connect_bench(str(profile))
+    qtbot.waitUntil(lambda: window.workbench.bench is not None, timeout=10000)
+    yield window
+    window.shutdown()
+
+
+def open_prompt(window, qtbot):
+    from retina_gui.ui.operator_prompt import StagePromptDialog
+
+    def visible():
+        return [d for d in window.findChildren(StagePromptDialog) if d.isVisible()]
+
+    qtbot.waitUntil(lambda: len(visible()) == 1, timeout=10000)
+    return visible()[0]
+
+
+@pytest.mark.parametrize("answer", ["confirm", "cancel"])
+def test_move_all_asks_the_operator_for_a_manual_stage(manual_relay_window, qtbot, answer):
+    window = manual_relay_window
+    panel = window.show_panel("alignment")
+    bench = window.workbench.bench
+    assert bench.stages["relay"].kind == "manual"
+    qtbot.waitUntil(lambda: set(panel.positions) == set(bench.stages), timeout=5000)
+    relay_before = bench.stages["relay"].position_mm
+    panel.origin.setValue(panel.origin.value() + 1.0)  # every target 1 mm further
+    target = panel.targets_mm()["relay"]
+    panel.move_all.click()
+    dialog = open_prompt(window, qtbot)
+    assert "relay" in dialog.windowTitle() and f"{target:.2f} mm" in dialog.label.text()
+    if answer == "confirm":
+        dialog.position.setValue(round(target, 1))
+        dialog.accept()
+    else:
+        dialog.reject()
+    qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=10000)
+    others = [name for name in bench.stages if name != "relay"]
+    for name in others:  # the motorised stages went to their targets either way
+        assert bench.stages[name].position_mm == pytest.approx(panel.targets_mm()[name], abs=1e-3)
+    if answer == "confirm":
+        assert bench.stages["relay"].position_mm == pytest.approx(round(target, 1))
+        assert panel.banner.text == ""
+    else:
+        assert bench.stages["relay"].position_mm == relay_before
+        assert "move relay: stage 'relay': the operator cancelled the move" in panel.banner.text
