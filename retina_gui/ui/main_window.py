@@ -29,6 +29,7 @@ from retina_gui.ui.workers import ProgressBox, TaskRunner
 log = logging.getLogger(__name__)
 
 MAX_RECENT = 8
+PROFILE_FILE = "Profile file…"  # the last entry of Bench ▸ Choose profile: any .toml path
 
 FIGURES_OF_MERIT = """<h3>RETINA figures of merit (the design paper)</h3>
 <ul>
@@ -151,11 +152,15 @@ class MainWindow(QMainWindow):
     def choose_profile(self) -> None:
         from hardware.config import shipped_names
 
-        profiles = shipped_names("benches")
+        profiles = [*shipped_names("benches"), PROFILE_FILE]
         profile = self.workbench.profile
         current = profiles.index(profile) if profile in profiles else 0
         profile, ok = QInputDialog.getItem(self, "Bench", "Profile:", profiles, current, False)
-        if ok:
+        if ok and profile == PROFILE_FILE:
+            profile, _ = QFileDialog.getOpenFileName(
+                self, "Bench profile", "", "Bench profiles (*.toml)"
+            )
+        if ok and profile:
             self.connect_bench(profile)
 
     def connect_bench(self, profile: str, seed: int | None = None) -> None:

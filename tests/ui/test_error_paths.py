@@ -123,3 +123,51 @@ def test_move_all_asks_the_operator_for_a_manual_stage(manual_relay_window, qtbo
     else:
         assert bench.stages["relay"].position_mm == relay_before
         assert "move relay: stage 'relay': the operator cancelled the move" in panel.banner.text
+
+
+def visible_message(window, qtbot):
+    from PySide6.QtWidgets import QMessageBox
+
+    def boxes():
+        return [b for b in window.findChildren(QMessageBox) if b.isVisible()]
+
+    qtbot.waitUntil(lambda: len(boxes()) == 1, timeout=10000)
+    box = boxes()[0]
+    text = box.text()
+    box.close()
+    return box.windowTitle(), text
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (("bit_depth = 8", "bit_depth = 8\nbit_dept = 9"), "[display] unknown key(s) bit_dept"),
+        (("pixel_pitch_mm = 0.0096", "pixel_pitch_mm = -1"), "[display] pixel_pitch_mm: must be"),
+    ],
+)
+def test_a_malformed_profile_chosen_from_the_menu_is_named_and_the_bench_stays(
+    window, qtbot, tmp_path, monkeypatch, edit, expected
+):
+    from PySide6.QtWidgets import QFileDialog, QInputDialog
+
+    from hardware.config import resource_file
+    from retina_gui.ui.main_window import PROFILE_FILE
+
+    profile = tmp_path / "broken.toml"
+    profile.write_text(resource_file("benches", "sim").read_text().replace(*edit))
+    offered = []
+
+    def pick_file_entry(parent, title, label, items, current, editable):
+        offered.extend(items)
+        return PROFILE_FILE, True
+
+    monkeypatch.setattr(QInputDialog, "getItem", pick_file_entry)
+    monkeypatch.setattr(QFileDialog, "getOpenFileName", lambda *args: (str(profile), ""))
+    bench = window.workbench.bench
+    window.choose_profile()
+    title, text = visible_message(window, qtbot)
+    assert "sim" in offered and offered[-1] == PROFILE_FILE
+    assert title == f"connect {profile}"
+    assert text.startswith(f"{profile}: {expected}") and "Traceback" not in text
+    assert window.workbench.bench is bench and window.workbench.profile == "sim"
+    assert bench.camera.grab().data.shape == (bench.camera.height, bench.camera.width)
