@@ -60,8 +60,8 @@ def open_calibration(panel: Panel, path: Path) -> bool:
     """Make the calibration file `path` the workbench's current one; the banner says why not."""
     try:
         calibration = load_calibration(path)
-    except RetinaError as error:
-        panel.banner.show_message(str(error))
+    except (RetinaError, OSError) as error:
+        panel.banner.show_error(error)
         return False
     panel.workbench.set_calibration(Path(path).name, calibration=calibration)
     return True

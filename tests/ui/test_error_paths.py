@@ -171,3 +171,58 @@ def test_a_malformed_profile_chosen_from_the_menu_is_named_and_the_bench_stays(
     assert text.startswith(f"{profile}: {expected}") and "Traceback" not in text
     assert window.workbench.bench is bench and window.workbench.profile == "sim"
     assert bench.camera.grab().data.shape == (bench.camera.height, bench.camera.width)
+
+
+def saved_patterns(session):
+    return sum(1 for p in session.glob("*.npz") if not p.name.endswith(".frame.npz"))
+
+
+def test_camera_lost_mid_acquisition_keeps_the_frames_and_resumes_the_rest(window, qtbot, tmp_path):
+    window.resize(1300, 850)
+    window.show()
+    qtbot.waitExposed(window)
+    panel = window.show_panel("calibration")
+    wizard, camera, session = panel.wizard, window.workbench.bench.camera, tmp_path / "session"
+    qtbot.waitUntil(panel.page("intrinsics").isComplete)
+    wizard.next()
+    patterns = panel.page("patterns")
+    patterns.split.setValue(3)
+    qtbot.waitUntil(lambda: patterns.counts.text().startswith("9 patterns"))
+    wizard.next()
+    acquisition = panel.page("acquisition")
+    acquisition.session.setText(str(session))
+    acquisition.start_button.click()
+    qtbot.waitUntil(lambda: saved_patterns(session) >= 2, timeout=30000)
+    camera.disconnect()
+    qtbot.waitUntil(lambda: not acquisition.running, timeout=30000)
+    kept = saved_patterns(session)
+    assert 2 <= kept < 9 and not acquisition.isComplete()
+    assert "not responding (disconnected); reconnect it and retry" in acquisition.message.text()
+    assert acquisition.status.text().startswith("stopped: press Start to resume")
+    assert acquisition.start_button.isEnabled()
+    camera.reconnect()
+    acquisition.start_button.click()
+    qtbot.waitUntil(acquisition.isComplete, timeout=60000)
+    assert panel.state.loaded_from_session == kept
+    assert panel.state.acquired_this_run == 9 - kept
+    assert saved_patterns(session) == 9
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        ("{not json", "calibration"),
+        ('{"kind": "retina-calibration", "format_version": 99}', "format_version 99"),
+        (None, "Check the path"),  # a directory where a file should be
+    ],
+)
+def test_a_malformed_calibration_file_is_reported_readably(window, tmp_path, content, expected):
+    panel = window.show_panel("calibration")
+    path = tmp_path / "calib.json"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_text(content)
+    panel.load_calibration(path)
+    assert expected in panel.banner.text and "Traceback" not in panel.banner.text
+    assert panel.calibration_path is None and window.workbench.calibration is None
