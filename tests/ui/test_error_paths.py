@@ -38,6 +38,28 @@ def test_camera_lost_mid_stream_stops_live_view_with_the_fix_and_restarts(window
     qtbot.waitUntil(lambda: not camera.is_streaming, timeout=5000)
 
 
+def menu_action(window, menu_title, text):
+    menu = next(a.menu() for a in window.menuBar().actions() if a.text() == menu_title)
+    return next(a for a in menu.actions() if a.text() == text)
+
+
+def test_after_a_lost_camera_bench_connect_brings_live_view_back(window, qtbot):
+    panel = window.show_panel("live")
+    old = window.workbench.bench
+    panel.live_button.click()
+    qtbot.waitUntil(lambda: panel.frames_shown >= 1, timeout=10000)
+    old.camera.disconnect()
+    qtbot.waitUntil(lambda: "Bench ▸ Connect" in panel.banner.text, timeout=10000)
+    menu_action(window, "&Bench", "&Connect").trigger()
+    qtbot.waitUntil(lambda: window.workbench.bench is not old, timeout=10000)
+    shown = panel.frames_shown
+    panel.live_button.click()
+    qtbot.waitUntil(lambda: panel.frames_shown >= shown + 2, timeout=10000)
+    assert window.workbench.bench.camera.is_streaming
+    panel.live_button.click()
+    qtbot.waitUntil(lambda: not window.workbench.bench.camera.is_streaming, timeout=5000)
+
+
 def stage_positions(bench):
     return {name: stage.position_mm for name, stage in bench.stages.items()}
 
