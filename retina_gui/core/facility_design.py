@@ -203,6 +203,7 @@ class DesignReport:
     collimator_ray_height_mm: float
     relay_ray_height_mm: float | None
     violations: list[str] = field(default_factory=list)
+    camera_shift_mm: float = 0.0  # camera pupil moved from the least-vignetting s_cam
 
     @property
     def vignetted(self) -> bool:
@@ -282,6 +283,20 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
         collimator_ray_height_mm=_scalar(found.rays.collimator_ray_height_mm),
         relay_ray_height_mm=_scalar(found.rays.relay_ray_height_mm),
         violations=found.violations.names(),
+    )
+
+
+def with_camera_shift(report: DesignReport, camera_shift_mm: float) -> DesignReport:
+    """The report with the camera pupil moved `camera_shift_mm` from its least-vignetting
+    distance (as the tracer's focus_facility(camera="best") fits it, inside camera_range_mm);
+    the ray heights and L%max stay those of the least-vignetting distance."""
+    targets = dict(report.stage_targets_mm)
+    targets["camera"] += camera_shift_mm - report.camera_shift_mm
+    return replace(
+        report,
+        stage_targets_mm=targets,
+        camera_distance_mm=report.camera_distance_mm + camera_shift_mm - report.camera_shift_mm,
+        camera_shift_mm=camera_shift_mm,
     )
 
 

@@ -2,7 +2,9 @@
 
 Shows the equivalent focal lengths and principal planes, magnification, stage targets, s_cam,
 L%max and the vignetting verdict; a to-scale schematic of screen, lenses and camera pupil with the
-extremal rays; and the camera envelope of the configuration (section 4.3). A catalogue part enters
+extremal rays; ray-traced spot diagrams with the camera pupil at its least-vignetting distance or
+fitted by the tracer inside the vignetting limit (best focus, which also moves the camera stage
+target); and the camera envelope of the configuration (section 4.3). A catalogue part enters
 as its real prescription: its focal length and radius cells show the prescription's and are read
 only; clearing the part leaves a thin lens of that focal length.
 """
@@ -53,6 +55,7 @@ from retina_gui.core.facility_design import (
     config_from_optics,
     evaluate,
     extremal_rays_mm,
+    with_camera_shift,
 )
 from retina_gui.core.feasibility import INCH_MM
 from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
@@ -69,6 +72,8 @@ PAPER_DESIGN = (82.8, 86.8)  # f_r, f_c of the final design (section 4.3)
 ENVELOPE_FOCAL_MM = np.linspace(8.0, 100.0, 93)
 ENVELOPE_DIAGONAL_MM = np.linspace(4.0, 20.0, 81)
 RAY_PEN = pg.mkPen((255, 140, 0), width=1.5)  # the paper's orange extremal rays
+# camera placement choice -> focus_facility(camera=..., criterion=...)
+CAMERA_PLACEMENTS = {"least vignetting": ("vignetting", "sum"), "best focus": ("best", "worst")}
 PRESCRIPTION_TIP = "from the catalogue prescription (587.6 nm); clear the part for a thin lens"
 
 
@@ -187,6 +192,9 @@ class LensPanel(Panel):
         super().__init__(workbench, parent)
         self.design: FacilityConfig | None = None
         self.report: DesignReport | None = None
+        self.base_report: DesignReport | None = None  # camera at the least-vignetting distance
+        self.focus_rings = 6  # pupil rings of the focus fit and of the shown spots
+        self.spot_rings = 12
         self.catalog = None
         self.screen_height_mm = SCREEN_HEIGHT_MM
         self._updating = False
@@ -285,7 +293,18 @@ class LensPanel(Panel):
         self.spots_plot.setAspectLocked(True)
         self.spots_label = QLabel("ray tracing needs a catalogue part for every lens")
         self.spots_label.setWordWrap(True)
+        self.camera_placement = QComboBox()
+        self.camera_placement.addItems(list(CAMERA_PLACEMENTS))
+        self.camera_placement.setToolTip(
+            "least vignetting: the camera pupil at the vignetting model's s_cam; best focus: the "
+            "tracer fits the pupil distance inside the vignetting limit (smallest worst spot) "
+            "and moves the camera stage target (slow)"
+        )
+        placement_row = QHBoxLayout()
+        placement_row.addWidget(QLabel("camera placement"))
+        placement_row.addWidget(self.camera_placement, 1)
         spots_box = QVBoxLayout()
+        spots_box.addLayout(placement_row)
         spots_box.addWidget(self.spots_plot, 1)
         spots_box.addWidget(self.spots_label)
         lower = QHBoxLayout()
@@ -307,6 +326,7 @@ class LensPanel(Panel):
             table.itemChanged.connect(lambda item, t=table: self._on_lens_edited(t, item))
         self.camera_preset.currentTextChanged.connect(self._on_preset)
         self.design_file.currentTextChanged.connect(self.load_design_file)
+        self.camera_placement.currentTextChanged.connect(self._on_placement)
         for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
             box.valueChanged.connect(self._on_camera_edited)
         workbench.focal_lengths_picked.connect(self.set_focal_lengths)
@@ -457,16 +477,8 @@ class LensPanel(Panel):
             self.verdict.setText("<b style='color:#b00'>design not valid</b>")
             return
         self.banner.hide()
-        self.design, self.report = design, report
-        self.show_results(design, report)
-        self.draw_schematic(design, report)
-        self.workbench.set_design((design, report))
-        self.workbench.record(
-            "design",
-            stage_targets_mm=report.stage_targets_mm,
-            lens_usage_pct=report.lens_usage_pct,
-            violations=report.violations,
-        )
+        self.design, self.base_report = design, report
+        self.publish(report)
         self.trace_spots(design)
         if design.has_relay:
             f_r, f_c = float(report.relay.focal_mm), float(report.collimator.focal_mm)
@@ -485,6 +497,25 @@ class LensPanel(Panel):
                 key="envelope",
             )
 
+    def publish(self, report: DesignReport) -> None:
+        """Show the report and make it the workbench's design (the alignment's stage targets)."""
+        self.report = report
+        self.show_results(self.design, report)
+        self.draw_schematic(self.design, report)
+        self.workbench.set_design((self.design, report))
+        self.workbench.record(
+            "design",
+            stage_targets_mm=report.stage_targets_mm,
+            lens_usage_pct=report.lens_usage_pct,
+            violations=report.violations,
+            camera_shift_mm=report.camera_shift_mm,
+        )
+
+    def _on_placement(self, _name: str) -> None:
+        if self.design is not None and self.base_report is not None:
+            self.publish(self.base_report)  # until the new placement's fit arrives
+            self.trace_spots(self.design)
+
     def trace_spots(self, design: FacilityConfig) -> None:
         """Ray-trace the spot diagrams in a worker when every lens is a catalogue part."""
         if not (design.relay.all_catalogue and design.collimator.all_catalogue):
@@ -494,6 +525,8 @@ class LensPanel(Panel):
         traced = design.traced_design()
         camera = design.camera
         catalog = self.catalog
+        placement, criterion = CAMERA_PLACEMENTS[self.camera_placement.currentText()]
+        focus_rings, spot_rings = self.focus_rings, self.spot_rings
         # the tracer places the facility for the paper's screen height
         note = (
             ""
@@ -503,16 +536,34 @@ class LensPanel(Panel):
         )
 
         def trace(progress):
-            progress(0.1, "focusing the screen")
-            model = focus_facility(traced, camera.focal_mm, camera.f_number, catalog)
+            progress(
+                0.1, "focusing the screen" if placement == "vignetting" else "fitting the camera"
+            )
+            model = focus_facility(
+                traced,
+                camera.focal_mm,
+                camera.f_number,
+                catalog,
+                rings=focus_rings,
+                camera=placement,
+                criterion=criterion,
+            )
             progress(0.7, "spot diagrams")
-            return facility_spots(model), spot_table(model), model.screen_shift_mm, note
+            spots = facility_spots(model, rings=spot_rings)
+            rows = spot_table(model, rings=spot_rings)
+            return spots, rows, model.screen_shift_mm, model.camera_shift_mm, note
 
         self.spots_label.setText("ray tracing…")
         self.tasks.submit("ray trace", trace, self.show_spots, key="trace")
 
     def show_spots(self, result) -> None:
-        spots, rows, focus_shift_mm, note = result
+        spots, rows, focus_shift_mm, camera_shift_mm, note = result
+        if self.base_report is not None and camera_shift_mm != self.report.camera_shift_mm:
+            self.publish(with_camera_shift(self.base_report, camera_shift_mm))
+        if camera_shift_mm:
+            note += (
+                f"; camera pupil moved {camera_shift_mm:+.2f} mm from the least-vignetting s_cam"
+            )
         plot = self.spots_plot
         plot.clear()
         centroids = spots.centroid_mm()
@@ -567,7 +618,13 @@ class LensPanel(Panel):
             f"<td>L%max = {report.lens_usage_pct:.1f} %</td>"
             f"<td>screen h_s = {design.screen_height_mm:.2f} mm</td></tr>"
             f"<tr><td>stage targets<br>(first vertex)</td>{targets}</tr>"
-            "</table>"
+            + (
+                f"<tr><td colspan=4>camera target moved {report.camera_shift_mm:+.2f} mm from "
+                "the least-vignetting s_cam (best focus)</td></tr>"
+                if report.camera_shift_mm
+                else ""
+            )
+            + "</table>"
         )
         if report.violations:
             self.verdict.setText(

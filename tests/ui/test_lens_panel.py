@@ -164,3 +164,53 @@ def test_a_single_lens_bench_starts_without_a_relay(qtbot):
     finally:
         panel.shutdown()
         bench.close()
+
+
+def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
+    panel.focus_rings = panel.spot_rings = 1  # the fewest pupil rings the tracer takes
+    panel.design_file.setCurrentText("retina-final")
+    qtbot.waitUntil(
+        lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
+    )
+    least_vignetting = panel.report
+    camera = panel.design.camera
+    traced = replace(
+        load_design(DESIGN_DIR / "retina-final.toml"), sensor_height_mm=camera.sensor_height_mm
+    )
+    worst_least = max(
+        row["rms_um"]
+        for row in spot_table(
+            focus_facility(traced, camera.focal_mm, camera.f_number, rings=1), rings=1
+        )
+    )
+    assert f"worst {worst_least:.1f} µm" in panel.spots_label.text()
+    assert least_vignetting.camera_shift_mm == 0.0
+
+    panel.camera_placement.setCurrentText("best focus")
+    qtbot.waitUntil(lambda: "camera pupil moved" in panel.spots_label.text(), timeout=60000)
+    model = focus_facility(
+        traced, camera.focal_mm, camera.f_number, rings=1, camera="best", criterion="worst"
+    )
+    worst_best = max(row["rms_um"] for row in spot_table(model, rings=1))
+    print(
+        f"worst spot {worst_least:.1f} -> {worst_best:.1f} um, "
+        f"camera {model.camera_shift_mm:+.2f} mm"
+    )
+    assert worst_best < worst_least - 5.0  # the field edge comes down towards the paper's
+    assert f"worst {worst_best:.1f} µm" in panel.spots_label.text()
+    shift = model.camera_shift_mm
+    assert 5.0 < shift < 30.0  # inside the vignetting limit, towards the collimator's far side
+    assert panel.report.camera_shift_mm == pytest.approx(shift)
+    assert panel.report.stage_targets_mm["camera"] == pytest.approx(
+        least_vignetting.stage_targets_mm["camera"] + shift
+    )
+    # the tracer's pupil, its screen focusing left out (the stage targets are before focusing)
+    assert panel.workbench.design[1].stage_targets_mm["camera"] == pytest.approx(
+        model.length_mm, abs=0.1
+    )
+    assert f"camera target moved {shift:+.2f} mm" in panel.results.text()
+    for role in ("screen", "relay", "collimator"):
+        assert panel.report.stage_targets_mm[role] == least_vignetting.stage_targets_mm[role]
+
+    panel.camera_placement.setCurrentText("least vignetting")  # back: the target returns
+    assert panel.report.stage_targets_mm["camera"] == least_vignetting.stage_targets_mm["camera"]
