@@ -702,6 +702,7 @@ class LensPanel(Panel):
     # -- session and screenshot ------------------------------------------------------------------
 
     def populate(self) -> None:
+        self.camera_placement.setCurrentText("best focus")
         self.design_file.setCurrentText("retina-final")
 
     def session_state(self) -> dict[str, Any]:
