@@ -1,6 +1,6 @@
 """The simulated camera while a stage moves: no grab waits for a rebuild; settled frames exact."""
 
-import time
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -29,33 +29,33 @@ def _open(profile):
     return bench
 
 
-def _grab_times(camera, count=None, while_moving=None):
-    times = []
-    while while_moving.is_moving if while_moving is not None else len(times) < count:
-        start = time.perf_counter()
-        camera.grab()
-        times.append(time.perf_counter() - start)
-    return times
+def test_no_grab_builds_exact_maps_while_a_stage_moves(manual_profile, monkeypatch):
+    import hardware.sim.twin as twin_module
 
-
-def test_grabs_stay_within_a_few_frame_times_while_a_stage_moves(manual_profile):
     bench = _open(manual_profile)
     relay, camera = bench.stages["relay"], bench.camera
-    twin = camera._twin
-    rebuild_start = time.perf_counter()
-    dense_maps(twin.model())
-    rebuild_s = time.perf_counter() - rebuild_start
+    builds = []  # (thread name, state) of every exact map build
+
+    def counting_dense_maps(model):
+        builds.append((threading.current_thread().name, model.state))
+        return dense_maps(model)
+
+    monkeypatch.setattr(twin_module, "dense_maps", counting_dense_maps)
     relay.move_by(MOVE_MM)
-    moving = _grab_times(camera, while_moving=relay)
-    camera.grab()  # the first frame at rest renders with the exact maps of the settled state
-    settled = _grab_times(camera, count=len(moving))  # the same blur, on those cached maps
+    grabs = 0
+    while relay.is_moving:
+        camera.grab()
+        grabs += 1
     frame_s = 1.0 / camera.frame_rate_hz
-    assert len(moving) == pytest.approx(MOVE_MM / relay.speed_mm_s / frame_s, abs=1)
-    # a rebuild per changed state (the old way) would add rebuild_s to every moving grab; the
-    # background build of the settled maps may slow a few grabs (shared cores), never stall one
-    assert 2 * frame_s < rebuild_s
-    assert np.median(moving) < np.median(settled) + 2 * frame_s
-    assert max(moving) < max(settled) + rebuild_s
+    assert grabs == pytest.approx(MOVE_MM / relay.speed_mm_s / frame_s, abs=1)
+    grabbing = threading.current_thread().name
+    # while moving, frames come from the newest exact maps moved to first order: the only exact
+    # build is the settled state's, once, on a background thread (a rebuild per changed state,
+    # the old way, would build on the grabbing thread for every frame)
+    assert [name for name, _ in builds if name == grabbing] == []
+    assert [state for _, state in builds] == [camera._twin.settled_state()]
+    camera.grab()  # at rest: the exact maps of the settled state, already built
+    assert len(builds) == 1
     bench.close()
 
 
