@@ -717,6 +717,7 @@ class LensPanel(Panel):
 
         camera = self.design.camera
         return {
+            "camera_placement": self.camera_placement.currentText(),
             "relay": system(self.design.relay),
             "collimator": system(self.design.collimator),
             "camera": [
@@ -749,6 +750,11 @@ class LensPanel(Panel):
                 f"The session's lens configuration was unreadable ({error}); kept the current one."
             )
             return
+        placement = state.get("camera_placement", self.camera_placement.currentText())
+        if placement in CAMERA_PLACEMENTS:
+            self.camera_placement.blockSignals(True)
+            self.camera_placement.setCurrentText(placement)
+            self.camera_placement.blockSignals(False)
         self.set_design(
             FacilityConfig(systems[0], systems[1], camera, screen_height_mm=self.screen_height_mm)
         )

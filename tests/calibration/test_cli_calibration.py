@@ -214,3 +214,20 @@ def test_drift_refuses_too_few_samples(tmp_path, capsys):
         ["drift", "--calibration", str(tmp_path / "c.json"), "--samples", "2", "--interval-s", "1"]
     )
     assert code == 2 and "at least 3 samples" in capsys.readouterr().err
+
+
+def test_drift_waits_in_real_time_on_hardware_and_in_simulated_time_on_the_twin():
+    import time
+    from types import SimpleNamespace
+
+    from retina_gui.cli.calibration import _bench_wait
+
+    assert _bench_wait(SimpleNamespace(name="lab", camera=object())) is time.sleep
+    bench = load_bench("sim", seed=1)
+    try:
+        wait = _bench_wait(bench)
+        before = bench.probe.read().timestamp
+        wait(3600.0)
+        assert bench.probe.read().timestamp - before == pytest.approx(3600.0, abs=1.0)
+    finally:
+        bench.close()

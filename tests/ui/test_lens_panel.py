@@ -79,8 +79,10 @@ def test_session_state_round_trips(panel, qtbot):
     panel.relay_table.item(0, 1).setText("90")
     other = LensPanel(Workbench())
     qtbot.addWidget(other)
+    panel.camera_placement.setCurrentText("best focus")
     other.restore_session(panel.session_state())
     assert float(other.report.relay.focal_mm) == pytest.approx(90.0)
+    assert other.camera_placement.currentText() == "best focus"
     other.shutdown()
 
 
