@@ -75,6 +75,9 @@ class Section:
         where = f"[{self.where}] " if self.where else ""
         return ProfileError(f"{self.path}: {where}{key}: {problem}")
 
+    def _bad_value(self, key: str, problem: str) -> ProfileError:
+        return self._fail(key, f"{problem}; correct the value in the profile")
+
     def _child(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
@@ -107,12 +110,12 @@ class Section:
             value = float(value)
         if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
             name = kind.__name__ if isinstance(kind, type) else "/".join(k.__name__ for k in kind)
-            raise self._fail(key, f"must be {name}, got {value!r}")
+            raise self._bad_value(key, f"must be {name}, got {value!r}")
         if isinstance(value, float) and not math.isfinite(value):
-            raise self._fail(key, f"must be finite, got {value!r}")
+            raise self._bad_value(key, f"must be finite, got {value!r}")
         problem = check(value) if check else None
         if problem:
-            raise self._fail(key, f"{problem} (got {value!r})")
+            raise self._bad_value(key, f"{problem} (got {value!r})")
         return value
 
     def floats(self, key: str, length: int | None = None, default: Any = REQUIRED) -> tuple:
@@ -125,7 +128,7 @@ class Section:
         )
         if not ok or (length is not None and len(value) != length):
             size = f"{length} " if length is not None else ""
-            raise self._fail(key, f"must be a list of {size}numbers, got {value!r}")
+            raise self._bad_value(key, f"must be a list of {size}numbers, got {value!r}")
         return tuple(float(v) for v in value)
 
     def done(self) -> None:

@@ -164,7 +164,10 @@ def visible_message(window, qtbot):
     ("edit", "expected"),
     [
         (("bit_depth = 8", "bit_depth = 8\nbit_dept = 9"), "[display] unknown key(s) bit_dept"),
-        (("pixel_pitch_mm = 0.0096", "pixel_pitch_mm = -1"), "[display] pixel_pitch_mm: must be"),
+        (
+            ("pixel_pitch_mm = 0.0096", "pixel_pitch_mm = -1"),
+            "[display] pixel_pitch_mm: must be > 0 (got -1.0); correct the value",
+        ),
     ],
 )
 def test_a_malformed_profile_chosen_from_the_menu_is_named_and_the_bench_stays(
