@@ -43,7 +43,10 @@ class ManualStage:
             )
         confirmed = self._operator(self.name, target)
         if confirmed is None:
-            raise OperationCancelledError(f"stage '{self.name}': the operator cancelled the move")
+            raise OperationCancelledError(
+                f"stage '{self.name}': the operator cancelled the move; it stays at "
+                f"{self._position:.2f} mm"
+            )
         low, high = self.limits_mm
         if not low <= float(confirmed) <= high:
             raise SoftLimitError(

@@ -326,6 +326,7 @@ class MainWindow(QMainWindow):
     def shutdown(self) -> None:
         """Stop every panel's work and release the bench (idempotent)."""
         self.status.stop()
+        self.operator_prompt.cancel_pending()
         for panel in self.panels.values():
             panel.shutdown()
         self.tasks.cancel_all()

@@ -64,6 +64,7 @@ class GuiOperatorPrompt(QObject):
         super().__init__(parent)
         self.parent_widget = parent
         self.asker = asker or self._dialog_asker
+        self.open_dialogs: set[StagePromptDialog] = set()
         self._ask.connect(self._on_ask)
 
     def __call__(self, stage: str, target_mm: float) -> float | None:
@@ -104,6 +105,13 @@ class GuiOperatorPrompt(QObject):
         self, stage: str, target_mm: float, deliver: Callable[[float | None], None]
     ) -> None:
         dialog = StagePromptDialog(stage, target_mm, self.parent_widget)
+        self.open_dialogs.add(dialog)
+        dialog.finished.connect(lambda _code: self.open_dialogs.discard(dialog))
         dialog.finished.connect(lambda _code: deliver(dialog.answer()))
         dialog.finished.connect(dialog.deleteLater)
         dialog.open()
+
+    def cancel_pending(self) -> None:
+        """Answer every open prompt with Cancel (at shutdown: no worker waits for an operator)."""
+        for dialog in list(self.open_dialogs):
+            dialog.reject()

@@ -144,7 +144,24 @@ def test_move_all_asks_the_operator_for_a_manual_stage(manual_relay_window, qtbo
         assert panel.banner.text == ""
     else:
         assert bench.stages["relay"].position_mm == relay_before
-        assert "move relay: stage 'relay': the operator cancelled the move" in panel.banner.text
+        assert (
+            f"move relay: stage 'relay': the operator cancelled the move; it stays at "
+            f"{relay_before:.2f} mm" in panel.banner.text
+        )
+
+
+def test_closing_the_window_answers_an_open_prompt_so_nothing_hangs(manual_relay_window, qtbot):
+    window = manual_relay_window
+    panel = window.show_panel("alignment")
+    bench = window.workbench.bench
+    relay_before = bench.stages["relay"].position_mm
+    panel.origin.setValue(panel.origin.value() + 1.0)
+    panel.move_to_target("relay")
+    dialog = open_prompt(window, qtbot)
+    window.shutdown()  # the worker waiting for the operator is released by a Cancel
+    assert not dialog.isVisible() and not window.operator_prompt.open_dialogs
+    assert panel.tasks.pool.activeThreadCount() == 0
+    assert bench.stages["relay"].position_mm == relay_before
 
 
 def visible_message(window, qtbot):
