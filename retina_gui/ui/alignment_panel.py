@@ -43,6 +43,7 @@ from retina_gui.core.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
 from retina_gui.core.display_patterns import dots, render_pattern
 from retina_gui.core.facility_design import DesignReport, FacilityConfig, evaluate
+from retina_gui.ui.error_reporting import user_message
 from retina_gui.ui.lens_panel import bench_config
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.widgets import spin_box
@@ -375,7 +376,17 @@ class AlignmentPanel(Panel):
                 image.data, grid, screen, camera.intrinsics, saturation_dn(image.bit_depth)
             )
 
-        self.tasks.submit("alignment measurement", run, self.show_measurement, key="measure")
+        self.tasks.submit(
+            "alignment measurement", run, self.show_measurement, self.measurement_failed, "measure"
+        )
+
+    def measurement_failed(self, error: Exception) -> None:
+        """A failed measurement also ends continuous measuring (a lost camera would repeat it)."""
+        text = f"alignment measurement: {user_message(error)}"
+        if self.continuous.isChecked():
+            self.continuous.setChecked(False)
+            text += ". Continuous measuring stopped: fix the cause, then tick continuous again."
+        self.banner.show_message(text)
 
     def _set_continuous(self, on: bool) -> None:
         if on:

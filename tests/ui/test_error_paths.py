@@ -89,6 +89,23 @@ def test_a_target_past_a_soft_limit_names_stage_limit_and_fix_and_moves_nothing(
     assert stage_positions(bench) == before
 
 
+def test_a_camera_lost_during_continuous_alignment_stops_measuring_with_the_fix(window, qtbot):
+    panel = window.show_panel("alignment")
+    camera = window.workbench.bench.camera
+    panel.auto_exposure.setChecked(False)
+    camera.disconnect()
+    panel.continuous.setChecked(True)
+    qtbot.waitUntil(lambda: panel.banner.text != "", timeout=10000)
+    assert panel.banner.text.startswith("alignment measurement: camera")
+    assert "reconnect it and retry" in panel.banner.text
+    assert "Continuous measuring stopped" in panel.banner.text
+    assert not panel.continuous.isChecked() and not panel.repeat.isActive()
+    camera.reconnect()
+    before = panel.measurement
+    panel.measure()
+    qtbot.waitUntil(lambda: panel.measurement is not before, timeout=20000)
+
+
 @pytest.fixture
 def manual_relay_window(qtbot, tmp_path):
     from hardware.config import resource_file
