@@ -285,3 +285,17 @@ def test_a_malformed_calibration_file_is_reported_readably(window, tmp_path, con
     panel.load_calibration(path)
     assert expected in panel.banner.text and "Traceback" not in panel.banner.text
     assert panel.calibration_path is None and window.workbench.calibration is None
+
+
+def test_a_malformed_camera_intrinsics_file_is_reported_on_its_page(window, tmp_path):
+    panel = window.show_panel("calibration")
+    page = panel.page("intrinsics")
+    path = tmp_path / "camera.yaml"
+    path.write_text("%YAML:1.0\n---\ncamera_matrix: [1, 2\n")
+    page.opencv.setChecked(True)
+    page.path.setText(str(path))
+    assert page.message.text() == (
+        f"{path} is not an OpenCV FileStorage file (YAML, XML or JSON): its syntax is broken; "
+        "export it again from the camera calibration"
+    )
+    assert not page.isComplete() and not page.validatePage()

@@ -14,12 +14,18 @@ from retina_gui.core.errors import RetinaError
 def load_opencv_intrinsics(path: str | Path) -> CameraIntrinsics:
     """camera_matrix, distortion_coefficients, image_width and image_height of an OpenCV file."""
     path = Path(path)
+    not_storage = f"{path} is not an OpenCV FileStorage file (YAML, XML or JSON)"
     if not path.is_file():
         raise RetinaError(f"camera calibration file {path} does not exist")
-    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:  # OpenCV's parser reports a syntax error as cv2.error (SystemError from the binding)
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as error:
+        raise RetinaError(
+            f"{not_storage}: its syntax is broken; export it again from the camera calibration"
+        ) from error
     try:
         if not storage.isOpened():
-            raise RetinaError(f"{path} is not an OpenCV FileStorage file (YAML, XML or JSON)")
+            raise RetinaError(not_storage)
         matrix = storage.getNode("camera_matrix").mat()
         dist = storage.getNode("distortion_coefficients").mat()
         width = storage.getNode("image_width").real()
