@@ -3,10 +3,23 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from hardware.base import CameraIntrinsics
+from hardware.config import RESOURCES
+
+
+def drifting_sim_profile(directory: Path) -> Path:
+    """The `sim` profile with a 1.5 deg C daily temperature cycle and a manual clock."""
+    profile = (RESOURCES / "benches" / "sim.toml").read_text()
+    profile = profile.replace(
+        "celsius = 22.0\n", "celsius = 22.0\ndrift_amplitude_c = 1.5\ndrift_period_s = 86400.0\n"
+    ).replace('clock = "realtime"', 'clock = "manual"')
+    path = directory / "sim-drift.toml"
+    path.write_text(profile)
+    return path
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.intrinsics import save_opencv_intrinsics
 from retina_gui.core.calibration.projection import ScreenCamera
 
-from .synthetic import SyntheticFacility, camera_25mm, grid_los
+from .synthetic import SyntheticFacility, camera_25mm, drifting_sim_profile, grid_los
 
 pytestmark = pytest.mark.slow
 
@@ -153,16 +153,10 @@ def test_validate_refuses_too_few_points(tmp_path, capsys):
 
 
 def test_drift_recovers_the_thermal_slope_of_a_drifting_sim_bench(tmp_path, capsys):
-    from hardware.config import RESOURCES
     from hardware.sim import truth
     from retina_gui.core.calibration.pipeline import calibrate_bench
 
-    profile = (RESOURCES / "benches" / "sim.toml").read_text()
-    profile = profile.replace(
-        "celsius = 22.0\n", "celsius = 22.0\ndrift_amplitude_c = 1.5\ndrift_period_s = 86400.0\n"
-    ).replace('clock = "realtime"', 'clock = "manual"')
-    path = tmp_path / "sim-drift.toml"
-    path.write_text(profile)
+    path = drifting_sim_profile(tmp_path)
     bench = load_bench(str(path), seed=8)
     try:
         calib = calibrate_bench(bench, profile=str(path), seed=8).calibration.save(

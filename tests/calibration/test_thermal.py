@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
-from hardware.config import RESOURCES
 from hardware.profile import load_bench
 from hardware.sim import sim_clock, truth
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.thermal import fit_drift, monitor_drift
 from retina_gui.core.errors import RetinaError
+
+from .synthetic import drifting_sim_profile
 
 pytestmark = pytest.mark.slow
 
@@ -17,13 +18,7 @@ HOUR_S = 3600.0
 
 @pytest.fixture
 def drifting_bench(tmp_path):
-    profile = (RESOURCES / "benches" / "sim.toml").read_text()
-    profile = profile.replace(
-        "celsius = 22.0\n", "celsius = 22.0\ndrift_amplitude_c = 1.5\ndrift_period_s = 86400.0\n"
-    ).replace('clock = "realtime"', 'clock = "manual"')
-    path = tmp_path / "sim-drift.toml"
-    path.write_text(profile)
-    bench = load_bench(str(path), seed=8)
+    bench = load_bench(str(drifting_sim_profile(tmp_path)), seed=8)
     yield bench
     bench.close()
 
