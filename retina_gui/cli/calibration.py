@@ -6,6 +6,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -79,8 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _calibrate(args: argparse.Namespace) -> dict:
     intrinsics = load_opencv_intrinsics(args.intrinsics) if args.intrinsics else None
-    bench = load_bench(args.bench, seed=args.seed)
-    try:
+    with closing(load_bench(args.bench, seed=args.seed)) as bench:
         run = calibrate_bench(
             bench,
             profile=args.bench,
@@ -92,8 +92,6 @@ def _calibrate(args: argparse.Namespace) -> dict:
             session_dir=args.session,
             save_frames=args.save_frames,
         )
-    finally:
-        bench.close()
     path = run.calibration.save(args.out)
     stats = run.calibration.statistics
     result = {key: stats[key] for key in ("points", "degree", "residual_arcsec", "residual_px")}
@@ -120,8 +118,7 @@ def _calibrate(args: argparse.Namespace) -> dict:
 
 def _validate(args: argparse.Namespace) -> dict:
     calibration = load_calibration(args.calibration)
-    bench = load_bench(args.bench, seed=args.seed)
-    try:
+    with closing(load_bench(args.bench, seed=args.seed)) as bench:
         run = validate_bench(
             bench,
             calibration,
@@ -130,8 +127,6 @@ def _validate(args: argparse.Namespace) -> dict:
             session_dir=args.session,
             save_frames=args.save_frames,
         )
-    finally:
-        bench.close()
     result = dict(run.statistics)
     if args.report:
         intended = calibration.screen.los(run.targets_px)
@@ -160,8 +155,12 @@ def _drift(args: argparse.Namespace) -> dict:
     if args.samples < 3:
         raise RetinaError(f"--samples {args.samples}: a drift fit needs at least 3 samples")
     calibration = load_calibration(args.calibration)
-    bench = load_bench(args.bench, seed=args.seed)
-    try:
+    calibration_temperature_c = calibration.metadata.get("temperature_c")
+    if calibration_temperature_c is None:
+        raise RetinaError(
+            f"{args.calibration} records no temperature_c: recalibrate with `retina calibrate`"
+        )
+    with closing(load_bench(args.bench, seed=args.seed)) as bench:
         samples = monitor_drift(
             bench,
             calibration,
@@ -170,13 +169,6 @@ def _drift(args: argparse.Namespace) -> dict:
             wait=_bench_wait(bench),
             mode=args.mode,
             n_points=args.points,
-        )
-    finally:
-        bench.close()
-    calibration_temperature_c = calibration.metadata.get("temperature_c")
-    if calibration_temperature_c is None:
-        raise RetinaError(
-            f"{args.calibration} records no temperature_c: recalibrate with `retina calibrate`"
         )
     fit = fit_drift(samples, float(calibration_temperature_c))
     result = {

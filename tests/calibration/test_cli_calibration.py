@@ -225,3 +225,23 @@ def test_drift_waits_in_real_time_on_hardware_and_in_simulated_time_on_the_twin(
         assert bench.probe.read().timestamp - before == pytest.approx(3600.0, abs=1.0)
     finally:
         bench.close()
+
+
+def test_drift_refuses_a_calibration_without_temperature_before_opening_the_bench(
+    tmp_path, capsys, monkeypatch
+):
+    import retina_gui.cli.calibration as cli_calibration
+
+    los = grid_los(20)
+    model, _ = fit_error_model(los, SyntheticFacility().forward(los), degree=3)
+    calib = Calibration(ScreenCamera(1920, 1200, -5661.0), camera_25mm(), model).save(
+        tmp_path / "c.json"
+    )
+    opened = []
+    monkeypatch.setattr(cli_calibration, "load_bench", lambda *a, **k: opened.append(a))
+    code = main(
+        ["drift", "--bench", "sim", "--calibration", str(calib), "--samples", "3"]
+        + ["--interval-s", "60"]
+    )
+    assert code == 2 and "records no temperature_c" in capsys.readouterr().err
+    assert opened == []  # refused before any monitoring started
