@@ -38,6 +38,27 @@ def sim_bench():
     bench.close()
 
 
+@pytest.fixture
+def shown_panel(qtbot, sim_bench):
+    """Build a panel class on the seed-1 sim bench, shown at a working size; shut down after."""
+    from retina_gui.ui.workbench import Workbench
+
+    panels = []
+
+    def build(panel_class):
+        panel = panel_class(Workbench(sim_bench, "sim", 1))
+        qtbot.addWidget(panel)
+        panel.resize(1300, 850)
+        panel.show()
+        qtbot.waitExposed(panel)
+        panels.append(panel)
+        return panel
+
+    yield build
+    for panel in panels:
+        panel.shutdown()
+
+
 def runqueue_wait_s(thread_id: int) -> float:
     """Seconds the thread has waited for a CPU so far (0 where the kernel does not say)."""
     try:

@@ -19,14 +19,8 @@ SUBPIXEL_P99_ARCSEC = 6.0  # section 5.3 gives 8 arcsec; the simulated bench doe
 
 
 @pytest.fixture
-def panel(qtbot, sim_bench):
-    panel = CalibrationPanel(Workbench(sim_bench, "sim", 1))
-    qtbot.addWidget(panel)
-    panel.resize(1300, 850)
-    panel.show()
-    qtbot.waitExposed(panel)
-    yield panel
-    panel.shutdown()
+def panel(shown_panel):
+    return shown_panel(CalibrationPanel)
 
 
 def captured(session: Path) -> int:

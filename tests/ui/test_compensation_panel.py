@@ -23,14 +23,8 @@ def calibration():
 
 
 @pytest.fixture
-def panel(qtbot, sim_bench):
-    panel = CompensationPanel(Workbench(sim_bench, "sim", 1))
-    qtbot.addWidget(panel)
-    panel.resize(1300, 850)
-    panel.show()
-    qtbot.waitExposed(panel)
-    yield panel
-    panel.shutdown()
+def panel(shown_panel):
+    return shown_panel(CompensationPanel)
 
 
 def run(panel, qtbot):
