@@ -6,11 +6,22 @@ import pytest
 
 from hardware.base import OperationCancelledError
 from retina_gui.core.design.catalog import load_catalog
+from retina_gui.core.design.facility import (
+    FacilityDesign,
+    LensGroup,
+    build_facility,
+    camera_range_mm,
+    group_surfaces,
+    minimum_gaps_mm,
+    spot_table,
+)
 from retina_gui.core.design.search import (
+    RIM_CLEARANCE_MM,
     SearchSpace,
     design_search,
     group_options,
     spot_costs,
+    with_clear_gaps,
 )
 from retina_gui.core.errors import RetinaError
 
@@ -38,8 +49,8 @@ def test_tiny_search_improves_on_what_it_traced():
     result = design_search(TINY, progress=lambda done, total: calls.append((done, total)))
     assert calls and calls[-1][0] == calls[-1][1]
     assert result.best.feasible and len(result.best.relay.parts) == 2
-    traced = [c.worst_rms_um for c in result.ranked]
-    assert result.best.worst_rms_um <= min(traced) * (1 + TINY.prefer_within)
+    refined = [c.worst_rms_um for c in result.ranked if c.screen_shifts_mm]
+    assert result.best.worst_rms_um <= min(refined) * (1 + TINY.prefer_within)
     assert result.best.worst_rms_um < 100
     design = result.design()
     assert design.notes["worst_rms_um"] == pytest.approx(result.best.worst_rms_um, abs=1e-3)
@@ -92,10 +103,50 @@ def test_refinement_fits_the_camera_inside_the_vignetting_limit():
     assert refined, "the refinement moved no camera"
     best = refined[0]
     catalog = load_catalog()
-    fixed = spot_costs(best.relay, best.collimator, catalog, TINY)
-    moved = spot_costs(best.relay, best.collimator, catalog, TINY, best.camera_shifts_mm)
-    assert moved.max() <= fixed.max() + 1e-9
+    low_high = [camera_range_mm(best_design(best), f, TINY.fnum) for f in TINY.objectives_mm]
+    for shift, (low, high) in zip(best.camera_shifts_mm, low_high, strict=True):
+        assert low - 1e-9 <= shift <= high + 1e-9
+    moved = spot_costs(
+        best.relay, best.collimator, catalog, TINY, best.camera_shifts_mm, best.screen_shifts_mm
+    )
     assert best.worst_rms_um == pytest.approx(moved.max(), rel=1e-9)
     assert result.design().notes["camera_shifts_mm"] == [
         round(v, 3) for v in result.best.camera_shifts_mm
     ]
+
+
+def test_a_refined_cost_is_the_facility_spot_table():
+    result = design_search(TINY)
+    best = result.best
+    assert len(best.screen_shifts_mm) == len(TINY.objectives_mm)
+    for number, objective in enumerate(TINY.objectives_mm):
+        model = build_facility(
+            best_design(best),
+            objective,
+            TINY.fnum,
+            None,
+            best.screen_shifts_mm[number],
+            best.camera_shifts_mm[number],
+        )
+        rows = spot_table(model, TINY.screen_mm, rings=TINY.rings)
+        table = [row["rms_um"] for row in rows]
+        costs = best.rms_um[number * len(TINY.screen_mm) : (number + 1) * len(TINY.screen_mm)]
+        assert costs == pytest.approx(table, rel=1e-9)
+
+
+def test_search_keeps_lens_rims_apart():
+    catalog = load_catalog()
+    concave_after_convex = LensGroup(("AC508-100-A", "LC1093-A"), (0.0,))
+    least = minimum_gaps_mm(concave_after_convex, catalog, 0.0)[0]
+    assert least > 3  # the concave face's sag, minus the doublet's rear sag, at the rim
+    assert with_clear_gaps(concave_after_convex, 2.0, catalog).gaps_mm[0] == pytest.approx(
+        least + RIM_CLEARANCE_MM
+    )
+    with pytest.raises(RetinaError, match="would touch inside their clear aperture"):
+        group_surfaces(LensGroup(("AC508-100-A", "LC1093-A"), (least / 2,)), catalog)
+    convex_pair = LensGroup(("AC508-100-A:R", "AC508-100-A"), (0.0,))
+    assert minimum_gaps_mm(convex_pair, catalog, 0.0) == (0.0,)
+
+
+def best_design(candidate) -> FacilityDesign:
+    return FacilityDesign("candidate", candidate.relay, candidate.collimator)

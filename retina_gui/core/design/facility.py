@@ -143,21 +143,52 @@ IDEAL_PREFIX = "IDEAL:"  # a part "IDEAL:86.8" is an ideal lens of 86.8 mm, 1 in
 IDEAL_SEMI_DIAMETER_MM = 25.4
 
 
+def _part_surfaces(part: str, catalog: LensCatalog, z_mm: float) -> list[Surface]:
+    if part.upper().startswith(IDEAL_PREFIX):
+        try:
+            focal = float(part[len(IDEAL_PREFIX) :])
+        except ValueError:
+            raise RetinaError(f"ideal lens {part!r} must read IDEAL:<focal mm>") from None
+        return [Surface(z_mm, 0.0, IDEAL_SEMI_DIAMETER_MM, "", focal, (), part)]
+    return stack([catalog.get(part)], [], z_mm)
+
+
+def _sag_mm(surface: Surface, r_mm: NDArray[np.float64]) -> NDArray[np.float64]:
+    c = surface.curvature
+    return c * r_mm**2 / (1 + np.sqrt(np.clip(1 - (c * r_mm) ** 2, 0.0, None)))
+
+
+def minimum_gaps_mm(
+    group: LensGroup, catalog: LensCatalog, clearance_mm: float = 0.0
+) -> tuple[float, ...]:
+    """The smallest vertex-to-vertex air gaps that leave `clearance_mm` of air between each pair
+    of neighbouring lenses across their common clear aperture (curved faces can meet at the rim
+    before their vertices do)."""
+    lenses = [_part_surfaces(part, catalog, 0.0) for part in group.parts]
+    gaps = []
+    for front, back in zip(lenses, lenses[1:], strict=False):
+        last, first = front[-1], back[0]
+        r = np.linspace(0.0, min(last.semi_diameter_mm, first.semi_diameter_mm), 65)
+        gaps.append(clearance_mm + float(np.max(_sag_mm(last, r) - _sag_mm(first, r))))
+    return tuple(gaps)
+
+
 def group_surfaces(group: LensGroup, catalog: LensCatalog, z_mm: float = 0.0) -> list[Surface]:
-    """Surfaces of a lens group whose first vertex sits at `z_mm` (ideal parts included)."""
+    """Surfaces of a lens group whose first vertex sits at `z_mm` (ideal parts included); lenses
+    whose faces would cut into each other at these gaps are an error."""
+    for number, (gap, least) in enumerate(
+        zip(group.gaps_mm, minimum_gaps_mm(group, catalog), strict=True)
+    ):
+        if gap < least - 1e-9:
+            raise RetinaError(
+                f"lenses {group.parts[number]} and {group.parts[number + 1]} would touch inside "
+                f"their clear aperture at a {gap:g} mm gap: make it at least {least:.3f} mm"
+            )
     surfaces, z = [], z_mm
     for number, part in enumerate(group.parts):
-        if part.upper().startswith(IDEAL_PREFIX):
-            try:
-                focal = float(part[len(IDEAL_PREFIX) :])
-            except ValueError:
-                raise RetinaError(f"ideal lens {part!r} must read IDEAL:<focal mm>") from None
-            surfaces.append(Surface(z, 0.0, IDEAL_SEMI_DIAMETER_MM, "", focal, (), part))
-        else:
-            lens = catalog.get(part)
-            surfaces += stack([lens], [], z)
-            z += lens.length_mm
-        z += group.gaps_mm[number] if number < len(group.gaps_mm) else 0.0
+        found = _part_surfaces(part, catalog, z)
+        surfaces += found
+        z = found[-1].z_mm + (group.gaps_mm[number] if number < len(group.gaps_mm) else 0.0)
     return surfaces
 
 

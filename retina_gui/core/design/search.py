@@ -8,16 +8,18 @@ each lens either way round. The search runs in three stages:
 2. pairing: the best-screened groups are paired, pairs whose equivalent focal lengths (f_r, f_c)
    fall outside the feasible region (feasibility map: rail, minimum gaps, vignetting over the
    FoV range) are dropped, and the rest are traced together;
-3. refinement: the air gaps of the best pairs (and, with `fit_camera`, each objective's camera
-   pupil distance) are fitted by scipy.optimize.least_squares on the RMS spots of every field and
-   objective; the winner is the lowest worst-case RMS, preferring longer focal lengths among
-   designs within `prefer_within` of it.
+3. refinement: the air gaps of the best pairs (never below the rim clearance), each objective's
+   screen focus and, with `fit_camera`, its camera pupil distance are fitted by
+   scipy.optimize.least_squares on the RMS spots of every field and objective; the winner is the
+   lowest worst-case RMS, preferring longer focal lengths among designs within `prefer_within`.
 
-Spot costs are polychromatic RMS radii (the spot table's) on a detector refocused in closed form
-(analysis.best_focus_z), a cheap stand-in for focusing the screen stage; a vignetted ray costs
-its share of FAILED_RMS_UM, so a fitted camera stays inside the vignetting limit. Work items are
-independent, so they run in-process (with a progress callback and a cancel flag) or on a Dask
-distributed cluster given its scheduler address.
+Spot costs are polychromatic RMS radii (the spot table's). Screening and pairing refocus the
+detector in closed form (analysis.best_focus_z), a cheap stand-in for focusing the screen stage;
+the refinement focuses the screen with the detector at the camera's focus, as the spot table
+does, so a refined candidate's cost is its table. A vignetted ray costs its share of
+FAILED_RMS_UM, so a fitted camera stays inside the vignetting limit. Work items are independent,
+so they run in-process (with a progress callback and a cancel flag) or on a Dask distributed
+cluster given its scheduler address.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, minimize_scalar
 
 from hardware.base import OperationCancelledError
 from retina_gui.core.design.analysis import ObjectSpec, best_focus_z, trace_bundle
@@ -42,6 +44,7 @@ from retina_gui.core.design.facility import (
     camera_range_mm,
     group_equivalent,
     group_surfaces,
+    minimum_gaps_mm,
 )
 from retina_gui.core.design.tracer import hexapolar
 from retina_gui.core.errors import RetinaError
@@ -55,6 +58,8 @@ from retina_gui.core.feasibility import (
 
 FAILED_RMS_UM = 5000.0  # cost of a placement that cannot be traced (overlap, all rays lost)
 RMS_SCALE_UM = 20.0  # scale of the gap-refinement residuals
+RIM_CLEARANCE_MM = 0.5  # air the search leaves between neighbouring lenses (mounting)
+FOCUS_RANGE_MM = 20.0  # screen focus travel the refinement may use, either way
 
 
 @dataclass(frozen=True)
@@ -99,6 +104,7 @@ class Candidate:
     collimator_focal_mm: float = math.nan
     feasible: bool = True
     camera_shifts_mm: tuple[float, ...] = ()  # per objective, from the least-vignetting distance
+    screen_shifts_mm: tuple[float, ...] = ()  # per objective, the screen focus (refined only)
 
     @property
     def worst_rms_um(self) -> float:
@@ -107,6 +113,9 @@ class Candidate:
 
 @dataclass
 class SearchResult:
+    """The chosen design; `ranked` lists the refined candidates (best first, costs from the spot
+    table) and then the traced pairs (best first, closed-form refocus)."""
+
     best: Candidate
     ranked: list[Candidate]
     evaluated: int
@@ -119,6 +128,7 @@ class SearchResult:
             "relay_focal_mm": round(best.relay_focal_mm, 3),
             "collimator_focal_mm": round(best.collimator_focal_mm, 3),
             "camera_shifts_mm": [round(v, 3) for v in best.camera_shifts_mm],
+            "screen_shifts_mm": [round(v, 3) for v in best.screen_shifts_mm],
             **self.notes,
         }
         return FacilityDesign(name, best.relay, best.collimator, description, notes=notes)
@@ -140,24 +150,35 @@ def with_gaps(group: LensGroup, gap_mm: float | Sequence[float]) -> LensGroup:
     return replace(group, gaps_mm=tuple(float(g) for g in gaps))
 
 
+def with_clear_gaps(group: LensGroup, gap_mm: float, catalog: LensCatalog) -> LensGroup:
+    """`group` with every air gap `gap_mm`, or wider where the rims need RIM_CLEARANCE_MM."""
+    least = minimum_gaps_mm(with_gaps(group, 0.0), catalog, RIM_CLEARANCE_MM)
+    return with_gaps(group, [max(gap_mm, g) for g in least])
+
+
 def spot_costs(
     relay: LensGroup,
     collimator: LensGroup,
     catalog: LensCatalog,
     space: SearchSpace,
     camera_shifts_mm: Sequence[float] | None = None,
+    screen_shifts_mm: Sequence[float] | None = None,
 ) -> np.ndarray:
-    """Polychromatic RMS spot radii (um) at the refocused detector, (objectives x fields), with
-    each objective's camera moved `camera_shifts_mm` from its least-vignetting distance."""
+    """Polychromatic RMS spot radii (um), (objectives x fields), with each objective's camera
+    moved `camera_shifts_mm` from its least-vignetting distance: on the detector at the camera's
+    focus with the screen focused by `screen_shifts_mm` (the spot table), or without them on the
+    detector refocused in closed form."""
     design = FacilityDesign("candidate", relay, collimator)
     pupil = hexapolar(space.rings)
-    shifts = camera_shifts_mm if camera_shifts_mm is not None else [0.0] * len(space.objectives_mm)
+    count = len(space.objectives_mm)
+    cameras = camera_shifts_mm if camera_shifts_mm is not None else [0.0] * count
+    screens = screen_shifts_mm if screen_shifts_mm is not None else [None] * count
     costs = []
-    for objective, camera_shift in zip(space.objectives_mm, shifts, strict=True):
+    for objective, camera, screen in zip(space.objectives_mm, cameras, screens, strict=True):
         try:
-            model = build_facility(design, objective, space.fnum, catalog, 0.0, camera_shift)
+            model = build_facility(design, objective, space.fnum, catalog, screen or 0.0, camera)
             rays, shape = trace_bundle(model.system, ObjectSpec(space.screen_mm, 0.0), pupil)
-            z = best_focus_z(rays, shape)
+            z = best_focus_z(rays, shape) if screen is None else model.detector_z_mm
             xy = rays.at_z(z).reshape(shape[0], -1, 2)
             valid = rays.valid.reshape(shape[0], -1)
             count = np.maximum(valid.sum(axis=1), 1)
@@ -174,12 +195,12 @@ def spot_costs(
 
 
 def _evaluate(task: tuple) -> Candidate:
-    """One work item: trace a pair as it is ('pair') or fit its gaps ('refine')."""
+    """One work item: trace a pair as it is ('pair') or fit its placement ('refine')."""
     kind, relay, collimator, catalog, space = task
-    shifts = (0.0,) * len(space.objectives_mm)
+    cameras, screens = (0.0,) * len(space.objectives_mm), None
     if kind == "refine":
-        relay, collimator, shifts = refine_gaps(relay, collimator, catalog, space)
-    costs = spot_costs(relay, collimator, catalog, space, shifts).ravel()
+        relay, collimator, screens, cameras = refine_placement(relay, collimator, catalog, space)
+    costs = spot_costs(relay, collimator, catalog, space, cameras, screens).ravel()
     f_r = float(group_equivalent(relay, catalog).focal_mm)
     f_c = float(group_equivalent(collimator, catalog).focal_mm)
     return Candidate(
@@ -189,7 +210,8 @@ def _evaluate(task: tuple) -> Candidate:
         f_r,
         f_c,
         is_feasible(relay, collimator, catalog, space.limits),
-        tuple(float(v) for v in shifts),
+        tuple(float(v) for v in cameras),
+        tuple(float(v) for v in screens or ()),
     )
 
 
@@ -209,20 +231,24 @@ def is_feasible(
     return not bool(np.any(found.violations.classes() != DesignClass.FEASIBLE))
 
 
-def refine_gaps(
+def refine_placement(
     relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
-) -> tuple[LensGroup, LensGroup, tuple[float, ...]]:
-    """Air gaps (bounded by `space.gap_bounds_mm`) and, with `space.fit_camera`, the camera shift
-    per objective (inside the starting placement's camera_range_mm) minimising the RMS spots:
-    least squares on the RMS radii from two starts (as given, mid-range), then a polish of the
-    better fit on the squared radii (the sum of RMS^4 leans on the worst spots, towards the
-    minimax the search ranks by)."""
-    n_r, n_c = len(relay.gaps_mm), len(collimator.gaps_mm)
-    n_cam = len(space.objectives_mm) if space.fit_camera else 0
-    if n_r + n_c + n_cam == 0:
-        return relay, collimator, ()
-    low = [space.gap_bounds_mm[0]] * (n_r + n_c)
-    high = [space.gap_bounds_mm[1]] * (n_r + n_c)
+) -> tuple[LensGroup, LensGroup, tuple[float, ...], tuple[float, ...]]:
+    """Air gaps (inside `space.gap_bounds_mm`, never below the rim clearance), each objective's
+    screen focus and, with `space.fit_camera`, camera shift (inside the starting placement's
+    camera_range_mm) minimising the spot table's RMS radii: a summed focus per objective first,
+    then least squares on the RMS radii from two starts (gaps as given, mid-range), then a
+    polish of the better fit on the squared radii (the sum of RMS^4 leans on the worst spots,
+    towards the minimax the search ranks by). Returns the groups, screen and camera shifts."""
+    n_r, n_c, n_obj = len(relay.gaps_mm), len(collimator.gaps_mm), len(space.objectives_mm)
+    n_gap, n_cam = n_r + n_c, n_obj if space.fit_camera else 0
+    least = [
+        max(space.gap_bounds_mm[0], g)
+        for group in (relay, collimator)
+        for g in minimum_gaps_mm(group, catalog, RIM_CLEARANCE_MM)
+    ]
+    low = [*least, *[-FOCUS_RANGE_MM] * n_obj]
+    high = [*[max(space.gap_bounds_mm[1], g + 1.0) for g in least], *[FOCUS_RANGE_MM] * n_obj]
     if n_cam:
         design = FacilityDesign("candidate", relay, collimator)
         try:
@@ -233,17 +259,39 @@ def refine_gaps(
         low += [min(r[0], -1.0) for r in ranges]
         high += [max(r[1], 1.0) for r in ranges]
     low, high = np.array(low), np.array(high)
-    start = np.clip([*relay.gaps_mm, *collimator.gaps_mm, *[0.0] * n_cam], low, high)
 
-    def split(x: np.ndarray) -> tuple[LensGroup, LensGroup, np.ndarray]:
-        return with_gaps(relay, x[:n_r]), with_gaps(collimator, x[n_r : n_r + n_c]), x[n_r + n_c :]
+    def split(x: np.ndarray) -> tuple[LensGroup, LensGroup, np.ndarray, np.ndarray | None]:
+        cameras = x[n_gap + n_obj :] if n_cam else None
+        return (
+            with_gaps(relay, x[:n_r]),
+            with_gaps(collimator, x[n_r:n_gap]),
+            x[n_gap:][:n_obj],
+            cameras,
+        )
 
     def costs(x: np.ndarray) -> np.ndarray:
-        r, c, shifts = split(x)
-        found = spot_costs(r, c, catalog, space, shifts if n_cam else None).ravel()
+        r, c, screens, cameras = split(x)
+        found = spot_costs(r, c, catalog, space, cameras, screens).ravel()
         if not is_feasible(r, c, catalog, space.limits):
             found = found + FAILED_RMS_UM / 10
         return found / RMS_SCALE_UM
+
+    def focused(gaps: np.ndarray) -> np.ndarray:
+        """`gaps` with each objective's screen focus minimising its summed squared spots."""
+        x = np.concatenate([gaps, np.zeros(n_obj + n_cam)])
+        for k in range(n_obj):
+
+            def summed(shift: float, k: int = k) -> float:
+                x[n_gap + k] = shift
+                return float(np.sum(costs(x).reshape(n_obj, -1)[k] ** 2))
+
+            x[n_gap + k] = minimize_scalar(
+                summed,
+                bounds=(-FOCUS_RANGE_MM, FOCUS_RANGE_MM),
+                method="bounded",
+                options={"xatol": 1e-2},
+            ).x
+        return np.clip(x, low, high)
 
     def fit(residuals, x0: np.ndarray) -> np.ndarray:
         return least_squares(
@@ -252,17 +300,19 @@ def refine_gaps(
             bounds=(low, high),
             diff_step=1e-3,
             max_nfev=space.max_nfev,
-            x_scale=5.0,
+            x_scale=np.r_[[5.0] * n_gap, [0.5] * n_obj, [5.0] * n_cam],
         ).x
 
-    mid_gaps = np.full(n_r + n_c, sum(space.gap_bounds_mm) / 2)
-    fits = [fit(costs, x0) for x0 in (start, np.concatenate([mid_gaps, start[n_r + n_c :]]))]
+    given = np.clip(np.r_[relay.gaps_mm, collimator.gaps_mm], low[:n_gap], high[:n_gap])
+    mid = np.clip(np.full(n_gap, sum(space.gap_bounds_mm) / 2), low[:n_gap], high[:n_gap])
+    fits = [fit(costs, focused(gaps)) for gaps in ((given, mid) if n_gap else (given,))]
     best = min(fits, key=lambda x: float(np.max(costs(x))))
     polished = fit(lambda x: costs(x) ** 2, best)
     if np.max(costs(polished)) < np.max(costs(best)):
         best = polished
-    r, c, shifts = split(best)
-    return r, c, tuple(float(v) for v in shifts)
+    r, c, screens, cameras = split(best)
+    cameras = cameras if cameras is not None else np.zeros(n_obj)
+    return r, c, tuple(float(v) for v in screens), tuple(float(v) for v in cameras)
 
 
 def _run(
@@ -309,11 +359,11 @@ def design_search(
         catalog.get(part)  # unknown parts fail before any work
     gap = space.initial_gap_mm
     relays = [
-        with_gaps(g, gap)
+        with_clear_gaps(g, gap, catalog)
         for g in group_options(space.parts, *space.relay_lenses, space.both_orientations)
     ]
     collimators = [
-        with_gaps(g, gap)
+        with_clear_gaps(g, gap, catalog)
         for g in group_options(space.parts, *space.collimator_lenses, space.both_orientations)
     ]
     ideal_relay = LensGroup((f"IDEAL:{space.nominal_relay_mm}",))
@@ -348,10 +398,12 @@ def design_search(
         len(screen_tasks) + len(pair_tasks) + len(refine_tasks),
         scheduler,
     )
-    ranked = sorted([c for c in refined + paired if c.feasible], key=lambda c: c.worst_rms_um)
-    limit = ranked[0].worst_rms_um * (1 + space.prefer_within)
+    refined = sorted((c for c in refined if c.feasible), key=lambda c: c.worst_rms_um)
+    ranked = refined + paired  # refined costs are spot tables, paired ones closed-form refocus
+    pool = refined or paired
+    limit = pool[0].worst_rms_um * (1 + space.prefer_within)
     best = max(
-        (c for c in ranked if c.worst_rms_um <= limit),
+        (c for c in pool if c.worst_rms_um <= limit),
         key=lambda c: c.relay_focal_mm + c.collimator_focal_mm,
     )
     notes = {
