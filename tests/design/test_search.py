@@ -31,6 +31,7 @@ TINY = SearchSpace(
     collimator_lenses=(2, 2),
     screen_mm=(0.0, 9.6),
     rings=2,
+    refine_rings=3,
     shortlist=2,
     refine=1,
     max_nfev=4,
@@ -107,7 +108,13 @@ def test_refinement_fits_the_camera_inside_the_vignetting_limit():
     for shift, (low, high) in zip(best.camera_shifts_mm, low_high, strict=True):
         assert low - 1e-9 <= shift <= high + 1e-9
     moved = spot_costs(
-        best.relay, best.collimator, catalog, TINY, best.camera_shifts_mm, best.screen_shifts_mm
+        best.relay,
+        best.collimator,
+        catalog,
+        TINY,
+        best.camera_shifts_mm,
+        best.screen_shifts_mm,
+        TINY.refine_rings,
     )
     assert best.worst_rms_um == pytest.approx(moved.max(), rel=1e-9)
     assert result.design().notes["camera_shifts_mm"] == [
@@ -128,7 +135,7 @@ def test_a_refined_cost_is_the_facility_spot_table():
             best.screen_shifts_mm[number],
             best.camera_shifts_mm[number],
         )
-        rows = spot_table(model, TINY.screen_mm, rings=TINY.rings)
+        rows = spot_table(model, TINY.screen_mm, rings=TINY.refine_rings)
         table = [row["rms_um"] for row in rows]
         costs = best.rms_um[number * len(TINY.screen_mm) : (number + 1) * len(TINY.screen_mm)]
         assert costs == pytest.approx(table, rel=1e-9)

@@ -75,7 +75,8 @@ class SearchSpace:
     objectives_mm: tuple[float, ...] = (25.0, 50.0)
     fnum: float = 2.8
     screen_mm: tuple[float, ...] = TABLE_SCREEN_MM
-    rings: int = 3
+    rings: int = 3  # hexapolar pupil rings while screening and pairing
+    refine_rings: int = 8  # and while refining (closer to the spot table's 12)
     nominal_relay_mm: float = 82.8
     nominal_collimator_mm: float = 86.8
     shortlist: int = 8
@@ -163,13 +164,14 @@ def spot_costs(
     space: SearchSpace,
     camera_shifts_mm: Sequence[float] | None = None,
     screen_shifts_mm: Sequence[float] | None = None,
+    rings: int | None = None,
 ) -> np.ndarray:
     """Polychromatic RMS spot radii (um), (objectives x fields), with each objective's camera
     moved `camera_shifts_mm` from its least-vignetting distance: on the detector at the camera's
     focus with the screen focused by `screen_shifts_mm` (the spot table), or without them on the
-    detector refocused in closed form."""
+    detector refocused in closed form. `rings` (default `space.rings`) samples the pupil."""
     design = FacilityDesign("candidate", relay, collimator)
-    pupil = hexapolar(space.rings)
+    pupil = hexapolar(space.rings if rings is None else rings)
     count = len(space.objectives_mm)
     cameras = camera_shifts_mm if camera_shifts_mm is not None else [0.0] * count
     screens = screen_shifts_mm if screen_shifts_mm is not None else [None] * count
@@ -197,10 +199,11 @@ def spot_costs(
 def _evaluate(task: tuple) -> Candidate:
     """One work item: trace a pair as it is ('pair') or fit its placement ('refine')."""
     kind, relay, collimator, catalog, space = task
-    cameras, screens = (0.0,) * len(space.objectives_mm), None
+    cameras, screens, rings = (0.0,) * len(space.objectives_mm), None, space.rings
     if kind == "refine":
         relay, collimator, screens, cameras = refine_placement(relay, collimator, catalog, space)
-    costs = spot_costs(relay, collimator, catalog, space, cameras, screens).ravel()
+        rings = space.refine_rings
+    costs = spot_costs(relay, collimator, catalog, space, cameras, screens, rings).ravel()
     f_r = float(group_equivalent(relay, catalog).focal_mm)
     f_c = float(group_equivalent(collimator, catalog).focal_mm)
     return Candidate(
@@ -271,7 +274,7 @@ def refine_placement(
 
     def costs(x: np.ndarray) -> np.ndarray:
         r, c, screens, cameras = split(x)
-        found = spot_costs(r, c, catalog, space, cameras, screens).ravel()
+        found = spot_costs(r, c, catalog, space, cameras, screens, space.refine_rings).ravel()
         if not is_feasible(r, c, catalog, space.limits):
             found = found + FAILED_RMS_UM / 10
         return found / RMS_SCALE_UM
