@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import threading
 import time
 
@@ -123,6 +124,25 @@ def run_spot(args: argparse.Namespace) -> dict:
     return _stack_spot(args) if args.lens else _facility_spot(args)
 
 
+def search_progress(start: float, step: float = 0.05):
+    """A design-search progress callback writing a line to stderr every `step` of the work."""
+    reported = [-1.0]
+
+    def report(done: int, total: int) -> None:
+        fraction = done / max(total, 1)
+        if fraction - reported[0] >= step or done == total:
+            reported[0] = fraction
+            elapsed = time.perf_counter() - start
+            print(
+                f"design-search: {done}/{total} work items ({100 * fraction:.0f} %), "
+                f"{elapsed:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    return report
+
+
 def run_search(args: argparse.Namespace) -> dict:
     parts = tuple(p.strip() for p in args.parts.split(",") if p.strip())
     space = SearchSpace(
@@ -139,6 +159,7 @@ def run_search(args: argparse.Namespace) -> dict:
     result = design_search(
         space,
         load_catalog(args.lens_file or ()),
+        progress=search_progress(start),
         cancel=threading.Event(),
         scheduler=args.scheduler,
     )

@@ -69,23 +69,27 @@ def test_spot_errors_are_clear(capsys):
 
 def test_design_search_command(capsys, tmp_path):
     out_file = tmp_path / "found.toml"
-    out = run_json(
-        capsys,
-        [
-            "design-search",
-            "--parts",
-            "AC508-150-A",
-            "--relay-lenses",
-            "2",
-            "--collimator-lenses",
-            "2",
-            "--shortlist",
-            "3",
-            "--refine",
-            "0",
-            "--out",
-            str(out_file),
-        ],
-    )
+    argv = [
+        "design-search",
+        "--parts",
+        "AC508-150-A",
+        "--relay-lenses",
+        "2",
+        "--collimator-lenses",
+        "2",
+        "--shortlist",
+        "3",
+        "--refine",
+        "0",
+        "--out",
+        str(out_file),
+        "--json",
+    ]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
     assert out_file.read_text().startswith("format_version = 1")
     assert out["worst_rms_um"] > 0 and out["relay"]
+    lines = captured.err.splitlines()
+    total = out["evaluated"]
+    assert lines[-1].startswith(f"design-search: {total}/{total} work items (100 %)")

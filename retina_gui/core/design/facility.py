@@ -333,13 +333,29 @@ def facility_spots(
     )
 
 
+def searched_placement(
+    design: FacilityDesign, objective_mm: float, fnum: float
+) -> tuple[float, float] | None:
+    """The (screen, camera) shifts the design search fitted for this objective and f-number, as
+    its design file records them, or None."""
+    notes = design.notes
+    try:
+        if not math.isclose(float(notes["fnum"]), fnum):
+            return None
+        objectives = [float(f) for f in notes["objectives_mm"]]
+        index = next(i for i, f in enumerate(objectives) if math.isclose(f, objective_mm))
+        return float(notes["screen_shifts_mm"][index]), float(notes["camera_shifts_mm"][index])
+    except (KeyError, TypeError, ValueError, IndexError, StopIteration):
+        return None
+
+
 def focus_facility(
     design: FacilityDesign,
     objective_mm: float,
     fnum: float,
     catalog: LensCatalog | None = None,
     screen_mm: Sequence[float] = TABLE_SCREEN_MM,
-    rings: int = 6,
+    rings: int = 8,
     range_mm: float = 20.0,
     camera: str = "vignetting",
     criterion: str = "sum",
@@ -348,7 +364,8 @@ def focus_facility(
     over `screen_mm` (focusing the screen stage, as an operator does on the bench). With `camera`
     "best" the camera pupil distance is fitted too, inside camera_range_mm and with no traced ray
     vignetted ("vignetting" keeps the least-vignetting distance); with `criterion` "worst" the
-    summed fit is then refined to the smallest worst-field spot (minimax)."""
+    summed fit is then refined to the smallest worst-field spot (minimax). A placement the design
+    search recorded for this camera seeds the fits too; the better result is kept."""
     if camera not in CAMERA_PLACEMENTS:
         raise RetinaError(f"camera placement must be one of {CAMERA_PLACEMENTS}, got {camera!r}")
     if criterion not in FOCUS_CRITERIA:
@@ -377,32 +394,48 @@ def focus_facility(
     def worst(x) -> float:
         return float(np.max(spot_radii(*np.atleast_1d(x))))
 
-    best = minimize_scalar(
+    focus = minimize_scalar(
         summed, bounds=(-range_mm, range_mm), method="bounded", options={"xatol": 1e-3}
-    )
-    x, bounds = np.array([best.x]), [(-range_mm, range_mm)]
+    ).x
+    bounds = [(-range_mm, range_mm)]
     low, high = camera_range_mm(design, objective_mm, fnum, catalog)
-    if camera == "best" and high > low:
+    fit_camera = camera == "best" and high > low
+    if fit_camera:
         bounds.append((low, high))
-        fitted = minimize(
-            summed,
-            [best.x, 0.0],
-            method="Powell",
-            bounds=bounds,
-            options={"xtol": 1e-3, "ftol": 1e-6},
-        )
-        x = fitted.x if fitted.fun < best.fun else np.array([best.x, 0.0])
-    if criterion == "worst":
-        step = np.diag([0.3, 5.0][: len(x)])
-        fitted = minimize(
-            worst,
-            x,
-            method="Nelder-Mead",
-            bounds=bounds,
-            options={"xatol": 1e-3, "fatol": 1e-3, "initial_simplex": [x, *(x + step)]},
-        )
-        if fitted.fun < worst(x):
-            x = fitted.x
+    starts = [np.array([focus, 0.0][: len(bounds)])]
+    seed = searched_placement(design, objective_mm, fnum)
+    if seed is not None:
+        starts.append(np.clip(seed[: len(bounds)], *np.array(bounds).T))
+    cost = worst if criterion == "worst" else summed
+
+    def fitted(x0: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = x0
+        if fit_camera:
+            found = minimize(
+                summed, x0, method="Powell", bounds=bounds, options={"xtol": 1e-3, "ftol": 1e-6}
+            )
+            x = found.x if found.fun < summed(x0) else x0
+        elif len(starts) > 1:  # a seeded screen focus: polish it in one dimension
+            found = minimize_scalar(
+                summed,
+                bounds=(x0[0] - 1.0, x0[0] + 1.0),
+                method="bounded",
+                options={"xatol": 1e-3},
+            )
+            x = np.array([found.x]) if found.fun < summed(x0) else x0
+        if criterion == "worst":
+            step = np.diag([0.3, 5.0][: len(x)])
+            found = minimize(
+                worst,
+                x,
+                method="Nelder-Mead",
+                bounds=bounds,
+                options={"xatol": 1e-3, "fatol": 1e-3, "initial_simplex": [x, *(x + step)]},
+            )
+            x = found.x if found.fun < worst(x) else x
+        return x
+
+    x = min((fitted(start) for start in starts), key=cost)
     return build_facility(design, objective_mm, fnum, catalog, *(float(v) for v in x))
 
 
