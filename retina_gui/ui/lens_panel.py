@@ -12,6 +12,7 @@ only; clearing the part leaves a thin lens of that focal length.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,7 @@ from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
+    FacilityDesign,
     facility_spots,
     focus_facility,
     load_design,
@@ -59,6 +61,7 @@ from retina_gui.core.facility_design import (
 )
 from retina_gui.core.feasibility import INCH_MM
 from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
+from retina_gui.ui.design_search_dialog import DesignSearchDialog
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.widgets import spin_box
 from retina_gui.ui.workbench import Workbench
@@ -75,6 +78,16 @@ RAY_PEN = pg.mkPen((255, 140, 0), width=1.5)  # the paper's orange extremal rays
 # camera placement choice -> focus_facility(camera=..., criterion=...)
 CAMERA_PLACEMENTS = {"least vignetting": ("vignetting", "sum"), "best focus": ("best", "worst")}
 PRESCRIPTION_TIP = "from the catalogue prescription (587.6 nm); clear the part for a thin lens"
+GAP_TOLERANCE_MM = 1e-3  # the lens tables show gaps to 6 significant digits
+
+
+def same_groups(kept: FacilityDesign, traced: FacilityDesign) -> bool:
+    """Both designs have the same parts and (to the tables' precision) the same air gaps."""
+    return all(
+        a.parts == b.parts
+        and bool(np.allclose(a.gaps_mm, b.gaps_mm, rtol=0.0, atol=GAP_TOLERANCE_MM))
+        for a, b in ((kept.relay, traced.relay), (kept.collimator, traced.collimator))
+    )
 
 
 def camera_from_preset(name: str) -> CameraSpec:
@@ -197,6 +210,8 @@ class LensPanel(Panel):
         self.spot_rings = 12
         self.catalog = None
         self.screen_height_mm = SCREEN_HEIGHT_MM
+        self.kept_design: FacilityDesign | None = None  # the design file or search result shown
+        self.search_dialog: DesignSearchDialog | None = None
         self._updating = False
 
         self.relay_table = LensTable()
@@ -228,6 +243,9 @@ class LensPanel(Panel):
         design_row = QHBoxLayout()
         design_row.addWidget(QLabel("design file"))
         design_row.addWidget(self.design_file, 1)
+        self.search_button = QPushButton("Design search…")
+        self.search_button.clicked.connect(self.open_design_search)
+        design_row.addWidget(self.search_button)
         systems_layout.addLayout(design_row)
 
         self.camera_preset = QComboBox()
@@ -433,16 +451,44 @@ class LensPanel(Panel):
         if name == NO_DESIGN:
             return
         try:
-            traced = load_design(DESIGN_DIR / f"{name}.toml")
-            config = config_from_design(traced, self.camera(), self.catalog)
+            design = load_design(DESIGN_DIR / f"{name}.toml")
         except (ValueError, OSError) as error:
             self.banner.show_error(error)
             return
+        self.use_design(design)
+
+    def use_design(self, design: FacilityDesign) -> None:
+        """Fill both systems from `design` and keep it (its notes seed the focus fit)."""
+        try:
+            config = config_from_design(design, self.camera(), self.catalog)
+        except (ValueError, OSError) as error:
+            self.banner.show_error(error)
+            return
+        self.kept_design = design
         self._updating = True
         self.relay_table.set_system(config.relay)
         self.collimator_table.set_system(config.collimator)
         self._updating = False
         self.recompute()
+
+    def open_design_search(self) -> None:
+        """Show the design search dialog over the loaded catalogue."""
+        if self.catalog is None:
+            self.banner.show_message(
+                "The lens catalogue is still loading; open the design search once it is loaded."
+            )
+            return
+        if self.search_dialog is None:
+            self.search_dialog = DesignSearchDialog(self.catalog, self)
+            self.search_dialog.design_chosen.connect(self._on_design_chosen)
+        self.search_dialog.show()
+        self.search_dialog.raise_()
+
+    def _on_design_chosen(self, design: FacilityDesign) -> None:
+        self.design_file.blockSignals(True)
+        self.design_file.setCurrentText(NO_DESIGN)  # the tables no longer show a design file
+        self.design_file.blockSignals(False)
+        self.use_design(design)
 
     def add_catalog_lens(self, table: LensTable) -> None:
         part = self.catalog_parts.currentText().strip()
@@ -523,6 +569,8 @@ class LensPanel(Panel):
             self.spots_label.setText("ray tracing needs a catalogue part for every lens")
             return
         traced = design.traced_design()
+        if self.kept_design is not None and same_groups(self.kept_design, traced):
+            traced = replace(traced, notes=self.kept_design.notes)  # the search's placement seed
         camera = design.camera
         catalog = self.catalog
         placement, criterion = CAMERA_PLACEMENTS[self.camera_placement.currentText()]
@@ -704,6 +752,11 @@ class LensPanel(Panel):
     def populate(self) -> None:
         self.camera_placement.setCurrentText("best focus")
         self.design_file.setCurrentText("retina-final")
+
+    def shutdown(self) -> None:
+        if self.search_dialog is not None:
+            self.search_dialog.shutdown()
+        super().shutdown()
 
     def session_state(self) -> dict[str, Any]:
         if self.design is None:
