@@ -206,7 +206,7 @@ class LensPanel(Panel):
         self.design: FacilityConfig | None = None
         self.report: DesignReport | None = None
         self.base_report: DesignReport | None = None  # camera at the least-vignetting distance
-        self.focus_rings = 6  # pupil rings of the focus fit and of the shown spots
+        self.focus_rings = 8  # pupil rings of the focus fit (the spots are traced at spot_rings)
         self.spot_rings = 12
         self.catalog = None
         self.screen_height_mm = SCREEN_HEIGHT_MM

@@ -17,7 +17,9 @@ from retina_gui.core.design.facility import (
     spot_png,
     spot_table,
 )
+from retina_gui.core.design.search import is_feasible
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.feasibility import DEFAULT_LIMITS
 from retina_gui.core.paraxial import paraxial_layout
 from retina_gui.core.vignetting import cast_extremal_rays
 
@@ -58,15 +60,16 @@ def test_searched_design_is_much_better_than_the_first(tables):
         first = max(r["rms_um"] for r in tables["first-design", objective])
         final = max(r["rms_um"] for r in tables["retina-final", objective])
         # paper: 5-18 um for its final design; with the camera at its least-vignetting distance
-        # the shipped design measures 25.9 (25 mm) and 24.4 um (50 mm) at the field edge
-        assert final < 27 and final < first / 5, (objective, first, final)
+        # the shipped design measures 18.2 (25 mm) and 17.6 um (50 mm) at the field edge (rings
+        # 12; these 8-ring tables read up to 18.9 um)
+        assert final < 19.2 and final < first / 5, (objective, first, final)
 
 
-# measured at rings 12 with the placement fitted at rings 6: the paper's final design gets
+# measured at rings 12 with the placement fitted at rings 8: the paper's final design gets
 # 10.4, 7.7, 5.0, 17.3 (25 mm) and 12.0, 11.8, 12.6, 17.6 um (50 mm)
 FITTED_CAMERA_RMS_UM = {
-    (25.0, "worst"): [16.7, 12.8, 4.1, 16.1],
-    (50.0, "sum"): [18.7, 18.0, 16.8, 17.6],
+    (25.0, "worst"): [11.4, 10.2, 8.6, 11.8],
+    (50.0, "sum"): [11.7, 10.6, 9.1, 13.2],
 }
 
 
@@ -75,16 +78,14 @@ def test_fitting_the_camera_distance_flattens_the_field(objective, criterion):
     design = load_design(DESIGN_DIR / "retina-final.toml")
     model = focus_facility(design, objective, 2.8, camera="best", criterion=criterion)
     low, high = camera_range_mm(design, objective, 2.8)
-    assert low < model.camera_shift_mm < high and abs(model.camera_shift_mm) > 10
+    assert low < model.camera_shift_mm < high and abs(model.camera_shift_mm) > 5
     rows = spot_table(model)
     assert max(r["vignetted_fraction"] for r in rows) == 0.0
     np.testing.assert_allclose(
         [r["rms_um"] for r in rows], FITTED_CAMERA_RMS_UM[objective, criterion], atol=0.6
     )
-    edge = rows[-1]["rms_um"]
-    # the field edge reaches the paper's 17.3/17.6 um, down from 25.9/24.4 um; the worst spot
-    # misses the paper's 18 um by 0.7 um at 50 mm (on axis)
-    assert edge < 18.0 and max(r["rms_um"] for r in rows) < 19.0
+    # every field inside the paper's worst final-design spot (17.6 um at the 50 mm field edge)
+    assert max(r["rms_um"] for r in rows) < 14.0
 
 
 def test_camera_range_is_the_vignetting_limit():
@@ -114,12 +115,16 @@ def test_camera_range_is_the_vignetting_limit():
         focus_facility(design, 25.0, 2.8, camera="moved")
 
 
-def test_searched_design_matches_the_papers_focal_lengths():
+def test_searched_design_is_feasible_with_the_papers_lens_counts():
     design = load_design(DESIGN_DIR / "retina-final.toml")
-    assert len(design.relay.parts) == 3 and len(design.collimator.parts) == 2
-    model = build_facility(design, 25.0, 2.8)
-    assert 60 < model.relay_focal_mm < 110 and 60 < model.collimator_focal_mm < 110
-    assert model.length_mm < 850  # the rail
+    catalog = load_catalog()
+    assert len(design.relay.parts) == 3 and len(design.collimator.parts) == 2  # as the paper's
+    assert is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS)
+    for objective in (25.0, 50.0):
+        model = build_facility(design, objective, 2.8, catalog)
+        # longer focal lengths than the paper's 82.8/86.8 mm, as section 4.3 prefers
+        assert model.relay_focal_mm > 82.8 and model.collimator_focal_mm > 86.8
+        assert model.length_mm < 850  # the rail
 
 
 def test_design_file_round_trip_and_errors(tmp_path):

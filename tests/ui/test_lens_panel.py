@@ -202,9 +202,10 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
     assert f"worst {worst_best:.1f} µm" in panel.spots_label.text()
     shift = model.camera_shift_mm
     assert 5.0 < shift < 30.0  # inside the vignetting limit, towards the collimator's far side
-    assert panel.report.camera_shift_mm == pytest.approx(shift)
+    # the panel traces the gaps its tables show (6 significant digits): a micrometre apart
+    assert panel.report.camera_shift_mm == pytest.approx(shift, abs=1e-3)
     assert panel.report.stage_targets_mm["camera"] == pytest.approx(
-        least_vignetting.stage_targets_mm["camera"] + shift
+        least_vignetting.stage_targets_mm["camera"] + panel.report.camera_shift_mm
     )
     # the tracer's pupil, its screen focusing left out (the stage targets are before focusing)
     assert panel.workbench.design[1].stage_targets_mm["camera"] == pytest.approx(
