@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QComboBox,
+    QFileDialog,
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
@@ -36,6 +38,7 @@ from PySide6.QtWidgets import (
 from hardware.base import Bench
 from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
+from retina_gui.core.design.catalog import LensCatalog, bundled_catalog, read_lens_files
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
     FacilityDesign,
@@ -209,6 +212,8 @@ class LensPanel(Panel):
         self.focus_rings = 8  # pupil rings of the focus fit (the spots are traced at spot_rings)
         self.spot_rings = 12
         self.catalog = None
+        self.extra_lenses = LensCatalog({}, {})  # lenses from vendor files the user added
+        self.lens_files: list[str] = []
         self.screen_height_mm = SCREEN_HEIGHT_MM
         self.kept_design: FacilityDesign | None = None  # the design file or search result shown
         self.search_dialog: DesignSearchDialog | None = None
@@ -237,6 +242,13 @@ class LensPanel(Panel):
         catalogue_row = QHBoxLayout()
         catalogue_row.addWidget(QLabel("catalogue part"))
         catalogue_row.addWidget(self.catalog_parts, 1)
+        lens_file_button = QPushButton("Add lens file…")
+        lens_file_button.setToolTip(
+            "read vendor lens files (Zemax .zmx lens, .zmf catalogue, or catalogue .json) into "
+            "the catalogue"
+        )
+        lens_file_button.clicked.connect(self.choose_lens_files)
+        catalogue_row.addWidget(lens_file_button)
         systems_layout.addLayout(catalogue_row)
         self.design_file = QComboBox()
         self.design_file.addItems([NO_DESIGN, *sorted(p.stem for p in DESIGN_DIR.glob("*.toml"))])
@@ -431,20 +443,54 @@ class LensPanel(Panel):
         self.camera_preset.blockSignals(False)
         self.recompute()
 
-    def _load_catalog(self):
-        from retina_gui.core.design.catalog import bundled_catalog
-
+    def _load_catalog(self) -> LensCatalog:
         return bundled_catalog()
 
-    def _show_catalog(self, catalog) -> None:
-        self.catalog = catalog
-        self.catalog_parts.addItems(catalog.parts())
+    def _show_catalog(self, catalog: LensCatalog) -> None:
+        self.catalog = catalog.merged(self.extra_lenses)
+        self.catalog_parts.clear()
+        self.catalog_parts.addItems(self.catalog.parts())
         self.catalog_parts.setCurrentIndex(-1)
-        self.catalog_parts.lineEdit().setPlaceholderText(f"{len(catalog.lenses)} catalogue lenses")
+        self.catalog_parts.lineEdit().setPlaceholderText(
+            f"{len(self.catalog.lenses)} catalogue lenses"
+        )
+        if self.search_dialog is not None and not self.search_dialog.tasks.is_busy():
+            self.search_dialog.deleteLater()  # the next one lists the new catalogue
+            self.search_dialog = None
+
+    def choose_lens_files(self) -> None:
+        paths, _ = QFileDialog.getOpenFileNames(
+            self, "Add vendor lens files", "", "Lens files (*.zmx *.zmf *.json)"
+        )
+        if paths:
+            self.add_lens_files(paths)
+
+    def add_lens_files(self, paths: list[str]) -> None:
+        """Read vendor lens files in the worker and add their lenses to the catalogue (a bad file
+        is reported in the banner and adds nothing)."""
+        paths = [str(p) for p in paths]
+        self.tasks.submit(
+            "lens files",
+            lambda _progress: read_lens_files(paths),
+            lambda added: self._add_lenses(paths, added),
+        )
+
+    def _add_lenses(self, paths: list[str], added: LensCatalog) -> None:
+        names = ", ".join(Path(p).name for p in paths)
+        if not added.lenses:
+            self.banner.show_message(f"No lenses in {names}.")
+            return
+        self.extra_lenses = self.extra_lenses.merged(added)
+        self.lens_files = list(dict.fromkeys([*self.lens_files, *paths]))
+        if self.catalog is not None:
+            self._show_catalog(self.catalog)
+        parts = sorted(added.lenses)
+        shown = ", ".join(parts[:4]) + (f" and {len(parts) - 4} more" if len(parts) > 4 else "")
+        self.banner.show_message(f"Added {len(parts)} lenses from {names}: {shown}.")
 
     def catalog_lens(self, part: str) -> LensElement:
         """A catalogue part as a lens element: its prescription's EFL and clear radius."""
-        return catalog_element(part, self.catalog)
+        return catalog_element(part, self.catalog or bundled_catalog().merged(self.extra_lenses))
 
     def load_design_file(self, name: str) -> None:
         """Fill both systems from a design file of resources/designs (catalogue parts)."""
@@ -770,6 +816,7 @@ class LensPanel(Panel):
 
         camera = self.design.camera
         return {
+            "lens_files": list(self.lens_files),
             "camera_placement": self.camera_placement.currentText(),
             "relay": system(self.design.relay),
             "collimator": system(self.design.collimator),
@@ -783,6 +830,12 @@ class LensPanel(Panel):
         }
 
     def restore_session(self, state: dict[str, Any]) -> None:
+        files = [str(p) for p in state.get("lens_files", [])]
+        if files:
+            try:  # before the lens lists, which may name their parts
+                self._add_lenses(files, read_lens_files(files))
+            except RetinaError as error:
+                self.banner.show_message(f"The session's lens files are unreadable: {error}")
         try:
             systems = [
                 LensSystem(

@@ -2,6 +2,7 @@
 
 import math
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,32 +13,7 @@ from retina_gui.core.design.tracer import collimated_stack
 from retina_gui.core.design.zemax import ZMF_HEADER, parse_zmx, read_zmf, read_zmx, zmf_key
 from retina_gui.core.errors import RetinaError
 
-ZMX = """VERS 180117
-MODE SEQ
-NAME TEST-DOUBLET test doublet
-GCAT SCHOTT
-SURF 0
-  CURV 0.0
-  DISZ INFINITY
-SURF 1
-  STOP
-  CURV 0.0214868
-  DISZ 7
-  GLAS N-BK7 0 0 1.5168 64.17
-  DIAM 12.7 1 0 0 1 ""
-SURF 2
-  CURV -0.0294898
-  DISZ 2.5
-  GLAS SF5
-  DIAM 12.7 1 0 0 1 ""
-SURF 3
-  CURV -0.0104668
-  DISZ 95
-  DIAM 12.7 1 0 0 1 ""
-SURF 4
-  CURV 0.0
-  DISZ 0
-"""
+ZMX = (Path(__file__).parent / "fixtures" / "test-doublet.zmx").read_text()
 
 
 def test_zmx_surfaces():

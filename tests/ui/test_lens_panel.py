@@ -1,6 +1,7 @@
 """Lens configuration panel: edits drive the computed layout, picks and presets fill it."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from PySide6.QtCore import Qt
@@ -217,3 +218,37 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
 
     panel.camera_placement.setCurrentText("least vignetting")  # back: the target returns
     assert panel.report.stage_targets_mm["camera"] == least_vignetting.stage_targets_mm["camera"]
+
+
+def test_a_vendor_lens_file_joins_the_catalogue_and_the_session(panel, qtbot, tmp_path):
+    qtbot.waitUntil(lambda: panel.catalog is not None, timeout=10000)
+    bundled = len(panel.catalog.lenses)
+    lens_file = Path(__file__).parents[1] / "design" / "fixtures" / "test-doublet.zmx"
+    panel.add_lens_files([str(lens_file)])
+    qtbot.waitUntil(lambda: "TEST-DOUBLET" in panel.catalog.lenses, timeout=10000)
+    assert len(panel.catalog.lenses) == bundled + 1
+    assert panel.catalog_parts.findText("TEST-DOUBLET") >= 0
+    assert "Added 1 lenses from test-doublet.zmx: TEST-DOUBLET" in panel.banner.text
+    panel.catalog_parts.setCurrentText("TEST-DOUBLET")
+    panel.add_catalog_lens(panel.collimator_table)
+    rows = panel.collimator_table.rowCount()
+    assert panel.collimator_table.item(rows - 1, 0).text() == "TEST-DOUBLET"
+    # the prescription's own focal length, traced through its surfaces
+    assert float(panel.collimator_table.item(rows - 1, 1).text()) == pytest.approx(
+        catalog_element("TEST-DOUBLET", panel.catalog).focal_mm, rel=1e-4
+    )
+
+    state = panel.session_state()
+    assert state["lens_files"] == [str(lens_file)]
+    other = LensPanel(Workbench())
+    qtbot.addWidget(other)
+    other.restore_session(state)
+    assert other.collimator_table.item(rows - 1, 0).text() == "TEST-DOUBLET"
+    other.shutdown()
+
+    broken = tmp_path / "broken.zmx"
+    broken.write_text("VERS 1\nSURF 0\n  DISZ 1\n")
+    panel.add_lens_files([str(broken)])
+    qtbot.waitUntil(lambda: "broken.zmx" in panel.banner.text, timeout=10000)
+    assert "no surface is followed by glass" in panel.banner.text
+    assert len(panel.catalog.lenses) == bundled + 1  # nothing added
