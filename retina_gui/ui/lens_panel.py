@@ -630,9 +630,12 @@ class LensPanel(Panel):
         )
 
         def trace(progress):
-            progress(
-                0.1, "focusing the screen" if placement == "vignetting" else "fitting the camera"
-            )
+            task = "focusing the screen" if placement == "vignetting" else "fitting the camera"
+            progress(0.1, task)
+
+            def placements(count: int) -> None:  # cancelling raises here
+                progress(0.1 + 0.6 * count / (count + 60), f"{task}: {count} placements traced")
+
             model = focus_facility(
                 traced,
                 camera.focal_mm,
@@ -641,6 +644,7 @@ class LensPanel(Panel):
                 rings=focus_rings,
                 camera=placement,
                 criterion=criterion,
+                on_trace=placements,
             )
             progress(0.7, "spot diagrams")
             spots = facility_spots(model, rings=spot_rings)

@@ -149,3 +149,20 @@ def test_spot_png(tmp_path):
         build_facility(load_design(DESIGN_DIR / "first-design.toml"), 25.0, 2.8), path, rings=4
     )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_focus_facility_reports_every_trace_and_stops_when_asked():
+    design = load_design(DESIGN_DIR / "retina-final.toml")
+    counts = []
+
+    class Stop(Exception):
+        pass
+
+    def on_trace(count: int) -> None:
+        counts.append(count)
+        if count == 5:
+            raise Stop
+
+    with pytest.raises(Stop):
+        focus_facility(design, 25.0, 2.8, rings=2, camera="best", on_trace=on_trace)
+    assert counts == [1, 2, 3, 4, 5]

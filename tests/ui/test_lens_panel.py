@@ -252,3 +252,20 @@ def test_a_vendor_lens_file_joins_the_catalogue_and_the_session(panel, qtbot, tm
     qtbot.waitUntil(lambda: "broken.zmx" in panel.banner.text, timeout=10000)
     assert "no surface is followed by glass" in panel.banner.text
     assert len(panel.catalog.lenses) == bundled + 1  # nothing added
+
+
+def test_best_focus_shows_its_progress_and_cancels(panel, qtbot):
+    panel.focus_rings = panel.spot_rings = 2
+    panel.design_file.setCurrentText("retina-final")
+    qtbot.waitUntil(
+        lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
+    )
+    messages, outcomes = [], []
+    panel.tasks.progress.connect(lambda _name, _fraction, message: messages.append(message))
+    panel.tasks.finished.connect(lambda name, outcome: outcomes.append((name, outcome)))
+    panel.camera_placement.setCurrentText("best focus")
+    qtbot.waitUntil(lambda: any("placements traced" in m for m in messages), timeout=30000)
+    assert any(m.startswith("fitting the camera: ") for m in messages)
+    panel.tasks.cancel_all()
+    qtbot.waitUntil(lambda: ("ray trace", "cancelled") in outcomes, timeout=10000)
+    assert panel.report.camera_shift_mm == 0.0  # nothing of the cancelled fit applied

@@ -10,7 +10,7 @@ model's s_cam puts it. The camera is an ideal lens of the objective's focal leng
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -359,20 +359,27 @@ def focus_facility(
     range_mm: float = 20.0,
     camera: str = "vignetting",
     criterion: str = "sum",
+    on_trace: Callable[[int], None] | None = None,
 ) -> FacilityModel:
     """The placement whose screen distance minimises the summed squared polychromatic RMS spot
     over `screen_mm` (focusing the screen stage, as an operator does on the bench). With `camera`
     "best" the camera pupil distance is fitted too, inside camera_range_mm and with no traced ray
     vignetted ("vignetting" keeps the least-vignetting distance); with `criterion` "worst" the
     summed fit is then refined to the smallest worst-field spot (minimax). A placement the design
-    search recorded for this camera seeds the fits too; the better result is kept."""
+    search recorded for this camera seeds the fits too; the better result is kept.
+    `on_trace(n)` hears of every placement traced (n so far); an exception from it ends the fit."""
     if camera not in CAMERA_PLACEMENTS:
         raise RetinaError(f"camera placement must be one of {CAMERA_PLACEMENTS}, got {camera!r}")
     if criterion not in FOCUS_CRITERIA:
         raise RetinaError(f"focus criterion must be one of {FOCUS_CRITERIA}, got {criterion!r}")
     catalog = catalog or load_catalog()
 
+    count = [0]
+
     def spots(shift: float, camera_shift: float = 0.0) -> SpotDiagram:
+        count[0] += 1
+        if on_trace is not None:
+            on_trace(count[0])
         model = build_facility(design, objective_mm, fnum, catalog, shift, camera_shift)
         return facility_spots(model, screen_mm, rings)
 
