@@ -173,6 +173,7 @@ class FacilityConfig:
             relay=self.relay.group(),
             collimator=self.collimator.group(),
             sensor_height_mm=self.camera.sensor_height_mm,
+            screen_height_mm=self.screen_height_mm,
         )
 
 

@@ -621,13 +621,6 @@ class LensPanel(Panel):
         catalog = self.catalog
         placement, criterion = CAMERA_PLACEMENTS[self.camera_placement.currentText()]
         focus_rings, spot_rings = self.focus_rings, self.spot_rings
-        # the tracer places the facility for the paper's screen height
-        note = (
-            ""
-            if np.isclose(design.screen_height_mm, SCREEN_HEIGHT_MM)
-            else f"; placed for a {SCREEN_HEIGHT_MM:g} mm screen, the bench's is "
-            f"{design.screen_height_mm:.2f} mm"
-        )
 
         def trace(progress):
             task = "focusing the screen" if placement == "vignetting" else "fitting the camera"
@@ -649,19 +642,20 @@ class LensPanel(Panel):
             progress(0.7, "spot diagrams")
             spots = facility_spots(model, rings=spot_rings)
             rows = spot_table(model, rings=spot_rings)
-            return spots, rows, model.screen_shift_mm, model.camera_shift_mm, note
+            return spots, rows, model.screen_shift_mm, model.camera_shift_mm
 
         self.spots_label.setText("ray tracing…")
         self.tasks.submit("ray trace", trace, self.show_spots, key="trace")
 
     def show_spots(self, result) -> None:
-        spots, rows, focus_shift_mm, camera_shift_mm, note = result
+        spots, rows, focus_shift_mm, camera_shift_mm = result
         if self.base_report is not None and camera_shift_mm != self.report.camera_shift_mm:
             self.publish(with_camera_shift(self.base_report, camera_shift_mm))
-        if camera_shift_mm:
-            note += (
-                f"; camera pupil moved {camera_shift_mm:+.2f} mm from the least-vignetting s_cam"
-            )
+        note = (
+            f"; camera pupil moved {camera_shift_mm:+.2f} mm from the least-vignetting s_cam"
+            if camera_shift_mm
+            else ""
+        )
         plot = self.spots_plot
         plot.clear()
         centroids = spots.centroid_mm()

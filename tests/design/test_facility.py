@@ -1,5 +1,7 @@
 """The facility model against the paper's section 4.3 tables."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from retina_gui.core.design.facility import (
     focus_facility,
     group_equivalent,
     load_design,
+    save_design,
     spot_png,
     spot_table,
 )
@@ -166,3 +169,19 @@ def test_focus_facility_reports_every_trace_and_stops_when_asked():
     with pytest.raises(Stop):
         focus_facility(design, 25.0, 2.8, rings=2, camera="best", on_trace=on_trace)
     assert counts == [1, 2, 3, 4, 5]
+
+
+def test_a_smaller_screen_moves_the_stages_and_the_design_file_keeps_it(tmp_path):
+    design = load_design(DESIGN_DIR / "retina-final.toml")
+    assert design.screen_height_mm == pytest.approx(11.75)  # the paper's OLED
+    bench_screen = replace(design, screen_height_mm=11.52)  # the simulated bench's
+    paper, smaller = build_facility(design, 25.0, 2.8), build_facility(bench_screen, 25.0, 2.8)
+    # the same FoV from a smaller screen needs a larger magnification |M| = 2 f_c tan / h_s
+    assert smaller.magnification == pytest.approx(paper.magnification * 11.75 / 11.52, rel=1e-9)
+    assert smaller.collimator_z_mm > paper.collimator_z_mm
+    path = tmp_path / "bench.toml"
+    save_design(bench_screen, path)
+    assert load_design(path).screen_height_mm == pytest.approx(11.52)
+    path.write_text(path.read_text().replace("screen_height_mm = 11.52", 'screen_height_mm = "x"'))
+    with pytest.raises(RetinaError, match="screen_height_mm must be a positive length in mm"):
+        load_design(path)

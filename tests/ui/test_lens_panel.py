@@ -107,7 +107,11 @@ def test_a_design_file_fills_the_lists_and_is_ray_traced(panel, qtbot):
     assert tuple(parts) == traced.relay.parts
     # the numbers are the thick lenses' that the tracer places
     camera = panel.design.camera
-    same = replace(traced, sensor_height_mm=camera.sensor_height_mm)
+    same = replace(
+        traced,
+        sensor_height_mm=camera.sensor_height_mm,
+        screen_height_mm=panel.design.screen_height_mm,
+    )
     model = build_facility(same, camera.focal_mm, camera.f_number)
     report = panel.report
     assert float(report.relay.focal_mm) == pytest.approx(model.relay_focal_mm, abs=0.01)
@@ -178,7 +182,9 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
     least_vignetting = panel.report
     camera = panel.design.camera
     traced = replace(
-        load_design(DESIGN_DIR / "retina-final.toml"), sensor_height_mm=camera.sensor_height_mm
+        load_design(DESIGN_DIR / "retina-final.toml"),
+        sensor_height_mm=camera.sensor_height_mm,
+        screen_height_mm=panel.design.screen_height_mm,
     )
     worst_least = max(
         row["rms_um"]

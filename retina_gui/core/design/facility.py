@@ -65,6 +65,7 @@ class FacilityDesign:
     collimator: LensGroup
     description: str = ""
     sensor_height_mm: float = SENSOR_HEIGHT_MM
+    screen_height_mm: float = SCREEN_HEIGHT_MM  # the screen's short side, which the FoV fills
     notes: dict = field(default_factory=dict, compare=False)
 
 
@@ -79,6 +80,13 @@ def _group(table: dict, key: str, path: str) -> LensGroup:
         )
     except (TypeError, ValueError) as error:
         raise RetinaError(f"{path}: [{key}] is malformed: {error}") from None
+
+
+def _length(table: dict, key: str, default: float, path: Path) -> float:
+    value = table.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise RetinaError(f"{path}: {key} must be a positive length in mm, got {value!r}")
+    return float(value)
 
 
 def load_design(path: str | Path) -> FacilityDesign:
@@ -98,7 +106,8 @@ def load_design(path: str | Path) -> FacilityDesign:
         relay=_group(table, "relay", str(path)),
         collimator=_group(table, "collimator", str(path)),
         description=str(table.get("description", "")),
-        sensor_height_mm=float(table.get("sensor_height_mm", SENSOR_HEIGHT_MM)),
+        sensor_height_mm=_length(table, "sensor_height_mm", SENSOR_HEIGHT_MM, path),
+        screen_height_mm=_length(table, "screen_height_mm", SCREEN_HEIGHT_MM, path),
         notes=dict(table.get("search", {})),
     )
 
@@ -122,6 +131,7 @@ def design_to_toml(design: FacilityDesign) -> str:
         f"name = {_toml_value(design.name)}",
         f"description = {_toml_value(design.description)}",
         f"sensor_height_mm = {_toml_value(float(design.sensor_height_mm))}",
+        f"screen_height_mm = {_toml_value(float(design.screen_height_mm))}",
     ]
     for key, group in (("relay", design.relay), ("collimator", design.collimator)):
         lines += [
@@ -248,7 +258,7 @@ def build_facility(
     relay = group_equivalent(design.relay, catalog)
     collimator = group_equivalent(design.collimator, catalog)
     fov_deg = math.degrees(2 * math.atan(design.sensor_height_mm / (2 * objective_mm)))
-    positions = stage_positions(relay, collimator, fov_deg)
+    positions = stage_positions(relay, collimator, fov_deg, design.screen_height_mm)
     relay_z = float(positions.relay_first_vertex_mm) + screen_shift_mm
     collimator_z = float(positions.collimator_first_vertex_mm) + screen_shift_mm
     relay_end = relay_z + float(relay.length_mm)
@@ -258,7 +268,11 @@ def build_facility(
             "field of view; use longer focal lengths or shorter groups"
         )
     pupil = objective_mm / fnum
-    s_ri = float(paraxial_layout(relay.focal_mm, collimator.focal_mm, fov_deg).relay_to_image_mm)
+    s_ri = float(
+        paraxial_layout(
+            relay.focal_mm, collimator.focal_mm, fov_deg, design.screen_height_mm
+        ).relay_to_image_mm
+    )
     relay_surfaces = group_surfaces(design.relay, catalog, relay_z)
     collimator_surfaces = group_surfaces(design.collimator, catalog, collimator_z)
     radius_r = min(s.semi_diameter_mm for s in relay_surfaces)
@@ -307,7 +321,8 @@ def camera_range_mm(
     t = math.tan(math.radians(model.fov_deg) / 2)
     h = objective_mm / fnum / 2
     f_c = float(collimator.focal_mm)
-    s_ri = float(paraxial_layout(relay.focal_mm, f_c, model.fov_deg).relay_to_image_mm)
+    layout = paraxial_layout(relay.focal_mm, f_c, model.fov_deg, design.screen_height_mm)
+    s_ri = float(layout.relay_to_image_mm)
     k, gap = s_ri / f_c, s_ri + f_c
     radius_r = min(s.semi_diameter_mm for s in group_surfaces(design.relay, catalog))
     radius_c = min(s.semi_diameter_mm for s in group_surfaces(design.collimator, catalog))
