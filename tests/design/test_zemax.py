@@ -104,3 +104,9 @@ def test_catalogue_focal_lengths_match_vendor_nominal():
 def test_unknown_part_suggests_close_names():
     with pytest.raises(RetinaError, match="did you mean AC508-075-A"):
         load_catalog().get("AC508-075")
+
+
+def test_catalogue_parts_sort_their_numbers_numerically():
+    parts = load_catalog().parts("AC508")
+    assert parts.index("AC508-500-A") < parts.index("AC508-750-A") < parts.index("AC508-1000-A")
+    assert parts[0] == "AC508-075-A"

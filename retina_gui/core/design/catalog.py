@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -63,6 +64,10 @@ def lens_from_entry(part: str, entry: Mapping, source: str) -> Lens:
         ) from None
 
 
+def _natural_key(part: str) -> list[tuple[int, int | str]]:
+    return [(0, int(t)) if t.isdigit() else (1, t) for t in re.split(r"(\d+)", part)]
+
+
 @dataclass(frozen=True)
 class LensCatalog:
     """Lenses by vendor part number, with the vendor's nominal focal lengths."""
@@ -88,7 +93,9 @@ class LensCatalog:
         raise RetinaError(f"lens {part!r}: orientation must be ':F' (as sold) or ':R' (reversed)")
 
     def parts(self, prefix: str = "") -> list[str]:
-        return sorted(p for p in self.lenses if p.startswith(prefix))
+        """Part numbers starting with `prefix`, numbers in them in numeric order (AC508-500-A
+        before AC508-1000-A)."""
+        return sorted((p for p in self.lenses if p.startswith(prefix)), key=_natural_key)
 
     def merged(self, other: LensCatalog) -> LensCatalog:
         return LensCatalog(
