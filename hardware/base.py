@@ -258,6 +258,10 @@ class Camera(Protocol):
     @property
     def is_streaming(self) -> bool: ...
 
+    @property
+    def stream_error(self) -> HardwareError | None:
+        """Why the last stream ended by itself (e.g. DeviceLostError); None while it runs."""
+
     def close(self) -> None: ...
 
 

@@ -312,7 +312,7 @@ class LiveViewPanel(Panel):
         self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
         bench = self.workbench.bench
         if self.stream_started and bench is not None and not bench.camera.is_streaming:
-            self._on_stream_lost(getattr(bench.camera, "stream_error", None))
+            self._on_stream_lost(bench.camera.stream_error)
 
     def _on_stream_lost(self, error: BaseException | None) -> None:
         """The camera's stream ended by itself (unplugged, powered off): stop and say what to do."""
