@@ -214,3 +214,15 @@ def test_the_estimate_counts_the_work_items_the_search_will_run(dialog):
     assert f"<b>{single + 28:,}</b> work items: {single:,} groups screened" in (
         dialog.estimate.text()
     )
+
+
+def test_a_running_search_never_stalls_the_event_loop(dialog, qtbot, heartbeat):
+    set_tiny(dialog)
+    dialog.refine.setValue(0)  # screening and pairing: the bulk of a real search's work items
+    outcomes = []
+    dialog.tasks.finished.connect(lambda _name, outcome: outcomes.append(outcome))
+    heartbeat.start()
+    dialog.start_button.click()
+    qtbot.waitUntil(lambda: bool(outcomes), timeout=SEARCH_TIMEOUT_MS)
+    heartbeat.assert_no_stall()
+    assert outcomes == ["done"] and dialog.table.rowCount() > 0
