@@ -18,6 +18,7 @@ from PySide6.QtWidgets import QApplication
 from hardware.base import HardwareError
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.error_reporting import install_excepthook, user_message
+from retina_gui.ui.garbage import GuiThreadCollector
 from retina_gui.ui.main_window import MainWindow, app_data_dir
 from retina_gui.ui.panels import PANEL_MODULES
 
@@ -89,6 +90,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setOrganizationName("RETINA")
     app.setApplicationName("workbench")
+    collector = GuiThreadCollector(app)
+    try:
+        return _run(args, app)
+    finally:
+        collector.stop()
+
+
+def _run(args: argparse.Namespace, app: QApplication) -> int:
     _configure_logging()
     install_excepthook()
 

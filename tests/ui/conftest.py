@@ -20,6 +20,7 @@ from PySide6.QtCore import QEventLoop, QTimer
 
 from hardware.profile import load_bench
 from retina_gui.core.calibration.centroids import detect_spots
+from retina_gui.ui.garbage import GuiThreadCollector
 
 _HOME = tempfile.mkdtemp(prefix="retina-ui-tests-")
 os.environ["XDG_CONFIG_HOME"] = os.path.join(_HOME, "config")
@@ -28,6 +29,15 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 STALL_LIMIT_S = 0.2  # a generous bound, not a benchmark
 BASELINE_S = 1.5
+
+
+@pytest.fixture(scope="session", autouse=True)
+def gui_thread_garbage(qapp):
+    """As in the application, cyclic garbage is collected on the GUI thread only: no test's Qt
+    garbage is destroyed on a worker thread (see retina_gui.ui.garbage)."""
+    collector = GuiThreadCollector(qapp)
+    yield collector
+    collector.stop()
 
 
 @pytest.fixture
