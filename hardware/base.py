@@ -72,6 +72,16 @@ class CameraIntrinsics:
     height: int
 
 
+def field_of_view_deg(sensor_mm: float, focal_mm: float) -> float:
+    """Full angle a sensor side of `sensor_mm` spans behind an objective of `focal_mm`."""
+    return float(np.degrees(2.0 * np.arctan(sensor_mm / (2.0 * focal_mm))))
+
+
+def pixel_ifov_arcsec(pixel_pitch_mm: float, focal_mm: float) -> float:
+    """Angle one pixel subtends (small-angle: pitch / f), in arcseconds."""
+    return float(np.degrees(pixel_pitch_mm / focal_mm) * 3600.0)
+
+
 @dataclass(frozen=True)
 class CameraOptics:
     """A camera's optical description: objective focal length and F#, sensor pixels and pitch.
@@ -112,9 +122,7 @@ class CameraOptics:
     @property
     def fov_deg(self) -> float:
         """Full FoV across the sensor's height (the FoV the facility is designed for)."""
-        return float(
-            np.degrees(2.0 * np.arctan(self.sensor_height_mm / (2.0 * self.focal_length_mm)))
-        )
+        return field_of_view_deg(self.sensor_height_mm, self.focal_length_mm)
 
     @property
     def pupil_mm(self) -> float:
@@ -128,7 +136,7 @@ class CameraOptics:
 
     @property
     def ifov_arcsec(self) -> float:
-        return float(np.degrees(self.ifov_rad) * 3600.0)
+        return pixel_ifov_arcsec(self.pixel_pitch_mm, self.focal_length_mm)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hardware.base import FacilityOptics
+from hardware.base import FacilityOptics, field_of_view_deg, pixel_ifov_arcsec
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
     IDEAL_PREFIX,
@@ -138,7 +138,7 @@ class CameraSpec:
     @property
     def fov_deg(self) -> float:
         """Full FoV across the sensor's short side, which the screen's short side fills."""
-        return float(np.degrees(2 * np.arctan(self.sensor_height_mm / (2 * self.focal_mm))))
+        return field_of_view_deg(self.sensor_height_mm, self.focal_mm)
 
     @property
     def pupil_mm(self) -> float:
@@ -147,7 +147,7 @@ class CameraSpec:
     @property
     def ifov_arcsec(self) -> float:
         """Angular size of one camera pixel."""
-        return float(np.degrees(self.pixel_pitch_mm / self.focal_mm) * 3600)
+        return pixel_ifov_arcsec(self.pixel_pitch_mm, self.focal_mm)
 
 
 @dataclass(frozen=True)
