@@ -16,6 +16,7 @@ from retina_gui.core.facility_design import (
     config_from_design,
     evaluate,
     extremal_rays_mm,
+    with_camera_shift,
 )
 from retina_gui.core.feasibility import FacilityLimits
 from retina_gui.core.lens_systems import (
@@ -27,6 +28,7 @@ from retina_gui.core.lens_systems import (
     two_lens_focal_mm,
 )
 from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
+from retina_gui.core.vignetting import cast_extremal_rays
 
 CAMERA = CameraSpec("cam-25mm", 25.0, 1536 * 0.00345, 0.00345, 2.8)
 PAPER = FacilityConfig(LensSystem.single(82.8, 25.4), LensSystem.single(86.8, 25.4), CAMERA)
@@ -187,3 +189,20 @@ def test_unknown_parts_and_relay_less_traces_are_named():
         catalog_element("AC508-201-A")
     with pytest.raises(RetinaError, match="needs a relay"):
         FacilityConfig(LensSystem(()), LensSystem.single(54.0, 25.4), CAMERA).traced_design()
+
+
+def test_moving_the_camera_recasts_the_extremal_rays_at_the_new_pupil():
+    base = evaluate(PAPER)
+    moved = with_camera_shift(PAPER, base, 10.0)
+    assert moved.camera_distance_mm == pytest.approx(base.camera_distance_mm + 10.0)
+    assert moved.stage_targets_mm["camera"] == pytest.approx(base.stage_targets_mm["camera"] + 10)
+    s_ri = 82.8 * (1 - base.magnification)  # paper section 4.1
+    expected = cast_extremal_rays(
+        CAMERA.fov_deg, CAMERA.pupil_mm, 86.8, 25.4, s_ri, 25.4, base.camera_distance_mm + 10.0
+    )
+    assert moved.lens_usage_pct == pytest.approx(float(expected.lens_usage_pct), rel=1e-9)
+    assert moved.lens_usage_pct > base.lens_usage_pct  # s_cam is the least-vignetting distance
+    assert moved.relay_ray_height_mm == pytest.approx(float(expected.relay_ray_height_mm))
+    back = with_camera_shift(PAPER, moved, 0.0)
+    assert back.lens_usage_pct == pytest.approx(base.lens_usage_pct, rel=1e-9)
+    assert back.stage_targets_mm == pytest.approx(base.stage_targets_mm)

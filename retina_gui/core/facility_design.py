@@ -30,7 +30,7 @@ from retina_gui.core.design.facility import (
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.feasibility import DEFAULT_LIMITS, FacilityLimits, evaluate_design
 from retina_gui.core.lens_systems import EquivalentLens, free_space, stage_positions, thin_lens
-from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, single_lens_fov_deg
+from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, paraxial_layout, single_lens_fov_deg
 from retina_gui.core.vignetting import cast_extremal_rays
 
 
@@ -287,17 +287,38 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
     )
 
 
-def with_camera_shift(report: DesignReport, camera_shift_mm: float) -> DesignReport:
-    """The report with the camera pupil moved `camera_shift_mm` from its least-vignetting
-    distance (as the tracer's focus_facility(camera="best") fits it, inside camera_range_mm);
-    the ray heights and L%max stay those of the least-vignetting distance."""
+def with_camera_shift(
+    config: FacilityConfig, report: DesignReport, camera_shift_mm: float
+) -> DesignReport:
+    """The report of `config` with the camera pupil moved `camera_shift_mm` from its
+    least-vignetting distance (as the tracer's focus_facility(camera="best") fits it, inside
+    camera_range_mm): its stage target, s_cam, and the extremal-ray heights and L%max there."""
+    s_cam = report.camera_distance_mm + camera_shift_mm - report.camera_shift_mm
+    f_c = _scalar(report.collimator.focal_mm)
+    relay = ()
+    if report.relay is not None:
+        layout = paraxial_layout(
+            report.relay.focal_mm, f_c, report.fov_deg, config.screen_height_mm
+        )
+        relay = (_scalar(layout.relay_to_image_mm), config.relay.radius_mm)
+    rays = cast_extremal_rays(
+        report.fov_deg,
+        config.camera.pupil_mm,
+        f_c,
+        config.collimator.radius_mm,
+        *relay,
+        camera_distance_mm=s_cam,
+    )
     targets = dict(report.stage_targets_mm)
     targets["camera"] += camera_shift_mm - report.camera_shift_mm
     return replace(
         report,
         stage_targets_mm=targets,
-        camera_distance_mm=report.camera_distance_mm + camera_shift_mm - report.camera_shift_mm,
+        camera_distance_mm=s_cam,
         camera_shift_mm=camera_shift_mm,
+        lens_usage_pct=_scalar(rays.lens_usage_pct),
+        collimator_ray_height_mm=_scalar(rays.collimator_ray_height_mm),
+        relay_ray_height_mm=_scalar(rays.relay_ray_height_mm) if relay else None,
     )
 
 

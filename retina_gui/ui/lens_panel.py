@@ -650,7 +650,7 @@ class LensPanel(Panel):
     def show_spots(self, result) -> None:
         spots, rows, focus_shift_mm, camera_shift_mm = result
         if self.base_report is not None and camera_shift_mm != self.report.camera_shift_mm:
-            self.publish(with_camera_shift(self.base_report, camera_shift_mm))
+            self.publish(with_camera_shift(self.design, self.base_report, camera_shift_mm))
         note = (
             f"; camera pupil moved {camera_shift_mm:+.2f} mm from the least-vignetting s_cam"
             if camera_shift_mm

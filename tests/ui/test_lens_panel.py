@@ -219,6 +219,10 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
         model.length_mm, abs=0.1
     )
     assert f"camera target moved {shift:+.2f} mm" in panel.results.text()
+    # the extremal rays are cast again from the moved pupil: more of the lenses used, none
+    # vignetted (the fit stays inside camera_range_mm)
+    assert least_vignetting.lens_usage_pct < panel.report.lens_usage_pct <= 100.0 + 1e-6
+    assert f"L%max = {panel.report.lens_usage_pct:.1f} %" in panel.results.text()
     for role in ("screen", "relay", "collimator"):
         assert panel.report.stage_targets_mm[role] == least_vignetting.stage_targets_mm[role]
 
