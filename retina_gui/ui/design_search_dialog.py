@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import QStandardPaths, Qt, Signal
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QCheckBox,
@@ -37,7 +37,7 @@ from PySide6.QtWidgets import (
 )
 
 from retina_gui.core.design.catalog import LensCatalog
-from retina_gui.core.design.facility import DESIGN_DIR, FacilityDesign, LensGroup, save_design
+from retina_gui.core.design.facility import FacilityDesign, LensGroup, save_design
 from retina_gui.core.design.search import Candidate, SearchResult, SearchSpace, design_search
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.error_reporting import user_message
@@ -455,8 +455,14 @@ class DesignSearchDialog(QDialog):
 
     def save(self) -> None:
         """Ask where to save the chosen candidate, then write it."""
+        documents = QStandardPaths.writableLocation(
+            QStandardPaths.StandardLocation.DocumentsLocation
+        )
         path, _ = QFileDialog.getSaveFileName(
-            self, "Save design", str(DESIGN_DIR / "design-search.toml"), "Design files (*.toml)"
+            self,
+            "Save design",
+            str(Path(documents) / "design-search.toml"),
+            "Design files (*.toml)",
         )
         if path:
             self.save_design_to(Path(path))

@@ -255,6 +255,10 @@ class LensPanel(Panel):
         design_row = QHBoxLayout()
         design_row.addWidget(QLabel("design file"))
         design_row.addWidget(self.design_file, 1)
+        open_button = QPushButton("Open…")
+        open_button.setToolTip("load a design file (TOML) from anywhere, e.g. a saved search")
+        open_button.clicked.connect(self.choose_design_file)
+        design_row.addWidget(open_button)
         self.search_button = QPushButton("Design search…")
         self.search_button.clicked.connect(self.open_design_search)
         design_row.addWidget(self.search_button)
@@ -502,6 +506,20 @@ class LensPanel(Panel):
             self.banner.show_error(error)
             return
         self.use_design(design)
+
+    def choose_design_file(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open design file", "", "Design files (*.toml)")
+        if path:
+            self.open_design_file(path)
+
+    def open_design_file(self, path: str | Path) -> None:
+        """Fill both systems from a design file anywhere (a bad file is named in the banner)."""
+        try:
+            design = load_design(path)
+        except (ValueError, OSError) as error:
+            self.banner.show_error(error)
+            return
+        self._on_design_chosen(design)
 
     def use_design(self, design: FacilityDesign) -> None:
         """Fill both systems from `design` and keep it (its notes seed the focus fit)."""

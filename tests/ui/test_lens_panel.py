@@ -12,6 +12,7 @@ from retina_gui.core.design.facility import (
     build_facility,
     focus_facility,
     load_design,
+    save_design,
     spot_table,
 )
 from retina_gui.core.facility_design import LensElement, catalog_element
@@ -279,3 +280,18 @@ def test_best_focus_shows_its_progress_and_cancels(panel, qtbot):
     panel.tasks.cancel_all()
     qtbot.waitUntil(lambda: ("ray trace", "cancelled") in outcomes, timeout=10000)
     assert panel.report.camera_shift_mm == 0.0  # nothing of the cancelled fit applied
+
+
+def test_a_design_file_from_anywhere_fills_the_lists(panel, tmp_path):
+    design = load_design(DESIGN_DIR / "first-design.toml")
+    path = tmp_path / "mine.toml"
+    save_design(replace(design, name="mine"), path)
+    panel.open_design_file(path)
+    assert panel.relay_table.item(0, 0).text() == design.relay.parts[0]
+    assert panel.collimator_table.item(0, 0).text() == design.collimator.parts[0]
+    assert panel.kept_design.name == "mine"
+    assert panel.design_file.currentText() == "—"  # not one of the bundled design files
+    path.write_text("format_version = 1\n[relay]\nlenses = ['AC508-075-A']\n")
+    panel.open_design_file(path)
+    assert "missing [collimator]" in panel.banner.text
+    assert panel.kept_design.name == "mine"  # the lists stay as they were
