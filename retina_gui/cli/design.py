@@ -59,14 +59,15 @@ def _stack_spot(args: argparse.Namespace) -> dict:
     wavelengths = _floats(args.wavelengths, "--wavelengths")
     obj = ObjectSpec(tuple(_floats(args.fields, "--fields")))
     paraxial_z = paraxial_image_z(system)
-    spots = spot_diagram(system, obj, paraxial_z, wavelengths, args.rings, focus=args.focus)
+    focus = args.focus or "paraxial"
+    spots = spot_diagram(system, obj, paraxial_z, wavelengths, args.rings, focus=focus)
     image_z = spots.image_z_mm
     tangential, sagittal = field_curvature(system, obj, image_z)
     return {
         "lenses": [lens.part for lens in lenses],
         "efl_mm": effective_focal_mm(system),
         "bfl_mm": back_focal_mm(system),
-        "focus": args.focus,
+        "focus": focus,
         "image_from_last_vertex_mm": image_z - system.surfaces[-1].z_mm,
         "fields_deg": list(obj.fields),
         "wavelengths_nm": wavelengths,
@@ -84,7 +85,8 @@ def _facility_spot(args: argparse.Namespace) -> dict:
         raise RetinaError("a facility spot needs --objective MM and --fnum N with --design")
     design = load_design(args.design)
     catalog = load_catalog(args.lens_file or ())
-    if args.focus == "best":
+    focus = args.focus or "best"
+    if focus == "best":
         model = focus_facility(
             design,
             args.objective,
@@ -99,6 +101,7 @@ def _facility_spot(args: argparse.Namespace) -> dict:
         model = build_facility(design, args.objective, args.fnum, catalog)
     result = {
         "design": design.name,
+        "focus": focus,
         "objective_mm": model.objective_mm,
         "fnum": model.fnum,
         "fov_deg": model.fov_deg,
@@ -189,7 +192,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     spot.add_argument("--epd", type=float, metavar="MM", help="entrance pupil diameter")
     spot.add_argument("--fields", metavar="DEG,...", help="field angles of the collimated beam")
     spot.add_argument("--wavelengths", default=",".join(map(str, FRAUNHOFER_NM)), metavar="NM,...")
-    spot.add_argument("--focus", choices=("paraxial", "best"), default="paraxial")
+    spot.add_argument(
+        "--focus",
+        choices=("paraxial", "best"),
+        help="image plane: paraxial or best focus (default paraxial for --lens; for --design "
+        "best, the screen stage focused as on the bench)",
+    )
     spot.add_argument("--design", metavar="FILE.toml", help="facility design file")
     spot.add_argument("--objective", type=float, metavar="MM", help="camera focal length")
     spot.add_argument("--fnum", type=float, metavar="N", help="camera f-number")

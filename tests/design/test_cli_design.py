@@ -58,6 +58,12 @@ def test_spot_facility_table(capsys, tmp_path):
     assert [row["screen_mm"] for row in out["rows"]] == [0.0, 3.2, 6.4, 9.6]
     assert set(out["rows"][0]) >= {"screen_mm", "detector_mm", "field_deg", "rms_um"}
     assert png.exists()
+    # a facility table focuses the screen stage unless told otherwise
+    assert out["focus"] == "best" and out["screen_shift_mm"] != 0.0
+    base = ["spot", "--design", str(DESIGN_DIR / "first-design.toml"), "--objective", "25"]
+    paraxial = run_json(capsys, [*base, "--fnum", "2.8", "--rings", "4", "--focus", "paraxial"])
+    assert paraxial["focus"] == "paraxial" and paraxial["screen_shift_mm"] == 0.0
+    assert max(r["rms_um"] for r in paraxial["rows"]) > max(r["rms_um"] for r in out["rows"])
 
 
 def test_spot_errors_are_clear(capsys):
