@@ -1,0 +1,22 @@
+"""HIL campaigns: a sequence of compensated star fields or Moon scenes fed to the camera under test,
+each frame saved with its truth and measured (paper section 6)."""
+
+from retina_gui.core.campaign.run import CampaignSummary, read_log, run_campaign
+from retina_gui.core.campaign.spec import (
+    CampaignSpec,
+    MoonSettings,
+    StarSettings,
+    campaign_spec_from_dict,
+    load_campaign_spec,
+)
+
+__all__ = [
+    "CampaignSpec",
+    "CampaignSummary",
+    "MoonSettings",
+    "StarSettings",
+    "campaign_spec_from_dict",
+    "load_campaign_spec",
+    "read_log",
+    "run_campaign",
+]
