@@ -13,7 +13,7 @@ from retina_gui.core.errors import RetinaError
 
 # Each module `retina_gui/cli/<name>.py` defines `register(subparsers)`; the parser it adds sets
 # `func` to a callable taking the parsed arguments and returning a JSON-serialisable dict.
-COMMAND_MODULES: tuple[str, ...] = ("optics", "design", "bench", "calibration")
+COMMAND_MODULES: tuple[str, ...] = ("optics", "design", "bench", "calibration", "campaign")
 
 
 def build_parser() -> argparse.ArgumentParser:
