@@ -1,0 +1,211 @@
+"""HIL campaigns on the simulated bench: star fields and Moon scenes, logged, resumed, measured."""
+
+import json
+import threading
+
+import numpy as np
+import pytest
+import tifffile
+
+from hardware.base import DeviceLostError, OperationCancelledError
+from hardware.profile import load_bench
+from hardware.sim import truth
+from retina_gui.cli import main
+from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.campaign import (
+    campaign_spec_from_dict,
+    load_campaign_spec,
+    read_log,
+    run_campaign,
+)
+from retina_gui.core.campaign.scene import draw_stars
+from retina_gui.core.compensation.pixelic import upstream_screen_px
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.frame_io import load_frame_tiff
+from retina_gui.core.hil_preview import star_errors
+
+pytestmark = pytest.mark.slow
+
+SEED = 1
+# the full calibration of the seed-1 bench (as tests/calibration/test_sim_end_to_end.py), so the
+# calibration issue's sub-pixel bound applies as is: 99 % of the star errors within 6 arcsec
+SUBPIXEL_P99_ARCSEC = 6.0
+
+
+def star_spec(frames: int, **changes) -> dict:
+    spec = {"format_version": 1, "kind": "stars", "frames": frames, "seed": 5}
+    spec["stars"] = {"n_stars": 150, "magnitudes": [2.0, 5.0], "min_separation_px": 20.0}
+    return spec | changes
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    bench = load_bench("sim", seed=SEED)
+    try:
+        return calibrate_bench(bench, "sim", SEED).calibration
+    finally:
+        bench.close()
+
+
+@pytest.fixture
+def bench():
+    bench = load_bench("sim", seed=SEED)
+    yield bench
+    bench.close()
+
+
+def count_grabs(monkeypatch, bench, lose_from: int | None = None) -> list[int]:
+    """Count camera grabs; from grab number `lose_from` on, the camera is lost."""
+    grab, calls = bench.camera.grab, []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        if lose_from is not None and len(calls) >= lose_from:
+            raise DeviceLostError("simulated camera unplugged")
+        return grab(*args, **kwargs)
+
+    monkeypatch.setattr(bench.camera, "grab", counted)
+    return calls
+
+
+def test_subpixel_star_campaign_is_logged_saved_and_within_6_arcsec(bench, calibration, tmp_path):
+    spec = campaign_spec_from_dict(star_spec(3))
+    done = []
+    result = run_campaign(bench, calibration, spec, tmp_path, progress=lambda *p: done.append(p))
+    assert done == [(1, 3), (2, 3), (3, 3)]
+    log = read_log(tmp_path)
+    assert sorted(log) == [0, 1, 2] and result.frames == 3 and result.failed_frames == []
+    assert len((tmp_path / "frames.jsonl").read_text().splitlines()) == 3
+    for index, entry in log.items():
+        data, meta = load_frame_tiff(tmp_path / entry["camera_frame"])
+        assert data.dtype == np.uint16 and meta["campaign_frame"] == index
+        assert meta["scene"] == "stars" and meta["display_frame"] == f"display-{index:04d}.tif"
+        # frame k's stars are drawn from (seed, k) alone
+        field = draw_stars(calibration, spec, index)
+        assert np.array_equal(meta["truth"]["screen_xy_px"], field.xy_px)
+        assert np.allclose(meta["truth"]["los"], calibration.screen.los(field.xy_px))
+        assert np.array_equal(meta["truth"]["magnitude"], field.magnitude)
+        assert tifffile.imread(tmp_path / meta["display_frame"]).max() > 0
+        stats = entry["statistics"]
+        assert stats["stars"] == len(field) > 120 and stats["matched"] == stats["stars"]
+        # the saved frame measures as logged; its spots are where the twin puts the shown stars
+        errors = star_errors(calibration, field, data, meta["bit_depth"])
+        assert errors.statistics == stats
+        shown = upstream_screen_px(calibration, errors.targets_px)
+        twin_px = truth.screen_to_camera(bench, shown)
+        assert np.percentile(np.linalg.norm(errors.spots_px - twin_px, axis=1), 99) < 0.1
+    everything = np.concatenate([log[k]["errors_arcsec"] for k in sorted(log)])
+    assert result.errors_arcsec["p99"] == pytest.approx(np.percentile(everything, 99))
+    assert result.errors_arcsec["max"] == everything.max()
+    print(f"3-frame sub-pixel star campaign: {result.errors_arcsec}")
+    assert result.errors_arcsec["p99"] <= SUBPIXEL_P99_ARCSEC
+    assert result.frames_with_unmatched_stars == 0
+
+
+def test_moon_campaign_measures_small_limb_errors(bench, calibration, tmp_path):
+    spec = load_campaign_spec("resources/campaigns/moon.toml")
+    spec = campaign_spec_from_dict(spec.to_dict() | {"frames": 2})
+    result = run_campaign(bench, calibration, spec, tmp_path)
+    assert result.frames == 2 and result.failed_frames == []
+    ifov = calibration.statistics
+    camera_px_per_screen_px = ifov["screen_ifov_arcsec"] / ifov["camera_ifov_arcsec"]
+    for entry in result.per_frame:
+        _, meta = load_frame_tiff(tmp_path / entry["camera_frame"])
+        moon = meta["truth"]
+        assert 0.6 <= moon["angular_radius_deg"] <= 1.0 and 0 <= moon["phase_angle_deg"] <= 60
+        offset = np.subtract(moon["centre_px"], calibration.screen.centre_px)
+        assert np.hypot(*offset) <= 40.0 + 1.0  # the ellipse centre is near the sphere's
+        stats = entry["statistics"]
+        print(f"Moon frame {entry['frame']}: {stats['abs_offset_px']}, {stats['centre_shift_px']}")
+        # the compensation panel's bounds (tests/ui/test_compensation_panel.py: seed 1, phases
+        # 0-90, mean offsets within +-0.07 camera px, p95 0.51-0.65): a fraction of a screen pixel
+        assert stats["limb_points"] > 150
+        assert abs(stats["mean_offset_px"]) < 0.15
+        assert stats["abs_offset_px"]["p95"] < 0.6 * camera_px_per_screen_px
+        assert np.hypot(*stats["centre_shift_px"]) < 0.4 * camera_px_per_screen_px
+    assert result.errors_px["p95"] < 0.6 * camera_px_per_screen_px
+    assert result.frames_with_unmatched_stars == 0
+
+
+def test_cancel_then_resume_grabs_only_the_missing_frames(
+    bench, calibration, tmp_path, monkeypatch
+):
+    spec = campaign_spec_from_dict(star_spec(3, stars={"n_stars": 60}))  # auto exposure
+    cancel = threading.Event()
+    grabs = count_grabs(monkeypatch, bench)
+    with pytest.raises(OperationCancelledError, match="after 1 of 3 frames.*resume"):
+        run_campaign(bench, calibration, spec, tmp_path, lambda done, _: cancel.set(), cancel)
+    assert sorted(read_log(tmp_path)) == [0] and len(grabs) > 1  # auto exposure, then frame 0
+    exposure_us = json.loads((tmp_path / "campaign.json").read_text())["exposure_us"]
+
+    grabs.clear()
+    bench.camera.set_exposure(1000.0)
+    result = run_campaign(bench, calibration, spec, tmp_path)
+    assert len(grabs) == 2  # frames 1 and 2 only, at the campaign's exposure
+    assert bench.camera.exposure_us == pytest.approx(exposure_us)
+    lines = [json.loads(line) for line in (tmp_path / "frames.jsonl").read_text().splitlines()]
+    assert [line["frame"] for line in lines] == [0, 1, 2] and result.frames == 3
+
+    other = campaign_spec_from_dict(star_spec(3, seed=6, stars={"n_stars": 60}))
+    with pytest.raises(RetinaError, match="another spec"):
+        run_campaign(bench, calibration, other, tmp_path)
+    other_bench = load_bench("sim", seed=SEED + 1)
+    with pytest.raises(RetinaError, match="another bench or calibration"):
+        run_campaign(other_bench, calibration, spec, tmp_path)
+    other_bench.close()
+
+
+def test_lost_camera_ends_the_run_and_keeps_the_frames(bench, calibration, tmp_path, monkeypatch):
+    spec = campaign_spec_from_dict(star_spec(3, exposure_us=16000, stars={"n_stars": 60}))
+    grabs = count_grabs(monkeypatch, bench, lose_from=2)  # frame 1 and its retry fail
+    with pytest.raises(DeviceLostError, match="1 of 3 frames kept.*run it again"):
+        run_campaign(bench, calibration, spec, tmp_path)
+    assert len(grabs) == 3 and sorted(read_log(tmp_path)) == [0]
+    monkeypatch.undo()
+    assert run_campaign(bench, calibration, spec, tmp_path).frames == 3
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"colour": "red"}, r"colour: unknown key; remove it"),
+        ({"kind": "planet"}, r"kind: must be 'stars' or 'moon'"),
+        ({"frames": -2}, r"frames: must be an integer >= 1, got -2"),
+        ({"exposure_us": "fast"}, r"exposure_us: must be a number .* or 'auto'"),
+        ({"stars": {"n_stars": "many"}}, r"stars.n_stars: must be an integer"),
+        ({"stars": {"magnitudes": [6, 2]}}, r"stars.magnitudes: must be \[low, high\]"),
+        ({"moon": {}}, r"moon: a \[moon\] table in a 'stars' campaign"),
+    ],
+)
+def test_spec_errors_name_the_file_and_the_key(tmp_path, change, message):
+    path = tmp_path / "bad.toml"
+    document = star_spec(2) | change
+    lines = [f"{k} = {json.dumps(v)}" for k, v in document.items() if not isinstance(v, dict)]
+    for table, values in ((k, v) for k, v in document.items() if isinstance(v, dict)):
+        lines += [f"[{table}]"] + [f"{k} = {json.dumps(v)}" for k, v in values.items()]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(RetinaError, match=f"bad.toml: {message}"):
+        load_campaign_spec(path)
+
+
+def test_example_specs_load():
+    stars = load_campaign_spec("resources/campaigns/stars-subpixel.toml")
+    moon = load_campaign_spec("resources/campaigns/moon.toml")
+    assert (stars.kind, stars.compensation, stars.exposure_us) == ("stars", "subpixel", None)
+    assert moon.kind == "moon" and moon.moon.shading == "lommel-seeliger"
+
+
+def test_cli_json_campaign(calibration, tmp_path, capsys):
+    calib = calibration.save(tmp_path / "calib.json")
+    spec = tmp_path / "spec.toml"
+    spec.write_text('format_version = 1\nkind = "stars"\nframes = 2\n[stars]\nn_stars = 80\n')
+    argv = ["campaign", "--seed", str(SEED), "--calibration", str(calib), "--spec", str(spec)]
+    assert main([*argv, "--out", str(tmp_path / "run"), "--json"]) == 0
+    out, err = capsys.readouterr()
+    result = json.loads(out)
+    assert result["frames"] == 2 and [f["frame"] for f in result["per_frame"]] == [0, 1]
+    assert result["errors_arcsec"]["p99"] <= SUBPIXEL_P99_ARCSEC
+    assert "campaign: 1/2 frames" in err and "campaign: 2/2 frames" in err
+    spec.write_text('format_version = 1\nkind = "stars"\nframes = 0\n')
+    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
+    assert "retina campaign: " in capsys.readouterr().err
