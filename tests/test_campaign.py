@@ -163,6 +163,12 @@ def test_lost_camera_ends_the_run_and_keeps_the_frames(bench, calibration, tmp_p
     assert len(grabs) == 3 and sorted(read_log(tmp_path)) == [0]
     monkeypatch.undo()
     assert run_campaign(bench, calibration, spec, tmp_path).frames == 3
+    # a crash while writing the last line: that frame is acquired again, the others are kept
+    log_path = tmp_path / "frames.jsonl"
+    log_path.write_text(log_path.read_text()[:-40])
+    grabs = count_grabs(monkeypatch, bench)
+    assert run_campaign(bench, calibration, spec, tmp_path).frames == 3 and len(grabs) == 1
+    assert [json.loads(line)["frame"] for line in log_path.read_text().splitlines()] == [0, 1, 2]
 
 
 @pytest.mark.parametrize(

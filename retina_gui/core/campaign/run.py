@@ -98,9 +98,9 @@ def read_log(out: Path) -> dict[int, dict]:
     for line in lines:
         try:
             entry = json.loads(line)
-        except json.JSONDecodeError:
+            entries[int(entry["frame"])] = entry
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             continue
-        entries[int(entry["frame"])] = entry
     if len(entries) != len(lines):  # rewrite without the broken line before appending
         path.write_text("".join(json.dumps(e) + "\n" for e in entries.values()))
     return entries
