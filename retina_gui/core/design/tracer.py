@@ -59,23 +59,6 @@ class OpticalSystem:
             self._index_cache[key] = np.array(rows)
         return self._index_cache[key]
 
-    def shifted(self, dz_mm: float) -> OpticalSystem:
-        return OpticalSystem(
-            tuple(
-                Surface(
-                    s.z_mm + dz_mm,
-                    s.curvature,
-                    s.semi_diameter_mm,
-                    s.material,
-                    s.focal_mm,
-                    s.glass_vendors,
-                    s.label,
-                )
-                for s in self.surfaces
-            ),
-            self.stop,
-        )
-
     def paraxial_matrix(self, wavelength_nm: float, first: int = 0, last: int | None = None):
         """ABCD matrix (y, n u) from surface `first` to surface `last` (inclusive)."""
         last = len(self.surfaces) - 1 if last is None else last
