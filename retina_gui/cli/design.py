@@ -157,6 +157,7 @@ def run_search(args: argparse.Namespace) -> dict:
         shortlist=args.shortlist,
         refine=args.refine,
         max_nfev=args.max_nfev,
+        prefer_within=args.prefer_within,
     )
     start = time.perf_counter()
     result = design_search(
@@ -233,6 +234,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     search.add_argument("--shortlist", type=int, default=8, help="groups of each kind paired")
     search.add_argument("--refine", type=int, default=6, help="pairs whose gaps are fitted")
     search.add_argument("--max-nfev", type=int, default=40, help="least-squares evaluations")
+    search.add_argument(
+        "--prefer-within",
+        type=float,
+        default=0.1,
+        metavar="FRACTION",
+        help="choose the longest focal lengths among designs this close to the best worst spot "
+        "(default 0.1; 0: the smallest worst spot)",
+    )
     search.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://host:port)")
     search.add_argument("--name", default="retina-final")
     search.add_argument("--lens-file", action="append", metavar="FILE")

@@ -220,6 +220,15 @@ class DesignSearchDialog(QDialog):
         self.shortlist = int_box(8, 1, 1000)
         self.refine = int_box(6, 0, 1000)
         self.evaluations = int_box(40, 1, 100000)
+        self.prefer_within = QDoubleSpinBox()
+        self.prefer_within.setRange(0.0, 100.0)
+        self.prefer_within.setDecimals(0)
+        self.prefer_within.setSuffix(" %")
+        self.prefer_within.setValue(10.0)
+        self.prefer_within.setToolTip(
+            "among the candidates whose worst spot is within this margin of the best, choose the "
+            "longest focal lengths (paper section 4.3); 0 %: the smallest worst spot"
+        )
         self.scheduler = QLineEdit()
         self.scheduler.setPlaceholderText("empty: in this process")
         self.scheduler.setToolTip(
@@ -236,6 +245,7 @@ class DesignSearchDialog(QDialog):
         form.addRow("shortlist per group", self.shortlist)
         form.addRow("pairs refined", self.refine)
         form.addRow("least-squares evaluations", self.evaluations)
+        form.addRow("prefer longer focal lengths within", self.prefer_within)
         form.addRow("Dask scheduler", self.scheduler)
         for spin in (self.relay_min, self.relay_max, self.collimator_min, self.collimator_max):
             spin.valueChanged.connect(self.update_estimate)
@@ -317,6 +327,7 @@ class DesignSearchDialog(QDialog):
             shortlist=self.shortlist.value(),
             refine=self.refine.value(),
             max_nfev=self.evaluations.value(),
+            prefer_within=self.prefer_within.value() / 100,
         )
 
     def update_estimate(self) -> None:

@@ -87,6 +87,8 @@ def test_design_search_command(capsys, tmp_path):
         "3",
         "--refine",
         "0",
+        "--prefer-within",
+        "0",
         "--out",
         str(out_file),
         "--json",

@@ -1,6 +1,7 @@
 """The design search on a tiny catalogue subset (kept small to stay fast)."""
 
 import threading
+from dataclasses import replace
 
 import pytest
 
@@ -157,3 +158,10 @@ def test_search_keeps_lens_rims_apart():
 
 def best_design(candidate) -> FacilityDesign:
     return FacilityDesign("candidate", candidate.relay, candidate.collimator)
+
+
+def test_without_a_preference_margin_the_smallest_worst_spot_wins():
+    result = design_search(replace(TINY, prefer_within=0.0, refine=2))
+    refined = [c.worst_rms_um for c in result.ranked if c.screen_shifts_mm]
+    assert len(refined) == 2
+    assert result.best.worst_rms_um == min(refined)

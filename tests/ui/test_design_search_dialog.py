@@ -226,3 +226,9 @@ def test_a_running_search_never_stalls_the_event_loop(dialog, qtbot, heartbeat):
     qtbot.waitUntil(lambda: bool(outcomes), timeout=SEARCH_TIMEOUT_MS)
     heartbeat.assert_no_stall()
     assert outcomes == ["done"] and dialog.table.rowCount() > 0
+
+
+def test_the_focal_length_preference_reaches_the_search(dialog):
+    assert dialog.space().prefer_within == pytest.approx(0.1)  # the search's own default
+    dialog.prefer_within.setValue(0.0)
+    assert dialog.space().prefer_within == 0.0  # the smallest worst spot wins outright
