@@ -30,6 +30,7 @@ PANEL_MODULES: dict[str, str] = {
     "alignment": "retina_gui.ui.alignment_panel",
     "calibration": "retina_gui.ui.calibration_wizard",
     "compensation": "retina_gui.ui.compensation_panel",
+    "campaign": "retina_gui.ui.campaign_panel",
 }
 
 

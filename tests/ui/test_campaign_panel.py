@@ -1,0 +1,107 @@
+"""The HIL campaign panel on the simulated bench: runs, resumes, refusals and the Moon."""
+
+import json
+
+import pytest
+
+from hardware.profile import load_bench
+from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.campaign import read_log
+from retina_gui.ui.campaign_panel import CAMPAIGN_DIR, OPEN_ITEM, CampaignPanel
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    """One calibration of the seed-1 bench, shared by the tests (each gets a fresh seed-1 bench)."""
+    bench = load_bench("sim", seed=1)
+    try:
+        return calibrate_bench(bench, "sim", 1).calibration
+    finally:
+        bench.close()
+
+
+@pytest.fixture
+def panel(shown_panel, calibration):
+    panel = shown_panel(CampaignPanel)
+    panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
+    return panel
+
+
+def run(panel, qtbot, out_dir, frames):
+    panel.out_dir.setText(str(out_dir))
+    panel.frames.setValue(frames)
+    panel.start_button.click()
+    qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=60000)
+    return panel.summary
+
+
+def log_lines(out_dir) -> list[dict]:
+    return [json.loads(line) for line in (out_dir / "frames.jsonl").read_text().splitlines()]
+
+
+def test_no_calibration_disables_start_with_the_reason(shown_panel):
+    panel = shown_panel(CampaignPanel)
+    assert not panel.start_button.isEnabled()
+    assert "No calibration is loaded" in panel.calibration_label.text()
+    names = [panel.spec_combo.itemText(i) for i in range(panel.spec_combo.count())]
+    assert names == ["moon", "stars-subpixel", OPEN_ITEM]
+    assert panel.spec_combo.currentText() == "stars-subpixel" and panel.frames.value() == 20
+    assert panel.out_dir.text().endswith("campaigns/stars-subpixel")
+
+
+def test_star_campaign_fills_the_table_from_the_log(panel, qtbot, tmp_path, heartbeat):
+    out = tmp_path / "stars"
+    assert panel.start_button.isEnabled()
+    heartbeat.start()
+    summary = run(panel, qtbot, out, 2)
+    heartbeat.assert_no_stall()
+    assert summary is not None and summary.frames == 2
+    lines = log_lines(out)
+    assert panel.table.rowCount() == len(lines) == 2
+    for row, entry in enumerate(lines):
+        stats = entry["statistics"]
+        cells = [panel.table.item(row, column).text() for column in range(4)]
+        assert cells == [
+            str(entry["frame"]),
+            f"{stats['matched']} / {stats['stars']}",
+            f"{stats['error_arcsec']['p50']:.2f}",
+            f"{stats['error_arcsec']['p99']:.2f}",
+        ]
+    assert f"p99 {summary.errors_arcsec['p99']:.2f}″" in panel.status.text()
+    assert panel.frame_image.image is not None and panel.frame_image.image.max() > 0
+    assert len(panel.p99_curve.xData) == 2
+    assert panel.resume_label.text() == "resumes 2 of 2 frames"
+
+    panel.frames.setValue(3)  # another frame count is another campaign: refused, not mixed
+    assert "Start will refuse it" in panel.resume_label.text()
+    panel.start_button.click()
+    qtbot.waitUntil(lambda: "another spec" in panel.banner.text, timeout=30000)
+    assert len(log_lines(out)) == 2
+
+
+def test_cancel_then_start_resumes_only_the_missing_frames(panel, qtbot, tmp_path):
+    out = tmp_path / "resume"
+    panel.tasks.progress.connect(lambda *_: panel.tasks.cancel_all())  # at the first report
+    run(panel, qtbot, out, 3)
+    done = len(read_log(out))
+    assert 1 <= done < 3 and panel.summary is None
+    assert f"{done} of 3 frames kept" in panel.status.text()
+    assert "Start" in panel.status.text() and "resume" in panel.status.text()
+    assert panel.resume_label.text() == f"resumes {done} of 3 frames"
+    first = (out / "frame-0000.tif").stat().st_mtime_ns
+
+    panel.tasks.progress.disconnect()
+    summary = run(panel, qtbot, out, 3)
+    assert summary is not None and summary.frames == 3
+    assert sorted(entry["frame"] for entry in log_lines(out)) == [0, 1, 2]  # each grabbed once
+    assert (out / "frame-0000.tif").stat().st_mtime_ns == first
+    assert panel.table.rowCount() == 3
+
+
+def test_moon_campaign_runs_one_frame(panel, qtbot, tmp_path):
+    panel.select_spec(CAMPAIGN_DIR / "moon.toml")
+    assert panel.spec.kind == "moon" and panel.frames.value() == 10
+    summary = run(panel, qtbot, tmp_path / "moon", 1)
+    assert summary is not None and summary.kind == "moon" and summary.frames == 1
+    assert panel.table.rowCount() == 1 and "limb pts" in panel.table.item(0, 1).text()
+    assert "limb |offset|" in panel.status.text()
