@@ -27,6 +27,7 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
+    QHeaderView,
     QLabel,
     QLineEdit,
     QPushButton,
@@ -113,6 +114,8 @@ def resume_state(out: Path, spec: CampaignSpec) -> str:
             "will refuse it; choose another directory"
         )
     done = sum(1 for index in logged_frames(out) if index < spec.frames)
+    if done == spec.frames:
+        return f"complete: all {done} frames are logged (Start only sums them up again)"
     return f"resumes {done} of {spec.frames} frames"
 
 
@@ -185,7 +188,7 @@ def format_summary(summary: CampaignSummary) -> str:
 class CampaignPanel(Panel):
     """Spec, frames and output directory -> a campaign on the bench, followed frame by frame."""
 
-    frame_done = Signal(object, object)  # (log entry, decimated camera frame or None)
+    frame_done = Signal(object, object)  # (log entry, (decimated camera frame, scale) or None)
 
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
@@ -209,7 +212,9 @@ class CampaignPanel(Panel):
         self.table.setHorizontalHeaderLabels(COLUMNS)
         self.table.verticalHeader().setVisible(False)
         self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
-        self.table.horizontalHeader().setStretchLastSection(True)
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        header.setStretchLastSection(True)
         self.frame_view = pg.PlotWidget(title="latest camera frame")
         self.frame_view.invertY(True)
         self.frame_view.setAspectLocked(True)
@@ -405,14 +410,16 @@ class CampaignPanel(Panel):
         self.start_button.setEnabled(False)
         self.tasks.submit(TASK, one_blas_thread(work), self.show_summary, self.failed)
 
-    def show_frame(self, entry: dict, image: NDArray | None) -> None:
+    def show_frame(self, entry: dict, thumb: tuple[NDArray, float] | None) -> None:
         """A frame done (or found in the log): its table row, the p99 plot, the latest image."""
         row = frame_row(entry)
         self.rows[row.frame] = row
         self._done = (len(self.rows), self._done[1])
         self._fill_table()
-        if image is not None:
+        if thumb is not None:
+            image, scale = thumb
             self.frame_image.setImage(image, autoLevels=True)
+            self.frame_image.setRect(0, 0, image.shape[1] / scale, image.shape[0] / scale)
             self.frame_view.setTitle(f"latest camera frame: frame {row.frame}")
 
     def _fill_table(self) -> None:
@@ -424,6 +431,8 @@ class CampaignPanel(Panel):
                 self.table.setItem(i, column, QTableWidgetItem(value))
         points = [(r.frame, r.p99_arcsec) for r in rows if r.p99_arcsec is not None]
         self.p99_curve.setData([p[0] for p in points], [p[1] for p in points])
+        if points:
+            self.p99_plot.setYRange(0.0, 1.1 * max(p[1] for p in points))
 
     def show_summary(self, summary: CampaignSummary) -> None:
         self.summary = summary
@@ -492,10 +501,11 @@ class CampaignPanel(Panel):
         self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
 
 
-def camera_thumbnail(path: Path, kind: str) -> NDArray[np.float32]:
-    """The saved camera frame, decimated for display (block maxima keep stars visible)."""
+def camera_thumbnail(path: Path, kind: str) -> tuple[NDArray[np.float32], float]:
+    """The saved camera frame decimated for display (block maxima keep stars visible), and its
+    scale (thumbnail px per camera px)."""
     data, _ = load_frame_tiff(path)
-    return thumbnail(data, peak=kind == "stars")[0]
+    return thumbnail(data, peak=kind == "stars")
 
 
 def _arcsec(value: float | None) -> str:

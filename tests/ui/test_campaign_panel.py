@@ -70,7 +70,7 @@ def test_star_campaign_fills_the_table_from_the_log(panel, qtbot, tmp_path, hear
     assert f"p99 {summary.errors_arcsec['p99']:.2f}″" in panel.status.text()
     assert panel.frame_image.image is not None and panel.frame_image.image.max() > 0
     assert len(panel.p99_curve.xData) == 2
-    assert panel.resume_label.text() == "resumes 2 of 2 frames"
+    assert panel.resume_label.text().startswith("complete: all 2 frames")
 
     panel.frames.setValue(3)  # another frame count is another campaign: refused, not mixed
     assert "Start will refuse it" in panel.resume_label.text()
