@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from hardware.base import DeviceLostError
 from hardware.profile import load_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.campaign import read_log
@@ -105,3 +106,21 @@ def test_moon_campaign_runs_one_frame(panel, qtbot, tmp_path):
     assert summary is not None and summary.kind == "moon" and summary.frames == 1
     assert panel.table.rowCount() == 1 and "limb pts" in panel.table.item(0, 1).text()
     assert "limb |offset|" in panel.status.text()
+
+
+def test_a_lost_camera_is_said_in_the_banner_and_keeps_the_frames(
+    panel, qtbot, tmp_path, monkeypatch
+):
+    bench, out = panel.workbench.bench, tmp_path / "lost"
+    grab = bench.camera.grab
+
+    def lost_after_the_first_frame(*args, **kwargs):
+        if (out / "frames.jsonl").is_file() and (out / "frames.jsonl").read_text():
+            raise DeviceLostError("simulated camera unplugged")
+        return grab(*args, **kwargs)
+
+    monkeypatch.setattr(bench.camera, "grab", lost_after_the_first_frame)
+    assert run(panel, qtbot, out, 2) is None
+    assert "simulated camera unplugged" in panel.banner.text
+    assert "1 of 2 frames kept" in panel.banner.text and "run it again" in panel.banner.text
+    assert len(log_lines(out)) == 1 and panel.table.rowCount() == 1
