@@ -53,7 +53,7 @@ from retina_gui.core.frame_io import load_frame_tiff
 from retina_gui.ui.error_reporting import user_message
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.wizard_plots import thumbnail
-from retina_gui.ui.wizard_workers import choose_calibration, one_blas_thread
+from retina_gui.ui.wizard_workers import calibration_box, calibration_state, one_blas_thread
 from retina_gui.ui.workbench import Workbench
 from retina_gui.ui.workers import Progress
 
@@ -199,8 +199,9 @@ class CampaignPanel(Panel):
         self._done = (0, 0)
         self._scratch: tempfile.TemporaryDirectory | None = None
 
+        calibration_group, self.calibration_label = calibration_box(self)
         left = QVBoxLayout()
-        left.addWidget(self._calibration_box())
+        left.addWidget(calibration_group)
         left.addWidget(self._spec_box())
         left.addWidget(self._run_box())
         left.addStretch(1)
@@ -243,17 +244,6 @@ class CampaignPanel(Panel):
         self.show_calibration()
 
     # -- layout ------------------------------------------------------------------------------------
-
-    def _calibration_box(self) -> QGroupBox:
-        self.calibration_label = QLabel()
-        self.calibration_label.setWordWrap(True)
-        load = QPushButton("Load calibration…")
-        load.clicked.connect(lambda: choose_calibration(self))
-        box = QGroupBox("Calibration")
-        layout = QVBoxLayout(box)
-        layout.addWidget(self.calibration_label)
-        layout.addWidget(load)
-        return box
 
     def _spec_box(self) -> QGroupBox:
         self.spec_combo = QComboBox()
@@ -358,23 +348,9 @@ class CampaignPanel(Panel):
         )
 
     def show_calibration(self) -> None:
-        calibration, bench = self.workbench.calibration, self.workbench.bench
-        if calibration is None:
-            text = (
-                "No calibration is loaded: run the Calibration wizard or load a calibration "
-                "file. A campaign needs one."
-            )
-        else:
-            p99 = calibration.statistics.get("residual_arcsec", {}).get("p99")
-            text = self.workbench.calibration_label + (
-                f": residual p99 {p99:.2f}″" if p99 is not None else ""
-            )
-        if bench is None:
-            text += " No bench is connected: use Bench ▸ Connect."
+        text, ready = calibration_state(self, "A campaign")
         self.calibration_label.setText(text)
-        self.start_button.setEnabled(
-            calibration is not None and bench is not None and not self.tasks.is_busy()
-        )
+        self.start_button.setEnabled(ready and not self.tasks.is_busy())
 
     # -- the run -----------------------------------------------------------------------------------
 

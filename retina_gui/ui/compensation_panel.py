@@ -54,7 +54,8 @@ from retina_gui.core.scenes import moon_scene, render_star_field, star_field
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.wizard_plots import FrameView, Thumbnail, make_thumbnail
 from retina_gui.ui.wizard_workers import (
-    choose_calibration,
+    calibration_box,
+    calibration_state,
     one_blas_thread,
     restore_widget_values,
     widget_values,
@@ -108,14 +109,7 @@ class CompensationPanel(Panel):
         self.last_statistics: dict[str, Any] = {}
         self._compensator: tuple[int, PixelicCompensator] | None = None
 
-        self.calibration_label = QLabel()
-        self.calibration_label.setWordWrap(True)
-        load = QPushButton("Load calibration…")
-        load.clicked.connect(lambda: choose_calibration(self))
-        calibration_box = QGroupBox("Calibration")
-        calibration_layout = QVBoxLayout(calibration_box)
-        calibration_layout.addWidget(self.calibration_label)
-        calibration_layout.addWidget(load)
+        calibration_group, self.calibration_label = calibration_box(self)
 
         self.scene = QComboBox()
         self.scene.addItems(SCENES)
@@ -176,7 +170,7 @@ class CompensationPanel(Panel):
         self.statistics = QLabel("no run yet")
         self.statistics.setWordWrap(True)
         left = QVBoxLayout()
-        left.addWidget(calibration_box)
+        left.addWidget(calibration_group)
         left.addWidget(scene_box)
         left.addWidget(self.run_button)
         left.addWidget(self.statistics)
@@ -219,22 +213,9 @@ class CompensationPanel(Panel):
         return self.workbench.calibration
 
     def show_calibration(self) -> None:
-        calibration, bench = self.calibration(), self.workbench.bench
-        if calibration is None:
-            text = (
-                "No calibration is loaded: run the Calibration wizard or load a calibration "
-                "file. Compensation needs one."
-            )
-        else:
-            stats = calibration.statistics
-            p99 = stats.get("residual_arcsec", {}).get("p99")
-            text = f"{self.workbench.calibration_label}: degree {stats.get('degree', '?')}" + (
-                f", residual p99 {p99:.2f}″" if p99 is not None else ""
-            )
-        if bench is None:
-            text += " No bench is connected: use Bench ▸ Connect."
+        text, ready = calibration_state(self, "Compensation")
         self.calibration_label.setText(text)
-        self.run_button.setEnabled(calibration is not None and bench is not None)
+        self.run_button.setEnabled(ready)
 
     def choose_image(self) -> None:
         path, _ = QFileDialog.getOpenFileName(

@@ -7,7 +7,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QFileDialog, QLineEdit, QSpinBox, QWidget
+from PySide6.QtWidgets import (
+    QComboBox,
+    QDoubleSpinBox,
+    QFileDialog,
+    QGroupBox,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
 from threadpoolctl import threadpool_limits
 
 from retina_gui.core.calibration.calibration_file import load_calibration
@@ -73,3 +84,35 @@ def choose_calibration(panel: Panel) -> Path | None:
     if path and open_calibration(panel, Path(path)):
         return Path(path)
     return None
+
+
+def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
+    """The "Calibration" group of a panel that needs one: a state label and Load calibration…."""
+    label = QLabel()
+    label.setWordWrap(True)
+    load = QPushButton("Load calibration…")
+    load.clicked.connect(lambda: choose_calibration(panel))
+    box = QGroupBox("Calibration")
+    layout = QVBoxLayout(box)
+    layout.addWidget(label)
+    layout.addWidget(load)
+    return box, label
+
+
+def calibration_state(panel: Panel, needed_by: str) -> tuple[str, bool]:
+    """What a panel that needs a calibration and a bench says of them, and whether it can run."""
+    calibration, bench = panel.workbench.calibration, panel.workbench.bench
+    if calibration is None:
+        text = (
+            "No calibration is loaded: run the Calibration wizard or load a calibration file. "
+            f"{needed_by} needs one."
+        )
+    else:
+        stats = calibration.statistics
+        p99 = stats.get("residual_arcsec", {}).get("p99")
+        text = f"{panel.workbench.calibration_label}: degree {stats.get('degree', '?')}" + (
+            f", residual p99 {p99:.2f}″" if p99 is not None else ""
+        )
+    if bench is None:
+        text += " No bench is connected: use Bench ▸ Connect."
+    return text, calibration is not None and bench is not None

@@ -5,20 +5,13 @@ import json
 import pytest
 
 from hardware.base import DeviceLostError
-from hardware.profile import load_bench
-from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.campaign import read_log
 from retina_gui.ui.campaign_panel import CAMPAIGN_DIR, OPEN_ITEM, CampaignPanel
 
 
-@pytest.fixture(scope="module")
-def calibration():
-    """One calibration of the seed-1 bench, shared by the tests (each gets a fresh seed-1 bench)."""
-    bench = load_bench("sim", seed=1)
-    try:
-        return calibrate_bench(bench, "sim", 1).calibration
-    finally:
-        bench.close()
+@pytest.fixture
+def calibration(seed1_calibration):
+    return seed1_calibration
 
 
 @pytest.fixture

@@ -4,22 +4,15 @@ import cv2
 import numpy as np
 import pytest
 
-from hardware.profile import load_bench
-from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.ui.compensation_panel import CompensationPanel
 from retina_gui.ui.workbench import Workbench
 
 SUBPIXEL_P99_ARCSEC = 6.0  # paper section 5.3: 99 % below 8 arcsec; the sim does better
 
 
-@pytest.fixture(scope="module")
-def calibration():
-    """One calibration of the seed-1 bench, shared by the tests (each gets a fresh seed-1 bench)."""
-    bench = load_bench("sim", seed=1)
-    try:
-        return calibrate_bench(bench, "sim", 1).calibration
-    finally:
-        bench.close()
+@pytest.fixture
+def calibration(seed1_calibration):
+    return seed1_calibration
 
 
 @pytest.fixture
