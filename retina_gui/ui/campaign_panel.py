@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -409,6 +410,8 @@ class CampaignPanel(Panel):
         self.p99_curve.setData([p[0] for p in points], [p[1] for p in points])
         if points:
             self.p99_plot.setYRange(0.0, 1.1 * max(p[1] for p in points))
+            step = max(1, math.ceil(len(rows) / 10))  # whole frames on the axis
+            self.p99_plot.getAxis("bottom").setTickSpacing(step, step)
 
     def show_summary(self, summary: CampaignSummary) -> None:
         self.summary = summary
