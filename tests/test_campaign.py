@@ -212,6 +212,27 @@ def test_cli_json_campaign(calibration, tmp_path, capsys):
     assert result["frames"] == 2 and [f["frame"] for f in result["per_frame"]] == [0, 1]
     assert result["errors_arcsec"]["p99"] <= SUBPIXEL_P99_ARCSEC
     assert "campaign: 1/2 frames" in err and "campaign: 2/2 frames" in err
+    assert "warning" not in err and result["warnings"] == []  # the calibration's own bench
     spec.write_text('format_version = 1\nkind = "stars"\nframes = 0\n')
     assert main([*argv, "--out", str(tmp_path / "run")]) == 2
     assert "retina campaign: " in capsys.readouterr().err
+
+
+def test_a_calibration_of_another_bench_is_warned_about(calibration, tmp_path, capsys):
+    other = load_bench("sim", seed=SEED + 1)  # another facility: other hidden errors
+    try:
+        spec = campaign_spec_from_dict(star_spec(1, exposure_us=16000, stars={"n_stars": 60}))
+        summary = run_campaign(other, calibration, spec, tmp_path / "run")
+    finally:
+        other.close()
+    assert len(summary.warnings) == 1
+    assert f"simulated bench seed {SEED} then, {SEED + 1} now" in summary.warnings[0]
+    assert "calibrate this bench or load its calibration" in summary.warnings[0]
+    calib = calibration.save(tmp_path / "calib.json")
+    spec_file = tmp_path / "spec.toml"
+    spec_file.write_text('format_version = 1\nkind = "stars"\nframes = 1\n[stars]\nn_stars = 60\n')
+    argv = ["campaign", "--seed", str(SEED + 1), "--calibration", str(calib)]
+    assert main([*argv, "--spec", str(spec_file), "--out", str(tmp_path / "cli"), "--json"]) == 0
+    assert (
+        "campaign: warning: the calibration was taken on another bench" in capsys.readouterr().err
+    )

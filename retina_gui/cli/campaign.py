@@ -10,7 +10,7 @@ from pathlib import Path
 from hardware.profile import load_bench
 from retina_gui.cli import add_json_flag
 from retina_gui.core.calibration.calibration_file import load_calibration
-from retina_gui.core.campaign import load_campaign_spec, run_campaign
+from retina_gui.core.campaign import calibration_warnings, load_campaign_spec, run_campaign
 
 PROGRESS_STEPS = 10  # progress lines on stderr: about every tenth of the frames
 
@@ -36,6 +36,8 @@ def _campaign(args: argparse.Namespace) -> dict:
     spec = load_campaign_spec(args.spec)
     calibration = load_calibration(args.calibration)
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
+        for warning in calibration_warnings(bench, calibration):
+            print(f"campaign: warning: {warning}", file=sys.stderr)
         result = run_campaign(bench, calibration, spec, args.out, _report_progress).to_dict()
     if not args.json:  # human text: one block per frame
         result["per_frame"] = {f"frame {entry['frame']}": entry for entry in result["per_frame"]}

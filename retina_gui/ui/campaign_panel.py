@@ -43,6 +43,7 @@ from PySide6.QtWidgets import (
 from retina_gui.core.campaign import (
     CampaignSpec,
     CampaignSummary,
+    calibration_warnings,
     load_campaign_spec,
     read_log,
     run_campaign,
@@ -183,7 +184,7 @@ def format_summary(summary: CampaignSummary) -> str:
         text += f"; {summary.frames_with_unmatched_stars} frames with unmatched stars"
     if summary.failed_frames:
         text += f"; measurement failed on frames {', '.join(map(str, summary.failed_frames))}"
-    return text
+    return "; ".join([text, *(f"warning: {w}" for w in summary.warnings)])
 
 
 class CampaignPanel(Panel):
@@ -363,6 +364,8 @@ class CampaignPanel(Panel):
             return
         out, lock = Path(self.out_dir.text().strip()), self.workbench.device_lock
         kind = spec.kind
+        for warning in calibration_warnings(bench, calibration):
+            self.banner.show_message(f"Warning: {warning}.")
 
         def work(progress: Progress) -> CampaignSummary:
             progress(0.0, f"frame 0/{spec.frames}")

@@ -1,12 +1,13 @@
 """The HIL campaign panel on the simulated bench: runs, resumes, refusals and the Moon."""
 
 import json
+from pathlib import Path
 
 import pytest
 
 from hardware.base import DeviceLostError
-from retina_gui.core.campaign import read_log
-from retina_gui.ui.campaign_panel import CAMPAIGN_DIR, OPEN_ITEM, CampaignPanel
+from retina_gui.core.campaign import CampaignSummary, read_log
+from retina_gui.ui.campaign_panel import CAMPAIGN_DIR, OPEN_ITEM, CampaignPanel, format_summary
 
 
 @pytest.fixture
@@ -117,3 +118,10 @@ def test_a_lost_camera_is_said_in_the_banner_and_keeps_the_frames(
     assert "simulated camera unplugged" in panel.banner.text
     assert "1 of 2 frames kept" in panel.banner.text and "run it again" in panel.banner.text
     assert len(log_lines(out)) == 1 and panel.table.rowCount() == 1
+
+
+def test_a_summary_line_carries_the_campaign_warnings():
+    summary = CampaignSummary(
+        "stars", 2, Path("run"), 16000.0, [], None, None, 0, [], ["the calibration was taken on"]
+    )
+    assert format_summary(summary).endswith("; warning: the calibration was taken on")

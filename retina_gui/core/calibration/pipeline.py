@@ -141,6 +141,19 @@ def bench_metadata(bench: Bench, profile: str, seed: int | None) -> dict:
     }
 
 
+def bench_differences(metadata: dict, bench: Bench) -> list[str]:
+    """How `bench` differs from the bench a calibration's `metadata` records (its camera, its
+    display and, for a simulated bench, the seed that draws its hidden errors)."""
+    found = []
+    for key, now in (("camera", bench.camera.name), ("display", bench.display.name)):
+        if key in metadata and metadata[key] != now:
+            found.append(f"{key} {metadata[key]!r} then, {now!r} now")
+    seed = bench.settings.get("seed")
+    if metadata.get("simulated") and "seed" in metadata and metadata["seed"] != seed:
+        found.append(f"simulated bench seed {metadata['seed']} then, {seed} now")
+    return found
+
+
 @dataclass(frozen=True)
 class CalibrationPlan:
     """What a calibration shows: K_s, the camera intrinsics used, the dot patterns, their frames."""

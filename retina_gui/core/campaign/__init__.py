@@ -1,7 +1,12 @@
 """HIL campaigns: a sequence of compensated star fields or Moon scenes fed to the camera under test,
 each frame saved with its truth and measured (paper section 6)."""
 
-from retina_gui.core.campaign.run import CampaignSummary, read_log, run_campaign
+from retina_gui.core.campaign.run import (
+    CampaignSummary,
+    calibration_warnings,
+    read_log,
+    run_campaign,
+)
 from retina_gui.core.campaign.spec import (
     CampaignSpec,
     MoonSettings,
@@ -15,6 +20,7 @@ __all__ = [
     "CampaignSummary",
     "MoonSettings",
     "StarSettings",
+    "calibration_warnings",
     "campaign_spec_from_dict",
     "load_campaign_spec",
     "read_log",

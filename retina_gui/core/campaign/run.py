@@ -13,7 +13,7 @@ import hashlib
 import json
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from hardware.base import Bench, DeviceLostError, OperationCancelledError
 from retina_gui.core import auto_exposure
 from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
 from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.calibration.pipeline import bench_differences
 from retina_gui.core.calibration.statistics import summary
 from retina_gui.core.campaign.scene import CampaignScene, build_scene
 from retina_gui.core.campaign.spec import CampaignSpec
@@ -183,6 +184,7 @@ class CampaignSummary:
     errors_px: dict | None
     frames_with_unmatched_stars: int
     failed_frames: list[int]  # frames whose measurement failed (logged with the reason)
+    warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
@@ -195,6 +197,7 @@ class CampaignSummary:
             "errors_px": self.errors_px,
             "frames_with_unmatched_stars": self.frames_with_unmatched_stars,
             "failed_frames": self.failed_frames,
+            "warnings": self.warnings,
             "per_frame": self.per_frame,
         }
 
@@ -271,4 +274,16 @@ def run_campaign(
             log[index] = entry
             if progress is not None:
                 progress(len(log), spec.frames)
-    return summarise(spec, out, exposure_us, log)
+    summary = summarise(spec, out, exposure_us, log)
+    return replace(summary, warnings=calibration_warnings(bench, calibration))
+
+
+def calibration_warnings(bench: Bench, calibration: Calibration) -> list[str]:
+    """A warning when the calibration was taken on another bench than this one."""
+    differences = bench_differences(calibration.metadata, bench)
+    if not differences:
+        return []
+    return [
+        "the calibration was taken on another bench (" + "; ".join(differences) + "): its "
+        "compensation does not fit this one; calibrate this bench or load its calibration"
+    ]
