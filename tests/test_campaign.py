@@ -236,3 +236,14 @@ def test_a_calibration_of_another_bench_is_warned_about(calibration, tmp_path, c
     assert (
         "campaign: warning: the calibration was taken on another bench" in capsys.readouterr().err
     )
+
+
+def test_each_logged_frame_is_handed_over_with_its_pixels(bench, calibration, tmp_path):
+    spec = campaign_spec_from_dict(star_spec(2, exposure_us=16000, stars={"n_stars": 60}))
+    heard = []
+    run_campaign(bench, calibration, spec, tmp_path, on_frame=lambda e, p: heard.append((e, p)))
+    lines = [json.loads(line) for line in (tmp_path / "frames.jsonl").read_text().splitlines()]
+    assert [entry for entry, _ in heard] == lines
+    for entry, pixels in heard:
+        saved, _ = load_frame_tiff(tmp_path / entry["camera_frame"])
+        np.testing.assert_array_equal(pixels, saved)

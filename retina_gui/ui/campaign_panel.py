@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pyqtgraph as pg
 from numpy.typing import NDArray
 from PySide6.QtCore import QStandardPaths, Qt, Signal
@@ -51,7 +50,6 @@ from retina_gui.core.campaign import (
 from retina_gui.core.campaign.run import LOG, MANIFEST
 from retina_gui.core.design.glass import RESOURCES
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.frame_io import load_frame_tiff
 from retina_gui.ui.error_reporting import user_message
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.wizard_plots import thumbnail
@@ -94,11 +92,6 @@ def frame_row(entry: dict) -> FrameRow:
         arcsec.get("p99"),
         entry.get("measurement_error", ""),
     )
-
-
-def last_entry(out: Path) -> dict:
-    """The log line written last (the frame just completed)."""
-    return json.loads((out / LOG).read_text().splitlines()[-1])
 
 
 def resume_state(out: Path, spec: CampaignSpec) -> str:
@@ -373,13 +366,16 @@ class CampaignPanel(Panel):
                 for _, entry in sorted(read_log(out).items()):
                     self.frame_done.emit(entry, None)
 
+            def frame_logged(entry: dict, pixels: NDArray) -> None:
+                self.frame_done.emit(entry, thumbnail(pixels, peak=kind == "stars"))
+
             def report(done: int, total: int) -> None:
-                entry = last_entry(out)
-                self.frame_done.emit(entry, camera_thumbnail(out / entry["camera_frame"], kind))
                 progress(done / total, f"frame {done}/{total}")
 
             with lock:
-                return run_campaign(bench, calibration, spec, out, progress=report)
+                return run_campaign(
+                    bench, calibration, spec, out, progress=report, on_frame=frame_logged
+                )
 
         self.summary = None
         self.rows.clear()
@@ -481,13 +477,6 @@ class CampaignPanel(Panel):
             self.start()
 
         self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
-
-
-def camera_thumbnail(path: Path, kind: str) -> tuple[NDArray[np.float32], float]:
-    """The saved camera frame decimated for display (block maxima keep stars visible), and its
-    scale (thumbnail px per camera px)."""
-    data, _ = load_frame_tiff(path)
-    return thumbnail(data, peak=kind == "stars")
 
 
 def _arcsec(value: float | None) -> str:

@@ -39,6 +39,7 @@ LOG = "frames.jsonl"
 MANIFEST_KIND = "retina-campaign"
 EXTENDED_TARGET_LEVEL = 0.6  # Moon exposure: the 99.9th percentile at 60 % (as the panel)
 Progress = Callable[[int, int], None]  # (frames done, frames in the campaign)
+FrameDone = Callable[[dict, np.ndarray], None]  # (the frame's log entry, its camera pixels)
 
 
 def bench_identity(bench: Bench, calibration: Calibration) -> dict[str, Any]:
@@ -145,8 +146,8 @@ def _run_frame(
     out: Path,
     scene: CampaignScene,
     index: int,
-) -> dict:
-    """Show, grab, save and measure one frame; its log entry."""
+) -> tuple[dict, np.ndarray]:
+    """Show, grab, save and measure one frame; its log entry and the camera pixels."""
     display_name = f"display-{index:04d}.tif"
     tifffile.imwrite(out / display_name, scene.display_dn, compression="zlib")
     frame = show_and_grab(bench, scene.display_dn, spec.settle_s)
@@ -168,7 +169,7 @@ def _run_frame(
         "timestamp": frame.timestamp,
         "temperature_c": bench.probe.read().celsius,
     }
-    return entry | _measure(calibration, scene, frame.data, frame.bit_depth)
+    return entry | _measure(calibration, scene, frame.data, frame.bit_depth), frame.data
 
 
 @dataclass(frozen=True)
@@ -234,8 +235,10 @@ def run_campaign(
     out_dir: str | Path,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    on_frame: FrameDone | None = None,
 ) -> CampaignSummary:
-    """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`.
+    """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`;
+    `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`.
 
     OperationCancelledError when `cancel` is set between frames; a device lost twice in a row
     (show_and_grab retries once) ends the run with DeviceLostError; both keep the frames done.
@@ -263,7 +266,7 @@ def run_campaign(
                 exposure_us = _expose(bench, spec, scene)
                 _write_manifest(out, spec, bench_info, exposure_us)
             try:
-                entry = _run_frame(bench, calibration, spec, out, scene, index)
+                entry, pixels = _run_frame(bench, calibration, spec, out, scene, index)
             except DeviceLostError as error:
                 raise DeviceLostError(
                     f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames kept "
@@ -272,6 +275,8 @@ def run_campaign(
             stream.write(json.dumps(entry) + "\n")
             stream.flush()
             log[index] = entry
+            if on_frame is not None:
+                on_frame(entry, pixels)
             if progress is not None:
                 progress(len(log), spec.frames)
     summary = summarise(spec, out, exposure_us, log)
