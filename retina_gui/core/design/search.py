@@ -282,11 +282,13 @@ def refine_placement(
     def focused(gaps: np.ndarray) -> np.ndarray:
         """`gaps` with each objective's screen focus minimising its summed squared spots."""
         x = np.concatenate([gaps, np.zeros(n_obj + n_cam)])
-        for k in range(n_obj):
+        r, c, _, _ = split(x)
+        for k, objective in enumerate(space.objectives_mm):
+            alone = replace(space, objectives_mm=(objective,))  # trace this objective only
 
-            def summed(shift: float, k: int = k) -> float:
-                x[n_gap + k] = shift
-                return float(np.sum(costs(x).reshape(n_obj, -1)[k] ** 2))
+            def summed(shift: float, alone: SearchSpace = alone) -> float:
+                found = spot_costs(r, c, catalog, alone, [0.0], [shift], space.refine_rings)
+                return float(np.sum(found**2))
 
             x[n_gap + k] = minimize_scalar(
                 summed,
