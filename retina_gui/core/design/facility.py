@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -175,12 +176,18 @@ def minimum_gaps_mm(
     of neighbouring lenses across their common clear aperture (curved faces can meet at the rim
     before their vertices do)."""
     lenses = [_part_surfaces(part, catalog, 0.0) for part in group.parts]
-    gaps = []
-    for front, back in zip(lenses, lenses[1:], strict=False):
-        last, first = front[-1], back[0]
-        r = np.linspace(0.0, min(last.semi_diameter_mm, first.semi_diameter_mm), 65)
-        gaps.append(clearance_mm + float(np.max(_sag_mm(last, r) - _sag_mm(first, r))))
-    return tuple(gaps)
+    return tuple(
+        clearance_mm + _rim_intrusion_mm(front[-1], back[0])
+        for front, back in zip(lenses, lenses[1:], strict=False)
+    )
+
+
+@lru_cache(maxsize=4096)
+def _rim_intrusion_mm(last: Surface, first: Surface) -> float:
+    """How far `last` reaches past `first`'s vertex plane inside their common aperture, relative
+    to the vertices (0 when they only meet on axis)."""
+    r = np.linspace(0.0, min(last.semi_diameter_mm, first.semi_diameter_mm), 65)
+    return float(np.max(_sag_mm(last, r) - _sag_mm(first, r)))
 
 
 def group_surfaces(group: LensGroup, catalog: LensCatalog, z_mm: float = 0.0) -> list[Surface]:
