@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 from hardware.base import (
@@ -30,54 +29,22 @@ from hardware.base import (
 )
 from hardware.config import Section, non_negative, one_of, positive, read_toml, resource_file
 from hardware.presets import CameraPreset, load_camera_preset
+from hardware.profile_context import ProfileContext, display_settings
 
 Opener = Callable[[], Any]
-
-
-@dataclass
-class ProfileContext:
-    """What the driver parsers share while a profile is read."""
-
-    path: Path
-    root: Section
-    optics: FacilityOptics
-    preset: CameraPreset
-    seed: int | None
-    operator: OperatorPrompt | None
-    sim: Any = None  # hardware.sim.builder.SimBuilder once a device is simulated
-    drivers: dict[str, str] = field(default_factory=dict)
-
-    def sim_builder(self) -> Any:
-        if self.sim is None:
-            from hardware.sim.builder import SimBuilder
-
-            self.sim = SimBuilder(self)
-        return self.sim
 
 
 # A parser reads its table (every key) and returns the opener that creates the device.
 Parser = Callable[[Section, ProfileContext, str], Opener]
 
 
-def _bits(value: int) -> str | None:
-    return None if 8 <= value <= 16 else "must be 8..16"
-
-
-def display_settings(section: Section, default_name: str) -> dict[str, Any]:
-    """The keys every display driver reads."""
-    return {
-        "name": section.get("name", str, default_name),
-        "width": section.get("width", int, 1920, check=positive),
-        "height": section.get("height", int, 1200, check=positive),
-        "pixel_pitch_mm": section.get("pixel_pitch_mm", float, 0.0096, check=positive),
-        "bit_depth": section.get("bit_depth", int, 8, check=_bits),
-        "nominal_gamma": section.get("nominal_gamma", float, 2.2, check=positive),
-    }
-
-
 def _sim(method: str) -> Parser:
     def parse(section: Section, ctx: ProfileContext, role: str) -> Opener:
-        return getattr(ctx.sim_builder(), method)(section, role)
+        if ctx.sim is None:
+            from hardware.sim.builder import SimBuilder
+
+            ctx.sim = SimBuilder(ctx)
+        return getattr(ctx.sim, method)(section, role)
 
     return parse
 

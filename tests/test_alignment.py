@@ -15,10 +15,10 @@ from retina_gui.core.alignment import (
     spot_sigma_px,
     stage_differences_mm,
 )
-from retina_gui.core.auto_exposure import saturation_dn
 from retina_gui.core.calibration.projection import screen_camera_for_bench
-from retina_gui.core.display_patterns import dot_grid_px, dots
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.auto_exposure import saturation_dn
+from retina_gui.core.imaging.display_patterns import dot_grid_px, dots
 
 
 @pytest.fixture(scope="module")

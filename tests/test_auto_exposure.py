@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from hardware.profile import load_bench
-from retina_gui.core.auto_exposure import auto_expose, percentile_level, spot_peak_level
 from retina_gui.core.calibration.patterns import pattern_frame
-from retina_gui.core.display_patterns import render_pattern
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.auto_exposure import auto_expose, percentile_level, spot_peak_level
+from retina_gui.core.imaging.display_patterns import render_pattern
 
 
 @pytest.fixture(scope="module")

@@ -12,17 +12,17 @@ from hardware.profile import load_bench
 from hardware.sim import truth
 from retina_gui.cli import main
 from retina_gui.core.calibration.pipeline import calibrate_bench
-from retina_gui.core.campaign import (
+from retina_gui.core.compensation.pixelic import upstream_screen_px
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign import (
     campaign_spec_from_dict,
     load_campaign_spec,
     read_log,
     run_campaign,
 )
-from retina_gui.core.campaign.scene import draw_stars
-from retina_gui.core.compensation.pixelic import upstream_screen_px
-from retina_gui.core.errors import RetinaError
-from retina_gui.core.frame_io import load_frame_tiff
-from retina_gui.core.hil_preview import star_errors
+from retina_gui.core.hil.campaign.scene import draw_stars
+from retina_gui.core.hil.stars import star_errors
+from retina_gui.core.storage.frames import load_frame_tiff
 
 pytestmark = pytest.mark.slow
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from retina_gui.cli import main
-from retina_gui.core.feasibility import CLASS_NAMES, load_feasibility_map
-from retina_gui.core.figures import CLASS_COLOURS, DESIGN_MARKER_COLOUR, FOV_LINE_COLOUR
+from retina_gui.core.preliminary.feasibility import CLASS_NAMES, load_feasibility_map
+from retina_gui.core.preliminary.figures import CLASS_COLOURS, DESIGN_MARKER_COLOUR, FOV_LINE_COLOUR
 
 DESIGN = ["--relay-focal", "82.8", "--collimator-focal", "86.8"]
 SMALL_GRID = ["--fr-min", "20", "--fr-max", "200", "--fc-min", "20", "--fc-max", "200", "--n", "46"]

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from retina_gui.core.display_patterns import (
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.display_patterns import (
     PATTERNS,
     centre_cross,
     dot_grid_px,
@@ -11,7 +12,6 @@ from retina_gui.core.display_patterns import (
     edge_markers,
     render_pattern,
 )
-from retina_gui.core.errors import RetinaError
 
 W, H = 1920, 1200
 

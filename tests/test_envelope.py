@@ -3,17 +3,17 @@
 import numpy as np
 import pytest
 
-from retina_gui.core.envelope import (
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.preliminary.envelope import (
     camera_envelope,
     camera_fov_deg,
     load_camera_envelope,
     sensor_diagonals_mm,
     sensor_focal_ranges_mm,
 )
-from retina_gui.core.errors import RetinaError
-from retina_gui.core.feasibility import DesignClass, FacilityLimits, feasibility_map
-from retina_gui.core.paraxial import paraxial_layout
-from retina_gui.core.vignetting import collimator_ray_height_mm, relay_ray_height_mm
+from retina_gui.core.preliminary.feasibility import DesignClass, FacilityLimits, feasibility_map
+from retina_gui.core.preliminary.paraxial import paraxial_layout
+from retina_gui.core.preliminary.vignetting import collimator_ray_height_mm, relay_ray_height_mm
 
 FOCALS = np.linspace(10.0, 100.0, 19)
 DIAGONALS = np.array([6.0, 8.0, 8.93, 11.0, 16.0])

@@ -5,9 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from retina_gui.core.design.facility import DESIGN_DIR, build_facility, load_design
-from retina_gui.core.errors import RetinaError
-from retina_gui.core.facility_design import (
+from retina_gui.core.design.configuration import (
     CameraSpec,
     FacilityConfig,
     LensElement,
@@ -18,8 +16,10 @@ from retina_gui.core.facility_design import (
     extremal_rays_mm,
     with_camera_shift,
 )
-from retina_gui.core.feasibility import FacilityLimits
-from retina_gui.core.lens_systems import (
+from retina_gui.core.design.facility import DESIGN_DIR, build_facility, load_design
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.preliminary.feasibility import FacilityLimits
+from retina_gui.core.preliminary.lens_systems import (
     compose,
     equivalent_lens,
     free_space,
@@ -27,8 +27,8 @@ from retina_gui.core.lens_systems import (
     thin_lens,
     two_lens_focal_mm,
 )
-from retina_gui.core.paraxial import SCREEN_HEIGHT_MM
-from retina_gui.core.vignetting import cast_extremal_rays
+from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM
+from retina_gui.core.preliminary.vignetting import cast_extremal_rays
 
 CAMERA = CameraSpec("cam-25mm", 25.0, 1536 * 0.00345, 0.00345, 2.8)
 PAPER = FacilityConfig(LensSystem.single(82.8, 25.4), LensSystem.single(86.8, 25.4), CAMERA)

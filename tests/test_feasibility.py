@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.feasibility import (
+from retina_gui.core.preliminary.feasibility import (
     CLASS_NAMES,
     DesignClass,
     FacilityLimits,

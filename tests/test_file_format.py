@@ -3,7 +3,7 @@
 import pytest
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.file_format import check_document
+from retina_gui.core.storage.documents import check_document
 
 
 def test_a_document_of_the_kind_and_version_passes():

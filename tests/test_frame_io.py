@@ -8,8 +8,8 @@ import tifffile
 
 from hardware.base import Frame
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.frame_io import load_frame_tiff, save_frame_tiff
-from retina_gui.core.session_log import SessionLog, read_session_log
+from retina_gui.core.storage.frames import load_frame_tiff, save_frame_tiff
+from retina_gui.core.storage.session_log import SessionLog, read_session_log
 
 
 def test_frame_round_trip_keeps_pixels_and_metadata(tmp_path):

@@ -6,7 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.lens_systems import (
+from retina_gui.core.preliminary.lens_systems import (
     compose,
     equivalent_lens,
     free_space,
@@ -18,8 +18,8 @@ from retina_gui.core.lens_systems import (
     thin_lens_system,
     two_lens_focal_mm,
 )
-from retina_gui.core.paraxial import paraxial_layout
-from retina_gui.core.vignetting import cast_extremal_rays
+from retina_gui.core.preliminary.paraxial import paraxial_layout
+from retina_gui.core.preliminary.vignetting import cast_extremal_rays
 
 # Converging or diverging lenses of 25-500 mm and gaps up to 60 mm; systems of 2 to 5 lenses.
 signed_focal = st.one_of(st.floats(25.0, 500.0), st.floats(-500.0, -25.0))

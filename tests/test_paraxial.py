@@ -6,7 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.paraxial import (
+from retina_gui.core.preliminary.paraxial import (
     fov_served_deg,
     imaging_from_positions,
     magnification,

@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 from retina_gui.core.calibration.patterns import ScreenRegion
 from retina_gui.core.calibration.projection import screen_camera
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.scenes import (
+from retina_gui.core.hil.scenes import (
     limb_ellipse,
     magnitude_to_flux,
     moon_scene,

@@ -6,9 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.lens_systems import compose, free_space, thin_lens
-from retina_gui.core.paraxial import paraxial_layout
-from retina_gui.core.vignetting import (
+from retina_gui.core.preliminary.lens_systems import compose, free_space, thin_lens
+from retina_gui.core.preliminary.paraxial import paraxial_layout
+from retina_gui.core.preliminary.vignetting import (
     cast_extremal_rays,
     collimator_ray_height_mm,
     optimal_camera_distance_mm,

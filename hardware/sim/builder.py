@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from hardware.base import ProfileError, SettingError, Stage, TemperatureProbe
 from hardware.checks import check_setting
 from hardware.config import Section, non_negative, one_of, positive
+from hardware.profile_context import ProfileContext, display_settings
 from hardware.sim import optics
 from hardware.sim.camera import SimCamera
 from hardware.sim.clock import SimClock
@@ -18,9 +19,6 @@ from hardware.sim.facility import DisplayGeometry, ErrorScales, FacilityErrors
 from hardware.sim.probe import SimProbe
 from hardware.sim.stage import SimStage
 from hardware.sim.twin import SimTwin
-
-if TYPE_CHECKING:
-    from hardware.profile import ProfileContext
 
 
 class SimBuilder:
@@ -49,8 +47,6 @@ class SimBuilder:
         return ProfileError(f"{self.ctx.path}: {what}")
 
     def display(self, section: Section, role: str) -> Callable[[], SimDisplay]:
-        from hardware.profile import display_settings
-
         settings = display_settings(section, "simulated OLED microdisplay")
         self.display_settings = settings
         self.peak_rate = section.get("peak_rate_e_per_us", float, 14.0, check=positive)

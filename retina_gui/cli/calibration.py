@@ -21,8 +21,8 @@ from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import project_ideal
 from retina_gui.core.calibration.report import write_error_figures
-from retina_gui.core.calibration.thermal import fit_drift, monitor_drift
-from retina_gui.core.calibration.validation import MODES, validate_bench
+from retina_gui.core.compensation.thermal import fit_drift, monitor_drift
+from retina_gui.core.compensation.validation import MODES, validate_bench
 from retina_gui.core.errors import RetinaError
 
 TIFF_SUFFIXES = (".tif", ".tiff")

@@ -10,7 +10,7 @@ from pathlib import Path
 from hardware.profile import load_bench
 from retina_gui.cli import add_json_flag
 from retina_gui.core.calibration.calibration_file import load_calibration
-from retina_gui.core.campaign import calibration_warnings, load_campaign_spec, run_campaign
+from retina_gui.core.hil.campaign import calibration_warnings, load_campaign_spec, run_campaign
 
 PROGRESS_STEPS = 10  # progress lines on stderr: about every tenth of the frames
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from retina_gui.cli import add_json_flag
-from retina_gui.core.envelope import camera_envelope, sensor_focal_ranges_mm
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.feasibility import (
+from retina_gui.core.preliminary.envelope import camera_envelope, sensor_focal_ranges_mm
+from retina_gui.core.preliminary.feasibility import (
     DEFAULT_LIMITS,
     DesignClass,
     FacilityLimits,
@@ -19,7 +19,7 @@ from retina_gui.core.feasibility import (
     feasibility_map,
     fov_range_deg,
 )
-from retina_gui.core.figures import envelope_png, feasibility_png
+from retina_gui.core.preliminary.figures import envelope_png, feasibility_png
 
 # (option, FacilityLimits field, help): one table for the parser and for reading the arguments
 LIMIT_OPTIONS = (

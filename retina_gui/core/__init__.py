@@ -1,1 +1,19 @@
-"""Headless computations of the workbench (no Qt): optics, calibration, compensation, scenes."""
+"""Headless computations of the workbench (no Qt), one part per concern of the paper.
+
+| part | paper | what it holds |
+|---|---|---|
+| `errors` | | `RetinaError`, the error every bad input to the core raises |
+| `storage` | | versioned JSON documents, camera frames as TIFF, the session log |
+| `preliminary` | 4.1-4.2 | the paraxial design: layout, vignetting, feasibility, envelope |
+| `design` | 4.3 | the real-ray design: glasses, lenses, tracer, the traced facility, the search |
+| `imaging` | 5.2 | the bench's display and camera at work: patterns, radiometry, exposure, spots |
+| `calibration` | 5.1-5.2 | projection model, patterns, association, error model, the file |
+| `compensation` | 5.3-5.4 | upstream and downstream compensation, validation, thermal drift |
+| `alignment` | 4, 5.2 | stage targets against the design and alignment measured from a dot grid |
+| `hil` | 6 | scenes, their measurement on camera frames, HIL campaigns |
+
+Imports run down this order only, never up (tests/test_import_graph.py checks the graph):
+design uses the preliminary design; calibration uses imaging and the paraxial model;
+compensation uses calibration; HIL uses calibration and compensation, never the reverse. Below the
+core sits `hardware` (its protocols, `hardware.base`); above it the `cli` and the `ui`.
+"""

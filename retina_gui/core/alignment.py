@@ -22,16 +22,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.association import associate
-from retina_gui.core.calibration.centroids import detect_spots
 from retina_gui.core.calibration.projection import (
     ScreenCamera,
     camera_los,
     ideal_camera_matrix,
     project_distorted,
 )
-from retina_gui.core.display_patterns import dot_grid_px
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.lens_systems import compose, free_space, thin_lens
+from retina_gui.core.imaging.centroids import detect_spots
+from retina_gui.core.imaging.display_patterns import dot_grid_px
+from retina_gui.core.preliminary.lens_systems import compose, free_space, thin_lens
 
 MIN_MATCHED_DOTS = 8  # the association's minimum
 ALIGNMENT_JITTER = 0.15  # of the dot spacing: distinct neighbourhoods for the shift vote

@@ -17,8 +17,8 @@ from PySide6.QtWidgets import QApplication
 
 from hardware.base import HardwareError
 from retina_gui.core.errors import RetinaError
-from retina_gui.ui.error_reporting import install_excepthook, user_message
-from retina_gui.ui.garbage import GuiThreadCollector
+from retina_gui.ui.common.error_reporting import install_excepthook, user_message
+from retina_gui.ui.common.garbage import GuiThreadCollector
 from retina_gui.ui.main_window import MainWindow, app_data_dir
 from retina_gui.ui.panels import PANEL_MODULES
 

@@ -18,13 +18,13 @@ from PySide6.QtWidgets import (
 
 from hardware.base import Bench
 from retina_gui import __version__
-from retina_gui.ui.error_reporting import show_error
-from retina_gui.ui.operator_prompt import GuiOperatorPrompt
+from retina_gui.ui.common.error_reporting import show_error
+from retina_gui.ui.common.operator_prompt import GuiOperatorPrompt
+from retina_gui.ui.common.workers import ProgressBox, TaskRunner
 from retina_gui.ui.panels import Panel, load_panels
 from retina_gui.ui.session import Session, load_session, save_session
 from retina_gui.ui.status_bar import BenchStatus
 from retina_gui.ui.workbench import Workbench
-from retina_gui.ui.workers import ProgressBox, TaskRunner
 
 log = logging.getLogger(__name__)
 

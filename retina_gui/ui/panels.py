@@ -16,21 +16,21 @@ from typing import Any
 
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
-from retina_gui.ui.error_reporting import ErrorBanner
+from retina_gui.ui.common.error_reporting import ErrorBanner
+from retina_gui.ui.common.workers import ProgressBox, TaskRunner
 from retina_gui.ui.workbench import Workbench
-from retina_gui.ui.workers import ProgressBox, TaskRunner
 
 log = logging.getLogger(__name__)
 
 # Panel name -> the module that registers it, in tab order.
 PANEL_MODULES: dict[str, str] = {
-    "feasibility": "retina_gui.ui.feasibility_panel",
-    "lenses": "retina_gui.ui.lens_panel",
-    "live": "retina_gui.ui.live_view_panel",
-    "alignment": "retina_gui.ui.alignment_panel",
-    "calibration": "retina_gui.ui.calibration_wizard",
-    "compensation": "retina_gui.ui.compensation_panel",
-    "campaign": "retina_gui.ui.campaign_panel",
+    "feasibility": "retina_gui.ui.feasibility.panel",
+    "lenses": "retina_gui.ui.lenses.panel",
+    "live": "retina_gui.ui.live.panel",
+    "alignment": "retina_gui.ui.alignment.panel",
+    "calibration": "retina_gui.ui.calibration.wizard",
+    "compensation": "retina_gui.ui.compensation.panel",
+    "campaign": "retina_gui.ui.campaign.panel",
 }
 
 

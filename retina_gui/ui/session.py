@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.file_format import OTHER_VERSION_ADVICE, check_document
+from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
 
 FORMAT_VERSION = 1
 KIND = "retina-workbench-session"

@@ -9,8 +9,8 @@ from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QWidget
 
 from hardware.base import Bench
+from retina_gui.ui.common.workers import TaskRunner
 from retina_gui.ui.workbench import Workbench
-from retina_gui.ui.workers import TaskRunner
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from typing import Any
 from PySide6.QtCore import QObject, Signal
 
 from hardware.base import Bench
-from retina_gui.core.session_log import SessionLog
+from retina_gui.core.storage.session_log import SessionLog
 
 
 class Workbench(QObject):

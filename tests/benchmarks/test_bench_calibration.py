@@ -6,11 +6,11 @@ import pytest
 
 from hardware.base import CameraIntrinsics, RadiometricCurve
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.calibration.centroids import background_map, detect_spots, noise_sigma
 from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.compensation.pixelic import PixelicCompensator, upstream_maps
 from retina_gui.core.compensation.subpixel import render_point_sources
+from retina_gui.core.imaging.centroids import background_map, detect_spots, noise_sigma
 
 SCREEN = ScreenCamera(1920, 1200, -5661.0)
 CURVE = RadiometricCurve(2.2, 8)

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from retina_gui.core.feasibility import DEFAULT_LIMITS, feasibility_map, fov_range_deg
+from retina_gui.core.preliminary.feasibility import DEFAULT_LIMITS, feasibility_map, fov_range_deg
 
 FOVS = fov_range_deg()
 FULL_AXIS = np.linspace(20.0, 200.0, 401)

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from retina_gui.core.calibration.centroids import detect_spots
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.centroids import detect_spots
 
 from .synthetic import render_spots
 

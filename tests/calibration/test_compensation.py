@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.calibration.centroids import detect_spots
 from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.projection import ScreenCamera, camera_los, project_distorted
 from retina_gui.core.compensation.downstream import (
@@ -19,6 +18,7 @@ from retina_gui.core.compensation.pixelic import (
     upstream_screen_px,
 )
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.centroids import detect_spots
 
 from .synthetic import SyntheticFacility, camera_25mm, render_spots
 

@@ -9,7 +9,7 @@ from retina_gui.core.calibration.error_model import fit_homography_model
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import camera_los, project_distorted
 from retina_gui.core.calibration.statistics import angular_error_arcsec
-from retina_gui.core.calibration.validation import validate_bench
+from retina_gui.core.compensation.validation import validate_bench
 
 SEEDS = (1, 2)
 POINTS = 800

@@ -4,13 +4,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hardware.base import RadiometricCurve
-from retina_gui.core.compensation.radiometry import intensity_to_dn
 from retina_gui.core.compensation.subpixel import (
     accumulate,
     render_point_sources,
     three_pixel_split,
 )
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.radiometry import intensity_to_dn
 
 coordinate = st.floats(-1000.0, 3000.0, allow_nan=False)
 

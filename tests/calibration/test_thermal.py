@@ -6,7 +6,7 @@ import pytest
 from hardware.profile import load_bench
 from hardware.sim import sim_clock, truth
 from retina_gui.core.calibration.pipeline import calibrate_bench
-from retina_gui.core.calibration.thermal import fit_drift, monitor_drift
+from retina_gui.core.compensation.thermal import fit_drift, monitor_drift
 from retina_gui.core.errors import RetinaError
 
 from .synthetic import drifting_sim_profile
@@ -47,7 +47,7 @@ def test_offset_follows_the_temperature_while_the_spread_stays(drifting_bench):
 
 
 def test_drift_fit_refuses_a_steady_temperature():
-    from retina_gui.core.calibration.thermal import DriftSample
+    from retina_gui.core.compensation.thermal import DriftSample
 
     steady = [DriftSample(t, 22.0, np.zeros(2), np.ones(2), 10) for t in (0.0, 1.0, 2.0)]
     with pytest.raises(RetinaError, match="did not change"):

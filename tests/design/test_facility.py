@@ -22,9 +22,9 @@ from retina_gui.core.design.facility import (
 )
 from retina_gui.core.design.search import is_feasible
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.feasibility import DEFAULT_LIMITS
-from retina_gui.core.paraxial import paraxial_layout
-from retina_gui.core.vignetting import cast_extremal_rays
+from retina_gui.core.preliminary.feasibility import DEFAULT_LIMITS
+from retina_gui.core.preliminary.paraxial import paraxial_layout
+from retina_gui.core.preliminary.vignetting import cast_extremal_rays
 
 IDEAL = FacilityDesign("ideal", LensGroup(("IDEAL:82.8",)), LensGroup(("IDEAL:86.8",)))
 

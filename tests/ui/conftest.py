@@ -19,8 +19,8 @@ import pytest
 from PySide6.QtCore import QEventLoop, QTimer
 
 from hardware.profile import load_bench
-from retina_gui.core.calibration.centroids import detect_spots
-from retina_gui.ui.garbage import GuiThreadCollector
+from retina_gui.core.imaging.centroids import detect_spots
+from retina_gui.ui.common.garbage import GuiThreadCollector
 
 _HOME = tempfile.mkdtemp(prefix="retina-ui-tests-")
 os.environ["XDG_CONFIG_HOME"] = os.path.join(_HOME, "config")
@@ -34,7 +34,7 @@ BASELINE_S = 1.5
 @pytest.fixture(scope="session", autouse=True)
 def gui_thread_garbage(qapp):
     """As in the application, cyclic garbage is collected on the GUI thread only: no test's Qt
-    garbage is destroyed on a worker thread (see retina_gui.ui.garbage)."""
+    garbage is destroyed on a worker thread (see retina_gui.ui.common.garbage)."""
     collector = GuiThreadCollector(qapp)
     yield collector
     collector.stop()

@@ -5,10 +5,10 @@ import pytest
 
 from hardware.drivers.manual_stage import ManualStage
 from retina_gui.core.alignment import predicted_magnification_error_pct
-from retina_gui.core.display_patterns import render_pattern
-from retina_gui.core.session_log import read_session_log
-from retina_gui.ui.alignment_panel import AlignmentPanel
-from retina_gui.ui.operator_prompt import GuiOperatorPrompt
+from retina_gui.core.imaging.display_patterns import render_pattern
+from retina_gui.core.storage.session_log import read_session_log
+from retina_gui.ui.alignment.panel import AlignmentPanel
+from retina_gui.ui.common.operator_prompt import GuiOperatorPrompt
 from retina_gui.ui.workbench import Workbench
 
 

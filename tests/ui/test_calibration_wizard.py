@@ -11,7 +11,7 @@ from retina_gui.core.calibration.calibration_file import Calibration, load_calib
 from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.intrinsics import save_opencv_intrinsics
 from retina_gui.core.calibration.projection import screen_camera_for_bench
-from retina_gui.ui.calibration_wizard import CalibrationPanel
+from retina_gui.ui.calibration.wizard import CalibrationPanel
 from retina_gui.ui.workbench import Workbench
 
 PAPER_RESIDUAL_P99_ARCSEC = 5.0  # section 5.2: > 99 % of the points below 5 arcsec

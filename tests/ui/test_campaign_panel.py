@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 from hardware.base import DeviceLostError
-from retina_gui.core.campaign import CampaignSummary, read_log
-from retina_gui.ui.campaign_panel import CAMPAIGN_DIR, OPEN_ITEM, CampaignPanel, format_summary
+from retina_gui.core.hil.campaign import CampaignSummary, read_log
+from retina_gui.ui.campaign.panel import CAMPAIGN_DIR, OPEN_ITEM, CampaignPanel, format_summary
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from retina_gui.ui.compensation_panel import CompensationPanel
+from retina_gui.ui.compensation.panel import CompensationPanel
 from retina_gui.ui.workbench import Workbench
 
 SUBPIXEL_P99_ARCSEC = 6.0  # paper section 5.3: 99 % below 8 arcsec; the sim does better

@@ -11,9 +11,9 @@ from retina_gui.core.design.catalog import bundled_catalog
 from retina_gui.core.design.facility import load_design
 from retina_gui.core.design.search import group_options
 from retina_gui.core.errors import RetinaError
-from retina_gui.ui import lens_panel
-from retina_gui.ui.design_search_dialog import DesignSearchDialog, group_text, work_items
-from retina_gui.ui.lens_panel import LensPanel
+from retina_gui.ui.lenses import panel as lens_panel
+from retina_gui.ui.lenses.panel import LensPanel
+from retina_gui.ui.lenses.search_dialog import DesignSearchDialog, group_text, work_items
 from retina_gui.ui.workbench import Workbench
 
 TINY_PARTS = ("AC508-150-A", "AC508-200-A")

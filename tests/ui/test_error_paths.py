@@ -125,7 +125,7 @@ def manual_relay_window(qtbot, tmp_path):
 
 
 def open_prompt(window, qtbot):
-    from retina_gui.ui.operator_prompt import StagePromptDialog
+    from retina_gui.ui.common.operator_prompt import StagePromptDialog
 
     def visible():
         return [d for d in window.findChildren(StagePromptDialog) if d.isVisible()]

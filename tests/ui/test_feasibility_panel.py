@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from retina_gui.core.feasibility import DesignClass, FacilityLimits, feasibility_map
-from retina_gui.ui.feasibility_panel import FeasibilityPanel
+from retina_gui.core.preliminary.feasibility import DesignClass, FacilityLimits, feasibility_map
+from retina_gui.ui.feasibility.panel import FeasibilityPanel
 from retina_gui.ui.workbench import Workbench
 
 

@@ -5,7 +5,7 @@ import threading
 
 from PySide6.QtCore import QEventLoop, QTimer
 
-from retina_gui.ui.garbage import GuiThreadCollector
+from retina_gui.ui.common.garbage import GuiThreadCollector
 
 
 class Cycle:

@@ -7,6 +7,7 @@ import pytest
 from PySide6.QtCore import Qt
 
 from hardware.profile import load_bench
+from retina_gui.core.design.configuration import LensElement, catalog_element
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
     build_facility,
@@ -15,9 +16,8 @@ from retina_gui.core.design.facility import (
     save_design,
     spot_table,
 )
-from retina_gui.core.facility_design import LensElement, catalog_element
-from retina_gui.core.lens_systems import two_lens_focal_mm
-from retina_gui.ui.lens_panel import LensPanel
+from retina_gui.core.preliminary.lens_systems import two_lens_focal_mm
+from retina_gui.ui.lenses.panel import LensPanel
 from retina_gui.ui.workbench import Workbench
 
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from retina_gui.core.display_patterns import dot_grid_px, render_pattern
-from retina_gui.core.frame_io import load_frame_tiff
-from retina_gui.ui.live_view_panel import LiveViewPanel
+from retina_gui.core.imaging.display_patterns import dot_grid_px, render_pattern
+from retina_gui.core.storage.frames import load_frame_tiff
+from retina_gui.ui.live.panel import LiveViewPanel
 from retina_gui.ui.workbench import Workbench
 
 

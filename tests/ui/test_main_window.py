@@ -105,7 +105,7 @@ def test_screenshot_of_a_missing_panel_says_it_is_not_available(tmp_path, monkey
 def test_uncaught_errors_are_logged_and_shown_readably(qtbot, monkeypatch, caplog):
     from PySide6.QtWidgets import QApplication, QMessageBox
 
-    from retina_gui.ui.error_reporting import install_excepthook
+    from retina_gui.ui.common.error_reporting import install_excepthook
 
     monkeypatch.setattr(sys, "excepthook", sys.excepthook)
     install_excepthook()

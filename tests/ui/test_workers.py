@@ -5,7 +5,7 @@ import threading
 from PySide6.QtCore import QThread
 
 from retina_gui.core.errors import RetinaError
-from retina_gui.ui.workers import ProgressBox, TaskRunner
+from retina_gui.ui.common.workers import ProgressBox, TaskRunner
 
 
 def test_result_arrives_on_the_gui_thread(qtbot):

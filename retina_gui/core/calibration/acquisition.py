@@ -20,9 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.base import Bench, DeviceLostError, Frame, OperationCancelledError
-from retina_gui.core import auto_exposure
-from retina_gui.core.calibration.centroids import Spots, detect_spots
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.imaging.centroids import Spots, detect_spots
 
 FORMAT_VERSION = 1
 MANIFEST = "session.json"

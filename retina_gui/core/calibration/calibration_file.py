@@ -16,7 +16,7 @@ from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.error_model import ErrorModel, error_model_from_dict
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.file_format import check_document
+from retina_gui.core.storage.documents import check_document
 
 FORMAT_VERSION = 1
 KIND = "retina-calibration"

@@ -46,7 +46,7 @@ from retina_gui.core.calibration.projection import (
     screen_camera_for_bench,
 )
 from retina_gui.core.calibration.statistics import angular_error_arcsec, pixel_error, summary
-from retina_gui.core.compensation.radiometry import nominal_curve
+from retina_gui.core.imaging.radiometry import nominal_curve
 
 PATTERN_LEVEL = 1.0  # relative radiance of calibration dots (the display's full scale)
 

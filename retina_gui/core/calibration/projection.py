@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hardware.base import Bench, CameraIntrinsics
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.paraxial import magnification
+from retina_gui.core.preliminary.paraxial import magnification
 
 ARCSEC_PER_RAD = 180 / np.pi * 3600
 # iterate cv2.undistortPoints to convergence, not its default 5 fixed iterations

@@ -16,8 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from hardware.base import RadiometricCurve
 from retina_gui.core.calibration.projection import as_points
-from retina_gui.core.compensation.radiometry import intensity_to_dn
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging.radiometry import intensity_to_dn
 
 
 @dataclass(frozen=True)

@@ -24,9 +24,13 @@ from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, SpotDiagr
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.tracer import OpticalSystem, Surface, stack
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.lens_systems import EquivalentLens, equivalent_lens, stage_positions
-from retina_gui.core.paraxial import SCREEN_HEIGHT_MM, paraxial_layout
-from retina_gui.core.vignetting import optimal_camera_distance_mm
+from retina_gui.core.preliminary.lens_systems import (
+    EquivalentLens,
+    equivalent_lens,
+    stage_positions,
+)
+from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM, paraxial_layout
+from retina_gui.core.preliminary.vignetting import optimal_camera_distance_mm
 
 DESIGN_FORMAT_VERSION = 1
 DESIGN_DIR = Path(__file__).resolve().parents[3] / "resources" / "designs"

@@ -48,7 +48,7 @@ from retina_gui.core.design.facility import (
 )
 from retina_gui.core.design.tracer import hexapolar
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.feasibility import (
+from retina_gui.core.preliminary.feasibility import (
     DEFAULT_LIMITS,
     DesignClass,
     FacilityLimits,

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from retina_gui.core.design.glass import refractive_index
 from retina_gui.core.design.prescription import Lens
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.lens_systems import compose, free_space, refraction, thin_lens
+from retina_gui.core.preliminary.lens_systems import compose, free_space, refraction, thin_lens
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,295 @@
+"""Run a campaign on a bench: show each compensated scene, grab, save, measure, log (section 6).
+
+The output directory holds `campaign.json` (the spec, the bench, the calibration and the exposure:
+a run resumes only with the same ones), per frame `frame-NNNN.tif` (the camera frame, 16-bit, the
+scene truth in its metadata) and `display-NNNN.tif` (the display DN frame shown), and
+`frames.jsonl`: one JSON line per frame, written as the frame completes. A second run skips the
+frames already logged.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tifffile
+
+from hardware.base import Bench, DeviceLostError, OperationCancelledError
+from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.calibration.pipeline import bench_differences
+from retina_gui.core.calibration.statistics import summary
+from retina_gui.core.compensation.pixelic import PixelicCompensator
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
+from retina_gui.core.hil.campaign.spec import CampaignSpec
+from retina_gui.core.hil.limb import limb_errors
+from retina_gui.core.hil.scenes import StarField
+from retina_gui.core.hil.stars import star_errors
+from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.storage.frames import save_frame_tiff
+
+MANIFEST = "campaign.json"
+LOG = "frames.jsonl"
+MANIFEST_KIND = "retina-campaign"
+EXTENDED_TARGET_LEVEL = 0.6  # Moon exposure: the 99.9th percentile at 60 % (as the panel)
+Progress = Callable[[int, int], None]  # (frames done, frames in the campaign)
+FrameDone = Callable[[dict, np.ndarray], None]  # (the frame's log entry, its camera pixels)
+
+
+def bench_identity(bench: Bench, calibration: Calibration) -> dict[str, Any]:
+    """What a campaign directory must be resumed with: the bench and the calibration used."""
+    document = json.dumps(calibration.to_dict(), sort_keys=True).encode()
+    return {
+        "bench_name": bench.name,
+        "seed": bench.settings.get("seed"),
+        "camera": bench.camera.name,
+        "display": bench.display.name,
+        "calibration_sha256": hashlib.sha256(document).hexdigest()[:16],
+    }
+
+
+def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> float | None:
+    """The exposure of a campaign being resumed (None: a new campaign); RetinaError when the
+    directory holds a campaign with another spec, bench or calibration."""
+    path = out / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        manifest = json.loads(path.read_text())
+        exposure_us = float(manifest["exposure_us"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        raise RetinaError(
+            f"{path} is not a campaign manifest; choose a new output directory"
+        ) from None
+    for key, mine, what in (
+        ("spec", spec.to_dict(), "spec"),
+        ("bench", bench_info, "bench or calibration"),
+    ):
+        if manifest.get(key) != mine:
+            raise RetinaError(
+                f"{out} holds a campaign with another {what}; resume it with the same spec, bench "
+                "and calibration, or choose a new output directory"
+            )
+    return exposure_us
+
+
+def _write_manifest(out: Path, spec: CampaignSpec, bench_info: dict, exposure_us: float) -> None:
+    manifest = {
+        "kind": MANIFEST_KIND,
+        "format_version": 1,
+        "spec": spec.to_dict(),
+        "bench": bench_info,
+        "exposure_us": exposure_us,
+    }
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
+
+
+def read_log(out: Path) -> dict[int, dict]:
+    """The frames logged in `out` so far, by index (a line cut short by a crash is dropped)."""
+    path = out / LOG
+    if not path.exists():
+        return {}
+    entries: dict[int, dict] = {}
+    lines = path.read_text().splitlines()
+    for line in lines:
+        try:
+            entry = json.loads(line)
+            entries[int(entry["frame"])] = entry
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue
+    if len(entries) != len(lines):  # rewrite without the broken line before appending
+        path.write_text("".join(json.dumps(e) + "\n" for e in entries.values()))
+    return entries
+
+
+def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
+    """The campaign's fixed exposure: the spec's, or auto-exposed once on the first frame."""
+    if spec.exposure_us is not None:
+        bench.camera.set_exposure(spec.exposure_us)
+        return spec.exposure_us
+    if spec.kind == "stars":
+        return auto_expose(bench, first.display_dn)
+    bench.display.show(first.display_dn)
+    return auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL).exposure_us
+
+
+def _measure(calibration: Calibration, scene: CampaignScene, data: np.ndarray, bits: int) -> dict:
+    """Per-frame statistics and the errors behind them (arcsec and camera px, non-negative)."""
+    try:
+        if isinstance(scene.truth, StarField):
+            errors = star_errors(calibration, scene.truth, data, bits)
+            return {
+                "statistics": errors.statistics,
+                "errors_arcsec": errors.error_arcsec.tolist(),
+                "errors_px": np.linalg.norm(errors.error_px, axis=1).tolist(),
+            }
+        limb = limb_errors(calibration, scene.truth, data)
+        return {
+            "statistics": limb.statistics,
+            "errors_arcsec": np.abs(limb.offset_arcsec).tolist(),
+            "errors_px": np.abs(limb.offset_px).tolist(),
+        }
+    except RetinaError as error:  # a frame that cannot be measured is logged, not fatal
+        return {"measurement_error": str(error), "errors_arcsec": [], "errors_px": []}
+
+
+def _run_frame(
+    bench: Bench,
+    calibration: Calibration,
+    spec: CampaignSpec,
+    out: Path,
+    scene: CampaignScene,
+    index: int,
+) -> tuple[dict, np.ndarray]:
+    """Show, grab, save and measure one frame; its log entry and the camera pixels."""
+    display_name = f"display-{index:04d}.tif"
+    tifffile.imwrite(out / display_name, scene.display_dn, compression="zlib")
+    frame = show_and_grab(bench, scene.display_dn, spec.settle_s)
+    frame_name = f"frame-{index:04d}.tif"
+    save_frame_tiff(
+        out / frame_name,
+        frame,
+        campaign_frame=index,
+        scene=spec.kind,
+        compensation=spec.compensation,
+        display_frame=display_name,
+        truth=scene.metadata,
+    )
+    entry = {
+        "frame": index,
+        "camera_frame": frame_name,
+        "display_frame": display_name,
+        "exposure_us": frame.exposure_us,
+        "timestamp": frame.timestamp,
+        "temperature_c": bench.probe.read().celsius,
+    }
+    return entry | _measure(calibration, scene, frame.data, frame.bit_depth), frame.data
+
+
+@dataclass(frozen=True)
+class CampaignSummary:
+    """The frames of a campaign and its campaign-wide error statistics."""
+
+    kind: str
+    frames: int
+    out_dir: Path
+    exposure_us: float
+    per_frame: list[dict]  # frame index, file names and statistics, by frame
+    errors_arcsec: dict | None  # p50/p95/p99/max over every star (or limb point) of every frame
+    errors_px: dict | None
+    frames_with_unmatched_stars: int
+    failed_frames: list[int]  # frames whose measurement failed (logged with the reason)
+    warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        return {
+            "kind": self.kind,
+            "frames": self.frames,
+            "out_dir": str(self.out_dir),
+            "exposure_us": self.exposure_us,
+            "errors_arcsec": self.errors_arcsec,
+            "errors_px": self.errors_px,
+            "frames_with_unmatched_stars": self.frames_with_unmatched_stars,
+            "failed_frames": self.failed_frames,
+            "warnings": self.warnings,
+            "per_frame": self.per_frame,
+        }
+
+
+def summarise(
+    spec: CampaignSpec, out: Path, exposure_us: float, log: dict[int, dict]
+) -> CampaignSummary:
+    """The summary of the logged frames."""
+    entries = [log[k] for k in sorted(log)]
+    per_frame = [
+        {key: e.get(key) for key in ("frame", "camera_frame", "statistics", "measurement_error")}
+        for e in entries
+    ]
+    arcsec = np.concatenate([np.asarray(e["errors_arcsec"], dtype=float) for e in entries] or [[]])
+    px = np.concatenate([np.asarray(e["errors_px"], dtype=float) for e in entries] or [[]])
+    unmatched = sum(1 for e in entries if (e.get("statistics") or {}).get("unmatched_stars", 0) > 0)
+    return CampaignSummary(
+        spec.kind,
+        len(entries),
+        out,
+        exposure_us,
+        per_frame,
+        summary(arcsec) if arcsec.size else None,
+        summary(px) if px.size else None,
+        unmatched,
+        [e["frame"] for e in entries if "measurement_error" in e],
+    )
+
+
+def run_campaign(
+    bench: Bench,
+    calibration: Calibration,
+    spec: CampaignSpec,
+    out_dir: str | Path,
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+    on_frame: FrameDone | None = None,
+) -> CampaignSummary:
+    """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`;
+    `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`.
+
+    OperationCancelledError when `cancel` is set between frames; a device lost twice in a row
+    (show_and_grab retries once) ends the run with DeviceLostError; both keep the frames done.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bench_info = bench_identity(bench, calibration)
+    exposure_us = _open_manifest(out, spec, bench_info)
+    log = read_log(out)
+    compensator = PixelicCompensator(calibration) if spec.kind == "moon" else None
+    curve = bench.display.radiometry
+    if exposure_us is not None:
+        bench.camera.set_exposure(exposure_us)
+    with open(out / LOG, "a") as stream:
+        for index in range(spec.frames):
+            if index in log:
+                continue
+            if cancel is not None and cancel.is_set():
+                raise OperationCancelledError(
+                    f"campaign cancelled after {len(log)} of {spec.frames} frames; run it again "
+                    f"with the same output directory ({out}) to resume"
+                )
+            scene = build_scene(calibration, spec, index, curve, compensator)
+            if exposure_us is None:
+                exposure_us = _expose(bench, spec, scene)
+                _write_manifest(out, spec, bench_info, exposure_us)
+            try:
+                entry, pixels = _run_frame(bench, calibration, spec, out, scene, index)
+            except DeviceLostError as error:
+                raise DeviceLostError(
+                    f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames kept "
+                    f"in {out}: reconnect and run it again with the same output directory"
+                ) from error
+            stream.write(json.dumps(entry) + "\n")
+            stream.flush()
+            log[index] = entry
+            if on_frame is not None:
+                on_frame(entry, pixels)
+            if progress is not None:
+                progress(len(log), spec.frames)
+    summary = summarise(spec, out, exposure_us, log)
+    return replace(summary, warnings=calibration_warnings(bench, calibration))
+
+
+def calibration_warnings(bench: Bench, calibration: Calibration) -> list[str]:
+    """A warning when the calibration was taken on another bench than this one."""
+    differences = bench_differences(calibration.metadata, bench)
+    if not differences:
+        return []
+    return [
+        "the calibration was taken on another bench (" + "; ".join(differences) + "): its "
+        "compensation does not fit this one; calibrate this bench or load its calibration"
+    ]

@@ -1,0 +1,226 @@
+"""Campaign specs: a TOML file saying which scenes to feed the facility and how (paper section 6).
+
+    format_version = 1
+    kind = "stars"             # or "moon"
+    frames = 20
+    seed = 7                   # frame k's scene is drawn from (seed, k) alone
+    compensation = "subpixel"  # stars: "subpixel" or "pixelic"; the Moon is always remapped
+    exposure_us = "auto"       # or a number: "auto" exposes once, on the first frame
+    settle_s = 0.0
+    [stars]                    # n_stars, magnitudes, count_slope, min_separation_px, psf_sigma_px
+    [moon]                     # [low, high] ranges each frame's Moon is drawn from, and shading
+
+Every problem is a RetinaError naming the file, the key and the fix.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.scenes import SHADINGS
+from retina_gui.core.hil.stars import POINT_MODES
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+FORMAT_VERSION = 1
+KINDS = ("stars", "moon")
+_MISSING = object()
+
+
+@dataclass(frozen=True)
+class StarSettings:
+    """The star field of every frame (scenes.star_field) and its PSF on the display."""
+
+    n_stars: int = 300
+    magnitudes: tuple[float, float] = (2.0, 6.0)  # (bright, faint)
+    count_slope: float = 0.0
+    min_separation_px: float = 20.0
+    psf_sigma_px: float = 0.0
+
+
+@dataclass(frozen=True)
+class MoonSettings:
+    """Ranges (low, high) each frame's Moon is drawn from, uniformly; the offset of its centre
+    from the screen centre (screen px) in a uniformly drawn direction."""
+
+    angular_radius_deg: tuple[float, float] = (0.6, 1.0)
+    phase_deg: tuple[float, float] = (0.0, 60.0)
+    sun_angle_deg: tuple[float, float] = (-180.0, 180.0)
+    centre_offset_px: tuple[float, float] = (0.0, 40.0)
+    shading: str = "lambert"
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """A validated campaign spec; exposure_us None: auto-expose on the first frame."""
+
+    kind: str
+    frames: int
+    seed: int = 0
+    compensation: str = "subpixel"
+    exposure_us: float | None = None
+    settle_s: float = 0.0
+    stars: StarSettings = StarSettings()
+    moon: MoonSettings = MoonSettings()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (the manifest compares it on resume)."""
+        data = dataclasses.asdict(self)
+        data["exposure_us"] = "auto" if self.exposure_us is None else self.exposure_us
+        data.pop("moon" if self.kind == "stars" else "stars")
+        return {"format_version": FORMAT_VERSION, **_lists(data)}
+
+
+def _lists(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {key: _lists(item) for key, item in value.items()}
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+class _Table:
+    """One TOML table being read: typed, range-checked look-ups and a check for unknown keys."""
+
+    def __init__(self, path: Path, where: str, data: Any) -> None:
+        if not isinstance(data, dict):
+            raise RetinaError(f"{path}: [{where}] must be a table; write it as [{where}]")
+        self.path, self.where, self.data, self.used = path, where, data, set()
+
+    def fail(self, key: str, problem: str) -> RetinaError:
+        name = f"{self.where}.{key}" if self.where else key
+        return RetinaError(f"{self.path}: {name}: {problem}")
+
+    def get(self, key: str, default: Any = _MISSING) -> Any:
+        self.used.add(key)
+        if key in self.data:
+            return self.data[key]
+        if default is _MISSING:
+            raise self.fail(key, "missing; add it to the spec")
+        return default
+
+    def number(
+        self, key: str, default: Any, low: float, high: float = math.inf, integer: bool = False
+    ) -> float:
+        value = self.get(key, default)
+        kind = "an integer" if integer else "a number"
+        wrong = isinstance(value, bool) or not isinstance(value, int if integer else (int, float))
+        if wrong or not math.isfinite(value) or not low <= value <= high:
+            limit = f">= {low:g}" if high == math.inf else f"in [{low:g}, {high:g}]"
+            raise self.fail(key, f"must be {kind} {limit}, got {value!r}; correct the value")
+        return value if integer else float(value)
+
+    def choice(self, key: str, options: tuple[str, ...], default: Any = _MISSING) -> str:
+        value = self.get(key, default)
+        if value not in options:
+            choices = " or ".join(repr(option) for option in options)
+            raise self.fail(key, f"must be {choices}, got {value!r}")
+        return value
+
+    def range(self, key: str, default: tuple, low: float, high: float) -> tuple[float, float]:
+        value = self.get(key, default)
+        ok = isinstance(value, (list, tuple)) and len(value) == 2
+        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if not ok or not low <= value[0] <= value[1] <= high:
+            raise self.fail(
+                key,
+                f"must be [low, high] with {low:g} <= low <= high <= {high:g}, got {value!r}; "
+                "correct the range",
+            )
+        return float(value[0]), float(value[1])
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            known = ", ".join(sorted(self.used))
+            raise self.fail(unknown[0], f"unknown key; remove it (known keys here: {known})")
+
+
+def _stars(table: _Table) -> StarSettings:
+    default = StarSettings()
+    bright, faint = table.range("magnitudes", default.magnitudes, -30.0, 30.0)
+    settings = StarSettings(
+        n_stars=table.number("n_stars", default.n_stars, 1, integer=True),
+        magnitudes=(bright, faint),
+        count_slope=table.number("count_slope", default.count_slope, -5.0, 5.0),
+        min_separation_px=table.number("min_separation_px", default.min_separation_px, 0.0),
+        psf_sigma_px=table.number("psf_sigma_px", default.psf_sigma_px, 0.0, 20.0),
+    )
+    table.done()
+    return settings
+
+
+def _moon(table: _Table) -> MoonSettings:
+    default = MoonSettings()
+    settings = MoonSettings(
+        angular_radius_deg=table.range("angular_radius_deg", default.angular_radius_deg, 0.01, 44),
+        phase_deg=table.range("phase_deg", default.phase_deg, 0.0, 179.0),
+        sun_angle_deg=table.range("sun_angle_deg", default.sun_angle_deg, -360.0, 360.0),
+        centre_offset_px=table.range("centre_offset_px", default.centre_offset_px, 0.0, 1e4),
+        shading=table.choice("shading", SHADINGS, default.shading),
+    )
+    table.done()
+    return settings
+
+
+def _exposure(root: _Table) -> float | None:
+    value = root.get("exposure_us", "auto")
+    if value == "auto":
+        return None
+    if isinstance(value, str):
+        raise root.fail("exposure_us", f"must be a number of microseconds or 'auto', got {value!r}")
+    return root.number("exposure_us", value, 1.0)
+
+
+def campaign_spec_from_dict(data: dict, path: Path | str = "<campaign spec>") -> CampaignSpec:
+    """Validate a parsed spec document."""
+    path = Path(path)
+    root = _Table(path, "", data)
+    version = root.get("format_version")
+    if version != FORMAT_VERSION:
+        raise root.fail("format_version", f"is {version!r}; this workbench reads {FORMAT_VERSION}")
+    kind = root.choice("kind", KINDS)
+    other = "moon" if kind == "stars" else "stars"
+    if other in data:
+        raise root.fail(
+            other, f"a [{other}] table in a {kind!r} campaign; remove it or change kind"
+        )
+    spec = CampaignSpec(
+        kind=kind,
+        frames=root.number("frames", _MISSING, 1, integer=True),
+        seed=root.number("seed", 0, 0, integer=True),
+        compensation=root.choice(
+            "compensation", POINT_MODES, "subpixel" if kind == "stars" else "pixelic"
+        ),
+        exposure_us=_exposure(root),
+        settle_s=root.number("settle_s", 0.0, 0.0, 60.0),
+        stars=_stars(_Table(path, "stars", root.get("stars", {})))
+        if kind == "stars"
+        else StarSettings(),
+        moon=_moon(_Table(path, "moon", root.get("moon", {})))
+        if kind == "moon"
+        else MoonSettings(),
+    )
+    if kind == "moon" and spec.compensation != "pixelic":
+        raise root.fail("compensation", "a Moon campaign uses the pixelic remap; set 'pixelic'")
+    root.done()
+    return spec
+
+
+def load_campaign_spec(path: str | Path) -> CampaignSpec:
+    """Read and validate a campaign spec TOML file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise RetinaError(f"cannot read campaign spec {path}: {error}") from None
+    return campaign_spec_from_dict(data, path)

@@ -1,0 +1,67 @@
+"""A session log written to disk as it happens: one JSON object per line (JSON Lines).
+
+The first line is a header with `format_version`, the bench and the start time; every later line
+is an event `{"t": unix seconds, "event": name, ...fields}`. Each line is flushed when written, so
+a crash loses nothing that was already recorded.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
+
+FORMAT_VERSION = 1
+KIND = "retina-session-log"
+
+
+class SessionLog:
+    """An open log file; `record()` appends and flushes one event."""
+
+    def __init__(self, path: Path, stream: TextIO):
+        self.path = path
+        self._stream = stream
+
+    @classmethod
+    def create(cls, directory: Path, **header: Any) -> SessionLog:
+        """Open a new log `session-<UTC time>.jsonl` in `directory` with `header` fields."""
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        now = time.time()
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now))
+        path = directory / f"session-{stamp}.jsonl"
+        suffix = 1
+        while path.exists():
+            suffix += 1
+            path = directory / f"session-{stamp}-{suffix}.jsonl"
+        log = cls(path, path.open("w", encoding="utf-8"))
+        log._write({"format_version": FORMAT_VERSION, "kind": KIND, "started": now, **header})
+        return log
+
+    def record(self, event: str, **fields: Any) -> None:
+        self._write({"t": time.time(), "event": event, **fields})
+
+    def close(self) -> None:
+        self._stream.close()
+
+    def _write(self, entry: dict[str, Any]) -> None:
+        self._stream.write(json.dumps(entry, default=float) + "\n")
+        self._stream.flush()
+
+
+def read_session_log(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The header and the events of a log file; RetinaError when it is not one we can read."""
+    lines = Path(path).read_text(encoding="utf-8").splitlines()
+    try:
+        entries = [json.loads(line) for line in lines if line.strip()]
+    except json.JSONDecodeError as error:
+        raise RetinaError(
+            f"{path} is not a session log (line {error.lineno}: {error.msg})"
+        ) from None
+    header = entries[0] if entries else None
+    check_document(header, KIND, FORMAT_VERSION, path, "session log", OTHER_VERSION_ADVICE)
+    return entries[0], entries[1:]

@@ -1,0 +1,1 @@
+"""The HIL campaign panel: run or resume a campaign spec on the bench, frame by frame."""

@@ -1,0 +1,486 @@
+"""HIL campaign: run a campaign spec on the bench, frame after frame, and watch its errors.
+
+The spec (a bundled one of resources/campaigns or any TOML file), the number of frames and the
+output directory are chosen here; `run_campaign` does the work in the panel's worker under the
+device lock. After each frame the worker reads the frame's log line (`frames.jsonl`) and its
+camera TIFF, so the table, the latest frame and the p99 plot follow the run. Cancel stops between
+frames; Start on the same directory resumes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pyqtgraph as pg
+from numpy.typing import NDArray
+from PySide6.QtCore import QStandardPaths, Qt, Signal
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QComboBox,
+    QFileDialog,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QSpinBox,
+    QSplitter,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from retina_gui.core.design.glass import RESOURCES
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign import (
+    CampaignSpec,
+    CampaignSummary,
+    calibration_warnings,
+    load_campaign_spec,
+    read_log,
+    run_campaign,
+)
+from retina_gui.core.hil.campaign.run import LOG, MANIFEST
+from retina_gui.ui.common.current_calibration import calibration_box, calibration_state
+from retina_gui.ui.common.error_reporting import user_message
+from retina_gui.ui.common.plots import thumbnail
+from retina_gui.ui.common.workers import Progress, one_blas_thread
+from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.workbench import Workbench
+
+CAMPAIGN_DIR = RESOURCES / "campaigns"
+OPEN_ITEM = "Open…"
+TASK = "HIL campaign"
+COLUMNS = ("frame", "matched / visible", "p50 ″", "p99 ″", "measurement error")
+SCREENSHOT_FRAMES = 3
+
+
+@dataclass(frozen=True)
+class FrameRow:
+    """One frame as the table shows it: from its `frames.jsonl` entry."""
+
+    frame: int
+    count: str  # matched/visible stars, or limb points used/rejected
+    p50_arcsec: float | None
+    p99_arcsec: float | None
+    error: str
+
+
+def frame_row(entry: dict) -> FrameRow:
+    """The table row of a log entry (star or Moon frame)."""
+    stats = entry.get("statistics") or {}
+    if "matched" in stats:
+        count, arcsec = f"{stats['matched']} / {stats['stars']}", stats["error_arcsec"]
+    elif "limb_points" in stats:
+        count = f"{stats['limb_points']} limb pts ({stats['rejected_points']} rejected)"
+        arcsec = stats["abs_offset_arcsec"]
+    else:
+        count, arcsec = "—", {}
+    return FrameRow(
+        int(entry["frame"]),
+        count,
+        arcsec.get("p50"),
+        arcsec.get("p99"),
+        entry.get("measurement_error", ""),
+    )
+
+
+def resume_state(out: Path, spec: CampaignSpec) -> str:
+    """What Start will do with `out`: a new campaign, a resume, or a refusal (in plain words)."""
+    manifest = out / MANIFEST
+    if not manifest.exists():
+        return f"new campaign of {spec.frames} frames"
+    try:
+        same = json.loads(manifest.read_text()).get("spec") == spec.to_dict()
+    except (OSError, json.JSONDecodeError, AttributeError):
+        same = False
+    if not same:
+        return (
+            "this directory holds another campaign (another spec or number of frames): Start "
+            "will refuse it; choose another directory"
+        )
+    done = sum(1 for index in logged_frames(out) if index < spec.frames)
+    if done == spec.frames:
+        return f"complete: all {done} frames are logged (Start only sums them up again)"
+    return f"resumes {done} of {spec.frames} frames"
+
+
+def logged_frames(out: Path) -> set[int]:
+    """The frame indices logged in `out` (read only: a broken line is skipped, not rewritten)."""
+    try:
+        lines = (out / LOG).read_text().splitlines()
+    except OSError:
+        return set()
+    indices = set()
+    for line in lines:
+        try:
+            indices.add(int(json.loads(line)["frame"]))
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue
+    return indices
+
+
+def spec_details(spec: CampaignSpec) -> list[tuple[str, str]]:
+    """The spec's settings as (label, value) rows."""
+    exposure = "auto (first frame)" if spec.exposure_us is None else f"{spec.exposure_us:g} µs"
+    rows = [
+        ("kind", spec.kind),
+        ("frames", str(spec.frames)),
+        ("seed", str(spec.seed)),
+        ("compensation", spec.compensation),
+        ("exposure", exposure),
+    ]
+    if spec.kind == "stars":
+        s = spec.stars
+        scene = (
+            f"{s.n_stars} stars, magnitudes {s.magnitudes[0]:g}–{s.magnitudes[1]:g}, slope "
+            f"{s.count_slope:g}, separation ≥ {s.min_separation_px:g} px, PSF σ "
+            f"{s.psf_sigma_px:g} px"
+        )
+    else:
+        m = spec.moon
+        scene = (
+            f"radius {m.angular_radius_deg[0]:g}–{m.angular_radius_deg[1]:g}°, phase "
+            f"{m.phase_deg[0]:g}–{m.phase_deg[1]:g}°, Sun angle {m.sun_angle_deg[0]:g}–"
+            f"{m.sun_angle_deg[1]:g}°, centre offset {m.centre_offset_px[0]:g}–"
+            f"{m.centre_offset_px[1]:g} px, {m.shading}"
+        )
+    return [*rows, ("scene", scene)]
+
+
+def default_out_dir(spec_path: Path) -> Path:
+    """`<AppDataLocation>/campaigns/<spec stem>`."""
+    base = Path(QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation))
+    return base / "campaigns" / spec_path.stem
+
+
+def format_summary(summary: CampaignSummary) -> str:
+    """The campaign-wide line shown when a run ends."""
+    what = "star centroid errors" if summary.kind == "stars" else "limb |offset|"
+    text = f"{summary.frames} frames at {summary.exposure_us:.0f} µs"
+    if summary.errors_arcsec is not None:
+        e = summary.errors_arcsec
+        text += (
+            f"; {what}: p50 {e['p50']:.2f}″, p95 {e['p95']:.2f}″, p99 {e['p99']:.2f}″, max "
+            f"{e['max']:.2f}″"
+        )
+    if summary.kind == "stars":
+        text += f"; {summary.frames_with_unmatched_stars} frames with unmatched stars"
+    if summary.failed_frames:
+        text += f"; measurement failed on frames {', '.join(map(str, summary.failed_frames))}"
+    return "; ".join([text, *(f"warning: {w}" for w in summary.warnings)])
+
+
+class CampaignPanel(Panel):
+    """Spec, frames and output directory -> a campaign on the bench, followed frame by frame."""
+
+    frame_done = Signal(object, object)  # (log entry, (decimated camera frame, scale) or None)
+
+    def __init__(self, workbench: Workbench, parent: QWidget | None = None):
+        super().__init__(workbench, parent)
+        self.spec: CampaignSpec | None = None
+        self.spec_path: Path | None = None
+        self.summary: CampaignSummary | None = None
+        self.rows: dict[int, FrameRow] = {}
+        self._done = (0, 0)
+        self._scratch: tempfile.TemporaryDirectory | None = None
+
+        calibration_group, self.calibration_label = calibration_box(self)
+        left = QVBoxLayout()
+        left.addWidget(calibration_group)
+        left.addWidget(self._spec_box())
+        left.addWidget(self._run_box())
+        left.addStretch(1)
+        left_widget = QWidget()
+        left_widget.setLayout(left)
+        left_widget.setMaximumWidth(380)
+
+        self.table = QTableWidget(0, len(COLUMNS))
+        self.table.setHorizontalHeaderLabels(COLUMNS)
+        self.table.verticalHeader().setVisible(False)
+        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        header.setStretchLastSection(True)
+        self.frame_view = pg.PlotWidget(title="latest camera frame")
+        self.frame_view.invertY(True)
+        self.frame_view.setAspectLocked(True)
+        self.frame_image = pg.ImageItem(axisOrder="row-major")
+        self.frame_view.addItem(self.frame_image)
+        self.p99_plot = pg.PlotWidget(title="per-frame p99 error")
+        self.p99_plot.setLabel("bottom", "frame")
+        self.p99_plot.setLabel("left", "p99 error (arcsec)")
+        self.p99_curve = self.p99_plot.plot([], [], symbol="o", symbolSize=6)
+        plots = QSplitter()
+        plots.addWidget(self.frame_view)
+        plots.addWidget(self.p99_plot)
+        right = QSplitter(Qt.Orientation.Vertical)
+        right.addWidget(self.table)
+        right.addWidget(plots)
+        row = QHBoxLayout()
+        row.addWidget(left_widget)
+        row.addWidget(right, 1)
+        self.content.addLayout(row, 1)
+
+        self.frame_done.connect(self.show_frame)
+        self.tasks.finished.connect(self._finished)
+        workbench.calibration_changed.connect(lambda *_: self.show_calibration())
+        workbench.bench_changed.connect(lambda _bench: self.show_calibration())
+        self._fill_specs()
+        self.show_calibration()
+
+    # -- layout ------------------------------------------------------------------------------------
+
+    def _spec_box(self) -> QGroupBox:
+        self.spec_combo = QComboBox()
+        self.spec_combo.activated.connect(self._spec_activated)
+        self.details = QFormLayout()
+        box = QGroupBox("Campaign spec")
+        layout = QVBoxLayout(box)
+        layout.addWidget(self.spec_combo)
+        layout.addLayout(self.details)
+        return box
+
+    def _run_box(self) -> QGroupBox:
+        self.frames = QSpinBox(minimum=1, maximum=1_000_000)
+        self.frames.valueChanged.connect(lambda _n: self.show_resume_state())
+        self.out_dir = QLineEdit()
+        self.out_dir.textChanged.connect(lambda _text: self.show_resume_state())
+        choose = QPushButton("Choose…")
+        choose.clicked.connect(self.choose_out_dir)
+        out_row = QHBoxLayout()
+        out_row.addWidget(self.out_dir, 1)
+        out_row.addWidget(choose)
+        self.resume_label = QLabel()
+        self.resume_label.setWordWrap(True)
+        self.start_button = QPushButton("Start")
+        self.start_button.clicked.connect(self.start)
+        self.status = QLabel("no run yet")
+        self.status.setWordWrap(True)
+        box = QGroupBox("Run")
+        form = QFormLayout(box)
+        form.addRow("frames to run", self.frames)
+        form.addRow("output directory", out_row)
+        form.addRow(self.resume_label)
+        form.addRow(self.start_button)
+        form.addRow(self.status)
+        return box
+
+    # -- inputs ------------------------------------------------------------------------------------
+
+    def _fill_specs(self) -> None:
+        for path in sorted(CAMPAIGN_DIR.glob("*.toml")):
+            self.spec_combo.addItem(path.stem, str(path))
+        self.spec_combo.addItem(OPEN_ITEM)
+        index = self.spec_combo.findText("stars-subpixel")
+        self.spec_combo.setCurrentIndex(max(index, 0))
+        self._spec_activated(self.spec_combo.currentIndex())
+
+    def _spec_activated(self, index: int) -> None:
+        path = self.spec_combo.itemData(index)
+        if path is None:  # "Open…"
+            chosen, _ = QFileDialog.getOpenFileName(
+                self, "Campaign spec", str(CAMPAIGN_DIR), "Campaign specs (*.toml)"
+            )
+            if not chosen:
+                self._select_current_spec()
+                return
+            path = Path(chosen)
+        self.select_spec(Path(path))
+
+    def _select_current_spec(self) -> None:
+        if self.spec_path is not None:
+            self.spec_combo.setCurrentIndex(self.spec_combo.findData(str(self.spec_path)))
+
+    def select_spec(self, path: Path) -> None:
+        """Load and show the spec at `path`; a spec that fails to load is reported, not kept."""
+        try:
+            spec = load_campaign_spec(path)
+        except RetinaError as error:
+            self.banner.show_error(error)
+            self._select_current_spec()
+            return
+        if self.spec_combo.findData(str(path)) < 0:
+            self.spec_combo.insertItem(self.spec_combo.count() - 1, path.name, str(path))
+        self.spec, self.spec_path = spec, path
+        self.spec_combo.setCurrentIndex(self.spec_combo.findData(str(path)))
+        while self.details.rowCount():
+            self.details.removeRow(0)
+        for label, value in spec_details(spec):
+            text = QLabel(value)
+            text.setWordWrap(True)
+            self.details.addRow(label, text)
+        self.frames.setValue(spec.frames)
+        self.out_dir.setText(str(default_out_dir(path)))
+        self.show_resume_state()
+
+    def choose_out_dir(self) -> None:
+        path = QFileDialog.getExistingDirectory(
+            self, "Campaign output directory", self.out_dir.text()
+        )
+        if path:
+            self.out_dir.setText(path)
+
+    def run_spec(self) -> CampaignSpec | None:
+        """The spec with the chosen number of frames."""
+        if self.spec is None:
+            return None
+        return dataclasses.replace(self.spec, frames=self.frames.value())
+
+    def show_resume_state(self) -> None:
+        spec, text = self.run_spec(), self.out_dir.text().strip()
+        self.resume_label.setText(
+            resume_state(Path(text), spec) if spec is not None and text else ""
+        )
+
+    def show_calibration(self) -> None:
+        text, ready = calibration_state(self, "A campaign")
+        self.calibration_label.setText(text)
+        self.start_button.setEnabled(ready and not self.tasks.is_busy())
+
+    # -- the run -----------------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Run (or resume) the campaign in the worker."""
+        bench, calibration, spec = self.workbench.bench, self.workbench.calibration, self.run_spec()
+        if bench is None or calibration is None or spec is None:
+            self.show_calibration()
+            return
+        out, lock = Path(self.out_dir.text().strip()), self.workbench.device_lock
+        kind = spec.kind
+        for warning in calibration_warnings(bench, calibration):
+            self.banner.show_message(f"Warning: {warning}.")
+
+        def work(progress: Progress) -> CampaignSummary:
+            progress(0.0, f"frame 0/{spec.frames}")
+            if out.is_dir():
+                for _, entry in sorted(read_log(out).items()):
+                    self.frame_done.emit(entry, None)
+
+            def frame_logged(entry: dict, pixels: NDArray) -> None:
+                self.frame_done.emit(entry, thumbnail(pixels, peak=kind == "stars"))
+
+            def report(done: int, total: int) -> None:
+                progress(done / total, f"frame {done}/{total}")
+
+            with lock:
+                return run_campaign(
+                    bench, calibration, spec, out, progress=report, on_frame=frame_logged
+                )
+
+        self.summary = None
+        self.rows.clear()
+        self.table.setRowCount(0)
+        self.p99_curve.setData([], [])
+        self._done = (0, spec.frames)
+        self.status.setText(f"running {spec.frames} frames into {out}")
+        self.start_button.setEnabled(False)
+        self.tasks.submit(TASK, one_blas_thread(work), self.show_summary, self.failed)
+
+    def show_frame(self, entry: dict, thumb: tuple[NDArray, float] | None) -> None:
+        """A frame done (or found in the log): its table row, the p99 plot, the latest image."""
+        row = frame_row(entry)
+        self.rows[row.frame] = row
+        self._done = (len(self.rows), self._done[1])
+        self._fill_table()
+        if thumb is not None:
+            image, scale = thumb
+            self.frame_image.setImage(image, autoLevels=True)
+            self.frame_image.setRect(0, 0, image.shape[1] / scale, image.shape[0] / scale)
+            self.frame_view.setTitle(f"latest camera frame: frame {row.frame}")
+
+    def _fill_table(self) -> None:
+        rows = [self.rows[k] for k in sorted(self.rows)]
+        self.table.setRowCount(len(rows))
+        for i, row in enumerate(rows):
+            values = (str(row.frame), row.count, _arcsec(row.p50_arcsec), _arcsec(row.p99_arcsec))
+            for column, value in enumerate((*values, row.error)):
+                self.table.setItem(i, column, QTableWidgetItem(value))
+        points = [(r.frame, r.p99_arcsec) for r in rows if r.p99_arcsec is not None]
+        self.p99_curve.setData([p[0] for p in points], [p[1] for p in points])
+        if points:
+            self.p99_plot.setYRange(0.0, 1.1 * max(p[1] for p in points))
+            step = max(1, math.ceil(len(rows) / 10))  # whole frames on the axis
+            self.p99_plot.getAxis("bottom").setTickSpacing(step, step)
+
+    def show_summary(self, summary: CampaignSummary) -> None:
+        self.summary = summary
+        self.status.setText(format_summary(summary))
+        self.show_calibration()
+        self.show_resume_state()
+
+    def failed(self, error: Exception) -> None:
+        self.status.setText(f"stopped with {self._done[0]} of {self._done[1]} frames kept")
+        self.show_calibration()
+        self.show_resume_state()
+        self.tasks.failed.emit(TASK, user_message(error))
+
+    def _finished(self, name: str, outcome: str) -> None:
+        if name != TASK or outcome != "cancelled":
+            return
+        done, total = self._done
+        self.status.setText(
+            f"Cancelled with {done} of {total} frames kept in {self.out_dir.text()}. Press Start "
+            "again with the same output directory to resume."
+        )
+        self.show_calibration()
+        self.show_resume_state()
+
+    # -- session and screenshot -------------------------------------------------------------------
+
+    def session_state(self) -> dict[str, Any]:
+        return {
+            "spec": str(self.spec_path) if self.spec_path else "",
+            "frames": self.frames.value(),
+            "out_dir": self.out_dir.text(),
+        }
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        if state.get("spec") and Path(state["spec"]).is_file():
+            self.select_spec(Path(state["spec"]))
+        if isinstance(state.get("frames"), int):
+            self.frames.setValue(state["frames"])
+        if isinstance(state.get("out_dir"), str) and state["out_dir"]:
+            self.out_dir.setText(state["out_dir"])
+
+    def populate(self) -> None:
+        """For a screenshot: calibrate if needed, then a short star campaign in a scratch dir."""
+        if self.workbench.bench is None:
+            return
+        self.select_spec(CAMPAIGN_DIR / "stars-subpixel.toml")
+        self.frames.setValue(SCREENSHOT_FRAMES)
+        self._scratch = tempfile.TemporaryDirectory(prefix="retina-campaign-")
+        self.out_dir.setText(str(Path(self._scratch.name) / "stars-subpixel"))
+        if self.workbench.calibration is not None:
+            self.start()
+            return
+        from retina_gui.core.calibration.pipeline import calibrate_bench
+
+        bench, lock = self.workbench.bench, self.workbench.device_lock
+        profile, seed = self.workbench.profile or "sim", self.workbench.seed
+
+        def calibrate(progress: Progress):
+            with lock:
+                return calibrate_bench(bench, profile, seed)
+
+        def calibrated(run) -> None:
+            self.workbench.set_calibration("fitted for the campaign", calibration=run.calibration)
+            self.start()
+
+        self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
+
+
+def _arcsec(value: float | None) -> str:
+    return "—" if value is None else f"{value:.2f}"
+
+
+register_panel("campaign", "HIL campaign", CampaignPanel)

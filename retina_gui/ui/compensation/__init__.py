@@ -1,0 +1,1 @@
+"""The compensation preview panel: a scene compensated upstream, shown, grabbed and measured."""

@@ -1,0 +1,449 @@
+"""Compensation preview: a scene, its compensated display frame and the camera's view of it.
+
+Scenes: a star field (point sources, pixelic or sub-pixel compensation), a Moon disc or an image
+file (pixelic remap). The frame is shown and grabbed on the bench in a worker; the errors are
+measured on the acquired frame (`core.hil.stars`, `core.hil.limb`): centroid errors against each
+star's intended LoS, or the Moon's limb offset against its truth ellipse. Needs the current
+calibration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pyqtgraph as pg
+from numpy.typing import NDArray
+from PySide6.QtWidgets import (
+    QComboBox,
+    QDoubleSpinBox,
+    QFileDialog,
+    QFormLayout,
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QSpinBox,
+    QStackedWidget,
+    QVBoxLayout,
+    QWidget,
+)
+
+from hardware.base import Bench
+from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.calibration.patterns import visible_region
+from retina_gui.core.compensation.pixelic import PixelicCompensator
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.limb import LimbErrors, limb_errors
+from retina_gui.core.hil.scenes import moon_scene, render_star_field, star_field
+from retina_gui.core.hil.stars import (
+    StarErrors,
+    error_heat_map,
+    star_display_image,
+    star_errors,
+    visible_stars,
+)
+from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.imaging.radiometry import display_frame
+from retina_gui.ui.common.current_calibration import calibration_box, calibration_state
+from retina_gui.ui.common.plots import FrameView, Thumbnail, make_thumbnail
+from retina_gui.ui.common.widgets import restore_widget_values, widget_values
+from retina_gui.ui.common.workers import Progress, one_blas_thread
+from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.workbench import Workbench
+
+SCENES = ("star field", "Moon", "image file")
+MODES = {"sub-pixel (three-pixel split)": "subpixel", "pixelic (nearest pixel)": "pixelic"}
+STAR_MARGIN_PX = 20.0  # stars stay this far inside the screen region the camera sees
+EXTENDED_TARGET_LEVEL = 0.6  # exposure of extended scenes: the 99.9th percentile at 60 %
+HEAT_CELL_PX = 128
+
+
+@dataclass(frozen=True)
+class PreviewResult:
+    """Everything one run shows: the three frames and the measured errors (None for images)."""
+
+    scene: str
+    mode: str
+    intended: NDArray
+    display: NDArray
+    camera: NDArray
+    exposure_us: float
+    errors: StarErrors | LimbErrors | None
+    thumbnails: tuple[Thumbnail, Thumbnail, Thumbnail]  # intended, display, camera
+
+
+def read_scene_image(path: Path, width: int, height: int) -> NDArray[np.float64]:
+    """A grey image file as relative intensity in [0, 1]; it must have the display's size."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise RetinaError(f"{path} is not a readable image (PNG, TIFF, JPEG)")
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.shape != (height, width):
+        raise RetinaError(
+            f"{path} is {image.shape[1]}x{image.shape[0]} px but the display is "
+            f"{width}x{height}: render the scene at the display's resolution"
+        )
+    full_scale = float(np.iinfo(image.dtype).max) if image.dtype.kind in "ui" else 1.0
+    return image.astype(np.float64) / full_scale
+
+
+class CompensationPanel(Panel):
+    """Scene -> compensated display frame -> camera frame, with the errors measured."""
+
+    def __init__(self, workbench: Workbench, parent: QWidget | None = None):
+        super().__init__(workbench, parent)
+        self.result: PreviewResult | None = None
+        self.last_statistics: dict[str, Any] = {}
+        self._compensator: tuple[int, PixelicCompensator] | None = None
+
+        calibration_group, self.calibration_label = calibration_box(self)
+
+        self.scene = QComboBox()
+        self.scene.addItems(SCENES)
+        self.n_stars = QSpinBox(minimum=8, maximum=5000, value=300)
+        self.bright = QDoubleSpinBox(minimum=-2, maximum=12, value=2.0, singleStep=0.5)
+        self.faint = QDoubleSpinBox(minimum=-2, maximum=12, value=6.0, singleStep=0.5)
+        self.seed = QSpinBox(minimum=0, maximum=1_000_000, value=0)
+        self.separation = QDoubleSpinBox(minimum=2, maximum=200, value=20.0, suffix=" px")
+        self.psf_sigma = QDoubleSpinBox(minimum=0, maximum=5, value=0.0, singleStep=0.25)
+        self.psf_sigma.setSuffix(" px")
+        self.psf_sigma.setSpecialValueText("point sources")
+        self.psf_sigma.setToolTip("Gaussian sigma of defocused stars on the screen (0: points)")
+        stars = QWidget()
+        star_form = QFormLayout(stars)
+        star_form.addRow("stars", self.n_stars)
+        star_form.addRow("brightest magnitude", self.bright)
+        star_form.addRow("faintest magnitude", self.faint)
+        star_form.addRow("seed", self.seed)
+        star_form.addRow("min separation", self.separation)
+        star_form.addRow("defocus (PSF sigma)", self.psf_sigma)
+        self.radius = QDoubleSpinBox(minimum=0.05, maximum=5, value=0.8, singleStep=0.1)
+        self.radius.setSuffix(" °")
+        self.phase = QDoubleSpinBox(minimum=0, maximum=150, value=30.0, suffix=" °")
+        self.sun_angle = QDoubleSpinBox(minimum=-180, maximum=180, value=0.0, suffix=" °")
+        self.shading = QComboBox()
+        self.shading.addItems(["lommel-seeliger", "lambert"])
+        moon = QWidget()
+        moon_form = QFormLayout(moon)
+        moon_form.addRow("angular radius", self.radius)
+        moon_form.addRow("phase angle", self.phase)
+        moon_form.addRow("Sun direction in image", self.sun_angle)
+        moon_form.addRow("shading", self.shading)
+        self.image_path = QLineEdit()
+        self.image_path.setPlaceholderText("scene.png (display size)")
+        browse = QPushButton("Browse…")
+        browse.clicked.connect(self.choose_image)
+        image = QWidget()
+        image_row = QHBoxLayout(image)
+        image_row.addWidget(self.image_path, 1)
+        image_row.addWidget(browse)
+        self.parameters = QStackedWidget()
+        for widget in (stars, moon, image):
+            self.parameters.addWidget(widget)
+        self.scene.currentIndexChanged.connect(self._scene_changed)
+        self.mode = QComboBox()
+        self.mode.addItems(list(MODES))
+        scene_box = QGroupBox("Scene")
+        scene_layout = QVBoxLayout(scene_box)
+        scene_layout.addWidget(self.scene)
+        scene_layout.addWidget(self.parameters)
+        mode_row = QHBoxLayout()
+        mode_row.addWidget(QLabel("point sources"))
+        mode_row.addWidget(self.mode, 1)
+        scene_layout.addLayout(mode_row)
+
+        self.run_button = QPushButton("Show on the bench")
+        self.run_button.clicked.connect(self.run)
+        self.statistics = QLabel("no run yet")
+        self.statistics.setWordWrap(True)
+        left = QVBoxLayout()
+        left.addWidget(calibration_group)
+        left.addWidget(scene_box)
+        left.addWidget(self.run_button)
+        left.addWidget(self.statistics)
+        left.addStretch(1)
+        left_widget = QWidget()
+        left_widget.setLayout(left)
+        left_widget.setMaximumWidth(340)
+
+        self.intended_view = FrameView("intended scene (screen)")
+        self.display_view = FrameView("compensated display frame")
+        self.camera_view = FrameView("camera view on the bench")
+        self.heat = pg.PlotWidget(title="error heat map")
+        self.heat.invertY(True)
+        self.heat_image = pg.ImageItem(axisOrder="row-major")
+        self.heat_bar = pg.ColorBarItem(
+            values=(0, 1), colorMap=pg.colormap.get("inferno"), interactive=False, rounding=0.01
+        )
+        self.heat_bar.setImageItem(self.heat_image, insert_in=self.heat.getPlotItem())
+        grid = QGridLayout()
+        grid.addWidget(self.intended_view, 0, 0)
+        grid.addWidget(self.display_view, 0, 1)
+        grid.addWidget(self.camera_view, 1, 0)
+        grid.addWidget(self.heat, 1, 1)
+        row = QHBoxLayout()
+        row.addWidget(left_widget)
+        row.addLayout(grid, 1)
+        self.content.addLayout(row, 1)
+
+        workbench.calibration_changed.connect(lambda *_: self.show_calibration())
+        workbench.bench_changed.connect(lambda _bench: self.show_calibration())
+        self.show_calibration()
+
+    # -- inputs ------------------------------------------------------------------------------------
+
+    def _scene_changed(self, index: int) -> None:
+        self.parameters.setCurrentIndex(index)
+        self.mode.setEnabled(SCENES[index] == "star field")
+
+    def calibration(self) -> Calibration | None:
+        return self.workbench.calibration
+
+    def show_calibration(self) -> None:
+        text, ready = calibration_state(self, "Compensation")
+        self.calibration_label.setText(text)
+        self.run_button.setEnabled(ready)
+
+    def choose_image(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Scene image", "", "Images (*.png *.tif *.tiff *.jpg)"
+        )
+        if path:
+            self.image_path.setText(path)
+
+    # -- the run -----------------------------------------------------------------------------------
+
+    def compensator(self, calibration: Calibration) -> PixelicCompensator:
+        """The remap of this calibration, built once (in the worker) and reused."""
+        if self._compensator is None or self._compensator[0] != id(calibration):
+            self._compensator = (id(calibration), PixelicCompensator(calibration))
+        return self._compensator[1]
+
+    def run(self) -> None:
+        calibration, bench = self.calibration(), self.workbench.bench
+        if calibration is None or bench is None:
+            self.show_calibration()
+            return
+        scene, mode = self.scene.currentText(), MODES[self.mode.currentText()]
+        stars = dict(
+            n_stars=self.n_stars.value(),
+            magnitude_range=(self.bright.value(), self.faint.value()),
+            min_separation_px=self.separation.value(),
+            seed=self.seed.value(),
+        )
+        psf_sigma_px = self.psf_sigma.value()
+        moon = dict(
+            angular_radius_deg=self.radius.value(),
+            phase_angle_deg=self.phase.value(),
+            sun_position_angle_deg=self.sun_angle.value(),
+            shading=self.shading.currentText(),
+        )
+        image_path = Path(self.image_path.text().strip())
+        lock = self.workbench.device_lock
+
+        def work(progress: Progress) -> PreviewResult:
+            return self.preview(
+                progress,
+                bench,
+                calibration,
+                scene,
+                mode,
+                stars,
+                moon,
+                image_path,
+                lock,
+                psf_sigma_px=psf_sigma_px,
+            )
+
+        self.run_button.setEnabled(False)
+        self.tasks.submit(
+            f"compensation preview ({scene})", one_blas_thread(work), self.show_result, self.failed
+        )
+
+    def preview(
+        self,
+        progress: Progress,
+        bench: Bench,
+        calibration: Calibration,
+        scene: str,
+        mode: str,
+        stars: dict,
+        moon: dict,
+        image_path: Path,
+        lock,
+        psf_sigma_px: float = 0.0,
+    ) -> PreviewResult:
+        """Worker side: render, compensate, show, grab and measure."""
+        screen, curve = calibration.screen, bench.display.radiometry
+        progress(0.05, "rendering the scene")
+        field = moon_truth = None
+        if scene == "star field":
+            region = visible_region(screen, calibration.camera, STAR_MARGIN_PX)
+            field = visible_stars(calibration, star_field(region, **stars))
+            intended = render_star_field(field, screen.width, screen.height, psf_sigma_px)
+            display = star_display_image(calibration, field, mode, psf_sigma_px)
+        else:
+            if scene == "Moon":
+                moon_truth = moon_scene(screen, screen.centre_px, **moon)
+                intended = moon_truth.image
+            else:
+                intended = read_scene_image(image_path, screen.width, screen.height)
+            progress(0.2, "compensating (pixelic remap)")
+            display = self.compensator(calibration).apply(intended.astype(np.float32))
+            mode = "pixelic"
+        frame_dn = display_frame(display, curve)
+        progress(0.4, "showing and grabbing")
+        with lock:
+            if field is not None:
+                exposure = auto_expose(bench, frame_dn)
+                frame = show_and_grab(bench, frame_dn)
+            else:
+                bench.display.show(frame_dn)
+                exposed = auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL)
+                exposure, frame = exposed.exposure_us, exposed.frame
+        progress(0.8, "measuring")
+        errors: StarErrors | LimbErrors | None = None
+        if field is not None:
+            errors = star_errors(calibration, field, frame.data, frame.bit_depth)
+        elif moon_truth is not None:
+            errors = limb_errors(calibration, moon_truth, frame.data)
+        point_like = field is not None
+        stretch = "sqrt" if point_like else "linear"
+        thumbnails = tuple(
+            make_thumbnail(image, stretch, peak=point_like)
+            for image in (intended, display, frame.data)
+        )
+        return PreviewResult(
+            scene, mode, intended, display, frame.data, exposure, errors, thumbnails
+        )
+
+    def failed(self, error: Exception) -> None:
+        self.show_calibration()
+        self.tasks.failed.emit("compensation preview", str(error))
+
+    def show_result(self, result: PreviewResult) -> None:
+        self.result = result
+        self.show_calibration()
+        views = (self.intended_view, self.display_view, self.camera_view)
+        for view, thumb in zip(views, result.thumbnails, strict=True):
+            view.show_thumbnail(thumb)
+            view.clear_overlays()  # markers of an earlier scene
+        errors = result.errors
+        self.heat.getPlotItem().clear()
+        if isinstance(errors, StarErrors):
+            self.show_star_errors(result, errors)
+        elif isinstance(errors, LimbErrors):
+            self.show_limb_errors(errors)
+        else:
+            self.last_statistics = {}
+            self.statistics.setText(
+                f"image shown with pixelic compensation at {result.exposure_us:.0f} µs (no "
+                "truth to measure against)"
+            )
+
+    def show_star_errors(self, result: PreviewResult, errors: StarErrors) -> None:
+        stats = errors.statistics
+        self.last_statistics = stats
+        arcsec, px = stats["error_arcsec"], stats["error_px"]
+        self.statistics.setText(
+            f"{result.mode}: {stats['matched']} of the {stats['stars']} stars in view matched "
+            f"({stats['unmatched_stars']} unmatched). Centroid error vs intended LoS: p50 "
+            f"{arcsec['p50']:.2f}″, p95 {arcsec['p95']:.2f}″, p99 {arcsec['p99']:.2f}″, max "
+            f"{arcsec['max']:.2f}″; p99 {px['p99']:.3f} px"
+        )
+        self.camera_view.overlay("matched stars", errors.spots_px, (44, 160, 44), "o", 24.0)
+        camera = self.calibration().camera
+        heat = error_heat_map(
+            errors.spots_px, errors.error_arcsec, camera.width, camera.height, HEAT_CELL_PX
+        )
+        top = float(np.nanmax(heat)) if np.isfinite(heat).any() else 1.0
+        self.heat.setTitle("mean centroid error per cell (arcsec)")
+        self.heat.addItem(self.heat_image)
+        self.heat_image.setImage(np.nan_to_num(heat, nan=0.0))
+        self.heat_image.setRect(0, 0, heat.shape[1] * HEAT_CELL_PX, heat.shape[0] * HEAT_CELL_PX)
+        self.heat_bar.setLevels(low=0.0, high=top)
+        self.heat_bar.setVisible(True)
+
+    def show_limb_errors(self, errors: LimbErrors) -> None:
+        stats = errors.statistics
+        self.last_statistics = stats
+        absolute = stats["abs_offset_arcsec"]
+        self.statistics.setText(
+            f"Moon limb, {stats['limb_points']} lit-limb edge points ({stats['rejected_points']} "
+            f"rejected): offset from the intended limb mean {stats['mean_offset_px']:+.3f} px "
+            f"({stats['mean_offset_arcsec']:+.2f}″), median {stats['median_offset_px']:+.3f} px; "
+            f"|offset| p50 {absolute['p50']:.2f}″, p95 {absolute['p95']:.2f}″, max "
+            f"{absolute['max']:.2f}″. Limb centre shifted by "
+            f"{np.hypot(*stats['centre_shift_px']):.2f} px, radius by "
+            f"{stats['radius_change_px']:+.2f} px"
+        )
+        self.camera_view.overlay("intended limb", errors.truth.points(360), (214, 39, 40), "+", 6.0)
+        self.camera_view.overlay("limb edge points", errors.limb_px, (44, 160, 44), "o", 8.0)
+        rel = errors.limb_px - errors.truth.centre_px
+        rel /= np.linalg.norm(rel, axis=1, keepdims=True)
+        towards = rel.sum(axis=0)  # the middle of the lit limb: towards the Sun
+        angle = np.degrees(np.arctan2(rel @ [-towards[1], towards[0]], rel @ towards))
+        order = np.argsort(angle)
+        self.heat.setTitle("limb offset along the lit limb (camera px, + outwards)")
+        self.heat_bar.setVisible(False)
+        self.heat.getPlotItem().invertY(False)
+        self.heat.plot(angle[order], errors.offset_px[order], pen=None, symbol="o", symbolSize=4)
+        self.heat.setLabel("bottom", "position angle from the Sun direction, camera (deg)")
+
+    def session_widgets(self) -> dict[str, QWidget]:
+        return {
+            "scene": self.scene,
+            "n_stars": self.n_stars,
+            "bright_magnitude": self.bright,
+            "faint_magnitude": self.faint,
+            "seed": self.seed,
+            "min_separation_px": self.separation,
+            "star_psf_sigma_px": self.psf_sigma,
+            "angular_radius_deg": self.radius,
+            "phase_angle_deg": self.phase,
+            "sun_position_angle_deg": self.sun_angle,
+            "shading": self.shading,
+            "mode": self.mode,
+            "image_path": self.image_path,
+        }
+
+    def session_state(self) -> dict[str, Any]:
+        return widget_values(self.session_widgets())
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        restore_widget_values(self.session_widgets(), state)
+
+    def populate(self) -> None:
+        """For a screenshot: calibrate if needed, then a 60-degree Moon on the bench."""
+        if self.workbench.bench is None:
+            return
+        self.scene.setCurrentText("Moon")
+        self.phase.setValue(60.0)
+        if self.calibration() is not None:
+            self.run()
+            return
+        from retina_gui.core.calibration.pipeline import calibrate_bench
+
+        bench, lock = self.workbench.bench, self.workbench.device_lock
+        settings = {"profile": self.workbench.profile or "sim", "seed": self.workbench.seed}
+
+        def calibrate(progress: Progress):
+            with lock:
+                return calibrate_bench(bench, settings["profile"], settings["seed"])
+
+        def calibrated(run) -> None:
+            self.workbench.set_calibration("fitted for the preview", calibration=run.calibration)
+            self.run()
+
+        self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
+
+
+register_panel("compensation", "Compensation preview", CompensationPanel)

@@ -1,0 +1,866 @@
+"""Lens configuration panel: relay and collimator lens lists, the camera, and what they give.
+
+Shows the equivalent focal lengths and principal planes, magnification, stage targets, s_cam,
+L%max and the vignetting verdict; a to-scale schematic of screen, lenses and camera pupil with the
+extremal rays; ray-traced spot diagrams with the camera pupil at its least-vignetting distance or
+fitted by the tracer inside the vignetting limit (best focus, which also moves the camera stage
+target); and the camera envelope of the configuration (section 4.3). A catalogue part enters
+as its real prescription: its focal length and radius cells show the prescription's and are read
+only; clearing the part leaves a thin lens of that focal length.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QComboBox,
+    QFileDialog,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QPushButton,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from hardware.config import shipped_names
+from hardware.presets import load_camera_preset
+from retina_gui.core.design.catalog import LensCatalog, bundled_catalog, read_lens_files
+from retina_gui.core.design.configuration import (
+    CameraSpec,
+    DesignReport,
+    FacilityConfig,
+    LensElement,
+    LensSystem,
+    catalog_element,
+    config_from_design,
+    evaluate,
+    extremal_rays_mm,
+    with_camera_shift,
+)
+from retina_gui.core.design.facility import (
+    DESIGN_DIR,
+    FacilityDesign,
+    facility_spots,
+    focus_facility,
+    load_design,
+    spot_table,
+)
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.preliminary.envelope import camera_envelope, sensor_diagonals_mm
+from retina_gui.core.preliminary.feasibility import INCH_MM
+from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM
+from retina_gui.ui.common.bench_design import bench_config, camera_from_preset
+from retina_gui.ui.common.widgets import spin_box
+from retina_gui.ui.lenses.search_dialog import DesignSearchDialog
+from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.workbench import Workbench
+
+CUSTOM = "custom"
+NO_DESIGN = "—"
+WAVELENGTH_COLOURS = ((40, 80, 230), (20, 160, 40), (220, 30, 30))  # F, d, C lines
+SPOT_SPACING_UM = 120.0
+DEFAULT_CAMERA = "cam-25mm"
+PAPER_DESIGN = (82.8, 86.8)  # f_r, f_c of the final design (section 4.3)
+ENVELOPE_FOCAL_MM = np.linspace(8.0, 100.0, 93)
+ENVELOPE_DIAGONAL_MM = np.linspace(4.0, 20.0, 81)
+RAY_PEN = pg.mkPen((255, 140, 0), width=1.5)  # the paper's orange extremal rays
+# camera placement choice -> focus_facility(camera=..., criterion=...)
+CAMERA_PLACEMENTS = {"least vignetting": ("vignetting", "sum"), "best focus": ("best", "worst")}
+PRESCRIPTION_TIP = "from the catalogue prescription (587.6 nm); clear the part for a thin lens"
+GAP_TOLERANCE_MM = 1e-3  # the lens tables show gaps to 6 significant digits
+
+
+def same_groups(kept: FacilityDesign, traced: FacilityDesign) -> bool:
+    """Both designs have the same parts and (to the tables' precision) the same air gaps."""
+    return all(
+        a.parts == b.parts
+        and bool(np.allclose(a.gaps_mm, b.gaps_mm, rtol=0.0, atol=GAP_TOLERANCE_MM))
+        for a, b in ((kept.relay, traced.relay), (kept.collimator, traced.collimator))
+    )
+
+
+class LensTable(QTableWidget):
+    """Editable lenses of one system: part, focal length, radius, gap to the next lens."""
+
+    COLUMNS = ("part", "focal (mm)", "radius (mm)", "gap after (mm)")
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(0, len(self.COLUMNS), parent)
+        self.setHorizontalHeaderLabels(self.COLUMNS)
+        self.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.verticalHeader().setVisible(False)
+        self.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.setMaximumHeight(130)
+
+    def set_system(self, system: LensSystem) -> None:
+        self.blockSignals(True)
+        self.setRowCount(0)
+        gaps = [*system.gaps_mm, 0.0] if system.lenses else []
+        for lens, gap in zip(system.lenses, gaps, strict=True):
+            self._append(lens, gap)
+        self.blockSignals(False)
+        self.itemChanged.emit(None)
+
+    def add_lens(self, lens: LensElement) -> None:
+        self._append(lens, 5.0 if self.rowCount() else 0.0)
+        if self.rowCount() > 1:  # the previous last lens now has a gap after it
+            self.item(self.rowCount() - 2, 3).setText(f"{5.0:g}")
+
+    def _append(self, lens: LensElement, gap_mm: float) -> None:
+        row = self.rowCount()
+        self.insertRow(row)
+        self._set_lens_cells(row, lens.part, f"{lens.focal_mm:g}", f"{lens.radius_mm:g}")
+        self.setItem(row, 3, QTableWidgetItem(f"{gap_mm:g}"))
+
+    def _set_lens_cells(self, row: int, part: str, focal: str, radius: str) -> None:
+        """Part, focal length and radius; a catalogue part's focal length and radius read only."""
+        for column, text in enumerate((part, focal, radius)):
+            item = self.item(row, column)
+            new = item is None
+            item = QTableWidgetItem(text) if new else item
+            item.setText(text)
+            if column:
+                editable = item.flags() | Qt.ItemFlag.ItemIsEditable
+                item.setFlags(editable & ~Qt.ItemFlag.ItemIsEditable if part else editable)
+                item.setToolTip(PRESCRIPTION_TIP if part else "")
+            if new:
+                self.setItem(row, column, item)
+
+    def refresh_part(self, row: int, element: Callable[[str], LensElement]) -> None:
+        """After the part of `row` was edited: show the new part's prescription values, or make
+        the cells editable again when the part was cleared (a thin lens of the shown focal)."""
+        part = self.item(row, 0).text().strip() if self.item(row, 0) else ""
+        texts = [self.item(row, c).text() if self.item(row, c) else "" for c in (1, 2)]
+        if part:
+            try:
+                lens = element(part)
+            except RetinaError:
+                return  # the recomputation names the unknown part
+            texts = [f"{lens.focal_mm:g}", f"{lens.radius_mm:g}"]
+        self.blockSignals(True)
+        self._set_lens_cells(row, part, *texts)
+        self.blockSignals(False)
+
+    def remove_selected(self) -> None:
+        rows = sorted({index.row() for index in self.selectedIndexes()}, reverse=True)
+        for row in rows or [self.rowCount() - 1]:
+            if row >= 0:
+                self.removeRow(row)
+        self.itemChanged.emit(None)
+
+    def system(self, name: str, element: Callable[[str], LensElement]) -> LensSystem:
+        """The lenses as typed, catalogue parts through `element`; RetinaError naming the cell
+        that is not a number or the part that is not in the catalogue."""
+        lenses, gaps = [], []
+        for row in range(self.rowCount()):
+            values = []
+            for column in (1, 2, 3):
+                text = self.item(row, column).text() if self.item(row, column) else ""
+                try:
+                    values.append(float(text))
+                except ValueError:
+                    raise RetinaError(
+                        f"{name} lens {row + 1}: {self.COLUMNS[column]} {text!r} is not a number"
+                    ) from None
+            part = self.item(row, 0).text().strip() if self.item(row, 0) else ""
+            try:
+                lenses.append(element(part) if part else LensElement(values[0], values[1]))
+            except RetinaError as error:
+                raise RetinaError(f"{name} lens {row + 1}: {error}") from None
+            gaps.append(values[2])
+        return LensSystem(tuple(lenses), tuple(gaps[:-1]))
+
+
+class LensPanel(Panel):
+    def __init__(self, workbench: Workbench, parent: QWidget | None = None):
+        super().__init__(workbench, parent)
+        self.design: FacilityConfig | None = None
+        self.report: DesignReport | None = None
+        self.base_report: DesignReport | None = None  # camera at the least-vignetting distance
+        self.focus_rings = 8  # pupil rings of the focus fit (the spots are traced at spot_rings)
+        self.spot_rings = 12
+        self.catalog = None
+        self.extra_lenses = LensCatalog({}, {})  # lenses from vendor files the user added
+        self.lens_files: list[str] = []
+        self.screen_height_mm = SCREEN_HEIGHT_MM
+        self.kept_design: FacilityDesign | None = None  # the design file or search result shown
+        self.search_dialog: DesignSearchDialog | None = None
+        self._updating = False
+
+        self.relay_table = LensTable()
+        self.collimator_table = LensTable()
+        self.catalog_parts = QComboBox()
+        self.catalog_parts.setEditable(True)
+        self.catalog_parts.setPlaceholderText("lens catalogue loading…")
+        systems = QGroupBox("Lens systems (light order: screen → camera)")
+        systems_layout = QVBoxLayout(systems)
+        for title, table in (("Relay", self.relay_table), ("Collimator", self.collimator_table)):
+            header = QHBoxLayout()
+            header.addWidget(QLabel(f"<b>{title}</b>"), 1)
+            for text, slot in (
+                ("Add lens", lambda _c=False, t=table: t.add_lens(LensElement(100.0, INCH_MM))),
+                ("Add from catalogue", lambda _c=False, t=table: self.add_catalog_lens(t)),
+                ("Remove", lambda _c=False, t=table: t.remove_selected()),
+            ):
+                button = QPushButton(text)
+                button.clicked.connect(slot)
+                header.addWidget(button)
+            systems_layout.addLayout(header)
+            systems_layout.addWidget(table)
+        catalogue_row = QHBoxLayout()
+        catalogue_row.addWidget(QLabel("catalogue part"))
+        catalogue_row.addWidget(self.catalog_parts, 1)
+        lens_file_button = QPushButton("Add lens file…")
+        lens_file_button.setToolTip(
+            "read vendor lens files (Zemax .zmx lens, .zmf catalogue, or catalogue .json) into "
+            "the catalogue"
+        )
+        lens_file_button.clicked.connect(self.choose_lens_files)
+        catalogue_row.addWidget(lens_file_button)
+        systems_layout.addLayout(catalogue_row)
+        self.design_file = QComboBox()
+        self.design_file.addItems([NO_DESIGN, *sorted(p.stem for p in DESIGN_DIR.glob("*.toml"))])
+        design_row = QHBoxLayout()
+        design_row.addWidget(QLabel("design file"))
+        design_row.addWidget(self.design_file, 1)
+        open_button = QPushButton("Open…")
+        open_button.setToolTip("load a design file (TOML) from anywhere, e.g. a saved search")
+        open_button.clicked.connect(self.choose_design_file)
+        design_row.addWidget(open_button)
+        self.search_button = QPushButton("Design search…")
+        self.search_button.clicked.connect(self.open_design_search)
+        design_row.addWidget(self.search_button)
+        systems_layout.addLayout(design_row)
+
+        self.camera_preset = QComboBox()
+        self.camera_preset.addItems([*shipped_names("cameras"), CUSTOM])
+        self.camera_focal = spin_box(25.0, 1, 2000, " mm", 2)
+        self.camera_sensor = spin_box(5.3, 0.5, 100, " mm", 3)
+        self.camera_pitch = spin_box(3.45, 0.5, 50, " µm", 2)
+        self.camera_fnumber = spin_box(2.8, 0.5, 32, "", 2)
+        camera_box = QGroupBox("Camera")
+        camera_form = QFormLayout(camera_box)
+        camera_form.addRow("preset", self.camera_preset)
+        camera_form.addRow("focal length", self.camera_focal)
+        camera_form.addRow("sensor short side", self.camera_sensor)
+        camera_form.addRow("pixel pitch", self.camera_pitch)
+        camera_form.addRow("F#", self.camera_fnumber)
+
+        left = QVBoxLayout()
+        left.addWidget(systems)
+        left.addWidget(camera_box)
+        left.addStretch(1)
+
+        self.results = QLabel()
+        self.results.setTextFormat(Qt.TextFormat.RichText)
+        self.results.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.results.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
+        self.verdict = QLabel()
+
+        self.schematic = pg.PlotWidget(background="w", title="Paraxial layout (to scale)")
+        self.schematic.setLabel("bottom", "rail position", units="mm")
+        self.schematic.setLabel("left", "height", units="mm")
+        self.schematic.setAspectLocked(False)
+        self.schematic.setMinimumHeight(260)
+        self.envelope_plot = pg.PlotWidget(background="w", title="Camera envelope: L%max")
+        self.envelope_plot.setLabel("bottom", "sensor diagonal", units="mm")
+        self.envelope_plot.setLabel("left", "camera focal length", units="mm")
+        self.envelope_image = pg.ImageItem(axisOrder="row-major")
+        self.envelope_plot.addItem(self.envelope_image)
+        self.envelope_bar = pg.ColorBarItem(
+            values=(0, 100), colorMap=pg.colormap.get("viridis"), label="L%max (%)"
+        )
+        self.envelope_bar.setImageItem(
+            self.envelope_image, insert_in=self.envelope_plot.getPlotItem()
+        )
+        self.envelope_marker = pg.ScatterPlotItem(
+            size=14, symbol="+", pen=pg.mkPen((220, 0, 0), width=3)
+        )
+        self.envelope_plot.addItem(self.envelope_marker)
+        for index, (name, diagonal) in enumerate(sensor_diagonals_mm().items()):
+            line = pg.InfiniteLine(
+                diagonal,
+                angle=90,
+                pen=pg.mkPen((90, 90, 90), style=Qt.PenStyle.DashLine),
+                label=name,
+                labelOpts={"position": 0.97 - 0.05 * (index % 3), "color": (60, 60, 60)},
+            )
+            self.envelope_plot.addItem(line)
+
+        results_row = QHBoxLayout()
+        results_row.addWidget(self.results, 1)
+        self.spots_plot = pg.PlotWidget(background="w", title="Spot diagrams (ray traced)")
+        self.spots_plot.setLabel("bottom", "spot, offset per screen height", units="µm")
+        self.spots_plot.setLabel("left", "µm")
+        self.spots_plot.setAspectLocked(True)
+        self.spots_label = QLabel("ray tracing needs a catalogue part for every lens")
+        self.spots_label.setWordWrap(True)
+        self.camera_placement = QComboBox()
+        self.camera_placement.addItems(list(CAMERA_PLACEMENTS))
+        self.camera_placement.setToolTip(
+            "least vignetting: the camera pupil at the vignetting model's s_cam; best focus: the "
+            "tracer fits the pupil distance inside the vignetting limit (smallest worst spot) "
+            "and moves the camera stage target (slow)"
+        )
+        placement_row = QHBoxLayout()
+        placement_row.addWidget(QLabel("camera placement"))
+        placement_row.addWidget(self.camera_placement, 1)
+        spots_box = QVBoxLayout()
+        spots_box.addLayout(placement_row)
+        spots_box.addWidget(self.spots_plot, 1)
+        spots_box.addWidget(self.spots_label)
+        lower = QHBoxLayout()
+        lower.addLayout(spots_box, 3)
+        lower.addWidget(self.envelope_plot, 2)
+        plots = QVBoxLayout()
+        plots.addWidget(self.schematic, 1)
+        plots.addLayout(lower, 1)
+        right = QVBoxLayout()
+        right.addWidget(self.verdict)
+        right.addLayout(results_row)
+        right.addLayout(plots, 1)
+        row = QHBoxLayout()
+        row.addLayout(left)
+        row.addLayout(right, 1)
+        self.content.addLayout(row)
+
+        for table in (self.relay_table, self.collimator_table):
+            table.itemChanged.connect(lambda item, t=table: self._on_lens_edited(t, item))
+        self.camera_preset.currentTextChanged.connect(self._on_preset)
+        self.design_file.currentTextChanged.connect(self.load_design_file)
+        self.camera_placement.currentTextChanged.connect(self._on_placement)
+        for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
+            box.valueChanged.connect(self._on_camera_edited)
+        workbench.focal_lengths_picked.connect(self.set_focal_lengths)
+        workbench.bench_changed.connect(lambda _bench: self.load_bench_design())
+
+        self.tasks.submit(
+            "lens catalogue", lambda _progress: self._load_catalog(), self._show_catalog
+        )
+        self.load_bench_design()
+
+    # -- inputs ----------------------------------------------------------------------------------
+
+    def set_design(self, design: FacilityConfig) -> None:
+        self._updating = True
+        self.relay_table.set_system(design.relay)
+        self.collimator_table.set_system(design.collimator)
+        self.set_camera(design.camera)
+        self._updating = False
+        self.recompute()
+
+    def load_bench_design(self) -> None:
+        """Start from the bench's declared optics, or the paper's final design without a bench."""
+        bench = self.workbench.bench
+        if bench is not None:
+            design = bench_config(bench)
+            self.screen_height_mm = design.screen_height_mm
+            self.set_design(design)
+            return
+        self.screen_height_mm = SCREEN_HEIGHT_MM
+        self.set_design(
+            FacilityConfig(
+                LensSystem.single(PAPER_DESIGN[0], INCH_MM),
+                LensSystem.single(PAPER_DESIGN[1], INCH_MM),
+                camera_from_preset(DEFAULT_CAMERA),
+            )
+        )
+
+    def set_focal_lengths(self, relay_focal_mm: float, collimator_focal_mm: float) -> None:
+        """A design picked on the feasibility map: single lenses of those focal lengths."""
+        current = self.design
+        radius_r = current.relay.radius_mm if current and current.has_relay else INCH_MM
+        radius_c = current.collimator.radius_mm if current else INCH_MM
+        self._updating = True
+        self.relay_table.set_system(LensSystem.single(relay_focal_mm, radius_r))
+        self.collimator_table.set_system(LensSystem.single(collimator_focal_mm, radius_c))
+        self._updating = False
+        self.recompute()
+
+    def set_camera(self, camera: CameraSpec) -> None:
+        updating, self._updating = self._updating, True
+        boxes = (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber)
+        for box in boxes:
+            box.blockSignals(True)
+        self.camera_focal.setValue(camera.focal_mm)
+        self.camera_sensor.setValue(camera.sensor_height_mm)
+        self.camera_pitch.setValue(camera.pixel_pitch_mm * 1000)
+        self.camera_fnumber.setValue(camera.f_number)
+        for box in boxes:
+            box.blockSignals(False)
+        self.camera_preset.blockSignals(True)
+        index = self.camera_preset.findText(camera.name)
+        self.camera_preset.setCurrentIndex(index if index >= 0 else self.camera_preset.count() - 1)
+        self.camera_preset.blockSignals(False)
+        self._updating = updating
+
+    def camera(self) -> CameraSpec:
+        name = self.camera_preset.currentText()
+        return CameraSpec(
+            name=name,
+            focal_mm=self.camera_focal.value(),
+            sensor_height_mm=self.camera_sensor.value(),
+            pixel_pitch_mm=self.camera_pitch.value() / 1000,
+            f_number=self.camera_fnumber.value(),
+        )
+
+    def _on_preset(self, name: str) -> None:
+        if name != CUSTOM:
+            self.set_camera(camera_from_preset(name))
+            self.recompute()
+
+    def _on_camera_edited(self) -> None:
+        self.camera_preset.blockSignals(True)
+        self.camera_preset.setCurrentText(CUSTOM)
+        self.camera_preset.blockSignals(False)
+        self.recompute()
+
+    def _load_catalog(self) -> LensCatalog:
+        return bundled_catalog()
+
+    def _show_catalog(self, catalog: LensCatalog) -> None:
+        self.catalog = catalog.merged(self.extra_lenses)
+        self.catalog_parts.clear()
+        self.catalog_parts.addItems(self.catalog.parts())
+        self.catalog_parts.setCurrentIndex(-1)
+        self.catalog_parts.lineEdit().setPlaceholderText(
+            f"{len(self.catalog.lenses)} catalogue lenses"
+        )
+        if self.search_dialog is not None and not self.search_dialog.tasks.is_busy():
+            self.search_dialog.deleteLater()  # the next one lists the new catalogue
+            self.search_dialog = None
+
+    def choose_lens_files(self) -> None:
+        paths, _ = QFileDialog.getOpenFileNames(
+            self, "Add vendor lens files", "", "Lens files (*.zmx *.zmf *.json)"
+        )
+        if paths:
+            self.add_lens_files(paths)
+
+    def add_lens_files(self, paths: list[str]) -> None:
+        """Read vendor lens files in the worker and add their lenses to the catalogue (a bad file
+        is reported in the banner and adds nothing)."""
+        paths = [str(p) for p in paths]
+        self.tasks.submit(
+            "lens files",
+            lambda _progress: read_lens_files(paths),
+            lambda added: self._add_lenses(paths, added),
+        )
+
+    def _add_lenses(self, paths: list[str], added: LensCatalog) -> None:
+        names = ", ".join(Path(p).name for p in paths)
+        if not added.lenses:
+            self.banner.show_message(f"No lenses in {names}.")
+            return
+        self.extra_lenses = self.extra_lenses.merged(added)
+        self.lens_files = list(dict.fromkeys([*self.lens_files, *paths]))
+        if self.catalog is not None:
+            self._show_catalog(self.catalog)
+        parts = sorted(added.lenses)
+        shown = ", ".join(parts[:4]) + (f" and {len(parts) - 4} more" if len(parts) > 4 else "")
+        self.banner.show_message(f"Added {len(parts)} lenses from {names}: {shown}.")
+
+    def catalog_lens(self, part: str) -> LensElement:
+        """A catalogue part as a lens element: its prescription's EFL and clear radius."""
+        return catalog_element(part, self.catalog or bundled_catalog().merged(self.extra_lenses))
+
+    def load_design_file(self, name: str) -> None:
+        """Fill both systems from a design file of resources/designs (catalogue parts)."""
+        if name == NO_DESIGN:
+            return
+        try:
+            design = load_design(DESIGN_DIR / f"{name}.toml")
+        except (ValueError, OSError) as error:
+            self.banner.show_error(error)
+            return
+        self.use_design(design)
+
+    def choose_design_file(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open design file", "", "Design files (*.toml)")
+        if path:
+            self.open_design_file(path)
+
+    def open_design_file(self, path: str | Path) -> None:
+        """Fill both systems from a design file anywhere (a bad file is named in the banner)."""
+        try:
+            design = load_design(path)
+        except (ValueError, OSError) as error:
+            self.banner.show_error(error)
+            return
+        self._on_design_chosen(design)
+
+    def use_design(self, design: FacilityDesign) -> None:
+        """Fill both systems from `design` and keep it (its notes seed the focus fit)."""
+        try:
+            config = config_from_design(design, self.camera(), self.catalog)
+        except (ValueError, OSError) as error:
+            self.banner.show_error(error)
+            return
+        self.kept_design = design
+        self._updating = True
+        self.relay_table.set_system(config.relay)
+        self.collimator_table.set_system(config.collimator)
+        self._updating = False
+        self.recompute()
+
+    def open_design_search(self) -> None:
+        """Show the design search dialog over the loaded catalogue."""
+        if self.catalog is None:
+            self.banner.show_message(
+                "The lens catalogue is still loading; open the design search once it is loaded."
+            )
+            return
+        if self.search_dialog is None:
+            self.search_dialog = DesignSearchDialog(self.catalog, self)
+            self.search_dialog.design_chosen.connect(self._on_design_chosen)
+        self.search_dialog.show()
+        self.search_dialog.raise_()
+
+    def _on_design_chosen(self, design: FacilityDesign) -> None:
+        self.design_file.blockSignals(True)
+        self.design_file.setCurrentText(NO_DESIGN)  # the tables no longer show a design file
+        self.design_file.blockSignals(False)
+        self.use_design(design)
+
+    def add_catalog_lens(self, table: LensTable) -> None:
+        part = self.catalog_parts.currentText().strip()
+        if not part:
+            self.banner.show_message("Choose a catalogue part first.")
+            return
+        try:
+            table.add_lens(self.catalog_lens(part))
+        except RetinaError as error:
+            self.banner.show_error(error)
+
+    # -- results ---------------------------------------------------------------------------------
+
+    def _on_lens_edited(self, table: LensTable, item: QTableWidgetItem | None) -> None:
+        if item is not None and item.column() == 0:
+            table.refresh_part(item.row(), self.catalog_lens)
+        self.recompute()
+
+    def recompute(self) -> None:
+        if self._updating:
+            return
+        try:
+            design = FacilityConfig(
+                relay=self.relay_table.system("relay", self.catalog_lens),
+                collimator=self.collimator_table.system("collimator", self.catalog_lens),
+                camera=self.camera(),
+                screen_height_mm=self.screen_height_mm,
+            )
+            report = evaluate(design, self.catalog)
+        except ValueError as error:
+            self.banner.show_error(error)
+            self.verdict.setText("<b style='color:#b00'>design not valid</b>")
+            return
+        self.banner.hide()
+        self.design, self.base_report = design, report
+        self.publish(report)
+        self.trace_spots(design)
+        if design.has_relay:
+            f_r, f_c = float(report.relay.focal_mm), float(report.collimator.focal_mm)
+            camera = design.camera
+            self.tasks.submit(
+                "camera envelope",
+                lambda _progress: camera_envelope(
+                    f_r,
+                    f_c,
+                    ENVELOPE_FOCAL_MM,
+                    ENVELOPE_DIAGONAL_MM,
+                    camera.f_number,
+                    design.limits,
+                ),
+                lambda envelope: self.show_envelope(envelope, camera),
+                key="envelope",
+            )
+
+    def publish(self, report: DesignReport) -> None:
+        """Show the report and make it the workbench's design (the alignment's stage targets)."""
+        self.report = report
+        self.show_results(self.design, report)
+        self.draw_schematic(self.design, report)
+        self.workbench.set_design((self.design, report))
+        self.workbench.record(
+            "design",
+            stage_targets_mm=report.stage_targets_mm,
+            lens_usage_pct=report.lens_usage_pct,
+            violations=report.violations,
+            camera_shift_mm=report.camera_shift_mm,
+        )
+
+    def _on_placement(self, _name: str) -> None:
+        if self.design is not None and self.base_report is not None:
+            self.publish(self.base_report)  # until the new placement's fit arrives
+            self.trace_spots(self.design)
+
+    def trace_spots(self, design: FacilityConfig) -> None:
+        """Ray-trace the spot diagrams in a worker when every lens is a catalogue part."""
+        if not (design.relay.all_catalogue and design.collimator.all_catalogue):
+            self.spots_plot.clear()
+            self.spots_label.setText("ray tracing needs a catalogue part for every lens")
+            return
+        traced = design.traced_design()
+        if self.kept_design is not None and same_groups(self.kept_design, traced):
+            traced = replace(traced, notes=self.kept_design.notes)  # the search's placement seed
+        camera = design.camera
+        catalog = self.catalog
+        placement, criterion = CAMERA_PLACEMENTS[self.camera_placement.currentText()]
+        focus_rings, spot_rings = self.focus_rings, self.spot_rings
+
+        def trace(progress):
+            task = "focusing the screen" if placement == "vignetting" else "fitting the camera"
+            progress(0.1, task)
+
+            def placements(count: int) -> None:  # cancelling raises here
+                progress(0.1 + 0.6 * count / (count + 60), f"{task}: {count} placements traced")
+
+            model = focus_facility(
+                traced,
+                camera.focal_mm,
+                camera.f_number,
+                catalog,
+                rings=focus_rings,
+                camera=placement,
+                criterion=criterion,
+                on_trace=placements,
+            )
+            progress(0.7, "spot diagrams")
+            spots = facility_spots(model, rings=spot_rings)
+            rows = spot_table(model, rings=spot_rings)
+            return spots, rows, model.screen_shift_mm, model.camera_shift_mm
+
+        self.spots_label.setText("ray tracing…")
+        self.tasks.submit("ray trace", trace, self.show_spots, key="trace")
+
+    def show_spots(self, result) -> None:
+        spots, rows, focus_shift_mm, camera_shift_mm = result
+        if self.base_report is not None and camera_shift_mm != self.report.camera_shift_mm:
+            self.publish(with_camera_shift(self.design, self.base_report, camera_shift_mm))
+        note = (
+            f"; camera pupil moved {camera_shift_mm:+.2f} mm from the least-vignetting s_cam"
+            if camera_shift_mm
+            else ""
+        )
+        plot = self.spots_plot
+        plot.clear()
+        centroids = spots.centroid_mm()
+        for index, field in enumerate(spots.fields):
+            offset = index * SPOT_SPACING_UM
+            for w, colour in enumerate(WAVELENGTH_COLOURS[: len(spots.wavelengths_nm)]):
+                valid = spots.valid[index, w]
+                xy = 1000 * (spots.xy_mm[index, w][valid] - centroids[index])
+                plot.plot(
+                    xy[:, 0] + offset,
+                    xy[:, 1],
+                    pen=None,
+                    symbol="o",
+                    symbolSize=2,
+                    symbolPen=None,
+                    symbolBrush=colour,
+                )
+            text = f"{field:g} mm\n{rows[index]['rms_um']:.1f} µm"
+            label = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 0))
+            label.setPos(offset, -SPOT_SPACING_UM / 2.5)
+            plot.addItem(label)
+        worst = max(row["rms_um"] for row in rows)
+        self.spots_label.setText(
+            "RMS radius by screen height: "
+            + ", ".join(f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" for row in rows)
+            + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm{note})"
+        )
+
+    def show_results(self, design: FacilityConfig, report: DesignReport) -> None:
+        def eq(name: str, lens) -> str:
+            if lens is None:
+                return f"<tr><td>{name}</td><td colspan=3>none (collimator-only facility)</td></tr>"
+            front, back = report.principal_planes_mm[name]
+            return (
+                f"<tr><td>{name}</td><td>f = {float(lens.focal_mm):.2f} mm</td>"
+                f"<td>H = {front:.2f} mm</td><td>H' = {back:.2f} mm</td></tr>"
+            )
+
+        targets = "".join(
+            f"<td>{name} <b>{value:.2f}</b> mm</td>"
+            for name, value in report.stage_targets_mm.items()
+        )
+        self.results.setText(
+            "<table cellspacing=4>"
+            + eq("relay", report.relay)
+            + eq("collimator", report.collimator)
+            + f"<tr><td>camera</td><td>FoV {report.fov_deg:.2f}°</td>"
+            f"<td>pupil {design.camera.pupil_mm:.2f} mm</td>"
+            f"<td>IFoV {design.camera.ifov_arcsec:.1f}″</td></tr>"
+            f"<tr><td>magnification</td><td>M = {report.magnification:.4f}</td>"
+            f"<td>s_cam = {report.camera_distance_mm:.1f} mm</td>"
+            f"<td>L%max = {report.lens_usage_pct:.1f} %</td>"
+            f"<td>screen h_s = {design.screen_height_mm:.2f} mm</td></tr>"
+            f"<tr><td>stage targets<br>(first vertex)</td>{targets}</tr>"
+            + (
+                f"<tr><td colspan=4>camera target moved {report.camera_shift_mm:+.2f} mm from "
+                "the least-vignetting s_cam (best focus)</td></tr>"
+                if report.camera_shift_mm
+                else ""
+            )
+            + "</table>"
+        )
+        if report.violations:
+            self.verdict.setText(
+                "<b style='color:#b00'>not feasible: " + ", ".join(report.violations) + "</b>"
+            )
+        else:
+            usage, length = report.lens_usage_pct, report.total_length_mm
+            self.verdict.setText(
+                f"<b style='color:#080'>feasible, no vignetting (L%max {usage:.1f} %, "
+                f"length {length:.0f} mm)</b>"
+            )
+
+    def draw_schematic(self, design: FacilityConfig, report: DesignReport) -> None:
+        """Screen, each lens from its first to its last vertex, the principal planes (dotted),
+        the camera pupil and the extremal rays of the equivalent lenses."""
+        plot = self.schematic
+        plot.clear()
+        half_screen = design.screen_height_mm / 2
+        screen = report.stage_targets_mm["screen"]
+        plot.plot([screen, screen], [-half_screen, half_screen], pen=pg.mkPen("k", width=4))
+        self._label(plot, "screen", screen, half_screen)
+        systems = [("collimator", design.collimator, (40, 90, 200))]
+        if design.has_relay:
+            systems.insert(0, ("relay", design.relay, (40, 150, 60)))
+        for name, system, colour in systems:
+            vertices = system.vertices_mm(report.stage_targets_mm[name], self.catalog)
+            pen = pg.mkPen(colour, width=3)
+            for lens, (first, last) in zip(system.lenses, vertices, strict=True):
+                r = lens.radius_mm
+                plot.plot([first, last, last, first, first], [-r, -r, r, r, -r], pen=pen)
+            planes = pg.mkPen(colour, width=1, style=Qt.PenStyle.DotLine)
+            for plane in report.principal_planes_mm[name]:
+                plot.plot([plane, plane], [-system.radius_mm, system.radius_mm], pen=planes)
+            equivalent = report.relay if name == "relay" else report.collimator
+            front = report.principal_planes_mm[name][0]
+            self._label(plot, f"{name} f={float(equivalent.focal_mm):.2f}", front, system.radius_mm)
+        pupil = report.stage_targets_mm["camera"]
+        half_pupil = design.camera.pupil_mm / 2
+        plot.plot([pupil, pupil], [half_pupil, half_pupil * 2.5], pen=pg.mkPen("k", width=3))
+        plot.plot([pupil, pupil], [-half_pupil, -half_pupil * 2.5], pen=pg.mkPen("k", width=3))
+        self._label(plot, "camera pupil", pupil, half_pupil * 2.5)
+        for ray in extremal_rays_mm(design, report):
+            plot.plot(ray[:, 0], ray[:, 1], pen=RAY_PEN)
+        plot.setXRange(screen - 30, pupil + 60, padding=0)
+        top = max(lens.radius_mm for _, system, _ in systems for lens in system.lenses)
+        plot.setYRange(-top - 3, top + 8, padding=0)
+        plot.addLine(y=0, pen=pg.mkPen((180, 180, 180), style=Qt.PenStyle.DotLine))
+
+    @staticmethod
+    def _label(plot: pg.PlotWidget, text: str, z: float, height: float) -> None:
+        item = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 1.0))
+        item.setPos(z, height + 1)
+        plot.addItem(item)
+
+    def show_envelope(self, envelope, camera: CameraSpec) -> None:
+        usage = np.where(envelope.classes == 0, envelope.lens_usage_pct, np.nan)
+        self.envelope_image.setImage(usage, levels=(0, 100))
+        d, f = envelope.sensor_diagonal_mm, envelope.camera_focal_mm
+        step_d, step_f = d[1] - d[0], f[1] - f[0]
+        self.envelope_image.setRect(
+            d[0] - step_d / 2, f[0] - step_f / 2, d[-1] - d[0] + step_d, f[-1] - f[0] + step_f
+        )
+        aspect = self.camera_aspect()
+        diagonal = camera.sensor_height_mm * np.hypot(1.0, aspect)
+        self.envelope_marker.setData([diagonal], [camera.focal_mm])
+
+    def camera_aspect(self) -> float:
+        """Sensor width / height of the chosen preset (4:3 for a custom camera)."""
+        name = self.camera_preset.currentText()
+        if name == CUSTOM:
+            return 4 / 3
+        preset = load_camera_preset(name)
+        return preset.width / preset.height
+
+    # -- session and screenshot ------------------------------------------------------------------
+
+    def populate(self) -> None:
+        self.camera_placement.setCurrentText("best focus")
+        self.design_file.setCurrentText("retina-final")
+
+    def shutdown(self) -> None:
+        if self.search_dialog is not None:
+            self.search_dialog.shutdown()
+        super().shutdown()
+
+    def session_state(self) -> dict[str, Any]:
+        if self.design is None:
+            return {}
+
+        def system(s: LensSystem) -> dict:
+            return {
+                "lenses": [[lens.part, lens.focal_mm, lens.radius_mm] for lens in s.lenses],
+                "gaps_mm": list(s.gaps_mm),
+            }
+
+        camera = self.design.camera
+        return {
+            "lens_files": list(self.lens_files),
+            "camera_placement": self.camera_placement.currentText(),
+            "relay": system(self.design.relay),
+            "collimator": system(self.design.collimator),
+            "camera": [
+                camera.name,
+                camera.focal_mm,
+                camera.sensor_height_mm,
+                camera.pixel_pitch_mm,
+                camera.f_number,
+            ],
+        }
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        files = [str(p) for p in state.get("lens_files", [])]
+        if files:
+            try:  # before the lens lists, which may name their parts
+                self._add_lenses(files, read_lens_files(files))
+            except RetinaError as error:
+                self.banner.show_message(f"The session's lens files are unreadable: {error}")
+        try:
+            systems = [
+                LensSystem(
+                    tuple(
+                        self.catalog_lens(str(p)) if p else LensElement(float(f), float(r))
+                        for p, f, r in state[key]["lenses"]
+                    ),
+                    tuple(float(g) for g in state[key]["gaps_mm"]),
+                )
+                for key in ("relay", "collimator")
+            ]
+            name, focal, sensor, pitch, f_number = state["camera"]
+            camera = CameraSpec(
+                str(name), float(focal), float(sensor), float(pitch), float(f_number)
+            )
+        except (KeyError, TypeError, ValueError) as error:
+            self.banner.show_message(
+                f"The session's lens configuration was unreadable ({error}); kept the current one."
+            )
+            return
+        placement = state.get("camera_placement", self.camera_placement.currentText())
+        if placement in CAMERA_PLACEMENTS:
+            self.camera_placement.blockSignals(True)
+            self.camera_placement.setCurrentText(placement)
+            self.camera_placement.blockSignals(False)
+        self.set_design(
+            FacilityConfig(systems[0], systems[1], camera, screen_height_mm=self.screen_height_mm)
+        )
+
+
+register_panel("lenses", "Lens configuration", LensPanel)

@@ -1,0 +1,422 @@
+"""Live camera view: the latest frame on a throttled timer, levels, exposure, overlays, saving.
+
+The camera streams on its own thread into a one-frame mailbox; a QTimer shows the newest frame at
+most `REFRESH_MS` apart (never one signal per camera frame). Spot detection for the centroid overlay
+runs in a worker on the newest frame whenever the previous detection is done.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QPointF, QTimer
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QFileDialog,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QWidget,
+)
+
+from hardware.base import Frame
+from retina_gui.core.imaging.auto_exposure import auto_expose, saturation_dn
+from retina_gui.core.imaging.centroids import detect_spots
+from retina_gui.core.imaging.display_patterns import PATTERNS, render_pattern
+from retina_gui.core.storage.frames import save_frame_tiff
+from retina_gui.ui.common.error_reporting import user_message
+from retina_gui.ui.panels import Panel, register_panel
+from retina_gui.ui.workbench import Workbench
+
+REFRESH_MS = 100  # at most 10 displayed frames per second, whatever the camera's rate
+RATE_WINDOW = 20  # frames over which the camera's frame rate is measured
+SATURATION_RGBA = (255, 0, 0, 200)
+
+
+class FrameMailbox:
+    """Holds only the newest frame (thread-safe) and the arrival times of recent frames."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._frame: Frame | None = None
+        self._fresh = False
+        self._arrivals: deque[float] = deque(maxlen=RATE_WINDOW)
+
+    def put(self, frame: Frame) -> None:
+        with self._lock:
+            self._frame, self._fresh = frame, True
+            self._arrivals.append(time.monotonic())
+
+    def take(self) -> Frame | None:
+        """The newest frame if it was not taken yet, else None."""
+        with self._lock:
+            if not self._fresh:
+                return None
+            self._fresh = False
+            return self._frame
+
+    def rate_hz(self) -> float:
+        with self._lock:
+            if len(self._arrivals) < 2:
+                return 0.0
+            span = self._arrivals[-1] - self._arrivals[0]
+            return (len(self._arrivals) - 1) / span if span > 0 else 0.0
+
+
+SATURATION_LUT = np.array([(0, 0, 0, 0), SATURATION_RGBA], dtype=np.ubyte)
+
+
+def saturation_mask(data: np.ndarray, saturated_dn: float) -> np.ndarray:
+    """1 where a pixel is saturated, else 0 (uint8, drawn through a two-colour lookup table)."""
+    return (data >= saturated_dn).view(np.uint8)
+
+
+class LiveViewPanel(Panel):
+    def __init__(self, workbench: Workbench, parent: QWidget | None = None):
+        super().__init__(workbench, parent)
+        self.mailbox = FrameMailbox()
+        self.frame: Frame | None = None
+        self.frames_shown = 0
+        self.spots = None
+        self.stream_started = False  # the camera's stream is up (not only asked for)
+
+        self.view = pg.ImageView()  # column-major like pyqtgraph's default: frames go in as .T
+        self.view.ui.roiBtn.hide()
+        self.view.ui.menuBtn.hide()
+        self.view_box = self.view.getView()
+        self.saturated = pg.ImageItem()
+        self.saturated.setZValue(10)
+        self.view_box.addItem(self.saturated)
+        self.centroids = pg.ScatterPlotItem(
+            size=12, symbol="o", pen=pg.mkPen((0, 220, 0), width=1.5), brush=None
+        )
+        self.centroids.setZValue(11)
+        self.view_box.addItem(self.centroids)
+        cross_pen = pg.mkPen((0, 180, 255), width=1)
+        self.cross_h = pg.InfiniteLine(angle=0, pen=cross_pen, movable=False)
+        self.cross_v = pg.InfiniteLine(angle=90, pen=cross_pen, movable=False)
+        for line in (self.cross_h, self.cross_v):
+            line.setZValue(12)
+            self.view_box.addItem(line)
+
+        self.live_button = QPushButton("Start live")
+        self.live_button.setCheckable(True)
+        self.grab_button = QPushButton("Grab one")
+        self.exposure = QDoubleSpinBox()
+        self.exposure.setDecimals(0)
+        self.exposure.setSuffix(" µs")
+        self.exposure.setKeyboardTracking(False)
+        self.gain = QDoubleSpinBox()
+        self.gain.setDecimals(1)
+        self.gain.setSuffix(" dB")
+        self.gain.setKeyboardTracking(False)
+        self.auto_button = QPushButton("Auto exposure")
+        self.show_centroids = QCheckBox("centroids")
+        self.show_centroids.setChecked(True)
+        self.show_saturation = QCheckBox("saturated")
+        self.show_saturation.setChecked(True)
+        self.pattern = QComboBox()
+        self.pattern.addItems(PATTERNS)
+        self.save_button = QPushButton("Save frame…")
+        self.readout = QLabel("x —, y —: —")
+        self.rate = QLabel("— fps")
+        self.info = QLabel("")
+
+        controls = QHBoxLayout()
+        for widget in (
+            self.live_button,
+            self.grab_button,
+            QLabel("exposure"),
+            self.exposure,
+            QLabel("gain"),
+            self.gain,
+            self.auto_button,
+            QLabel("display"),
+            self.pattern,
+            self.show_centroids,
+            self.show_saturation,
+            self.save_button,
+        ):
+            controls.addWidget(widget)
+        controls.addStretch(1)
+        status = QHBoxLayout()
+        status.addWidget(self.readout, 1)
+        status.addWidget(self.info, 1)
+        status.addWidget(self.rate)
+        self.content.addLayout(controls)
+        self.content.addWidget(self.view, 1)
+        self.content.addLayout(status)
+
+        self.timer = QTimer(self)
+        self.timer.setInterval(REFRESH_MS)
+        self.timer.timeout.connect(self.refresh)
+
+        self.live_button.toggled.connect(self.set_live)
+        self.grab_button.clicked.connect(self.grab_one)
+        self.exposure.valueChanged.connect(self._set_exposure)
+        self.gain.valueChanged.connect(self._set_gain)
+        self.auto_button.clicked.connect(self.run_auto_exposure)
+        self.pattern.currentTextChanged.connect(self.show_pattern)
+        self.save_button.clicked.connect(self.choose_save_path)
+        self.show_centroids.toggled.connect(lambda on: self.centroids.setVisible(on))
+        self.show_saturation.toggled.connect(lambda on: self.saturated.setVisible(on))
+        self.view.getImageItem().scene().sigMouseMoved.connect(self._on_mouse_moved)
+        workbench.bench_changed.connect(lambda _bench: self.attach_bench())
+        self.attach_bench()
+
+    # -- bench -----------------------------------------------------------------------------------
+
+    def attach_bench(self) -> None:
+        self.set_live(False)
+        bench = self.workbench.bench
+        enabled = bench is not None
+        for widget in (
+            self.live_button,
+            self.grab_button,
+            self.auto_button,
+            self.exposure,
+            self.gain,
+            self.pattern,
+        ):
+            widget.setEnabled(enabled)
+        if bench is None:
+            self.info.setText("no bench connected")
+            return
+        camera = bench.camera
+        for box, (low, high), value in (
+            (self.exposure, camera.exposure_range_us, camera.exposure_us),
+            (self.gain, camera.gain_range_db, camera.gain_db),
+        ):
+            box.blockSignals(True)
+            box.setRange(low, high)
+            box.setValue(value)
+            box.blockSignals(False)
+        k = camera.intrinsics.camera_matrix
+        self.cross_v.setPos(float(k[0, 2]))
+        self.cross_h.setPos(float(k[1, 2]))
+        self.info.setText(f"{camera.name}: {camera.width}×{camera.height}, {camera.bit_depth} bit")
+
+    def set_live(self, on: bool) -> None:
+        """Start or stop the camera stream and the display timer."""
+        bench = self.workbench.bench
+        if self.live_button.isChecked() != on:
+            self.live_button.blockSignals(True)
+            self.live_button.setChecked(on)
+            self.live_button.blockSignals(False)
+        self.live_button.setText("Stop live" if on else "Start live")
+        if bench is None:
+            self.timer.stop()
+            return
+        camera = bench.camera
+        if on and not self.timer.isActive():  # a real camera may take a while to start acquiring
+            mailbox = self.mailbox
+            self.stream_started = False
+            self.tasks.submit(
+                "start live",
+                lambda _progress: camera.start_stream(mailbox.put),
+                lambda _none: setattr(self, "stream_started", True),
+            )
+            self.timer.start()
+            self.workbench.record("live", streaming=True)
+        elif not on and self.timer.isActive():
+            self.timer.stop()
+
+            def stop(_progress) -> None:  # waits for the frame in flight: not on this thread
+                if camera.is_streaming:
+                    camera.stop_stream()
+
+            # queued after any pending start: the panel's tasks run one at a time, in order
+            self.tasks.submit("stop live", stop)
+            self.workbench.record("live", streaming=False)
+
+    def grab_one(self) -> None:
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        lock = self.workbench.device_lock
+
+        def grab(progress):
+            with lock:
+                return bench.camera.grab()
+
+        self.tasks.submit("grab", grab, self.show_frame)
+
+    def _set_exposure(self, value: float) -> None:
+        self._set_camera("exposure", lambda camera: camera.set_exposure(value))
+
+    def _set_gain(self, value: float) -> None:
+        self._set_camera("gain", lambda camera: camera.set_gain(value))
+
+    def _set_camera(self, what: str, apply) -> None:
+        bench = self.workbench.bench
+        if bench is not None:
+            self.tasks.submit(f"set {what}", lambda _progress: apply(bench.camera), key=what)
+
+    def run_auto_exposure(self) -> None:
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        lock = self.workbench.device_lock
+        was_live = self.live_button.isChecked()
+        self.set_live(False)  # the stream would grab alongside the iteration
+
+        def run(progress):
+            with lock:
+                return auto_expose(bench.camera, progress=progress)
+
+        def done(result) -> None:
+            self._on_auto_exposure(result)
+            self.set_live(was_live)
+
+        self.tasks.submit("auto exposure", run, done)
+
+    def _on_auto_exposure(self, result) -> None:
+        self.exposure.blockSignals(True)
+        self.exposure.setValue(result.exposure_us)
+        self.exposure.blockSignals(False)
+        self.show_frame(result.frame)
+        self.workbench.record(
+            "auto_exposure",
+            exposure_us=result.exposure_us,
+            level=result.level,
+            converged=result.converged,
+        )
+        if not result.converged:
+            self.banner.show_message(f"Auto exposure did not settle: {result.reason}.")
+
+    def show_pattern(self, name: str) -> None:
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        display = bench.display
+        frame = render_pattern(name, display.width, display.height, display.bit_depth)
+        self.tasks.submit("display pattern", lambda _progress: display.show(frame), key="pattern")
+        self.workbench.record("display_pattern", pattern=name)
+
+    # -- showing frames --------------------------------------------------------------------------
+
+    def refresh(self) -> None:
+        """Timer tick: show the newest streamed frame if one arrived since the last tick."""
+        frame = self.mailbox.take()
+        if frame is not None:
+            self.show_frame(frame)
+        rate = self.mailbox.rate_hz()
+        self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
+        bench = self.workbench.bench
+        if self.stream_started and bench is not None and not bench.camera.is_streaming:
+            self._on_stream_lost(bench.camera.stream_error)
+
+    def _on_stream_lost(self, error: BaseException | None) -> None:
+        """The camera's stream ended by itself (unplugged, powered off): stop and say what to do."""
+        self.stream_started = False
+        self.set_live(False)
+        cause = user_message(error) if error is not None else "the camera stopped streaming"
+        self.banner.show_message(
+            f"Live view stopped: {cause}. Check the camera's cable and power, then press "
+            "Start live again (or Bench ▸ Connect to reopen the bench)."
+        )
+        self.workbench.record("live", streaming=False, lost=cause)
+
+    def show_frame(self, frame: Frame) -> None:
+        first = self.frame is None
+        self.frame = frame
+        self.frames_shown += 1
+        full_scale = (1 << frame.bit_depth) - 1
+        saturated = saturation_dn(frame.bit_depth)
+        self.view.setImage(
+            frame.data.T, autoRange=first, autoLevels=first, autoHistogramRange=first
+        )
+        if first:
+            self.view.setLevels(0, full_scale)
+        self.saturated.setImage(
+            saturation_mask(frame.data, saturated).T, lut=SATURATION_LUT, levels=(0, 1)
+        )
+        if self.show_centroids.isChecked() and not self.tasks.is_busy():
+            data = frame.data
+            self.tasks.submit(
+                "centroids",
+                lambda _progress: detect_spots(data),
+                self._show_spots,
+                key="centroids",
+            )
+
+    def _show_spots(self, spots) -> None:
+        self.spots = spots
+        xy = spots.xy_px
+        self.centroids.setData(xy[:, 0], xy[:, 1])
+        self.info.setText(
+            f"frame {self.frame.frame_id}: {len(spots)} spots, exposure "
+            f"{self.frame.exposure_us:.0f} µs, gain {self.frame.gain_db:.1f} dB"
+        )
+
+    def _on_mouse_moved(self, scene_pos: QPointF) -> None:
+        point = self.view_box.mapSceneToView(scene_pos)
+        self.show_readout(point.x(), point.y())
+
+    def show_readout(self, x: float, y: float) -> None:
+        """Cursor readout: pixel (x, y) in OpenCV's convention and its value."""
+        if self.frame is None:
+            return
+        col, row = int(np.floor(x)), int(np.floor(y))
+        height, width = self.frame.data.shape
+        if 0 <= row < height and 0 <= col < width:
+            self.readout.setText(f"x {col}, y {row}: {int(self.frame.data[row, col])}")
+        else:
+            self.readout.setText(f"x {col}, y {row}: outside the frame")
+
+    # -- saving ----------------------------------------------------------------------------------
+
+    def choose_save_path(self) -> None:
+        if self.frame is None:
+            self.banner.show_message("No frame yet: start live or grab one first.")
+            return
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Save frame", "frame.tiff", "TIFF (*.tiff *.tif)"
+        )
+        if path:
+            self.save_frame(Path(path))
+
+    def save_frame(self, path: Path) -> None:
+        frame = self.frame
+        bench = self.workbench.bench
+        extra = {"camera": bench.camera.name, "bench": self.workbench.profile} if bench else {}
+        extra["display_pattern"] = self.pattern.currentText()
+        self.tasks.submit(
+            "save frame",
+            lambda _progress: save_frame_tiff(path, frame, **extra),
+            lambda saved: self.workbench.record("frame_saved", path=str(saved)),
+        )
+
+    # -- session, screenshot, shutdown -----------------------------------------------------------
+
+    def session_state(self) -> dict[str, Any]:
+        return {
+            "pattern": self.pattern.currentText(),
+            "centroids": self.show_centroids.isChecked(),
+            "saturation": self.show_saturation.isChecked(),
+        }
+
+    def restore_session(self, state: dict[str, Any]) -> None:
+        if state.get("pattern") in PATTERNS:
+            self.pattern.setCurrentText(state["pattern"])
+        self.show_centroids.setChecked(bool(state.get("centroids", True)))
+        self.show_saturation.setChecked(bool(state.get("saturation", True)))
+
+    def populate(self) -> None:
+        self.pattern.setCurrentText("dots")
+        self.grab_one()
+
+    def shutdown(self) -> None:
+        self.set_live(False)
+        super().shutdown()
+
+
+register_panel("live", "Live camera", LiveViewPanel)
