@@ -1,0 +1,27 @@
+"""The lens configuration a connected bench declares: its nominal optics, its camera preset and
+its screen height (the lens panel starts from it, the alignment panel places stages by it)."""
+
+from __future__ import annotations
+
+from hardware.base import Bench
+from hardware.presets import load_camera_preset
+from retina_gui.core.design.configuration import CameraSpec, FacilityConfig, config_from_optics
+
+
+def camera_from_preset(name: str) -> CameraSpec:
+    """The camera of a bundled preset, as the lens configuration describes cameras."""
+    preset = load_camera_preset(name)
+    return CameraSpec(
+        name=preset.name,
+        focal_mm=preset.focal_length_mm,
+        sensor_height_mm=preset.sensor_height_mm,
+        pixel_pitch_mm=preset.pixel_pitch_mm,
+        f_number=preset.f_number,
+    )
+
+
+def bench_config(bench: Bench) -> FacilityConfig:
+    """The configuration a bench profile declares, with its camera preset and screen height."""
+    screen_height_mm = bench.display.height * bench.display.pixel_pitch_mm
+    camera = camera_from_preset(bench.optics.camera_preset)
+    return config_from_optics(bench.optics, camera, screen_height_mm)
