@@ -47,7 +47,6 @@ from retina_gui.core.design.configuration import (
     catalog_element,
     config_from_design,
     evaluate,
-    extremal_rays_mm,
     with_camera_shift,
 )
 from retina_gui.core.design.facility import (
@@ -65,18 +64,16 @@ from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM
 from retina_gui.ui.common.bench_design import bench_config, camera_from_preset
 from retina_gui.ui.common.widgets import spin_box
 from retina_gui.ui.lenses.search_dialog import DesignSearchDialog
+from retina_gui.ui.lenses.views import draw_schematic, draw_spots, results_html, verdict_html
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
 CUSTOM = "custom"
 NO_DESIGN = "—"
-WAVELENGTH_COLOURS = ((40, 80, 230), (20, 160, 40), (220, 30, 30))  # F, d, C lines
-SPOT_SPACING_UM = 120.0
 DEFAULT_CAMERA = "cam-25mm"
 PAPER_DESIGN = (82.8, 86.8)  # f_r, f_c of the final design (section 4.3)
 ENVELOPE_FOCAL_MM = np.linspace(8.0, 100.0, 93)
 ENVELOPE_DIAGONAL_MM = np.linspace(4.0, 20.0, 81)
-RAY_PEN = pg.mkPen((255, 140, 0), width=1.5)  # the paper's orange extremal rays
 # camera placement choice -> focus_facility(camera=..., criterion=...)
 CAMERA_PLACEMENTS = {"least vignetting": ("vignetting", "sum"), "best focus": ("best", "worst")}
 PRESCRIPTION_TIP = "from the catalogue prescription (587.6 nm); clear the part for a thin lens"
@@ -591,8 +588,9 @@ class LensPanel(Panel):
     def publish(self, report: DesignReport) -> None:
         """Show the report and make it the workbench's design (the alignment's stage targets)."""
         self.report = report
-        self.show_results(self.design, report)
-        self.draw_schematic(self.design, report)
+        self.results.setText(results_html(self.design, report))
+        self.verdict.setText(verdict_html(report))
+        draw_schematic(self.schematic, self.design, report, self.catalog)
         self.workbench.set_design((self.design, report))
         self.workbench.record(
             "design",
@@ -655,120 +653,13 @@ class LensPanel(Panel):
             if camera_shift_mm
             else ""
         )
-        plot = self.spots_plot
-        plot.clear()
-        centroids = spots.centroid_mm()
-        for index, field in enumerate(spots.fields):
-            offset = index * SPOT_SPACING_UM
-            for w, colour in enumerate(WAVELENGTH_COLOURS[: len(spots.wavelengths_nm)]):
-                valid = spots.valid[index, w]
-                xy = 1000 * (spots.xy_mm[index, w][valid] - centroids[index])
-                plot.plot(
-                    xy[:, 0] + offset,
-                    xy[:, 1],
-                    pen=None,
-                    symbol="o",
-                    symbolSize=2,
-                    symbolPen=None,
-                    symbolBrush=colour,
-                )
-            text = f"{field:g} mm\n{rows[index]['rms_um']:.1f} µm"
-            label = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 0))
-            label.setPos(offset, -SPOT_SPACING_UM / 2.5)
-            plot.addItem(label)
+        draw_spots(self.spots_plot, spots, rows)
         worst = max(row["rms_um"] for row in rows)
         self.spots_label.setText(
             "RMS radius by screen height: "
             + ", ".join(f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" for row in rows)
             + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm{note})"
         )
-
-    def show_results(self, design: FacilityConfig, report: DesignReport) -> None:
-        def eq(name: str, lens) -> str:
-            if lens is None:
-                return f"<tr><td>{name}</td><td colspan=3>none (collimator-only facility)</td></tr>"
-            front, back = report.principal_planes_mm[name]
-            return (
-                f"<tr><td>{name}</td><td>f = {float(lens.focal_mm):.2f} mm</td>"
-                f"<td>H = {front:.2f} mm</td><td>H' = {back:.2f} mm</td></tr>"
-            )
-
-        targets = "".join(
-            f"<td>{name} <b>{value:.2f}</b> mm</td>"
-            for name, value in report.stage_targets_mm.items()
-        )
-        self.results.setText(
-            "<table cellspacing=4>"
-            + eq("relay", report.relay)
-            + eq("collimator", report.collimator)
-            + f"<tr><td>camera</td><td>FoV {report.fov_deg:.2f}°</td>"
-            f"<td>pupil {design.camera.pupil_mm:.2f} mm</td>"
-            f"<td>IFoV {design.camera.ifov_arcsec:.1f}″</td></tr>"
-            f"<tr><td>magnification</td><td>M = {report.magnification:.4f}</td>"
-            f"<td>s_cam = {report.camera_distance_mm:.1f} mm</td>"
-            f"<td>L%max = {report.lens_usage_pct:.1f} %</td>"
-            f"<td>screen h_s = {design.screen_height_mm:.2f} mm</td></tr>"
-            f"<tr><td>stage targets<br>(first vertex)</td>{targets}</tr>"
-            + (
-                f"<tr><td colspan=4>camera target moved {report.camera_shift_mm:+.2f} mm from "
-                "the least-vignetting s_cam (best focus)</td></tr>"
-                if report.camera_shift_mm
-                else ""
-            )
-            + "</table>"
-        )
-        if report.violations:
-            self.verdict.setText(
-                "<b style='color:#b00'>not feasible: " + ", ".join(report.violations) + "</b>"
-            )
-        else:
-            usage, length = report.lens_usage_pct, report.total_length_mm
-            self.verdict.setText(
-                f"<b style='color:#080'>feasible, no vignetting (L%max {usage:.1f} %, "
-                f"length {length:.0f} mm)</b>"
-            )
-
-    def draw_schematic(self, design: FacilityConfig, report: DesignReport) -> None:
-        """Screen, each lens from its first to its last vertex, the principal planes (dotted),
-        the camera pupil and the extremal rays of the equivalent lenses."""
-        plot = self.schematic
-        plot.clear()
-        half_screen = design.screen_height_mm / 2
-        screen = report.stage_targets_mm["screen"]
-        plot.plot([screen, screen], [-half_screen, half_screen], pen=pg.mkPen("k", width=4))
-        self._label(plot, "screen", screen, half_screen)
-        systems = [("collimator", design.collimator, (40, 90, 200))]
-        if design.has_relay:
-            systems.insert(0, ("relay", design.relay, (40, 150, 60)))
-        for name, system, colour in systems:
-            vertices = system.vertices_mm(report.stage_targets_mm[name], self.catalog)
-            pen = pg.mkPen(colour, width=3)
-            for lens, (first, last) in zip(system.lenses, vertices, strict=True):
-                r = lens.radius_mm
-                plot.plot([first, last, last, first, first], [-r, -r, r, r, -r], pen=pen)
-            planes = pg.mkPen(colour, width=1, style=Qt.PenStyle.DotLine)
-            for plane in report.principal_planes_mm[name]:
-                plot.plot([plane, plane], [-system.radius_mm, system.radius_mm], pen=planes)
-            equivalent = report.relay if name == "relay" else report.collimator
-            front = report.principal_planes_mm[name][0]
-            self._label(plot, f"{name} f={float(equivalent.focal_mm):.2f}", front, system.radius_mm)
-        pupil = report.stage_targets_mm["camera"]
-        half_pupil = design.camera.pupil_mm / 2
-        plot.plot([pupil, pupil], [half_pupil, half_pupil * 2.5], pen=pg.mkPen("k", width=3))
-        plot.plot([pupil, pupil], [-half_pupil, -half_pupil * 2.5], pen=pg.mkPen("k", width=3))
-        self._label(plot, "camera pupil", pupil, half_pupil * 2.5)
-        for ray in extremal_rays_mm(design, report):
-            plot.plot(ray[:, 0], ray[:, 1], pen=RAY_PEN)
-        plot.setXRange(screen - 30, pupil + 60, padding=0)
-        top = max(lens.radius_mm for _, system, _ in systems for lens in system.lenses)
-        plot.setYRange(-top - 3, top + 8, padding=0)
-        plot.addLine(y=0, pen=pg.mkPen((180, 180, 180), style=Qt.PenStyle.DotLine))
-
-    @staticmethod
-    def _label(plot: pg.PlotWidget, text: str, z: float, height: float) -> None:
-        item = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 1.0))
-        item.setPos(z, height + 1)
-        plot.addItem(item)
 
     def show_envelope(self, envelope, camera: CameraSpec) -> None:
         usage = np.where(envelope.classes == 0, envelope.lens_usage_pct, np.nan)
