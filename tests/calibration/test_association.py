@@ -2,11 +2,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 
 from retina_gui.core.calibration.association import associate
 from retina_gui.core.errors import RetinaError
 
 WIDTH, HEIGHT = 2048, 1536
+AMBIGUOUS_PX = 3.0
 
 
 def jittered_grid(step: float = 40.0, jitter: float = 8.0, seed: int = 0) -> np.ndarray:
@@ -38,6 +40,8 @@ def scenario(rotation_deg, scale, shift, missing=0.10, spurious=0.05, seed=0):
     )
     kept = rng.choice(in_frame, int(round(len(in_frame) * (1 - missing))), replace=False)
     extra = rng.uniform([0, 0], [WIDTH, HEIGHT], (int(spurious * len(kept)), 2))
+    # a spurious spot where a missing dot's spot would be is that dot's spot to any matcher
+    extra = extra[cKDTree(truth).query(extra)[0] > AMBIGUOUS_PX]
     spots = np.vstack([truth[kept], extra])
     order = rng.permutation(len(spots))
     spot_source = np.concatenate([kept, np.full(len(extra), -1)])[order]
