@@ -246,7 +246,8 @@ def load_bench(
 ) -> Bench:
     """Open every device of a bench profile (a shipped name such as "sim", or a .toml path).
 
-    seed draws the simulated bench's hidden errors and noise (None: fresh entropy); operator is the
+    seed draws the simulated bench's hidden errors and noise (None: the profile's [sim] seed, or
+    hardware.sim.builder.DEFAULT_SEED, so a simulated bench is one bench); operator is the
     GUI's prompt for manual stages. ProfileError for a malformed profile (nothing is opened),
     DeviceNotFoundError when a real device is absent (those already open are closed again).
     """

@@ -21,6 +21,11 @@ from hardware.sim.stage import SimStage
 from hardware.sim.twin import SimTwin
 
 
+# A simulated bench opened without a seed is this one, every time: a calibration taken on it
+# stays valid across restarts, self-tests and session restores ([sim] seed picks another twin).
+DEFAULT_SEED = 1
+
+
 class SimBuilder:
     """Parses [sim] and the sim devices' tables; draws the hidden errors from the seed."""
 
@@ -32,7 +37,9 @@ class SimBuilder:
         scale = self.section.get("error_scale", float, 1.0, check=non_negative)
         self.rail_origin_mm = self.section.get("rail_origin_mm", float, 100.0)
         self.sparse_limit = self.section.get("sparse_limit", int, 20000, check=non_negative)
-        errors_seq, noise_seq, panel_seq, jitter_seq = np.random.SeedSequence(ctx.seed).spawn(4)
+        profile_seed = self.section.get("seed", int, DEFAULT_SEED, check=non_negative)
+        self.seed = profile_seed if ctx.seed is None else ctx.seed
+        errors_seq, noise_seq, panel_seq, jitter_seq = np.random.SeedSequence(self.seed).spawn(4)
         rng = np.random.default_rng(errors_seq)
         self.errors = FacilityErrors.draw(rng, ErrorScales.scaled(scale))
         self.noise_rng = np.random.default_rng(noise_seq)
@@ -164,7 +171,7 @@ class SimBuilder:
         self.twin.attach(stages, probe.true_celsius if isinstance(probe, SimProbe) else None)
         return {
             "simulated": True,
-            "seed": self.ctx.seed,
+            "seed": self.seed,
             "clock": self.clock.mode,
             "paraxial_targets_mm": self.layout.as_dict(),
         }

@@ -28,6 +28,20 @@ def add_json_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
+def add_other_bench_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--allow-other-bench",
+        action="store_true",
+        help="use a calibration made with another camera or display (refused otherwise)",
+    )
+
+
+def warn(command: str, warnings: Sequence[str]) -> None:
+    """Each warning on stderr, where a script's log keeps it beside the JSON on stdout."""
+    for warning in warnings:
+        print(f"retina {command}: warning: {warning}", file=sys.stderr)
+
+
 def _print_human(result: dict, indent: str = "") -> None:
     for key, value in result.items():
         if isinstance(value, dict):

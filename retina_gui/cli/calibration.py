@@ -14,7 +14,8 @@ import numpy as np
 from hardware.base import Bench, HardwareError
 from hardware.profile import load_bench
 from hardware.sim import sim_clock
-from retina_gui.cli import add_json_flag
+from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
+from retina_gui.core.calibration.bench_match import check_calibration_bench
 from retina_gui.core.calibration.calibration_file import load_calibration
 from retina_gui.core.calibration.error_model import ROBUST_CHOICES
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
@@ -55,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     validate.add_argument("--mode", choices=MODES, default="subpixel", help="compensation")
     validate.add_argument("--points", type=int, default=2000, help="number of targets")
     _add_bench_run(validate)
+    add_other_bench_flag(validate)
     add_json_flag(validate)
     validate.set_defaults(func=_validate)
 
@@ -67,6 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     drift.add_argument("--mode", choices=("subpixel", "pixelic"), default="subpixel")
     drift.add_argument("--points", type=int, default=300, help="targets per validation")
     drift.add_argument("--out", type=Path, help="JSON file for the samples and the fit")
+    add_other_bench_flag(drift)
     add_json_flag(drift)
     drift.set_defaults(func=_drift)
 
@@ -84,7 +87,6 @@ def _calibrate(args: argparse.Namespace) -> dict:
         run = calibrate_bench(
             bench,
             profile=args.bench,
-            seed=args.seed,
             degree=args.degree,
             model_kind=args.model,
             robust=args.robust,
@@ -126,8 +128,10 @@ def _validate(args: argparse.Namespace) -> dict:
             args.points,
             session_dir=args.session,
             save_frames=args.save_frames,
+            allow_other_bench=args.allow_other_bench,
         )
-    result = dict(run.statistics)
+    warn("validate", run.warnings)
+    result = {**run.statistics, "warnings": run.warnings}
     if args.report:
         intended = calibration.screen.los(run.targets_px)
         figures = write_error_figures(
@@ -161,6 +165,8 @@ def _drift(args: argparse.Namespace) -> dict:
             f"{args.calibration} records no temperature_c: recalibrate with `retina calibrate`"
         )
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
+        warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
+        warn("drift", warnings)
         samples = monitor_drift(
             bench,
             calibration,
@@ -169,6 +175,7 @@ def _drift(args: argparse.Namespace) -> dict:
             wait=_bench_wait(bench),
             mode=args.mode,
             n_points=args.points,
+            allow_other_bench=args.allow_other_bench,
         )
     fit = fit_drift(samples, float(calibration_temperature_c))
     result = {
@@ -184,6 +191,7 @@ def _drift(args: argparse.Namespace) -> dict:
         "slope_arcsec_per_c": fit.slope_arcsec_per_c.tolist(),
         "offset_at_calibration_arcsec": fit.offset_at_calibration_arcsec.tolist(),
         "derivative_correlation": fit.derivative_correlation,
+        "warnings": warnings,
     }
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -8,9 +8,10 @@ from contextlib import closing
 from pathlib import Path
 
 from hardware.profile import load_bench
-from retina_gui.cli import add_json_flag
+from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
 from retina_gui.core.calibration.calibration_file import load_calibration
-from retina_gui.core.hil.campaign import calibration_warnings, load_campaign_spec, run_campaign
+from retina_gui.core.compensation.health import HEALTH_RATIO
+from retina_gui.core.hil.campaign import load_campaign_spec, run_campaign
 
 PROGRESS_STEPS = 10  # progress lines on stderr: about every tenth of the frames
 
@@ -22,6 +23,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     campaign.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
     campaign.add_argument("--spec", type=Path, required=True, help="campaign spec TOML")
     campaign.add_argument("--out", type=Path, required=True, help="directory (resumed if present)")
+    campaign.add_argument(
+        "--health-ratio",
+        type=float,
+        default=HEALTH_RATIO,
+        help="refuse to start when a quick validation's p99 exceeds this many times the "
+        f"calibration's residual p99 (default {HEALTH_RATIO:g})",
+    )
+    campaign.add_argument(
+        "--no-health-check", action="store_true", help="start without the calibration check"
+    )
+    add_other_bench_flag(campaign)
     add_json_flag(campaign)
     campaign.set_defaults(func=_campaign)
 
@@ -36,9 +48,17 @@ def _campaign(args: argparse.Namespace) -> dict:
     spec = load_campaign_spec(args.spec)
     calibration = load_calibration(args.calibration)
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
-        for warning in calibration_warnings(bench, calibration):
-            print(f"campaign: warning: {warning}", file=sys.stderr)
-        result = run_campaign(bench, calibration, spec, args.out, _report_progress).to_dict()
+        summary = run_campaign(
+            bench,
+            calibration,
+            spec,
+            args.out,
+            _report_progress,
+            allow_other_bench=args.allow_other_bench,
+            health_ratio=None if args.no_health_check else args.health_ratio,
+        )
+    warn("campaign", summary.warnings)
+    result = summary.to_dict()
     if not args.json:  # human text: one block per frame
         result["per_frame"] = {f"frame {entry['frame']}": entry for entry in result["per_frame"]}
     return result

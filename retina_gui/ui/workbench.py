@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import calendar
 import threading
 import time
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import Any
 from PySide6.QtCore import QObject, Signal
 
 from hardware.base import Bench
+from retina_gui.core.calibration.bench_match import bench_seed
 from retina_gui.core.storage.session_log import SessionLog
 
 
@@ -35,11 +37,12 @@ class Workbench(QObject):
         super().__init__(parent)
         self.bench = bench
         self.profile = profile or (bench.name if bench is not None else "")
-        self.seed = seed
+        self.seed = _bench_seed(bench, seed)
         self.design: Any = None
         self.calibration_label = ""
         self.calibration_time = 0.0
         self.calibration: Any = None  # the current core Calibration, shared by the panels
+        self.allow_other_bench = False  # use a calibration of another camera or display
         self.device_lock = threading.RLock()
         self.log_dir = log_dir
         self._log: SessionLog | None = None
@@ -64,8 +67,8 @@ class Workbench(QObject):
         previous = self.bench if self.bench is not bench else None
         self.bench = bench
         self.profile = profile or (bench.name if bench is not None else "")
-        self.seed = seed
-        self.record("bench", profile=self.profile, seed=seed, connected=bench is not None)
+        self.seed = _bench_seed(bench, seed)
+        self.record("bench", profile=self.profile, seed=self.seed, connected=bench is not None)
         self.bench_changed.emit(bench)
         return previous
 
@@ -80,11 +83,21 @@ class Workbench(QObject):
     def set_calibration(
         self, label: str, timestamp: float | None = None, calibration: Any = None
     ) -> None:
-        """Called by the calibration panel when a calibration is fitted or loaded."""
+        """Called when a calibration is fitted or loaded; its age runs from when it was taken
+        (the file's `time_utc`), not from when it was loaded."""
         self.calibration = calibration
         self.calibration_label = label
+        if timestamp is None:
+            timestamp = calibration_taken(calibration)
         self.calibration_time = time.time() if timestamp is None else timestamp
         self.calibration_changed.emit(label, self.calibration_time)
+
+    def set_allow_other_bench(self, allow: bool) -> None:
+        """Allow (or refuse again) a calibration made with another camera or display."""
+        if allow != self.allow_other_bench:
+            self.allow_other_bench = allow
+            self.record("allow_other_bench", allow=allow)
+            self.calibration_changed.emit(self.calibration_label, self.calibration_time)
 
     def close(self) -> None:
         if self._log is not None:
@@ -92,3 +105,17 @@ class Workbench(QObject):
         if self.bench is not None:
             self.bench.close()
             self.bench = None
+
+
+def _bench_seed(bench: Bench | None, asked: int | None) -> int | None:
+    """The seed a connected simulated bench was drawn from (the one asked for otherwise)."""
+    return bench_seed(bench) if bench is not None and bench_seed(bench) is not None else asked
+
+
+def calibration_taken(calibration: Any) -> float | None:
+    """When a calibration was taken (unix seconds), from its metadata's `time_utc`."""
+    stamp = getattr(calibration, "metadata", {}).get("time_utc")
+    try:
+        return float(calendar.timegm(time.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ")))
+    except (TypeError, ValueError):
+        return None

@@ -105,11 +105,11 @@ def test_an_interrupted_calibration_resumes_with_the_session_exposure(bench, tmp
             cancel.set()
 
     with pytest.raises(OperationCancelledError):
-        calibrate_bench(bench, seed=4, session_dir=tmp_path, progress=stop_after_two, cancel=cancel)
+        calibrate_bench(bench, session_dir=tmp_path, progress=stop_after_two, cancel=cancel)
     exposure = bench.camera.exposure_us
     bench.camera.set_exposure(exposure / 3)  # a resumed session must not re-expose
     shown = bench.display.frame_counter
-    run = calibrate_bench(bench, seed=4, session_dir=tmp_path)
+    run = calibrate_bench(bench, session_dir=tmp_path)
     assert bench.camera.exposure_us == exposure
     assert bench.display.frame_counter - shown == run.calibration.metadata["patterns"] - 2
     assert run.calibration.statistics["residual_arcsec"]["p99"] <= 5.0

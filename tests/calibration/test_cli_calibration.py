@@ -159,9 +159,7 @@ def test_drift_recovers_the_thermal_slope_of_a_drifting_sim_bench(tmp_path, caps
     path = drifting_sim_profile(tmp_path)
     bench = load_bench(str(path), seed=8)
     try:
-        calib = calibrate_bench(bench, profile=str(path), seed=8).calibration.save(
-            tmp_path / "calib.json"
-        )
+        calib = calibrate_bench(bench, profile=str(path)).calibration.save(tmp_path / "calib.json")
         true_slope = np.asarray(truth.hidden_errors(bench)["thermal_arcsec_per_c"])
     finally:
         bench.close()

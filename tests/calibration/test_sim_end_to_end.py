@@ -23,7 +23,7 @@ def runs():
     result = {}
     for seed in SEEDS:
         bench = load_bench("sim", seed=seed)
-        result[seed] = (bench, calibrate_bench(bench, profile="sim", seed=seed))
+        result[seed] = (bench, calibrate_bench(bench, profile="sim"))
     yield result
     for bench, _ in result.values():
         bench.close()
@@ -136,7 +136,7 @@ def test_calibration_of_another_seed_gives_far_larger_errors(runs, validations):
 def test_other_facilities_calibrate_and_compensate(profile, ifov_arcsec):
     bench = load_bench(profile, seed=3)
     try:
-        run = calibrate_bench(bench, profile=profile, seed=3)
+        run = calibrate_bench(bench, profile=profile)
         stats = run.calibration.statistics
         validated = validate_bench(bench, run.calibration, "subpixel", 300).statistics
     finally:

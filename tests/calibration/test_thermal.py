@@ -25,7 +25,7 @@ def drifting_bench(tmp_path):
 
 def test_offset_follows_the_temperature_while_the_spread_stays(drifting_bench):
     bench = drifting_bench
-    calibration = calibrate_bench(bench, profile="sim-drift", seed=8).calibration
+    calibration = calibrate_bench(bench, profile="sim-drift").calibration
     clock = sim_clock(bench)
     # 13 samples over a day: each sample is one frame and carries that frame's LoS jitter
     samples = monitor_drift(

@@ -1,6 +1,7 @@
 """HIL campaigns on the simulated bench: star fields and Moon scenes, logged, resumed, measured."""
 
 import json
+import re
 import threading
 
 import numpy as np
@@ -11,7 +12,9 @@ from hardware.base import DeviceLostError, OperationCancelledError
 from hardware.profile import load_bench
 from hardware.sim import truth
 from retina_gui.cli import main
+from retina_gui.core.calibration.bench_match import OtherBenchError, check_calibration_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.compensation.health import HEALTH_POINTS, CalibrationHealthError, check_health
 from retina_gui.core.compensation.pixelic import upstream_screen_px
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign import (
@@ -42,7 +45,7 @@ def star_spec(frames: int, **changes) -> dict:
 def calibration():
     bench = load_bench("sim", seed=SEED)
     try:
-        return calibrate_bench(bench, "sim", SEED).calibration
+        return calibrate_bench(bench, "sim").calibration
     finally:
         bench.close()
 
@@ -140,7 +143,7 @@ def test_cancel_then_resume_grabs_only_the_missing_frames(
 
     grabs.clear()
     bench.camera.set_exposure(1000.0)
-    result = run_campaign(bench, calibration, spec, tmp_path)
+    result = run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
     assert len(grabs) == 2  # frames 1 and 2 only, at the campaign's exposure
     assert bench.camera.exposure_us == pytest.approx(exposure_us)
     lines = [json.loads(line) for line in (tmp_path / "frames.jsonl").read_text().splitlines()]
@@ -159,7 +162,7 @@ def test_lost_camera_ends_the_run_and_keeps_the_frames(bench, calibration, tmp_p
     spec = campaign_spec_from_dict(star_spec(3, exposure_us=16000, stars={"n_stars": 60}))
     grabs = count_grabs(monkeypatch, bench, lose_from=2)  # frame 1 and its retry fail
     with pytest.raises(DeviceLostError, match="1 of 3 frames kept.*run it again"):
-        run_campaign(bench, calibration, spec, tmp_path)
+        run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
     assert len(grabs) == 3 and sorted(read_log(tmp_path)) == [0]
     monkeypatch.undo()
     assert run_campaign(bench, calibration, spec, tmp_path).frames == 3
@@ -167,7 +170,8 @@ def test_lost_camera_ends_the_run_and_keeps_the_frames(bench, calibration, tmp_p
     log_path = tmp_path / "frames.jsonl"
     log_path.write_text(log_path.read_text()[:-40])
     grabs = count_grabs(monkeypatch, bench)
-    assert run_campaign(bench, calibration, spec, tmp_path).frames == 3 and len(grabs) == 1
+    result = run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
+    assert result.frames == 3 and len(grabs) == 1
     assert [json.loads(line)["frame"] for line in log_path.read_text().splitlines()] == [0, 1, 2]
 
 
@@ -218,32 +222,59 @@ def test_cli_json_campaign(calibration, tmp_path, capsys):
     assert "retina campaign: " in capsys.readouterr().err
 
 
-def test_a_calibration_of_another_bench_is_warned_about(calibration, tmp_path, capsys):
+def test_a_calibration_of_another_seed_is_warned_about_and_fails_its_health_check(
+    calibration, tmp_path, capsys, monkeypatch
+):
     other = load_bench("sim", seed=SEED + 1)  # another facility: other hidden errors
+    spec = campaign_spec_from_dict(star_spec(1, exposure_us=16000, stars={"n_stars": 60}))
     try:
-        spec = campaign_spec_from_dict(star_spec(1, exposure_us=16000, stars={"n_stars": 60}))
-        summary = run_campaign(other, calibration, spec, tmp_path / "run")
+        warnings = check_calibration_bench(calibration, other)
+        grabs = count_grabs(monkeypatch, other)
+        with pytest.raises(CalibrationHealthError, match="health check failed.*no frame") as error:
+            run_campaign(other, calibration, spec, tmp_path / "run")
+        health_grabs = len(grabs)
+        assert not (tmp_path / "run" / "frames.jsonl").exists()
+        assert not list((tmp_path / "run").glob("frame-*.tif"))
+        summary = run_campaign(other, calibration, spec, tmp_path / "run", health_ratio=None)
     finally:
         other.close()
-    assert len(summary.warnings) == 1
-    assert f"simulated bench seed {SEED} then, {SEED + 1} now" in summary.warnings[0]
-    assert "calibrate this bench or load its calibration" in summary.warnings[0]
+    assert 0 < health_grabs < 5 and len(grabs) == health_grabs + 1  # then the one frame
+    p99 = float(re.search(r"p99 ([0-9.]+)″", str(error.value)).group(1))
+    assert p99 > 100  # seed 1's facility errors on seed 2's bench: thousands of arcsec
+    assert summary.warnings == warnings and len(warnings) == 1 and summary.health is None
+    assert f"simulated bench seed {SEED} then, {SEED + 1} now" in warnings[0]
+    assert "calibrate this bench or load its calibration" in warnings[0]
     calib = calibration.save(tmp_path / "calib.json")
     spec_file = tmp_path / "spec.toml"
     spec_file.write_text('format_version = 1\nkind = "stars"\nframes = 1\n[stars]\nn_stars = 60\n')
-    argv = ["campaign", "--seed", str(SEED + 1), "--calibration", str(calib)]
-    assert main([*argv, "--spec", str(spec_file), "--out", str(tmp_path / "cli"), "--json"]) == 0
-    assert (
-        "campaign: warning: the calibration was taken on another bench" in capsys.readouterr().err
-    )
+    argv = ["campaign", "--seed", str(SEED + 1), "--calibration", str(calib), "--spec"]
+    argv += [str(spec_file), "--json"]
+    assert main([*argv, "--out", str(tmp_path / "cli")]) == 2
+    assert "health check failed" in capsys.readouterr().err
+    assert main([*argv, "--out", str(tmp_path / "cli"), "--no-health-check"]) == 0
+    out, err = capsys.readouterr()
+    assert "retina campaign: warning: the calibration was taken on another bench" in err
+    assert json.loads(out)["warnings"] == warnings
 
 
-def test_each_logged_frame_is_handed_over_with_its_pixels(bench, calibration, tmp_path):
-    spec = campaign_spec_from_dict(star_spec(2, exposure_us=16000, stars={"n_stars": 60}))
-    heard = []
-    run_campaign(bench, calibration, spec, tmp_path, on_frame=lambda e, p: heard.append((e, p)))
-    lines = [json.loads(line) for line in (tmp_path / "frames.jsonl").read_text().splitlines()]
-    assert [entry for entry, _ in heard] == lines
-    for entry, pixels in heard:
-        saved, _ = load_frame_tiff(tmp_path / entry["camera_frame"])
-        np.testing.assert_array_equal(pixels, saved)
+def test_the_health_check_passes_on_the_calibrated_bench(bench, calibration):
+    health = check_health(bench, calibration)
+    residual_p99 = calibration.statistics["residual_arcsec"]["p99"]
+    assert health.ok and health.points >= 0.8 * HEALTH_POINTS
+    assert health.limit_arcsec == pytest.approx(3 * residual_p99)
+    assert health.p99_arcsec < 2 * residual_p99  # sub-pixel compensation p99 ~ the residual
+
+
+def test_a_calibration_of_another_camera_is_refused_before_anything_is_written(
+    calibration, tmp_path
+):
+    other = load_bench("sim-50mm", seed=SEED)
+    spec = campaign_spec_from_dict(star_spec(1, exposure_us=16000, stars={"n_stars": 60}))
+    try:
+        with pytest.raises(
+            OtherBenchError, match="camera 'simulated cam-25mm' then, 'simulated cam-50mm' now"
+        ):
+            run_campaign(other, calibration, spec, tmp_path / "run")
+    finally:
+        other.close()
+    assert not (tmp_path / "run").exists()

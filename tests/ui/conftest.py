@@ -48,7 +48,7 @@ def seed1_calibration():
 
     bench = load_bench("sim", seed=1)
     try:
-        return calibrate_bench(bench, "sim", 1).calibration
+        return calibrate_bench(bench, "sim").calibration
     finally:
         bench.close()
 

@@ -7,7 +7,6 @@ match_plan, fit_calibration) one page at a time.
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from retina_gui.core.calibration.acquisition import (
     session_exposure,
 )
 from retina_gui.core.calibration.association import associate
+from retina_gui.core.calibration.bench_match import bench_metadata, bench_seed
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.error_model import (
     ErrorModel,
@@ -121,37 +121,6 @@ def screen_ifov_arcsec(screen: ScreenCamera, model: ErrorModel) -> float:
     seen = model.forward(probes)
     steps = angular_error_arcsec(seen[[0, 0]], seen[[1, 2]])
     return float(steps.mean())
-
-
-def bench_metadata(bench: Bench, profile: str, seed: int | None) -> dict:
-    """What the calibration file records about the bench it was taken on."""
-    return {
-        "bench": profile,
-        "bench_name": bench.name,
-        "seed": seed,
-        "simulated": bool(bench.settings.get("simulated", False)),
-        "camera": bench.camera.name,
-        "camera_preset": bench.optics.camera_preset,
-        "display": bench.display.name,
-        "stage_positions_mm": {name: stage.position_mm for name, stage in bench.stages.items()},
-        "temperature_c": bench.probe.read().celsius,
-        "exposure_us": bench.camera.exposure_us,
-        "gain_db": bench.camera.gain_db,
-        "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
-
-
-def bench_differences(metadata: dict, bench: Bench) -> list[str]:
-    """How `bench` differs from the bench a calibration's `metadata` records (its camera, its
-    display and, for a simulated bench, the seed that draws its hidden errors)."""
-    found = []
-    for key, now in (("camera", bench.camera.name), ("display", bench.display.name)):
-        if key in metadata and metadata[key] != now:
-            found.append(f"{key} {metadata[key]!r} then, {now!r} now")
-    seed = bench.settings.get("seed")
-    if metadata.get("simulated") and "seed" in metadata and metadata["seed"] != seed:
-        found.append(f"simulated bench seed {metadata['seed']} then, {seed} now")
-    return found
 
 
 @dataclass(frozen=True)
@@ -268,7 +237,6 @@ def calibration_dot_patterns(
 def calibrate_bench(
     bench: Bench,
     profile: str = "sim",
-    seed: int | None = None,
     degree: int | None = None,
     model_kind: str = "polynomial",
     robust: Robust = None,
@@ -282,16 +250,16 @@ def calibrate_bench(
     """Calibrate a bench; `degree` None selects it by held-out error (section 5.2).
 
     `intrinsics` overrides the camera's own (e.g. from an OpenCV calibration file);
-    `profile` and `seed` are recorded in the metadata.
+    `profile` and the bench's identity (bench_match.bench_metadata) are recorded in the metadata.
     """
     plan = plan_calibration(bench, intrinsics, patterns)
     exposure_us = session_exposure(bench, plan.jobs[0].frame, session_dir)
-    settings = {"profile": profile, "seed": seed, "exposure_us": exposure_us}
+    settings = {"profile": profile, "seed": bench_seed(bench), "exposure_us": exposure_us}
     captures = acquire(bench, plan.jobs, session_dir, progress, cancel, save_frames, settings)
     return fit_calibration(
         plan,
         match_plan(plan, captures),
-        bench_metadata(bench, profile, seed),
+        bench_metadata(bench, profile),
         degree,
         model_kind,
         robust,

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.base import Bench, OperationCancelledError
+from retina_gui.core.calibration.bench_match import check_calibration_bench
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.compensation.validation import validate_bench
 from retina_gui.core.errors import RetinaError
@@ -53,10 +54,13 @@ def monitor_drift(
     n_points: int = 300,
     progress: Callable[[int, int], None] | None = None,
     cancel: threading.Event | None = None,
+    allow_other_bench: bool = False,
 ) -> list[DriftSample]:
-    """Validate `samples` times, `interval_s` apart (`wait` lets simulated time pass)."""
+    """Validate `samples` times, `interval_s` apart (`wait` lets simulated time pass); a
+    calibration of another bench is refused before the first sample unless allowed."""
     if samples < 2 or interval_s <= 0:
         raise RetinaError(f"need >= 2 samples and a positive interval, got {samples}, {interval_s}")
+    check_calibration_bench(calibration, bench, allow_other_bench)
     ifov = float(calibration.statistics.get("camera_ifov_arcsec", 0.0))
     result = []
     for index in range(samples):
@@ -65,7 +69,9 @@ def monitor_drift(
         if index:
             wait(interval_s)
         reading = bench.probe.read()
-        run = validate_bench(bench, calibration, mode, n_points)
+        run = validate_bench(
+            bench, calibration, mode, n_points, allow_other_bench=allow_other_bench
+        )
         camera_ifov = ifov or run.statistics["camera_ifov_arcsec"]
         error = run.error_px * camera_ifov
         result.append(

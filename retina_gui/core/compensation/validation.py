@@ -11,7 +11,7 @@ error through the ideal K_f.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from retina_gui.core.calibration.acquisition import (
     acquire,
     session_exposure,
 )
+from retina_gui.core.calibration.bench_match import check_calibration_bench
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.patterns import (
     DotPattern,
@@ -64,6 +65,7 @@ class ValidationRun:
     error_arcsec: NDArray[np.float64]
     error_px: NDArray[np.float64]  # (N, 2): K_f l_camera - K_f l_intended
     statistics: dict
+    warnings: list[str] = field(default_factory=list)  # the calibration's bench differs
 
 
 def calibration_dots(calibration: Calibration) -> NDArray[np.float64]:
@@ -117,8 +119,13 @@ def validate_bench(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     save_frames: bool = False,
+    allow_other_bench: bool = False,
 ) -> ValidationRun:
-    """Display compensated never-seen targets, acquire them and measure the LoS errors."""
+    """Display compensated never-seen targets, acquire them and measure the LoS errors.
+
+    A calibration of another bench is refused unless `allow_other_bench`
+    (bench_match.check_calibration_bench); its warnings are in the run's `warnings`.
+    """
     if mode not in MODES:
         raise RetinaError(f"validation mode must be one of {MODES}, got {mode!r}")
     if n_points < MIN_POINTS:
@@ -126,14 +133,8 @@ def validate_bench(
             f"validation needs at least {MIN_POINTS} targets for robust association and "
             f"percentiles, got {n_points}"
         )
+    warnings = check_calibration_bench(calibration, bench, allow_other_bench)
     screen, camera = calibration.screen, calibration.camera
-    if (screen.width, screen.height) != (bench.display.width, bench.display.height):
-        raise RetinaError(
-            f"the calibration is for a {screen.width}x{screen.height} display but the bench has "
-            f"{bench.display.width}x{bench.display.height}: use this bench's calibration"
-        )
-    if (camera.width, camera.height) != (bench.camera.width, bench.camera.height):
-        raise RetinaError("the calibration was made with another camera; recalibrate this bench")
     region = visible_region(screen, camera, margin_px=8.0)
     patterns = validation_targets(
         region, n_points, spacing_px, exclude_px=calibration_dots(calibration), seed=seed
@@ -171,4 +172,4 @@ def validate_bench(
         "outside_targets": matches.outside_dots,
         "unmatched_spots": matches.unmatched_spots,
     }
-    return ValidationRun(mode, matches.dots_px, error_arcsec, error_px, statistics)
+    return ValidationRun(mode, matches.dots_px, error_arcsec, error_px, statistics, warnings)

@@ -34,12 +34,12 @@ from PySide6.QtWidgets import (
 from hardware.base import CameraIntrinsics, HardwareError
 from retina_gui.core.calibration.acquisition import acquire, session_exposure
 from retina_gui.core.calibration.association import associate
+from retina_gui.core.calibration.bench_match import bench_metadata
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.patterns import DotPattern, predicted_camera_px, visible_region
 from retina_gui.core.calibration.pipeline import (
     CalibrationRun,
     PatternSettings,
-    bench_metadata,
     calibration_dot_patterns,
     fit_calibration,
     match_plan,
@@ -565,7 +565,7 @@ class FitPage(WizardPage):
 
         def fit(progress: Progress):
             with lock:
-                metadata = bench_metadata(bench, settings["profile"], settings["seed"])
+                metadata = bench_metadata(bench, settings["profile"])
             metadata["intrinsics_source"] = state.intrinsics_source
             metadata["session_dir"] = str(state.session_dir)
             progress(0.2, "auto degree" if degree is None else f"degree {degree}")

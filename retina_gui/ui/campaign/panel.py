@@ -44,7 +44,6 @@ from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign import (
     CampaignSpec,
     CampaignSummary,
-    calibration_warnings,
     load_campaign_spec,
     read_log,
     run_campaign,
@@ -177,6 +176,8 @@ def format_summary(summary: CampaignSummary) -> str:
         text += f"; {summary.frames_with_unmatched_stars} frames with unmatched stars"
     if summary.failed_frames:
         text += f"; measurement failed on frames {', '.join(map(str, summary.failed_frames))}"
+    if summary.health is not None:
+        text += f"; {summary.health['message']}"
     return "; ".join([text, *(f"warning: {w}" for w in summary.warnings)])
 
 
@@ -356,9 +357,7 @@ class CampaignPanel(Panel):
             self.show_calibration()
             return
         out, lock = Path(self.out_dir.text().strip()), self.workbench.device_lock
-        kind = spec.kind
-        for warning in calibration_warnings(bench, calibration):
-            self.banner.show_message(f"Warning: {warning}.")
+        kind, allow_other_bench = spec.kind, self.workbench.allow_other_bench
 
         def work(progress: Progress) -> CampaignSummary:
             progress(0.0, f"frame 0/{spec.frames}")
@@ -374,7 +373,13 @@ class CampaignPanel(Panel):
 
             with lock:
                 return run_campaign(
-                    bench, calibration, spec, out, progress=report, on_frame=frame_logged
+                    bench,
+                    calibration,
+                    spec,
+                    out,
+                    progress=report,
+                    on_frame=frame_logged,
+                    allow_other_bench=allow_other_bench,
                 )
 
         self.summary = None
@@ -466,11 +471,11 @@ class CampaignPanel(Panel):
         from retina_gui.core.calibration.pipeline import calibrate_bench
 
         bench, lock = self.workbench.bench, self.workbench.device_lock
-        profile, seed = self.workbench.profile or "sim", self.workbench.seed
+        profile = self.workbench.profile or "sim"
 
         def calibrate(progress: Progress):
             with lock:
-                return calibrate_bench(bench, profile, seed)
+                return calibrate_bench(bench, profile)
 
         def calibrated(run) -> None:
             self.workbench.set_calibration("fitted for the campaign", calibration=run.calibration)

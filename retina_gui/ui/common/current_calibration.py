@@ -5,7 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from PySide6.QtCore import QSignalBlocker
 from PySide6.QtWidgets import (
+    QCheckBox,
     QFileDialog,
     QGroupBox,
     QLabel,
@@ -13,6 +15,7 @@ from PySide6.QtWidgets import (
     QVBoxLayout,
 )
 
+from retina_gui.core.calibration.bench_match import OtherBenchError, check_calibration_bench
 from retina_gui.core.calibration.calibration_file import load_calibration
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.panels import Panel
@@ -38,15 +41,26 @@ def choose_calibration(panel: Panel) -> Path | None:
 
 
 def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
-    """The "Calibration" group of a panel that needs one: a state label and Load calibration…."""
+    """The "Calibration" group of a panel that needs one: a state label, Load calibration… and
+    the workbench-wide choice to allow a calibration of another camera or display."""
     label = QLabel()
     label.setWordWrap(True)
     load = QPushButton("Load calibration…")
     load.clicked.connect(lambda: choose_calibration(panel))
+    allow = QCheckBox("Allow a calibration of another camera or display")
+    allow.setToolTip("for cross-bench studies: the compensation will not fit this bench")
+    allow.toggled.connect(panel.workbench.set_allow_other_bench)
+
+    def follow() -> None:
+        with QSignalBlocker(allow):
+            allow.setChecked(panel.workbench.allow_other_bench)
+
+    panel.workbench.calibration_changed.connect(lambda *_: follow())
     box = QGroupBox("Calibration")
     layout = QVBoxLayout(box)
     layout.addWidget(label)
     layout.addWidget(load)
+    layout.addWidget(allow)
     return box, label
 
 
@@ -65,5 +79,12 @@ def calibration_state(panel: Panel, needed_by: str) -> tuple[str, bool]:
             f", residual p99 {p99:.2f}″" if p99 is not None else ""
         )
     if bench is None:
-        text += " No bench is connected: use Bench ▸ Connect."
-    return text, calibration is not None and bench is not None
+        return text + " No bench is connected: use Bench ▸ Connect.", False
+    if calibration is None:
+        return text, False
+    try:  # on the GUI thread: no stage is queried (the runs check the stages in their worker)
+        allow = panel.workbench.allow_other_bench
+        warnings = check_calibration_bench(calibration, bench, allow, read_stages=False)
+    except OtherBenchError as error:
+        return f"{text}. REFUSED: {error}.", False
+    return "".join([text, *(f". WARNING: {w}." for w in warnings)]), True

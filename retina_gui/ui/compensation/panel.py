@@ -433,11 +433,11 @@ class CompensationPanel(Panel):
         from retina_gui.core.calibration.pipeline import calibrate_bench
 
         bench, lock = self.workbench.bench, self.workbench.device_lock
-        settings = {"profile": self.workbench.profile or "sim", "seed": self.workbench.seed}
+        profile = self.workbench.profile or "sim"
 
         def calibrate(progress: Progress):
             with lock:
-                return calibrate_bench(bench, settings["profile"], settings["seed"])
+                return calibrate_bench(bench, profile)
 
         def calibrated(run) -> None:
             self.workbench.set_calibration("fitted for the preview", calibration=run.calibration)

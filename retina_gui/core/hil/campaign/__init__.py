@@ -3,7 +3,6 @@ each frame saved with its truth and measured (paper section 6)."""
 
 from retina_gui.core.hil.campaign.run import (
     CampaignSummary,
-    calibration_warnings,
     read_log,
     run_campaign,
 )
@@ -20,7 +19,6 @@ __all__ = [
     "CampaignSummary",
     "MoonSettings",
     "StarSettings",
-    "calibration_warnings",
     "campaign_spec_from_dict",
     "load_campaign_spec",
     "read_log",

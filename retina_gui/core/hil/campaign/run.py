@@ -22,9 +22,14 @@ import tifffile
 
 from hardware.base import Bench, DeviceLostError, OperationCancelledError
 from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
+from retina_gui.core.calibration.bench_match import bench_seed, check_calibration_bench
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.calibration.pipeline import bench_differences
 from retina_gui.core.calibration.statistics import summary
+from retina_gui.core.compensation.health import (
+    HEALTH_RATIO,
+    CalibrationHealthError,
+    check_health,
+)
 from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
@@ -48,7 +53,7 @@ def bench_identity(bench: Bench, calibration: Calibration) -> dict[str, Any]:
     document = json.dumps(calibration.to_dict(), sort_keys=True).encode()
     return {
         "bench_name": bench.name,
-        "seed": bench.settings.get("seed"),
+        "seed": bench_seed(bench),
         "camera": bench.camera.name,
         "display": bench.display.name,
         "calibration_sha256": hashlib.sha256(document).hexdigest()[:16],
@@ -187,6 +192,7 @@ class CampaignSummary:
     frames_with_unmatched_stars: int
     failed_frames: list[int]  # frames whose measurement failed (logged with the reason)
     warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
+    health: dict | None = None  # the calibration health check run before the frames, if any
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
@@ -200,6 +206,7 @@ class CampaignSummary:
             "frames_with_unmatched_stars": self.frames_with_unmatched_stars,
             "failed_frames": self.failed_frames,
             "warnings": self.warnings,
+            "health": self.health,
             "per_frame": self.per_frame,
         }
 
@@ -237,18 +244,32 @@ def run_campaign(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     on_frame: FrameDone | None = None,
+    allow_other_bench: bool = False,
+    health_ratio: float | None = HEALTH_RATIO,
 ) -> CampaignSummary:
     """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`;
     `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`.
 
+    Before any frame: a calibration of another bench is refused unless `allow_other_bench`
+    (OtherBenchError), and, while frames remain, the calibration health check runs (skipped with
+    `health_ratio` None) and CalibrationHealthError stops the campaign before its first grab.
     OperationCancelledError when `cancel` is set between frames; a device lost twice in a row
     (show_and_grab retries once) ends the run with DeviceLostError; both keep the frames done.
     """
+    warnings = check_calibration_bench(calibration, bench, allow_other_bench)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     bench_info = bench_identity(bench, calibration)
     exposure_us = _open_manifest(out, spec, bench_info)
     log = read_log(out)
+    health = None
+    if health_ratio is not None and len(log) < spec.frames:
+        health = check_health(bench, calibration, max_ratio=health_ratio, cancel=cancel)
+        if not health.ok:
+            raise CalibrationHealthError(
+                f"{health.message}; no frame was acquired (to run the campaign anyway, raise "
+                "the health check's ratio or skip it)"
+            )
     compensator = PixelicCompensator(calibration) if spec.kind == "moon" else None
     curve = bench.display.radiometry
     if exposure_us is not None:
@@ -281,15 +302,4 @@ def run_campaign(
             if progress is not None:
                 progress(len(log), spec.frames)
     summary = summarise(spec, out, exposure_us, log)
-    return replace(summary, warnings=calibration_warnings(bench, calibration))
-
-
-def calibration_warnings(bench: Bench, calibration: Calibration) -> list[str]:
-    """A warning when the calibration was taken on another bench than this one."""
-    differences = bench_differences(calibration.metadata, bench)
-    if not differences:
-        return []
-    return [
-        "the calibration was taken on another bench (" + "; ".join(differences) + "): its "
-        "compensation does not fit this one; calibrate this bench or load its calibration"
-    ]
+    return replace(summary, warnings=warnings, health=health.as_dict() if health else None)
