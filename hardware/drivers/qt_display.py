@@ -9,6 +9,8 @@ show() may be called from any thread: the repaint is queued to the GUI thread.
 from __future__ import annotations
 
 import functools
+import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -43,6 +45,31 @@ def _qt() -> tuple[Any, Any, Any, type]:
     return QtCore, QtGui, QtWidgets, FrameWindow
 
 
+def no_display_server() -> str | None:
+    """Why a Qt window cannot open here (None when it can be tried): on Linux with no platform
+    chosen, Qt's xcb plugin aborts the process when neither X11 nor Wayland is reachable."""
+    if sys.platform != "linux" or os.environ.get("QT_QPA_PLATFORM"):
+        return None
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    return (
+        "display: no display server to open the microdisplay's window on (neither DISPLAY nor "
+        "WAYLAND_DISPLAY is set, as in an SSH session); run on the bench PC's desktop, or set "
+        "DISPLAY to its session (e.g. DISPLAY=:0)"
+    )
+
+
+def _application(qt_widgets: Any) -> Any:
+    """The running QApplication, or a new one when a display server is there to show it."""
+    app = qt_widgets.QApplication.instance()
+    if app is not None:
+        return app
+    reason = no_display_server()
+    if reason is not None:
+        raise DeviceNotFoundError(reason)
+    return qt_widgets.QApplication([])
+
+
 def _choose_screen(app: Any, screen: str | int) -> Any:
     screens = app.screens()
     names = ", ".join(f"{i}: {s.name()}" for i, s in enumerate(screens)) or "none"
@@ -71,8 +98,7 @@ class QtDisplay(DisplayBase):
         nominal_gamma: float,
     ) -> None:
         qt_core, qt_gui, qt_widgets, frame_window = _qt()
-        app = qt_widgets.QApplication.instance() or qt_widgets.QApplication([])
-        chosen = _choose_screen(app, screen)
+        chosen = _choose_screen(_application(qt_widgets), screen)
         ratio = chosen.devicePixelRatio()
         size = chosen.geometry().size()
         physical = (round(size.width() * ratio), round(size.height() * ratio))

@@ -20,7 +20,6 @@ from hardware.sim.probe import SimProbe
 from hardware.sim.stage import SimStage
 from hardware.sim.twin import SimTwin
 
-
 # A simulated bench opened without a seed is this one, every time: a calibration taken on it
 # stays valid across restarts, self-tests and session restores ([sim] seed picks another twin).
 DEFAULT_SEED = 1

@@ -64,4 +64,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(result))
     else:
         _print_human(result)
-    return 0
+    return 1 if result.get("ok") is False else 0  # a check that failed (a self-test, say)

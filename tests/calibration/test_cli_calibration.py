@@ -243,3 +243,19 @@ def test_drift_refuses_a_calibration_without_temperature_before_opening_the_benc
     )
     assert code == 2 and "records no temperature_c" in capsys.readouterr().err
     assert opened == []  # refused before any monitoring started
+
+
+@pytest.mark.parametrize("degree", ["12", "0"])
+def test_calibrate_refuses_a_degree_the_wizard_does_not_offer_before_acquiring(
+    degree, tmp_path, capsys, monkeypatch
+):
+    import retina_gui.core.calibration.pipeline as pipeline
+
+    def never(*args, **kwargs):
+        raise AssertionError("the acquisition started")
+
+    monkeypatch.setattr(pipeline, "acquire", never)
+    argv = ["calibrate", "--out", str(tmp_path / "c.json"), "--degree", degree]
+    assert main(argv) == 2
+    assert "polynomial degree must be an integer from 1 to 7" in capsys.readouterr().err
+    assert not (tmp_path / "c.json").exists()

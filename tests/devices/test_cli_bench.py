@@ -38,7 +38,7 @@ def test_selftest_on_the_simulated_bench(capsys):
 def test_selftest_reports_each_absent_device(capsys, qapp):
     code, out, _ = run(capsys, "bench", "selftest", "--bench", "lab-example", "--json")
     report = json.loads(out)
-    assert code == 0 and report["ok"] is False
+    assert code == 1 and report["ok"] is False  # a failed check fails the command
     devices = report["devices"]
     assert "no screen 1" in devices["display"]["error"]
     assert "27000001" in devices["stage.relay"]["error"]
@@ -52,7 +52,12 @@ def test_selftest_of_a_malformed_profile(capsys, tmp_path):
     bad.write_text("format_version = 1\nname = 'x'\n")
     code, out, _ = run(capsys, "bench", "selftest", "--bench", str(bad), "--json")
     report = json.loads(out)
-    assert report["ok"] is False and "[optics] is missing" in report["error"]
+    assert code == 1 and report["ok"] is False and "[optics] is missing" in report["error"]
+
+
+def test_selftest_of_an_unknown_profile_exits_non_zero(capsys):
+    code, out, _ = run(capsys, "bench", "selftest", "--bench", "simm")
+    assert code == 1 and "ok: False" in out and "simm" in out
 
 
 def test_bench_list(capsys):
@@ -95,3 +100,46 @@ def test_bench_check_reads_a_real_profile_without_devices(capsys):
     assert summary["drivers"]["stage.relay"] == "apt" and summary["drivers"]["display"] == "qt"
     code, _, err = run(capsys, "bench", "check", "--bench", "nonesuch")
     assert code == 2 and "no bench profile named 'nonesuch'" in err
+
+
+def test_a_qt_display_without_a_display_server_is_a_clear_device_error(tmp_path):
+    """Over SSH (no DISPLAY, no platform chosen) the lab profile's self-test reports the display
+    and still exercises the other devices: no abort from Qt's xcb plugin."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.pop("QT_QPA_PLATFORM", None)
+    env["HOME"] = str(tmp_path)
+    code = "import sys; from retina_gui.cli import main; sys.exit(main(sys.argv[1:]))"
+    command = [sys.executable, "-c", code, "bench", "selftest"]
+    result = subprocess.run(
+        [*command, "--bench", "lab-example", "--json"], env=env, capture_output=True, text=True
+    )
+    assert result.returncode == 1, result.stderr
+    report = json.loads(result.stdout)
+    assert "no display server" in report["devices"]["display"]["error"]
+    assert "DISPLAY=:0" in report["devices"]["display"]["error"]
+    assert "could not open" in report["devices"]["camera"]["error"]  # still tried
+
+
+def test_a_screenshot_renders_offscreen_by_itself(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.pop("QT_QPA_PLATFORM", None)
+    env["XDG_CONFIG_HOME"], env["XDG_DATA_HOME"] = str(tmp_path / "c"), str(tmp_path / "d")
+    png = tmp_path / "shot.png"
+    code = "import sys; from retina_gui.ui.app import main; sys.exit(main(sys.argv[1:]))"
+    result = subprocess.run(
+        [sys.executable, "-c", code, "--screenshot", str(png), "--panel", "feasibility"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -29,6 +29,8 @@ def captured(session: Path) -> int:
 
 def go_to_acquisition(panel, qtbot, session: Path, split: int) -> None:
     wizard = panel.wizard
+    assert wizard.currentPage() is panel.page("start") and panel.page("start").new.isChecked()
+    wizard.next()
     qtbot.waitUntil(panel.page("intrinsics").isComplete)
     wizard.next()
     patterns = panel.page("patterns")
@@ -86,6 +88,30 @@ def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_pa
     assert validation_stats["pixelic"]["error_arcsec"]["p99"] <= stats["screen_ifov_arcsec"]
     assert calibration.metadata["seed"] == 1 and calibration.metadata["bench"] == "sim"
     assert json.loads(path.read_text())["format_version"] == 1
+
+
+def test_finish_comes_back_to_a_start_page_that_validates_the_current_calibration(
+    panel, qtbot, tmp_path, seed1_calibration
+):
+    wizard, start = panel.wizard, panel.page("start")
+    assert not start.validate.isEnabled()  # nothing to validate yet
+    panel.workbench.set_calibration("seed-1.json", calibration=seed1_calibration)
+    assert start.validate.isEnabled() and "seed-1.json" in start.current.text()
+    start.validate.setChecked(True)
+    wizard.next()
+    validation = panel.page("validation")
+    assert wizard.currentPage() is validation and validation.isFinalPage()
+    validation.points.setValue(300)
+    validation.validate_button.click()
+    qtbot.waitUntil(lambda: len(panel.state.validations) == 2, timeout=60000)
+    p99 = panel.state.validations["subpixel"].statistics["error_arcsec"]["p99"]
+    assert p99 <= SUBPIXEL_P99_ARCSEC and "subpixel: " in validation.summary.text()
+    wizard.button(QWizard.WizardButton.FinishButton).click()
+    assert wizard.isVisible() and wizard.currentPage() is start  # no blank page
+    assert panel.state.validations == {}
+    start.new.setChecked(True)
+    wizard.next()  # and a new calibration can start right away
+    assert wizard.currentPage() is panel.page("intrinsics")
 
 
 def test_cancelled_acquisition_resumes_without_acquiring_again(panel, qtbot, tmp_path):

@@ -28,6 +28,7 @@ TUKEY_C = 4.685
 RAYLEIGH_MEDIAN = np.sqrt(2 * np.log(2))  # median of |r| / sigma for a 2-D Gaussian residual
 EVAL_CHUNK = 262_144
 DEGREE_TOLERANCE = 0.03  # a higher degree must beat a lower one by 3 % to be chosen
+DEGREES = range(1, 8)  # the degrees of D and D^-1 a calibration may have
 
 
 def term_exponents(degree: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -109,7 +110,7 @@ class Polynomial2D:
                 f"malformed polynomial in the calibration file ({error!r}); recalibrate"
             ) from None
         if (
-            degree < 1
+            degree not in DEGREES
             or centre.shape != (2,)
             or scale.shape != (2,)
             or np.any(scale <= 0)
@@ -135,6 +136,20 @@ def robust_weights(residual_norm: NDArray[np.float64], robust: Robust) -> NDArra
     return np.where(u < TUKEY_C, (1 - (u / TUKEY_C) ** 2) ** 2, 0.0)
 
 
+def check_degree(degree: object) -> int:
+    """A polynomial degree of D and D^-1: an integer of DEGREES, or RetinaError naming them."""
+    if (
+        isinstance(degree, bool)
+        or not isinstance(degree, int | np.integer)
+        or int(degree) not in DEGREES
+    ):
+        raise RetinaError(
+            f"polynomial degree must be an integer from {DEGREES.start} to {DEGREES.stop - 1} "
+            f"(higher degrees fit the noise, not the optics), got {degree!r}"
+        )
+    return int(degree)
+
+
 def fit_polynomial(
     xy_in: ArrayLike,
     xy_out: ArrayLike,
@@ -146,8 +161,7 @@ def fit_polynomial(
     xy_in, xy_out = as_points(xy_in, "fit inputs"), as_points(xy_out, "fit outputs")
     if len(xy_in) != len(xy_out):
         raise RetinaError(f"fit needs matched pairs: {len(xy_in)} inputs, {len(xy_out)} outputs")
-    if not isinstance(degree, int | np.integer) or degree < 1:
-        raise RetinaError(f"polynomial degree must be an integer >= 1, got {degree!r}")
+    degree = check_degree(degree)
     if robust is not None and robust not in ROBUST_CHOICES:
         raise RetinaError(f"robust must be one of {ROBUST_CHOICES} or None, got {robust!r}")
     needed = 2 * n_terms(degree)
@@ -285,7 +299,7 @@ def error_model_from_dict(data: dict) -> ErrorModel:
 def select_degree(
     los_screen: ArrayLike,
     los_camera: ArrayLike,
-    degrees: range = range(1, 8),
+    degrees: range = DEGREES,
     folds: int = 5,
     robust: Robust = None,
     seed: int = 0,

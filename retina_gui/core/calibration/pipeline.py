@@ -27,6 +27,7 @@ from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.error_model import (
     ErrorModel,
     Robust,
+    check_degree,
     fit_error_model,
     fit_homography_model,
     select_degree,
@@ -252,6 +253,8 @@ def calibrate_bench(
     `intrinsics` overrides the camera's own (e.g. from an OpenCV calibration file);
     `profile` and the bench's identity (bench_match.bench_metadata) are recorded in the metadata.
     """
+    if degree is not None:
+        check_degree(degree)  # before the acquisition, not after it
     plan = plan_calibration(bench, intrinsics, patterns)
     exposure_us = session_exposure(bench, plan.jobs[0].frame, session_dir)
     settings = {"profile": profile, "seed": bench_seed(bench), "exposure_us": exposure_us}

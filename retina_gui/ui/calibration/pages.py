@@ -35,6 +35,7 @@ from hardware.base import CameraIntrinsics, HardwareError
 from retina_gui.core.calibration.acquisition import acquire, session_exposure
 from retina_gui.core.calibration.association import associate
 from retina_gui.core.calibration.bench_match import bench_metadata
+from retina_gui.core.calibration.error_model import DEGREES
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.patterns import DotPattern, predicted_camera_px, visible_region
 from retina_gui.core.calibration.pipeline import (
@@ -64,7 +65,6 @@ from retina_gui.ui.common.plots import (
 )
 from retina_gui.ui.common.workers import Progress, debouncer, one_blas_thread
 
-DEGREES = range(1, 8)
 VALIDATION_MODES = ("pixelic", "subpixel")
 THUMBNAIL_MS = 200  # the live thumbnail is refreshed on this timer, never per frame
 PREVIEW_SCALE = 3  # screen px per preview pixel
@@ -103,6 +103,57 @@ class WizardPage(QWizardPage):
 
     def fail(self, error: Exception | str) -> None:
         self.message.setText(error if isinstance(error, str) else user_message(error))
+
+
+class StartPage(WizardPage):
+    """Where the wizard starts, and comes back to after Finish: calibrate the bench anew, or
+    validate the current calibration on never-seen targets."""
+
+    def __init__(self, panel: WizardHost):
+        super().__init__(
+            panel,
+            "Calibration",
+            "Calibrate the connected bench (section 5.2), or check the current calibration on "
+            "targets it has never seen (section 5.3).",
+        )
+        self.new = QRadioButton("New calibration of the connected bench")
+        self.validate = QRadioButton("Validate the current calibration")
+        self.new.setChecked(True)
+        group = QButtonGroup(self)
+        group.addButton(self.new)
+        group.addButton(self.validate)
+        self.current = QLabel()
+        self.current.setWordWrap(True)
+        layout = QVBoxLayout(self)
+        layout.addWidget(self.new)
+        layout.addWidget(self.validate)
+        layout.addWidget(self.current)
+        layout.addWidget(self.message)
+        layout.addStretch(1)
+        panel.workbench.calibration_changed.connect(lambda *_: self.initializePage())
+
+    def initializePage(self) -> None:  # noqa: N802 - Qt's name
+        label = self.panel.workbench.calibration_label
+        has_current = self.panel.workbench.calibration is not None
+        self.validate.setEnabled(has_current)
+        if not has_current:
+            self.new.setChecked(True)
+        self.current.setText(
+            f"current calibration: {label}" if has_current else "no calibration is loaded yet"
+        )
+
+    def nextId(self) -> int:  # noqa: N802 - Qt's name
+        """The validation page for the current calibration, else the first calibration page."""
+        if self.validate.isChecked() and self.panel.workbench.calibration is not None:
+            return self.panel.page_id("validation")
+        return super().nextId()
+
+    def validatePage(self) -> bool:  # noqa: N802 - Qt's name
+        """Starting a new calibration or a validation begins from a fresh state."""
+        self.panel.state = CalibrationState()
+        if self.validate.isChecked():
+            self.panel.state.validating = self.panel.workbench.calibration
+        return True
 
 
 class IntrinsicsPage(WizardPage):
@@ -631,9 +682,16 @@ class ValidationPage(WizardPage):
         layout.addWidget(self.message)
         layout.addWidget(self.pdf, 1)
 
+    def nextId(self) -> int:  # noqa: N802 - Qt's name
+        """Validating the current calibration ends here; a new one goes on to be saved."""
+        return -1 if self.state.run is None else super().nextId()
+
     def validate(self) -> None:
         state, bench = self.state, self.panel.bench()
-        calibration, n_points = state.run.calibration, self.points.value()
+        calibration = state.run.calibration if state.run is not None else state.validating
+        n_points = self.points.value()
+        if state.session_dir is None:
+            state.session_dir = default_session_dir()
         lock = self.panel.workbench.device_lock
         self.validate_button.setEnabled(False)
 

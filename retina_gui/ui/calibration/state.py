@@ -46,6 +46,7 @@ class CalibrationState:
         self.run: CalibrationRun | None = None
         self.validations: dict[str, ValidationRun] = {}
         self.saved_path: Path | None = None
+        self.validating: Calibration | None = None  # the current calibration, to validate only
 
     @property
     def folds(self) -> int:
@@ -86,5 +87,7 @@ class WizardHost(Protocol):
     saved: SignalInstance  # the path of a calibration the wizard saved
 
     def bench(self) -> Bench: ...
+
+    def page_id(self, name: str) -> int: ...
 
     def run_settings(self) -> dict[str, Any]: ...

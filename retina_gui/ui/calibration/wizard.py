@@ -1,11 +1,12 @@
 """The calibration wizard (paper section 5.2), one page per stage of the headless pipeline.
 
-Intrinsics -> pattern settings (dot layout preview) -> acquisition into a session directory
+Start (a new calibration, or the validation of the current one) -> intrinsics -> pattern
+settings (dot layout preview) -> acquisition into a session directory
 (progress, live thumbnail, pause / resume / cancel; resumes an interrupted session) -> detection
 and association review -> fit (degree, auto by held-out error; residual PDF/CDF and 2-D errors)
 -> validation on unseen patterns through the bench (pixelic and sub-pixel) -> save. Every stage
-runs in the panel's worker; the pages (`wizard_pages`) only show results, the state they share is
-in `wizard_state`.
+runs in the panel's worker; the pages (`pages`) only show results, the state they share is in
+`state`. Finish comes back to the start page.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from retina_gui.ui.calibration.pages import (
     PatternPage,
     ReviewPage,
     SavePage,
+    StartPage,
     ValidationPage,
     WizardPage,
 )
@@ -58,6 +60,7 @@ class CalibrationPanel(Panel):
         self.wizard.setWizardStyle(QWizard.WizardStyle.ClassicStyle)
         self.wizard.setOption(QWizard.WizardOption.NoCancelButton, True)
         self.pages: dict[str, WizardPage] = {
+            "start": StartPage(self),
             "intrinsics": IntrinsicsPage(self),
             "patterns": PatternPage(self),
             "acquisition": AcquisitionPage(self),
@@ -66,8 +69,7 @@ class CalibrationPanel(Panel):
             "validation": ValidationPage(self),
             "save": SavePage(self),
         }
-        for page in self.pages.values():
-            self.wizard.addPage(page)
+        self.page_ids = {name: self.wizard.addPage(page) for name, page in self.pages.items()}
         self.wizard.finished.connect(lambda _result: self.restart())
         self.content.addWidget(self.wizard, 1)
         workbench.bench_changed.connect(lambda _bench: self.follow_bench())
@@ -93,10 +95,11 @@ class CalibrationPanel(Panel):
             self.wizard.restart()
 
     def restart(self) -> None:
-        """Back to the first page with a fresh state (after Finish)."""
+        """Back to the start page with a fresh state (after Finish, which hid the wizard)."""
         self.state = CalibrationState()
         self.pages["acquisition"].session.setText(str(default_session_dir()))
         self.wizard.restart()
+        self.wizard.show()
 
     def show_current(self) -> None:
         label = self.workbench.calibration_label
@@ -137,12 +140,16 @@ class CalibrationPanel(Panel):
     def page(self, name: str) -> WizardPage:
         return self.pages[name]
 
+    def page_id(self, name: str) -> int:
+        return self.page_ids[name]
+
     def populate(self) -> None:
         """For a screenshot: run the wizard to its fit page on the connected bench."""
         if self.workbench.bench is None:
             return
         wizard = self.wizard
         wizard.restart()
+        wizard.next()  # start -> intrinsics
         wizard.next()  # intrinsics -> patterns
         wizard.next()  # patterns -> acquisition
         acquisition = self.pages["acquisition"]
