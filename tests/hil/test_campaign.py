@@ -152,9 +152,23 @@ def test_cancel_then_resume_grabs_only_the_missing_frames(
     other = campaign_spec_from_dict(star_spec(3, seed=6, stars={"n_stars": 60}))
     with pytest.raises(RetinaError, match="another spec"):
         run_campaign(bench, calibration, other, tmp_path)
+    fewer = campaign_spec_from_dict(star_spec(2, stars={"n_stars": 60}))
+    with pytest.raises(RetinaError, match="a campaign of 3 frames; run it with at least"):
+        run_campaign(bench, calibration, fewer, tmp_path)
+    grabs.clear()  # more frames extend it: frame 3 alone is acquired, as drawn from (seed, 3)
+    more = campaign_spec_from_dict(star_spec(4, stars={"n_stars": 60}))
+    extended = run_campaign(bench, calibration, more, tmp_path, health_ratio=None)
+    assert extended.frames == 4 and len(grabs) == 1
+    assert json.loads((tmp_path / "campaign.json").read_text())["spec"]["frames"] == 4
+    assert [json.loads(line)["frame"] for line in (tmp_path / "frames.jsonl").open()] == [
+        0,
+        1,
+        2,
+        3,
+    ]
     other_bench = load_bench("sim", seed=SEED + 1)
     with pytest.raises(RetinaError, match="another bench or calibration"):
-        run_campaign(other_bench, calibration, spec, tmp_path)
+        run_campaign(other_bench, calibration, more, tmp_path)
     other_bench.close()
 
 

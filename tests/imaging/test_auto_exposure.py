@@ -86,3 +86,27 @@ def test_the_spot_criterion_names_a_blank_display(bench):
             auto_expose(bench.camera, criterion="edges")
     finally:
         display.show(render_pattern("grid", display.width, display.height, display.bit_depth))
+
+
+@pytest.mark.parametrize("scene", ["sparse dots", "grid"])
+def test_the_auto_criterion_exposes_any_scene_without_clipping_it(bench, scene):
+    display = bench.display
+    image = (
+        sparse_dots(display)
+        if scene == "sparse dots"
+        else render_pattern("grid", display.width, display.height, display.bit_depth)
+    )
+    bench.camera.set_exposure(200000.0)
+
+    def show_and_grab():
+        display.show(image)
+        return bench.camera.grab()
+
+    result = auto_expose(bench.camera, 0.6, tolerance=0.1, criterion="auto", grab=show_and_grab)
+    assert result.converged, result.reason
+    frame_level = percentile_level(result.frame, 99.9)
+    if scene == "sparse dots":  # the spots set the level: the frame percentile is background
+        level, saturated = spot_peak_level(result.frame, 95.0)
+        assert level == pytest.approx(0.6, rel=0.1) and not saturated and frame_level < 0.3
+    else:  # an extended scene: the frame percentile sets it, as the "frame" criterion does
+        assert frame_level == pytest.approx(0.6, rel=0.1)

@@ -67,11 +67,15 @@ def test_star_campaign_fills_the_table_from_the_log(panel, qtbot, tmp_path, hear
     assert len(panel.p99_curve.xData) == 2
     assert panel.resume_label.text().startswith("complete: all 2 frames")
 
-    panel.frames.setValue(3)  # another frame count is another campaign: refused, not mixed
+    panel.frames.setValue(1)  # fewer frames: refused, and Start says so by being disabled
     assert "Start will refuse it" in panel.resume_label.text()
-    panel.start_button.click()
-    qtbot.waitUntil(lambda: "another spec" in panel.banner.text, timeout=30000)
-    assert len(log_lines(out)) == 2
+    assert "of 2 frames" in panel.resume_label.text() and not panel.start_button.isEnabled()
+    panel.frames.setValue(3)  # more frames extend the campaign: only frame 2 is acquired
+    assert panel.resume_label.text() == "extends the campaign of 2 frames: 2 of 3 done"
+    assert panel.start_button.isEnabled()
+    summary = run(panel, qtbot, out, 3)
+    assert summary.frames == 3 and [line["frame"] for line in log_lines(out)] == [0, 1, 2]
+    assert panel.table.rowCount() == 3
 
 
 def test_cancel_then_start_resumes_only_the_missing_frames(panel, qtbot, tmp_path):

@@ -71,7 +71,7 @@ def idle(window):
 def test_no_device_call_happens_on_the_gui_thread(recorded, qtbot):
     window, calls = recorded
     live = window.show_panel("live")
-    live.pattern.setCurrentText("grid")
+    live.choose_pattern("grid")
     live.exposure.setValue(2000)
     live.gain.setValue(1.0)
     live.grab_one()

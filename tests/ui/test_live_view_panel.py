@@ -18,7 +18,7 @@ def panel(qtbot, sim_bench):
 
 
 def show_dots(panel, qtbot):
-    panel.pattern.setCurrentText("dots")
+    panel.choose_pattern("dots")
     display = panel.workbench.bench.display
     expected = render_pattern("dots", display.width, display.height, display.bit_depth)
     qtbot.waitUntil(lambda: np.array_equal(display.current_frame(), expected), timeout=5000)
@@ -63,12 +63,57 @@ def test_saturated_pixels_are_highlighted(panel, qtbot):
 
 
 def test_auto_exposure_brings_the_bright_pixels_to_the_target(panel, qtbot):
-    panel.pattern.setCurrentText("grid")
+    panel.choose_pattern("grid")
     panel.exposure.setValue(50)
     panel.auto_button.click()
     qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=20000)
     assert panel.exposure.value() > 50
     assert np.percentile(panel.frame.data, 99.9) / 4095 == pytest.approx(0.7, rel=0.06)
+
+
+def test_auto_exposure_of_a_dot_pattern_leaves_no_spot_saturated(panel, qtbot):
+    show_dots(panel, qtbot)
+    panel.exposure.setValue(50)
+    panel.auto_button.click()
+    qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=20000)
+    qtbot.waitUntil(lambda: panel.spots is not None, timeout=10000)
+    peaks = panel.spots.peak_dn - panel.spots.background_dn
+    assert panel.spots.peak_dn.max() < 0.98 * 4095  # none clipped (4054 of 4095 before)
+    assert np.percentile(peaks, 95) / 4095 == pytest.approx(0.7, rel=0.06)
+
+
+def test_levels_follow_each_frame_until_locked(panel, qtbot):
+    panel.grab_one()  # a dark display: a dark frame first
+    qtbot.waitUntil(lambda: panel.frame is not None, timeout=10000)
+    show_dots(panel, qtbot)
+    panel.exposure.setValue(3000)
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.frame.exposure_us == 3000, timeout=10000)
+    low, high = panel.view.getLevels()
+    assert high == panel.frame.data.max() > 10 * low  # a spot's peak is white, not clipped
+    assert low == pytest.approx(np.percentile(panel.frame.data[::4, ::4], 1.0))
+    panel.auto_levels.setChecked(False)  # locked: the next frame keeps them
+    panel.exposure.setValue(1500)
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.frame.exposure_us == 1500, timeout=10000)
+    assert panel.view.getLevels() == (low, high)
+
+
+def test_the_controls_show_what_others_did_to_the_devices(panel, qtbot):
+    show_dots(panel, qtbot)
+    bench = panel.workbench.bench
+    bench.camera.set_exposure(2974.0)  # e.g. a campaign's exposure
+    bench.display.show(render_pattern("grid", bench.display.width, bench.display.height))
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.frame is not None, timeout=10000)
+    assert panel.exposure.value() == 2974.0
+    panel.refresh()
+    assert panel.pattern.currentIndex() == -1 and panel.pattern.currentText() == ""
+    assert panel.pattern.placeholderText() == "shown by another panel"
+    bench.camera.set_exposure(1200.0)
+    panel.hide()
+    panel.show()  # coming back to the tab reads the camera
+    assert panel.exposure.value() == 1200.0
 
 
 def test_save_frame_writes_a_16_bit_tiff_with_metadata(panel, qtbot, tmp_path):

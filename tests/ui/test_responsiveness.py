@@ -33,7 +33,7 @@ def test_panel_actions_never_stall_the_event_loop(window, qtbot, heartbeat):
     lenses = window.show_panel("lenses")
     lenses.relay_table.item(0, 1).setText("85")
     live = window.show_panel("live")
-    live.pattern.setCurrentText("dots")
+    live.choose_pattern("dots")
     live.live_button.click()
     qtbot.waitUntil(lambda: live.frames_shown >= 5, timeout=20000)
     live.live_button.click()

@@ -1,8 +1,9 @@
 """Auto-exposure: iterate the exposure until a percentile level reaches a target of full scale.
 
-Two criteria measure the level: a percentile of the frame's pixels (`"frame"`, for extended
-scenes and the live view), or a percentile of the detected spots' peaks above the background
-(`"spots"`, for sparse dot patterns, whose few lit pixels a frame percentile would miss). The
+Three criteria measure the level: a percentile of the frame's pixels (`"frame"`, for extended
+scenes), a percentile of the detected spots' peaks above the background (`"spots"`, for sparse
+dot patterns, whose few lit pixels a frame percentile would miss), or the higher of both
+(`"auto"`, the live view's, for whatever the display shows). The
 sensor response is linear in exposure, so each step scales the exposure by target / measured level;
 a saturated frame carries no level, so the exposure is cut by a fixed factor instead. Steps are
 clamped to [1/SATURATED_CUT, MAX_STEP] and to the camera's exposure range.
@@ -23,8 +24,8 @@ from retina_gui.core.imaging.centroids import detect_spots
 SATURATED_LEVEL = 0.98  # of full scale: a pixel this bright is clipped (full well or ADC)
 SATURATED_CUT = 4.0
 MAX_STEP = 16.0
-Criterion = Literal["frame", "spots"]
-DEFAULT_PERCENTILE = {"frame": 99.9, "spots": 95.0}
+Criterion = Literal["frame", "spots", "auto"]
+DEFAULT_PERCENTILE = {"frame": 99.9, "spots": 95.0, "auto": 99.9}
 
 
 @dataclass(frozen=True)
@@ -75,11 +76,22 @@ def spot_peak_level(frame: Frame, percentile: float) -> tuple[float, bool]:
 
 
 def measure_level(frame: Frame, criterion: Criterion, percentile: float) -> tuple[float, bool]:
-    """The frame's level under `criterion` (fraction of full scale) and whether it saturates."""
+    """The frame's level under `criterion` (fraction of full scale) and whether it saturates.
+
+    "auto" (the live view's: any scene) takes the higher of the frame's `percentile` and the
+    spots' peaks (their default percentile) when the frame has spots, so a sparse dot pattern,
+    whose lit pixels the frame percentile misses, is not driven into saturation."""
     if criterion == "spots":
         return spot_peak_level(frame, percentile)
     level = percentile_level(frame, percentile)
-    return level, level >= SATURATED_LEVEL
+    saturated = level >= SATURATED_LEVEL
+    if criterion == "auto":
+        try:
+            peaks, peaks_saturated = spot_peak_level(frame, DEFAULT_PERCENTILE["spots"])
+        except RetinaError:  # no isolated spot: an extended scene, or nothing lit
+            return level, saturated
+        return max(level, peaks), saturated or peaks_saturated
+    return level, saturated
 
 
 def auto_expose(
@@ -101,7 +113,9 @@ def auto_expose(
     at the returned exposure, the one of the returned frame.
     """
     if criterion not in DEFAULT_PERCENTILE:
-        raise RetinaError(f"auto-exposure criterion must be 'frame' or 'spots', got {criterion!r}")
+        raise RetinaError(
+            f"auto-exposure criterion must be 'frame', 'spots' or 'auto', got {criterion!r}"
+        )
     percentile = DEFAULT_PERCENTILE[criterion] if percentile is None else percentile
     if not 0.0 < target_level < SATURATED_LEVEL:
         raise RetinaError(

@@ -48,7 +48,7 @@ from retina_gui.core.hil.campaign import (
     read_log,
     run_campaign,
 )
-from retina_gui.core.hil.campaign.run import LOG, MANIFEST
+from retina_gui.core.hil.campaign.run import LOG, MANIFEST, spec_refusal
 from retina_gui.ui.common.current_calibration import calibration_box, calibration_state
 from retina_gui.ui.common.error_reporting import user_message
 from retina_gui.ui.common.plots import thumbnail
@@ -93,24 +93,28 @@ def frame_row(entry: dict) -> FrameRow:
     )
 
 
-def resume_state(out: Path, spec: CampaignSpec) -> str:
-    """What Start will do with `out`: a new campaign, a resume, or a refusal (in plain words)."""
+def resume_state(out: Path, spec: CampaignSpec) -> tuple[str, bool]:
+    """What Start will do with `out` (a new campaign, a resume, an extension, or a refusal, in
+    plain words) and whether it will start at all."""
     manifest = out / MANIFEST
     if not manifest.exists():
-        return f"new campaign of {spec.frames} frames"
+        return f"new campaign of {spec.frames} frames", True
     try:
-        same = json.loads(manifest.read_text()).get("spec") == spec.to_dict()
+        recorded = json.loads(manifest.read_text()).get("spec")
     except (OSError, json.JSONDecodeError, AttributeError):
-        same = False
-    if not same:
-        return (
-            "this directory holds another campaign (another spec or number of frames): Start "
-            "will refuse it; choose another directory"
-        )
+        recorded = None
+    refusal = spec_refusal(recorded, spec, out)
+    if refusal is not None:
+        return f"Start will refuse it: {refusal}", False
     done = sum(1 for index in logged_frames(out) if index < spec.frames)
     if done == spec.frames:
-        return f"complete: all {done} frames are logged (Start only sums them up again)"
-    return f"resumes {done} of {spec.frames} frames"
+        return f"complete: all {done} frames are logged (Start only sums them up again)", True
+    if recorded["frames"] < spec.frames:
+        return (
+            f"extends the campaign of {recorded['frames']} frames: {done} of {spec.frames} done",
+            True,
+        )
+    return f"resumes {done} of {spec.frames} frames", True
 
 
 def logged_frames(out: Path) -> set[int]:
@@ -188,6 +192,7 @@ class CampaignPanel(Panel):
 
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
+        self.directory_ok = False  # Start will accept the output directory with the spec
         self.spec: CampaignSpec | None = None
         self.spec_path: Path | None = None
         self.summary: CampaignSummary | None = None
@@ -339,14 +344,18 @@ class CampaignPanel(Panel):
 
     def show_resume_state(self) -> None:
         spec, text = self.run_spec(), self.out_dir.text().strip()
-        self.resume_label.setText(
-            resume_state(Path(text), spec) if spec is not None and text else ""
+        words, self.directory_ok = (
+            resume_state(Path(text), spec) if spec is not None and text else ("", False)
         )
+        self.resume_label.setText(words)
+        self.show_calibration()
 
     def show_calibration(self) -> None:
+        """The calibration's state, and Start enabled only when it will start."""
         text, ready = calibration_state(self, "A campaign")
         self.calibration_label.setText(text)
-        self.start_button.setEnabled(ready and not self.tasks.is_busy())
+        ok = ready and self.directory_ok and not self.tasks.is_busy()
+        self.start_button.setEnabled(ok)
 
     # -- the run -----------------------------------------------------------------------------------
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF, QTimer
+from PySide6.QtCore import QPointF, QSignalBlocker, QTimer
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -37,6 +37,7 @@ from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
 REFRESH_MS = 100  # at most 10 displayed frames per second, whatever the camera's rate
+LEVELS_LOW_PERCENTILE = 1.0  # auto levels: black at this percentile of the frame
 RATE_WINDOW = 20  # frames over which the camera's frame rate is measured
 SATURATION_RGBA = (255, 0, 0, 200)
 
@@ -72,6 +73,14 @@ class FrameMailbox:
 
 
 SATURATION_LUT = np.array([(0, 0, 0, 0), SATURATION_RGBA], dtype=np.ubyte)
+
+
+def display_levels(data: np.ndarray, bit_depth: int) -> tuple[float, float]:
+    """Black at the frame's background (its 1st percentile, on every 4th pixel: fast), white at
+    its brightest pixel, so a dim spot is a spot and a bright one is not a blob."""
+    low = float(np.percentile(data[::4, ::4], LEVELS_LOW_PERCENTILE))
+    high = float(data.max())
+    return low, max(high, low + min(16.0, float((1 << bit_depth) - 1) - low))
 
 
 def saturation_mask(data: np.ndarray, saturated_dn: float) -> np.ndarray:
@@ -123,8 +132,16 @@ class LiveViewPanel(Panel):
         self.show_centroids.setChecked(True)
         self.show_saturation = QCheckBox("saturated")
         self.show_saturation.setChecked(True)
+        self.auto_levels = QCheckBox("auto levels")
+        self.auto_levels.setChecked(True)
+        self.auto_levels.setToolTip(
+            "levels follow each frame (its background to its brightest pixel); untick to lock "
+            "them and set them on the histogram"
+        )
         self.pattern = QComboBox()
         self.pattern.addItems(PATTERNS)
+        self.pattern.setPlaceholderText("shown by another panel")
+        self.shown_pattern: np.ndarray | None = None  # the display frame this panel showed last
         self.save_button = QPushButton("Save frame…")
         self.readout = QLabel("x —, y —: —")
         self.rate = QLabel("— fps")
@@ -141,6 +158,7 @@ class LiveViewPanel(Panel):
             self.auto_button,
             QLabel("display"),
             self.pattern,
+            self.auto_levels,
             self.show_centroids,
             self.show_saturation,
             self.save_button,
@@ -164,7 +182,7 @@ class LiveViewPanel(Panel):
         self.exposure.valueChanged.connect(self._set_exposure)
         self.gain.valueChanged.connect(self._set_gain)
         self.auto_button.clicked.connect(self.run_auto_exposure)
-        self.pattern.currentTextChanged.connect(self.show_pattern)
+        self.pattern.textActivated.connect(self.show_pattern)
         self.save_button.clicked.connect(self.choose_save_path)
         self.show_centroids.toggled.connect(lambda on: self.centroids.setVisible(on))
         self.show_saturation.toggled.connect(lambda on: self.saturated.setVisible(on))
@@ -270,7 +288,7 @@ class LiveViewPanel(Panel):
 
         def run(progress):
             with lock:
-                return auto_expose(bench.camera, progress=progress)
+                return auto_expose(bench.camera, progress=progress, criterion="auto")
 
         def done(result) -> None:
             self._on_auto_exposure(result)
@@ -292,14 +310,47 @@ class LiveViewPanel(Panel):
         if not result.converged:
             self.banner.show_message(f"Auto exposure did not settle: {result.reason}.")
 
+    def choose_pattern(self, name: str) -> None:
+        """Pick a pattern as the user does in the box: shown on the display, named in the box."""
+        self.pattern.setCurrentText(name)
+        self.show_pattern(name)
+
     def show_pattern(self, name: str) -> None:
         bench = self.workbench.bench
         if bench is None:
             return
         display = bench.display
         frame = render_pattern(name, display.width, display.height, display.bit_depth)
+        self.shown_pattern = frame
         self.tasks.submit("display pattern", lambda _progress: display.show(frame), key="pattern")
         self.workbench.record("display_pattern", pattern=name)
+
+    def follow_camera(self, exposure_us: float, gain_db: float) -> None:
+        """The exposure and gain boxes show the camera's, whoever set them last (another
+        panel, a campaign, auto exposure), unless the user is typing in one."""
+        for box, value in ((self.exposure, exposure_us), (self.gain, gain_db)):
+            if not box.hasFocus() and box.value() != value:
+                with QSignalBlocker(box):
+                    box.setValue(value)
+
+    def follow_display(self) -> None:
+        """No pattern name when another panel has put something else on the display."""
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        shown = bench.display.current_frame()
+        mine = self.shown_pattern
+        ours = mine is not None and mine.shape == shown.shape and np.array_equal(mine, shown)
+        if not ours and self.pattern.currentIndex() != -1:
+            with QSignalBlocker(self.pattern):
+                self.pattern.setCurrentIndex(-1)
+
+    def showEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        bench = self.workbench.bench
+        if bench is not None:
+            self.follow_camera(bench.camera.exposure_us, bench.camera.gain_db)
+        self.follow_display()
+        super().showEvent(event)
 
     # -- showing frames --------------------------------------------------------------------------
 
@@ -308,6 +359,7 @@ class LiveViewPanel(Panel):
         frame = self.mailbox.take()
         if frame is not None:
             self.show_frame(frame)
+        self.follow_display()
         rate = self.mailbox.rate_hz()
         self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
         bench = self.workbench.bench
@@ -329,13 +381,13 @@ class LiveViewPanel(Panel):
         first = self.frame is None
         self.frame = frame
         self.frames_shown += 1
-        full_scale = (1 << frame.bit_depth) - 1
+        self.follow_camera(frame.exposure_us, frame.gain_db)
         saturated = saturation_dn(frame.bit_depth)
         self.view.setImage(
-            frame.data.T, autoRange=first, autoLevels=first, autoHistogramRange=first
+            frame.data.T, autoRange=first, autoLevels=False, autoHistogramRange=first
         )
-        if first:
-            self.view.setLevels(0, full_scale)
+        if self.auto_levels.isChecked() or first:
+            self.view.setLevels(*display_levels(frame.data, frame.bit_depth))
         self.saturated.setImage(
             saturation_mask(frame.data, saturated).T, lut=SATURATION_LUT, levels=(0, 1)
         )
@@ -411,7 +463,7 @@ class LiveViewPanel(Panel):
         self.show_saturation.setChecked(bool(state.get("saturation", True)))
 
     def populate(self) -> None:
-        self.pattern.setCurrentText("dots")
+        self.choose_pattern("dots")
         self.grab_one()
 
     def shutdown(self) -> None:

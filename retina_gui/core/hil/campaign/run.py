@@ -60,9 +60,29 @@ def bench_identity(bench: Bench, calibration: Calibration) -> dict[str, Any]:
     }
 
 
+def spec_refusal(recorded: Any, spec: CampaignSpec, out: Path) -> str | None:
+    """Why `spec` cannot go on with the campaign whose spec `out` records (None: it can). Frame
+    k is drawn from (seed, k) alone, so more frames extend a campaign; anything else, or fewer
+    frames, is another campaign."""
+    if not isinstance(recorded, dict):
+        return f"{out / MANIFEST} records no spec; choose a new output directory"
+    mine = spec.to_dict()
+    if {**recorded, "frames": None} != {**mine, "frames": None}:
+        return (
+            f"{out} holds a campaign with another spec; resume it with the same spec (more "
+            "frames extend it), or choose a new output directory"
+        )
+    if not isinstance(recorded.get("frames"), int) or spec.frames < recorded["frames"]:
+        return (
+            f"{out} holds a campaign of {recorded.get('frames')} frames; run it with at least "
+            f"as many (more extend it), or choose a new output directory"
+        )
+    return None
+
+
 def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> float | None:
-    """The exposure of a campaign being resumed (None: a new campaign); RetinaError when the
-    directory holds a campaign with another spec, bench or calibration."""
+    """The exposure of a campaign being resumed or extended (None: a new campaign); RetinaError
+    when the directory holds another campaign, or one of another bench or calibration."""
     path = out / MANIFEST
     if not path.exists():
         return None
@@ -73,15 +93,16 @@ def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> float | N
         raise RetinaError(
             f"{path} is not a campaign manifest; choose a new output directory"
         ) from None
-    for key, mine, what in (
-        ("spec", spec.to_dict(), "spec"),
-        ("bench", bench_info, "bench or calibration"),
-    ):
-        if manifest.get(key) != mine:
-            raise RetinaError(
-                f"{out} holds a campaign with another {what}; resume it with the same spec, bench "
-                "and calibration, or choose a new output directory"
-            )
+    refusal = spec_refusal(manifest.get("spec"), spec, out)
+    if refusal is not None:
+        raise RetinaError(refusal)
+    if manifest.get("bench") != bench_info:
+        raise RetinaError(
+            f"{out} holds a campaign with another bench or calibration; resume it with the same "
+            "bench and calibration, or choose a new output directory"
+        )
+    if manifest["spec"]["frames"] != spec.frames:  # extended: the manifest says so from now on
+        _write_manifest(out, spec, bench_info, exposure_us)
     return exposure_us
 
 
