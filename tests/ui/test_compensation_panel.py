@@ -67,7 +67,7 @@ def test_defocused_stars_are_compensated_too(panel, qtbot, calibration):
     assert panel.camera_view.marker_counts["matched stars"] == stats["matched"]
     panel.scene.setCurrentText("Moon")
     run(panel, qtbot)
-    assert panel.camera_view.marker_counts["matched stars"] == 0  # no stale markers
+    assert "matched stars" not in panel.camera_view.overlays  # no stale markers, no legend
 
 
 @pytest.mark.parametrize("phase_deg", [0.0, 60.0])
@@ -121,3 +121,29 @@ def test_session_keeps_the_scene(panel, qtbot, sim_bench):
     other.restore_session(state)
     assert other.scene.currentText() == "Moon" and other.phase.value() == 45.0
     assert other.n_stars.value() == 120 and other.parameters.currentIndex() == 1
+
+
+def test_no_result_outlives_the_state_it_was_measured_in(panel, qtbot, calibration, tmp_path):
+    panel.workbench.set_calibration("seed-1 calibration", calibration=calibration)
+    panel.scene.setCurrentText("Moon")
+    run(panel, qtbot)
+    assert "intended limb" in panel.camera_view.overlays
+    panel.scene.setCurrentText("star field")  # a setting changed: the Moon result is stale
+    assert panel.statistics.text().startswith("STALE: the scene settings changed")
+    panel.n_stars.setValue(80)
+    result = run(panel, qtbot)  # a new scene: no limb legend, no stale mark, a y-down heat map
+    assert set(panel.camera_view.overlays) == {"matched stars"}
+    legend = [label.text for _, label in panel.camera_view.legend.items]
+    assert legend == ["matched stars"]
+    assert not panel.statistics.text().startswith("STALE") and result.scene == "star field"
+    assert panel.heat.getPlotItem().getViewBox().yInverted()
+
+    panel.scene.setCurrentText("image file")  # a failing run: banner, and nothing old shown
+    panel.image_path.setText(str(tmp_path / "missing.png"))
+    panel.run_button.click()
+    qtbot.waitUntil(lambda: panel.banner.text != "", timeout=30000)
+    assert panel.result is None and panel.camera_view.image.image is None
+    assert panel.camera_view.overlays == {} and "last run failed" in panel.statistics.text()
+    panel.scene.setCurrentText("star field")  # the next good run clears the old message
+    run(panel, qtbot)
+    assert panel.banner.text == ""

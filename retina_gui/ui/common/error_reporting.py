@@ -83,6 +83,11 @@ class ErrorBanner(QWidget):
     def show_error(self, error: BaseException) -> None:
         self.show_message(user_message(error))
 
+    def clear(self) -> None:
+        """Hide the message: what it said no longer holds (a new run started)."""
+        self.label.clear()
+        self.hide()
+
     @property
     def text(self) -> str:
         return "" if self.isHidden() else self.label.text()

@@ -83,10 +83,17 @@ class FrameView(pg.PlotWidget):
         self.image.setRect(0, 0, width / thumb.scale, height / thumb.scale)
 
     def clear_overlays(self) -> None:
-        """Empty every overlay (their legend entries stay)."""
-        for name, item in self.overlays.items():
-            item.setData([], [])
-            self.marker_counts[name] = 0
+        """Remove every overlay with its legend entry (markers of an earlier result)."""
+        for item in self.overlays.values():
+            self.removeItem(item)  # the plot item takes it out of the legend too
+        self.overlays.clear()
+        self.marker_counts.clear()
+
+    def clear_frame(self) -> None:
+        """No frame and no overlay: nothing to show for the current state (PlotWidget's own
+        `clear` empties the plot item, the image item with it)."""
+        self.image.clear()
+        self.clear_overlays()
 
     def overlay(self, name: str, xy_px: NDArray, colour, symbol: str = "o", size: float = 9.0):
         """Markers at frame pixels `xy_px` under legend `name` (replaces the previous ones).

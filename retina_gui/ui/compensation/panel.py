@@ -63,6 +63,7 @@ MODES = {"sub-pixel (three-pixel split)": "subpixel", "pixelic (nearest pixel)":
 STAR_MARGIN_PX = 20.0  # stars stay this far inside the screen region the camera sees
 EXTENDED_TARGET_LEVEL = 0.6  # exposure of extended scenes: the 99.9th percentile at 60 %
 HEAT_CELL_PX = 128
+STALE = "STALE:"  # the start of a result's text once what it was measured on changed
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,13 @@ class CompensationPanel(Panel):
 
         workbench.calibration_changed.connect(lambda *_: self.show_calibration())
         workbench.bench_changed.connect(lambda _bench: self.show_calibration())
+        workbench.calibration_changed.connect(lambda *_: self.mark_stale("the calibration"))
+        workbench.bench_changed.connect(lambda _bench: self.mark_stale("the bench"))
+        for widget in self.session_widgets().values():
+            signal = getattr(widget, "valueChanged", None) or getattr(widget, "textChanged", None)
+            if isinstance(widget, QComboBox):
+                signal = widget.currentTextChanged
+            signal.connect(lambda *_: self.mark_stale("the scene settings"))
         self.show_calibration()
 
     # -- inputs ------------------------------------------------------------------------------------
@@ -264,6 +272,8 @@ class CompensationPanel(Panel):
             )
 
         self.run_button.setEnabled(False)
+        self.banner.clear()  # an earlier run's error no longer holds
+        self.statistics.setText(f"showing the {scene} on the bench…")
         self.tasks.submit(
             f"compensation preview ({scene})", one_blas_thread(work), self.show_result, self.failed
         )
@@ -327,7 +337,25 @@ class CompensationPanel(Panel):
 
     def failed(self, error: Exception) -> None:
         self.show_calibration()
+        self.clear_result("the last run failed (see the message above): nothing to show")
         self.tasks.failed.emit("compensation preview", str(error))
+
+    def clear_result(self, text: str) -> None:
+        """No images, markers or statistics of a run that does not describe the bench now."""
+        self.result, self.last_statistics = None, {}
+        for view in (self.intended_view, self.display_view, self.camera_view):
+            view.clear_frame()
+        self.heat.getPlotItem().clear()
+        self.heat_bar.setVisible(False)
+        self.statistics.setText(text)
+
+    def mark_stale(self, what: str) -> None:
+        """The shown result was measured before `what` changed: say so, keep it for reference."""
+        if self.result is not None and not self.statistics.text().startswith(STALE):
+            self.statistics.setText(
+                f"{STALE} {what} changed since this run; press Show on the bench again.\n"
+                + self.statistics.text()
+            )
 
     def show_result(self, result: PreviewResult) -> None:
         self.result = result
@@ -338,6 +366,8 @@ class CompensationPanel(Panel):
             view.clear_overlays()  # markers of an earlier scene
         errors = result.errors
         self.heat.getPlotItem().clear()
+        self.heat.setLabel("bottom", "")
+        self.heat_bar.setVisible(False)
         if isinstance(errors, StarErrors):
             self.show_star_errors(result, errors)
         elif isinstance(errors, LimbErrors):
@@ -366,6 +396,7 @@ class CompensationPanel(Panel):
         )
         top = float(np.nanmax(heat)) if np.isfinite(heat).any() else 1.0
         self.heat.setTitle("mean centroid error per cell (arcsec)")
+        self.heat.getPlotItem().invertY(True)  # camera pixels, y down (a limb plot turned it)
         self.heat.addItem(self.heat_image)
         self.heat_image.setImage(np.nan_to_num(heat, nan=0.0))
         self.heat_image.setRect(0, 0, heat.shape[1] * HEAT_CELL_PX, heat.shape[0] * HEAT_CELL_PX)
