@@ -52,10 +52,34 @@ def test_moving_a_stage_updates_its_difference(panel, qtbot):
     relay.move_to(target + 1.5)  # moved behind the panel's back: the poll must notice
     relay.wait()
     qtbot.waitUntil(lambda: cell(panel, "relay", 4) == "+1.50", timeout=5000)
-    assert "magnification error of the stages as they stand: -2." in panel.prediction.text()
+    prediction = panel.prediction.text()
+    assert (
+        "magnification error of the stages as they stand, against this design's targets: -2."
+        in (prediction)
+    )
+    assert "up to 1.5 mm from the targets" in prediction  # a distance to the design, said so
     panel.move_to_target("relay")
     qtbot.waitUntil(lambda: abs(float(cell(panel, "relay", 4))) < 0.01, timeout=5000)
     assert relay.position_mm == pytest.approx(target)
+
+
+def test_a_measurement_is_marked_stale_once_a_stage_moves(panel, qtbot):
+    qtbot.waitUntil(lambda: len(panel.positions) == 4, timeout=5000)
+    measure(panel, qtbot)
+    assert not panel.detail.text().startswith("STALE")
+    styles = {key: label.styleSheet() for key, label in panel.values.items()}
+    relay = panel.workbench.bench.stages["relay"]
+    relay.move_to(relay.position_mm + 0.02)  # within the tolerance: still the same bench
+    relay.wait()
+    qtbot.wait(1200)
+    assert not panel.detail.text().startswith("STALE")
+    relay.move_to(relay.position_mm + 2.0)
+    relay.wait()
+    qtbot.waitUntil(lambda: panel.detail.text().startswith("STALE"), timeout=5000)
+    assert "the relay stage moved by +2.02 mm since this measurement" in panel.detail.text()
+    assert all(label.styleSheet() != styles[key] for key, label in panel.values.items())
+    measure(panel, qtbot)  # measured again where the stage is now: current
+    assert not panel.detail.text().startswith("STALE")
 
 
 def test_measured_magnification_error_has_the_sign_and_size_of_a_known_offset(panel, qtbot):

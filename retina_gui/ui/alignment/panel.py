@@ -52,6 +52,8 @@ from retina_gui.ui.workbench import Workbench
 AIDS = ("dot grid", "centre cross", "grid", "edge markers")
 POLL_MS = 500
 STAGE_TOLERANCE_MM = 0.05
+FAR_FROM_TARGETS_MM = 1.0  # beyond this the paraxial prediction is a distance, not an error
+STALE = "STALE:"
 AUTO_EXPOSURE_PERCENTILE = 99.99  # the dots light about 0.1 % of the frame
 CONTINUOUS_MS = 1000
 GOOD = "background:#c8f0c8; color:#0a4d0a; padding:6px; border-radius:4px"
@@ -81,6 +83,7 @@ class AlignmentPanel(Panel):
         self.tolerances = AlignmentTolerances()
         self.positions: dict[str, float] = {}
         self.measurement: AlignmentMeasurement | None = None
+        self.measured_at: dict[str, float] = {}  # the stage positions the measurement was made at
 
         self.origin = spin_box(0.0, -5000, 5000, " mm", 2)
         self.table = QTableWidget(0, len(COLUMNS))
@@ -161,6 +164,7 @@ class AlignmentPanel(Panel):
         self.aid.currentTextChanged.connect(self.show_aid)
         self.origin.valueChanged.connect(lambda _value: self.show_table())
         workbench.design_changed.connect(lambda _design: self.show_table())
+        workbench.design_changed.connect(lambda _design: self.mark_stale("the design changed"))
         workbench.bench_changed.connect(lambda _bench: self.attach_bench())
         self._show_values(None)
         self.attach_bench()
@@ -214,6 +218,18 @@ class AlignmentPanel(Panel):
         if positions != self.positions:
             self.positions = positions
             self.show_table()
+            self.check_measurement_still_holds()
+
+    def check_measurement_still_holds(self) -> None:
+        """A measurement describes the stages where they stood: once one has moved, it is stale."""
+        moved = {
+            name: self.positions[name] - then
+            for name, then in self.measured_at.items()
+            if name in self.positions and abs(self.positions[name] - then) > STAGE_TOLERANCE_MM
+        }
+        if moved:
+            name, delta = max(moved.items(), key=lambda item: abs(item[1]))
+            self.mark_stale(f"the {name} stage moved by {delta:+.2f} mm")
 
     def show_table(self) -> None:
         bench = self.workbench.bench
@@ -254,9 +270,18 @@ class AlignmentPanel(Panel):
         predicted = predicted_magnification_error_pct(
             self.positions, targets, float(report.collimator.focal_mm), relay
         )
-        self.prediction.setText(
-            f"paraxial magnification error of the stages as they stand: {predicted:+.2f} %"
+        text = (
+            f"paraxial magnification error of the stages as they stand, against this design's "
+            f"targets: {predicted:+.2f} %"
         )
+        worst = max(abs(d) for d in self.differences_mm().values())
+        if worst > FAR_FROM_TARGETS_MM:
+            text += (
+                f". The stages are up to {worst:.1f} mm from the targets: this figure says how "
+                "far they are from the design, not how the bench images; set every stage to its "
+                "target, then compare it with the measured magnification error below"
+            )
+        self.prediction.setText(text)
 
     def move_to_target(self, name: str) -> None:
         targets = self.targets_mm()
@@ -371,10 +396,12 @@ class AlignmentPanel(Panel):
                 else:
                     progress(0.3, "grabbing")
                     image = camera.grab()
+                positions = read_positions(bench)  # where the stages stood for this frame
             progress(0.6, "fitting")
-            return measure_alignment(
+            result = measure_alignment(
                 image.data, grid, screen, camera.intrinsics, saturation_dn(image.bit_depth)
             )
+            return result, positions
 
         self.tasks.submit(
             "alignment measurement", run, self.show_measurement, self.measurement_failed, "measure"
@@ -399,10 +426,22 @@ class AlignmentPanel(Panel):
         if "alignment measurement" not in self.tasks.active_names():
             self.measure()
 
-    def show_measurement(self, result: AlignmentMeasurement) -> None:
+    def show_measurement(self, measured: tuple[AlignmentMeasurement, dict[str, float]]) -> None:
+        result, self.measured_at = measured
         self.measurement = result
         self._show_values(result)
         self.log("alignment_measured", **result.as_dict())
+        self.check_measurement_still_holds()
+
+    def mark_stale(self, why: str) -> None:
+        """Grey the measured values and say why they no longer describe the bench."""
+        if self.measurement is None or self.detail.text().startswith(STALE):
+            return
+        for label in self.values.values():
+            label.setStyleSheet(IDLE)
+        self.detail.setText(
+            f"{STALE} {why} since this measurement; press Measure again.\n{self.detail.text()}"
+        )
 
     def _show_values(self, result: AlignmentMeasurement | None) -> None:
         t = self.tolerances
