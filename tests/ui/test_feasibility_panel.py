@@ -39,15 +39,22 @@ def test_a_shorter_rail_turns_designs_red(panel, qtbot):
     assert f"rail length {100 * after['length'] / 3600:.0f}%" in panel.legend.text()
 
 
-def test_hover_reads_out_and_click_picks(panel, qtbot):
+def test_hover_reads_out_a_click_chooses_and_use_picks(panel, qtbot):
     panel.show_readout(30.0, 200.0)
     assert panel.readout.text() == "f_r = 30.0 mm, f_c = 200.0 mm: gap screen-relay"
-    with qtbot.waitSignal(panel.workbench.focal_lengths_picked) as blocker:
-        panel.pick(82.8, 86.8)
-    assert blocker.args == [82.8, 86.8]
-    assert panel.pick_label.text() == "picked f_r = 82.8 mm, f_c = 86.8 mm (feasible)"
+    picked = []
+    panel.workbench.focal_lengths_picked.connect(lambda *args: picked.append(args))
+    assert not panel.use_button.isEnabled()
+    assert panel.choose(82.8, 86.8)  # a click: marked on the map, the lenses untouched
+    assert picked == [] and panel.use_button.isEnabled()
+    assert panel.pick_label.text() == "chosen f_r = 82.8 mm, f_c = 86.8 mm (feasible)"
+    panel.use_button.click()  # the explicit action
+    assert picked == [(82.8, 86.8)]
+    assert panel.pick_label.text() == (
+        "in the lens configuration: f_r = 82.8 mm, f_c = 86.8 mm (feasible)"
+    )
     panel.pick(1000.0, 1000.0)  # outside the map: nothing happens
-    assert panel.picked == (82.8, 86.8)
+    assert panel.picked == (82.8, 86.8) and len(picked) == 1
 
 
 def test_an_empty_range_is_reported_not_raised(panel):

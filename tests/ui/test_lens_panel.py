@@ -102,7 +102,7 @@ def test_bench_design_targets_agree_with_the_bench_profile(qtbot, sim_bench):
 
 
 def test_a_design_file_fills_the_lists_and_is_ray_traced(panel, qtbot):
-    panel.design_file.setCurrentText("retina-final")
+    panel.select_design_file("retina-final")
     traced = load_design(DESIGN_DIR / "retina-final.toml")
     parts = [panel.relay_table.item(r, 0).text() for r in range(panel.relay_table.rowCount())]
     assert tuple(parts) == traced.relay.parts
@@ -176,7 +176,7 @@ def test_a_single_lens_bench_starts_without_a_relay(qtbot):
 
 def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
     panel.focus_rings = panel.spot_rings = 1  # the fewest pupil rings the tracer takes
-    panel.design_file.setCurrentText("retina-final")
+    panel.select_design_file("retina-final")
     qtbot.waitUntil(
         lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
     )
@@ -267,7 +267,7 @@ def test_a_vendor_lens_file_joins_the_catalogue_and_the_session(panel, qtbot, tm
 
 def test_best_focus_shows_its_progress_and_cancels(panel, qtbot):
     panel.focus_rings = panel.spot_rings = 2
-    panel.design_file.setCurrentText("retina-final")
+    panel.select_design_file("retina-final")
     qtbot.waitUntil(
         lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
     )

@@ -187,3 +187,29 @@ def test_first_start_takes_most_of_the_screen(qtbot, tmp_path):
     assert window.width() == int(available.width() * 0.85)
     assert window.height() == int(available.height() * 0.85)
     window.shutdown()
+
+
+def test_a_design_taken_from_the_map_can_be_undone_and_the_design_file_reloaded(qtbot, sim_bench):
+    window = MainWindow(bench=sim_bench)
+    qtbot.addWidget(window)
+    feasibility, lenses = window.panels["feasibility"], window.panels["lenses"]
+    qtbot.waitUntil(lambda: feasibility.map is not None, timeout=20000)
+    qtbot.waitUntil(lambda: lenses.catalog is not None, timeout=20000)
+    lenses.select_design_file("retina-final")
+    loaded = lenses.design
+    assert float(lenses.report.relay.focal_mm) == pytest.approx(111.94, abs=0.01)
+    assert feasibility.choose(70.0, 60.0)  # a click on the map changes nothing
+    assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
+    feasibility.use_chosen()
+    assert float(lenses.report.relay.focal_mm) == pytest.approx(70.0)
+    assert lenses.design_file.currentText() == "—"  # the lists no longer show the file
+    assert lenses.undo_button.isEnabled()
+    lenses.undo_button.click()
+    assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
+    lenses.undo_button.click()  # and further back: the bench's own design, before the file
+    assert float(lenses.report.relay.focal_mm) == pytest.approx(82.8)
+    assert lenses.design_file.currentText() == "—" and not lenses.undo_button.isEnabled()
+    feasibility.use_chosen()
+    lenses.design_file.textActivated.emit("retina-final")  # chosen again in the box: reloaded
+    assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
+    window.shutdown()

@@ -1,7 +1,8 @@
 """Feasibility panel: the class map of (f_r, f_c) in the paper's colours (section 4.2).
 
 Inputs change -> a debounced recomputation in a worker (a newer request supersedes an older one);
-hovering reads out (f_r, f_c) and the class; a click picks the design for the lens configuration.
+hovering reads out (f_r, f_c) and the class; a click chooses a design on the map, a double click
+(or Use in lens configuration) takes it to the lens configuration.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from PySide6.QtWidgets import (
     QGroupBox,
     QHBoxLayout,
     QLabel,
+    QPushButton,
     QSpinBox,
     QVBoxLayout,
     QWidget,
@@ -138,16 +140,28 @@ class FeasibilityPanel(Panel):
             size=14, symbol="+", pen=pg.mkPen((0, 160, 0), width=3), brush=None
         )
         self.plot.addItem(self.marker)
-        self.readout = QLabel("hover over the map to read (f_r, f_c); click to pick a design")
+        self.readout = QLabel(
+            "hover over the map to read (f_r, f_c); click to choose a design, double-click (or "
+            "Use in lens configuration) to take it to the lens configuration"
+        )
+        self.readout.setWordWrap(True)
         self.legend = QLabel()
         self.legend.setTextFormat(Qt.TextFormat.RichText)
-        self.pick_label = QLabel("no design picked")
+        self.pick_label = QLabel("no design chosen")
+        self.use_button = QPushButton("Use in lens configuration")
+        self.use_button.setToolTip("replace the lens configuration's lenses (Undo there restores)")
+        self.use_button.setEnabled(False)
+        self.use_button.clicked.connect(self.use_chosen)
+        self.chosen: tuple[float, float] | None = None  # clicked, not yet used
 
         right = QVBoxLayout()
         right.addWidget(self.plot, 1)
         right.addWidget(self.legend)
         right.addWidget(self.readout)
-        right.addWidget(self.pick_label)
+        pick_row = QHBoxLayout()
+        pick_row.addWidget(self.pick_label, 1)
+        pick_row.addWidget(self.use_button)
+        right.addLayout(pick_row)
         row = QHBoxLayout()
         row.addWidget(inputs_box)
         row.addLayout(right, 1)
@@ -270,18 +284,36 @@ class FeasibilityPanel(Panel):
         if event.button() != Qt.MouseButton.LeftButton:
             return
         point = self._view_point(event.scenePos())
-        self.pick(point.x(), point.y())
+        if self.choose(point.x(), point.y()) and event.double():
+            self.use_chosen()
 
-    def pick(self, relay_focal_mm: float, collimator_focal_mm: float) -> None:
-        """Choose (f_r, f_c) as the design; the lens configuration follows."""
+    def choose(self, relay_focal_mm: float, collimator_focal_mm: float) -> bool:
+        """Mark (f_r, f_c) on the map as the candidate; nothing else changes yet."""
         design_class = self.class_at(relay_focal_mm, collimator_focal_mm)
         if design_class is None:
-            return
-        self.picked = (relay_focal_mm, collimator_focal_mm)
+            return False
+        self.chosen = (relay_focal_mm, collimator_focal_mm)
         self.marker.setData([relay_focal_mm], [collimator_focal_mm])
         self.pick_label.setText(
-            f"picked f_r = {relay_focal_mm:.1f} mm, f_c = {collimator_focal_mm:.1f} mm "
+            f"chosen f_r = {relay_focal_mm:.1f} mm, f_c = {collimator_focal_mm:.1f} mm "
             f"({CLASS_TEXT[design_class]})"
+        )
+        self.use_button.setEnabled(True)
+        return True
+
+    def use_chosen(self) -> None:
+        if self.chosen is not None:
+            self.pick(*self.chosen)
+
+    def pick(self, relay_focal_mm: float, collimator_focal_mm: float) -> None:
+        """Take (f_r, f_c) to the lens configuration (which keeps an undo of what it had)."""
+        if not self.choose(relay_focal_mm, collimator_focal_mm):
+            return
+        design_class = self.class_at(relay_focal_mm, collimator_focal_mm)
+        self.picked = (relay_focal_mm, collimator_focal_mm)
+        self.pick_label.setText(
+            f"in the lens configuration: f_r = {relay_focal_mm:.1f} mm, f_c = "
+            f"{collimator_focal_mm:.1f} mm ({CLASS_TEXT[design_class]})"
         )
         self.workbench.record(
             "design_picked",

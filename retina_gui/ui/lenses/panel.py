@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QSignalBlocker, Qt
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QComboBox,
@@ -78,6 +78,7 @@ ENVELOPE_DIAGONAL_MM = np.linspace(4.0, 20.0, 81)
 CAMERA_PLACEMENTS = {"least vignetting": ("vignetting", "sum"), "best focus": ("best", "worst")}
 PRESCRIPTION_TIP = "from the catalogue prescription (587.6 nm); clear the part for a thin lens"
 GAP_TOLERANCE_MM = 1e-3  # the lens tables show gaps to 6 significant digits
+UNDO_DEPTH = 20  # replacements of the lens lists that Undo can take back
 
 
 def same_groups(kept: FacilityDesign, traced: FacilityDesign) -> bool:
@@ -194,6 +195,9 @@ class LensPanel(Panel):
         self.lens_files: list[str] = []
         self.screen_height_mm = SCREEN_HEIGHT_MM
         self.kept_design: FacilityDesign | None = None  # the design file or search result shown
+        # what the lens lists held before each replacement (a design file, a picked design)
+        self.undo_stack: list[tuple[FacilityConfig, str, FacilityDesign | None]] = []
+        self.loaded_file = NO_DESIGN  # the bundled design file the lens lists show
         self.search_dialog: DesignSearchDialog | None = None
         self._updating = False
 
@@ -240,6 +244,10 @@ class LensPanel(Panel):
         self.search_button = QPushButton("Design search…")
         self.search_button.clicked.connect(self.open_design_search)
         design_row.addWidget(self.search_button)
+        self.undo_button = QPushButton("Undo")
+        self.undo_button.setEnabled(False)
+        self.undo_button.clicked.connect(self.undo)
+        design_row.addWidget(self.undo_button)
         systems_layout.addLayout(design_row)
 
         self.camera_preset = QComboBox()
@@ -337,7 +345,7 @@ class LensPanel(Panel):
         for table in (self.relay_table, self.collimator_table):
             table.itemChanged.connect(lambda item, t=table: self._on_lens_edited(t, item))
         self.camera_preset.currentTextChanged.connect(self._on_preset)
-        self.design_file.currentTextChanged.connect(self.load_design_file)
+        self.design_file.textActivated.connect(self.load_design_file)  # choosing it again reloads
         self.camera_placement.currentTextChanged.connect(self._on_placement)
         for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
             box.valueChanged.connect(self._on_camera_edited)
@@ -362,6 +370,7 @@ class LensPanel(Panel):
     def load_bench_design(self) -> None:
         """Start from the bench's declared optics, or the paper's final design without a bench."""
         bench = self.workbench.bench
+        self.show_design_file(NO_DESIGN)
         if bench is not None:
             design = bench_config(bench)
             self.screen_height_mm = design.screen_height_mm
@@ -376,8 +385,38 @@ class LensPanel(Panel):
             )
         )
 
+    def remember(self, replaced_by: str) -> None:
+        """Keep what the lens lists hold before `replaced_by` replaces it (Undo brings it back);
+        the design file box no longer names a file the lists do not show."""
+        if self.design is not None:
+            self.undo_stack = [
+                *self.undo_stack[-UNDO_DEPTH + 1 :],
+                (self.design, self.loaded_file, self.kept_design),
+            ]
+            self.undo_button.setEnabled(True)
+            self.undo_button.setToolTip(f"back to the lenses before {replaced_by}")
+        self.show_design_file(NO_DESIGN)
+
+    def show_design_file(self, name: str) -> None:
+        """The design file box names what the lens lists show."""
+        self.loaded_file = name
+        with QSignalBlocker(self.design_file):
+            self.design_file.setCurrentText(name)
+
+    def undo(self) -> None:
+        """The lens lists as they were before the last replacement."""
+        if not self.undo_stack:
+            return
+        config, name, kept = self.undo_stack.pop()
+        self.undo_button.setEnabled(bool(self.undo_stack))
+        self.kept_design = kept
+        self.show_design_file(name)
+        self.set_design(config)
+
     def set_focal_lengths(self, relay_focal_mm: float, collimator_focal_mm: float) -> None:
         """A design picked on the feasibility map: single lenses of those focal lengths."""
+        self.remember("the design picked on the feasibility map")
+        self.kept_design = None
         current = self.design
         radius_r = current.relay.radius_mm if current and current.has_relay else INCH_MM
         radius_c = current.collimator.radius_mm if current else INCH_MM
@@ -482,8 +521,15 @@ class LensPanel(Panel):
             design = load_design(DESIGN_DIR / f"{name}.toml")
         except (ValueError, OSError) as error:
             self.banner.show_error(error)
+            self.show_design_file(self.loaded_file)  # the lists still show it
             return
-        self.use_design(design)
+        self.use_design(design, name)
+
+    def select_design_file(self, name: str) -> None:
+        """Load a bundled design as choosing it in the design file box does."""
+        with QSignalBlocker(self.design_file):
+            self.design_file.setCurrentText(name)
+        self.load_design_file(name)
 
     def choose_design_file(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open design file", "", "Design files (*.toml)")
@@ -499,13 +545,18 @@ class LensPanel(Panel):
             return
         self._on_design_chosen(design)
 
-    def use_design(self, design: FacilityDesign) -> None:
-        """Fill both systems from `design` and keep it (its notes seed the focus fit)."""
+    def use_design(self, design: FacilityDesign, file_name: str = NO_DESIGN) -> None:
+        """Fill both systems from `design` and keep it (its notes seed the focus fit); the design
+        file box names `file_name`, the bundled design shown (none for another file or a search
+        result)."""
         try:
             config = config_from_design(design, self.camera(), self.catalog)
         except (ValueError, OSError) as error:
             self.banner.show_error(error)
+            self.show_design_file(self.loaded_file)  # the lists still show it
             return
+        self.remember(f"design {design.name!r}")
+        self.show_design_file(file_name)
         self.kept_design = design
         self._updating = True
         self.relay_table.set_system(config.relay)
@@ -527,10 +578,7 @@ class LensPanel(Panel):
         self.search_dialog.raise_()
 
     def _on_design_chosen(self, design: FacilityDesign) -> None:
-        self.design_file.blockSignals(True)
-        self.design_file.setCurrentText(NO_DESIGN)  # the tables no longer show a design file
-        self.design_file.blockSignals(False)
-        self.use_design(design)
+        self.use_design(design)  # a search result or a file from elsewhere: no bundled name
 
     def add_catalog_lens(self, table: LensTable) -> None:
         part = self.catalog_parts.currentText().strip()
@@ -547,6 +595,8 @@ class LensPanel(Panel):
     def _on_lens_edited(self, table: LensTable, item: QTableWidgetItem | None) -> None:
         if item is not None and item.column() == 0:
             table.refresh_part(item.row(), self.catalog_lens)
+        if not self._updating:  # edited by hand: the lists are no longer the design file
+            self.show_design_file(NO_DESIGN)
         self.recompute()
 
     def recompute(self) -> None:
@@ -685,7 +735,7 @@ class LensPanel(Panel):
 
     def populate(self) -> None:
         self.camera_placement.setCurrentText("best focus")
-        self.design_file.setCurrentText("retina-final")
+        self.select_design_file("retina-final")
 
     def shutdown(self) -> None:
         if self.search_dialog is not None:
