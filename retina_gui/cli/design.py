@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 from retina_gui.cli import add_json_flag
 from retina_gui.core.design.analysis import (
@@ -127,18 +129,17 @@ def run_spot(args: argparse.Namespace) -> dict:
     return _stack_spot(args) if args.lens else _facility_spot(args)
 
 
-def search_progress(start: float, step: float = 0.05):
-    """A design-search progress callback writing a line to stderr every `step` of the work."""
-    reported = [-1.0]
+def search_progress(start: float, step: float = 0.05, every_s: float = 30.0):
+    """A design-search progress callback writing a line to stderr every `step` of the estimated
+    work, and at least every `every_s` seconds while it runs (a refinement takes minutes)."""
+    reported = {"fraction": -1.0, "time": start}
 
-    def report(done: int, total: int) -> None:
-        fraction = done / max(total, 1)
-        if fraction - reported[0] >= step or done == total:
-            reported[0] = fraction
-            elapsed = time.perf_counter() - start
+    def report(fraction: float, message: str) -> None:
+        now = time.perf_counter()
+        if fraction - reported["fraction"] >= step or now - reported["time"] >= every_s:
+            reported.update(fraction=fraction, time=now)
             print(
-                f"design-search: {done}/{total} work items ({100 * fraction:.0f} %), "
-                f"{elapsed:.0f} s",
+                f"design-search: {100 * fraction:.0f} % ({message}), {now - start:.0f} s",
                 file=sys.stderr,
                 flush=True,
             )
@@ -159,17 +160,29 @@ def run_search(args: argparse.Namespace) -> dict:
         max_nfev=args.max_nfev,
         prefer_within=args.prefer_within,
     )
-    start = time.perf_counter()
-    result = design_search(
-        space,
-        load_catalog(args.lens_file or ()),
-        progress=search_progress(start),
-        cancel=threading.Event(),
-        scheduler=args.scheduler,
-    )
+    start, cancel = time.perf_counter(), threading.Event()
+    previous = signal.signal(signal.SIGINT, lambda *_: cancel.set())  # Ctrl-C keeps the ranking
+    try:
+        result = design_search(
+            space,
+            load_catalog(args.lens_file or ()),
+            progress=search_progress(start),
+            cancel=cancel,
+            scheduler=args.scheduler,
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
     runtime = time.perf_counter() - start
-    design = result.design(args.name, f"found by retina design-search over {', '.join(parts)}")
+    name = args.name or Path(args.out).stem
+    design = result.design(name, f"found by retina design-search over {', '.join(parts)}")
     design.notes["runtime_s"] = round(runtime, 1)
+    if not result.complete:
+        design.notes["cancelled"] = True
+        print(
+            "design-search: cancelled; the best candidate ranked so far is saved (refine it by "
+            "running the search again to the end)",
+            file=sys.stderr,
+        )
     save_design(design, args.out)
     best = result.best
     return {
@@ -243,7 +256,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(default 0.1; 0: the smallest worst spot)",
     )
     search.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://host:port)")
-    search.add_argument("--name", default="retina-final")
+    search.add_argument("--name", help="the design's name (default: the --out file's stem)")
     search.add_argument("--lens-file", action="append", metavar="FILE")
     search.add_argument("--out", required=True, metavar="FILE.toml")
     add_json_flag(search)

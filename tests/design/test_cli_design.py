@@ -5,7 +5,7 @@ import json
 import pytest
 
 from retina_gui.cli import main
-from retina_gui.core.design.facility import DESIGN_DIR
+from retina_gui.core.design.facility import DESIGN_DIR, load_design
 
 
 def run_json(capsys, argv):
@@ -97,7 +97,9 @@ def test_design_search_command(capsys, tmp_path):
     captured = capsys.readouterr()
     out = json.loads(captured.out)
     assert out_file.read_text().startswith("format_version = 1")
+    assert load_design(out_file).name == "found"  # named after its file, not "retina-final"
     assert out["worst_rms_um"] > 0 and out["relay"]
     lines = captured.err.splitlines()
-    total = out["evaluated"]
-    assert lines[-1].startswith(f"design-search: {total}/{total} work items (100 %)")
+    assert lines[-1].startswith("design-search: 100 % (pairing 9/9")
+    notes = load_design(out_file).notes
+    assert out["evaluated"] == notes["groups_screened"] + notes["pairs_traced"] == 6 + 9

@@ -1,6 +1,7 @@
 """The design search on a tiny catalogue subset (kept small to stay fast)."""
 
 import threading
+import time
 from dataclasses import replace
 
 import pytest
@@ -19,6 +20,7 @@ from retina_gui.core.design.facility import (
 from retina_gui.core.design.search import (
     RIM_CLEARANCE_MM,
     SearchSpace,
+    WorkEstimate,
     design_search,
     group_options,
     spot_costs,
@@ -48,8 +50,11 @@ def test_group_options_counts():
 
 def test_tiny_search_improves_on_what_it_traced():
     calls = []
-    result = design_search(TINY, progress=lambda done, total: calls.append((done, total)))
-    assert calls and calls[-1][0] == calls[-1][1]
+    result = design_search(TINY, progress=lambda fraction, text: calls.append((fraction, text)))
+    fractions = [fraction for fraction, _ in calls]
+    assert fractions[-1] == pytest.approx(1.0) and result.complete
+    assert calls[-1][1].startswith("refinement 1/1")
+    assert any("left" in text for _, text in calls)  # an ETA once every stage has a rate
     assert result.best.feasible and len(result.best.relay.parts) == 2
     refined = [c.worst_rms_um for c in result.ranked if c.screen_shifts_mm]
     assert result.best.worst_rms_um <= min(refined) * (1 + TINY.prefer_within)
@@ -61,8 +66,46 @@ def test_tiny_search_improves_on_what_it_traced():
 def test_search_cancel():
     cancel = threading.Event()
     cancel.set()
-    with pytest.raises(OperationCancelledError):
+    with pytest.raises(OperationCancelledError, match="while screening"):
         design_search(TINY, cancel=cancel)
+
+
+def test_a_cancelled_refinement_stops_within_a_trace_and_keeps_the_ranked_pairs():
+    space = replace(TINY, refine=2, max_nfev=40)
+    cancel, cancelled_at = threading.Event(), []
+
+    def cancel_now() -> None:
+        cancelled_at.append(time.monotonic())
+        cancel.set()
+
+    def progress(fraction: float, text: str) -> None:
+        if text.startswith("pairing 4/4"):  # every pair traced: cancel once refining
+            threading.Timer(0.5, cancel_now).start()
+
+    result = design_search(space, progress=progress, cancel=cancel)
+    assert cancelled_at and time.monotonic() - cancelled_at[0] < 1.0
+    assert not result.complete and result.evaluated == 20 + 4  # screened, paired, none refined
+    assert result.ranked and all(not c.screen_shifts_mm for c in result.ranked)  # pairs only
+    assert result.best in result.ranked
+
+
+def test_the_work_estimate_weighs_the_stages_by_their_measured_time():
+    now = [0.0]
+    estimate = WorkEstimate({"a": 10, "b": 2}, {"a": 1.0, "b": 50.0}, clock=lambda: now[0])
+    assert estimate.fraction() == 0.0 and estimate.remaining_s() is None
+    estimate.start("a", 10)
+    for _ in range(10):
+        now[0] += 0.1
+        estimate.finished("a")
+    # by prior weight the 10 cheap items are 10 of 110: the bar is not at 10/12 = 83 %
+    assert estimate.fraction() == pytest.approx(10 / 110)
+    assert estimate.remaining_s() == pytest.approx(2 * 50 * 0.1)  # b costed from a's rate
+    estimate.start("b", 2)
+    now[0] += 20.0
+    estimate.finished("b")  # b is measured slower than its prior: the estimate follows
+    assert estimate.remaining_s() == pytest.approx(20.0)
+    assert estimate.fraction() == pytest.approx((1.0 + 20.0) / (1.0 + 40.0))
+    assert estimate.message("b") == "b 1/2, about 20 s left"
 
 
 def test_search_rejects_unknown_parts_and_bad_counts():

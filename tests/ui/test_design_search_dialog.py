@@ -4,6 +4,8 @@ One tiny search (two parts, two-lens groups, 25 work items) runs once for the mo
 that need a result read it from that dialog.
 """
 
+import time
+
 import pytest
 from PySide6.QtCore import QEventLoop, Qt, QTimer
 
@@ -82,7 +84,12 @@ def test_a_tiny_search_ranks_its_candidates_with_the_best_selected(searched):
     assert "<b>25</b> work items: 20 groups screened + 4 pairs (at most) + 1 refinements" in (
         estimate
     )
-    assert reports[-1] == (1.0, "25/25 work items")
+    assert reports[-1][0] == 1.0 and reports[-1][1].startswith("refinement 1/1")
+    fractions = [fraction for fraction, _ in reports]
+    assert fractions == sorted(fractions)  # the bar never goes back
+    # by time, not by items: the screening (20 of 25 items) is a small part of the work
+    screened = next(f for f, text in reports if text.startswith("screening 20/20"))
+    assert screened < 0.5
     assert dialog.progress.bar.value() == 100
     assert dialog.table.rowCount() == len(result.ranked) == 5
     row = dialog.table.selectionModel().selectedRows()[0].row()
@@ -173,7 +180,9 @@ def test_cancel_at_the_first_progress_report_ends_without_a_result(dialog, qtbot
     qtbot.waitUntil(lambda: bool(outcomes), timeout=20000)
     assert outcomes == ["cancelled"]
     assert dialog.result is None and dialog.table.rowCount() == 0
-    assert dialog.message.text() == "The design search was cancelled; no result."
+    assert dialog.message.text() == (
+        "The design search was cancelled before any pair was traced; no result."
+    )
     assert dialog.start_button.isEnabled() and not dialog.use_button.isEnabled()
 
 
@@ -232,3 +241,30 @@ def test_the_focal_length_preference_reaches_the_search(dialog):
     assert dialog.space().prefer_within == pytest.approx(0.1)  # the search's own default
     dialog.prefer_within.setValue(0.0)
     assert dialog.space().prefer_within == 0.0  # the smallest worst spot wins outright
+
+
+def test_cancel_while_refining_keeps_the_ranked_pairs_and_says_cancelling(dialog, qtbot):
+    set_tiny(dialog)
+    dialog.evaluations.setValue(60)  # a refinement long enough to be cancelled in
+    outcomes, labels, times = [], [], {}
+
+    def on_progress(_name, _fraction, text):
+        if text.startswith("pairing 4/4") and dialog.progress.cancel_button.isEnabled():
+            times["clicked"] = time.monotonic()
+            dialog.progress.cancel_button.click()
+            labels.append(dialog.progress.label.text())
+
+    def on_finished(_name, outcome):
+        times["ended"] = time.monotonic()
+        outcomes.append(outcome)
+
+    dialog.tasks.progress.connect(on_progress)
+    dialog.tasks.finished.connect(on_finished)
+    dialog.start_button.click()
+    qtbot.waitUntil(lambda: bool(outcomes), timeout=SEARCH_TIMEOUT_MS)
+    assert labels and labels[0].startswith("cancelling design search")
+    assert times["ended"] - times["clicked"] < 1.0  # within a spot trace, not a refinement
+    assert outcomes == ["cancelled"] and dialog.result is not None
+    assert not dialog.result.complete and dialog.table.rowCount() == 4  # the traced pairs
+    assert dialog.message.text().startswith("Cancelled: ranked from what was done; 24 work")
+    assert dialog.use_button.isEnabled() and dialog.start_button.isEnabled()

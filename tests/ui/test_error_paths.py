@@ -242,6 +242,7 @@ def test_camera_lost_mid_acquisition_keeps_the_frames_and_resumes_the_rest(windo
     qtbot.waitExposed(window)
     panel = window.show_panel("calibration")
     wizard, camera, session = panel.wizard, window.workbench.bench.camera, tmp_path / "session"
+    wizard.next()  # start page: a new calibration
     qtbot.waitUntil(panel.page("intrinsics").isComplete)
     wizard.next()
     patterns = panel.page("patterns")

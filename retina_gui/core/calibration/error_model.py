@@ -28,7 +28,7 @@ TUKEY_C = 4.685
 RAYLEIGH_MEDIAN = np.sqrt(2 * np.log(2))  # median of |r| / sigma for a 2-D Gaussian residual
 EVAL_CHUNK = 262_144
 DEGREE_TOLERANCE = 0.03  # a higher degree must beat a lower one by 3 % to be chosen
-DEGREES = range(1, 8)  # the degrees of D and D^-1 a calibration may have
+DEGREES = range(1, 8)  # the degrees a calibration offers for D and D^-1 (the wizard's, the CLI's)
 
 
 def term_exponents(degree: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -110,7 +110,7 @@ class Polynomial2D:
                 f"malformed polynomial in the calibration file ({error!r}); recalibrate"
             ) from None
         if (
-            degree not in DEGREES
+            degree < 1
             or centre.shape != (2,)
             or scale.shape != (2,)
             or np.any(scale <= 0)
@@ -161,7 +161,8 @@ def fit_polynomial(
     xy_in, xy_out = as_points(xy_in, "fit inputs"), as_points(xy_out, "fit outputs")
     if len(xy_in) != len(xy_out):
         raise RetinaError(f"fit needs matched pairs: {len(xy_in)} inputs, {len(xy_out)} outputs")
-    degree = check_degree(degree)
+    if not isinstance(degree, int | np.integer) or degree < 1:
+        raise RetinaError(f"polynomial degree must be an integer >= 1, got {degree!r}")
     if robust is not None and robust not in ROBUST_CHOICES:
         raise RetinaError(f"robust must be one of {ROBUST_CHOICES} or None, got {robust!r}")
     needed = 2 * n_terms(degree)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -60,6 +61,12 @@ FAILED_RMS_UM = 5000.0  # cost of a placement that cannot be traced (overlap, al
 RMS_SCALE_UM = 20.0  # scale of the gap-refinement residuals
 RIM_CLEARANCE_MM = 0.5  # air the search leaves between neighbouring lenses (mounting)
 FOCUS_RANGE_MM = 20.0  # screen focus travel the refinement may use, either way
+POLL_S = 0.25  # a cluster search checks its cancel flag this often
+# Prior cost of a work item, in screening items (one core, 4 AC508 parts: screening 0.047 s,
+# pairing 0.16 s, refinement 27 s at 40 evaluations); replaced by measured rates as items finish.
+STAGE_WEIGHTS = {"screening": 1.0, "pairing": 3.4}
+REFINE_WEIGHT_PER_NFEV = 14.5
+Progress = Callable[[float, str], None]  # (fraction of the estimated work, message)
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,7 @@ class SearchResult:
     ranked: list[Candidate]
     evaluated: int
     notes: dict = field(default_factory=dict)
+    complete: bool = True  # False: cancelled, ranked from the work items finished by then
 
     def design(self, name: str = "retina-final", description: str = "") -> FacilityDesign:
         best = self.best
@@ -196,12 +204,15 @@ def spot_costs(
     return np.array(costs)
 
 
-def _evaluate(task: tuple) -> Candidate:
-    """One work item: trace a pair as it is ('pair') or fit its placement ('refine')."""
+def _evaluate(task: tuple, cancel: threading.Event | None = None) -> Candidate:
+    """One work item: trace a pair as it is ('pair') or fit its placement ('refine'); a set
+    `cancel` stops a refinement between two spot traces (OperationCancelledError)."""
     kind, relay, collimator, catalog, space = task
     cameras, screens, rings = (0.0,) * len(space.objectives_mm), None, space.rings
     if kind == "refine":
-        relay, collimator, screens, cameras = refine_placement(relay, collimator, catalog, space)
+        relay, collimator, screens, cameras = refine_placement(
+            relay, collimator, catalog, space, cancel
+        )
         rings = space.refine_rings
     costs = spot_costs(relay, collimator, catalog, space, cameras, screens, rings).ravel()
     f_r = float(group_equivalent(relay, catalog).focal_mm)
@@ -235,14 +246,19 @@ def is_feasible(
 
 
 def refine_placement(
-    relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, space: SearchSpace
+    relay: LensGroup,
+    collimator: LensGroup,
+    catalog: LensCatalog,
+    space: SearchSpace,
+    cancel: threading.Event | None = None,
 ) -> tuple[LensGroup, LensGroup, tuple[float, ...], tuple[float, ...]]:
     """Air gaps (inside `space.gap_bounds_mm`, never below the rim clearance), each objective's
     screen focus and, with `space.fit_camera`, camera shift (inside the starting placement's
     camera_range_mm) minimising the spot table's RMS radii: a summed focus per objective first,
     then least squares on the RMS radii from two starts (gaps as given, mid-range), then a
     polish of the better fit on the squared radii (the sum of RMS^4 leans on the worst spots,
-    towards the minimax the search ranks by). Returns the groups, screen and camera shifts."""
+    towards the minimax the search ranks by). Returns the groups, screen and camera shifts; a
+    set `cancel` raises OperationCancelledError at the next spot trace."""
     n_r, n_c, n_obj = len(relay.gaps_mm), len(collimator.gaps_mm), len(space.objectives_mm)
     n_gap, n_cam = n_r + n_c, n_obj if space.fit_camera else 0
     least = [
@@ -272,7 +288,12 @@ def refine_placement(
             cameras,
         )
 
+    def check() -> None:
+        if cancel is not None and cancel.is_set():
+            raise OperationCancelledError("design search cancelled")
+
     def costs(x: np.ndarray) -> np.ndarray:
+        check()
         r, c, screens, cameras = split(x)
         found = spot_costs(r, c, catalog, space, cameras, screens, space.refine_rings).ravel()
         if not is_feasible(r, c, catalog, space.limits):
@@ -287,6 +308,7 @@ def refine_placement(
             alone = replace(space, objectives_mm=(objective,))  # trace this objective only
 
             def summed(shift: float, alone: SearchSpace = alone) -> float:
+                check()
                 found = spot_costs(r, c, catalog, alone, [0.0], [shift], space.refine_rings)
                 return float(np.sum(found**2))
 
@@ -320,45 +342,129 @@ def refine_placement(
     return r, c, tuple(float(v) for v in screens), tuple(float(v) for v in cameras)
 
 
+class WorkEstimate:
+    """How far a search is and how long it has left: each stage's work items, costed by the
+    time its finished items took (wall clock, so a cluster's parallelism counts), or before any
+    has finished by its prior weight scaled to the stages measured so far."""
+
+    def __init__(self, counts: dict[str, int], weights: dict[str, float], clock=time.monotonic):
+        self.counts, self.weights, self.clock = dict(counts), weights, clock
+        self.done = dict.fromkeys(counts, 0)
+        self.elapsed = dict.fromkeys(counts, 0.0)
+        self._started: dict[str, float] = {}
+        self._shown = 0.0  # a progress bar never goes back when a measured rate corrects a prior
+
+    def start(self, stage: str, count: int) -> None:
+        self.counts[stage] = count  # the real count, once the stage before it has ranked
+        self._started[stage] = self.clock()
+
+    def finished(self, stage: str) -> None:
+        self.done[stage] += 1
+        self.elapsed[stage] = self.clock() - self._started[stage]
+
+    def seconds_per_item(self, stage: str) -> float | None:
+        if self.done[stage]:
+            return self.elapsed[stage] / self.done[stage]
+        measured = [s for s in self.counts if self.done[s]]
+        if not measured:
+            return None
+        weighted = sum(self.done[s] * self.weights[s] for s in measured)
+        return sum(self.elapsed[s] for s in measured) / weighted * self.weights[stage]
+
+    def _costs(self) -> dict[str, float]:
+        seconds = {s: self.seconds_per_item(s) for s in self.counts}
+        if any(v is None for v in seconds.values()):
+            return dict(self.weights)
+        return seconds
+
+    def fraction(self) -> float:
+        costs = self._costs()
+        total = sum(self.counts[s] * costs[s] for s in self.counts)
+        done = sum(self.done[s] * costs[s] for s in self.counts) / total if total else 1.0
+        self._shown = max(self._shown, done)
+        return self._shown
+
+    def remaining_s(self) -> float | None:
+        seconds = {s: self.seconds_per_item(s) for s in self.counts}
+        if any(v is None for v in seconds.values()):
+            return None
+        return sum((self.counts[s] - self.done[s]) * seconds[s] for s in self.counts)
+
+    def message(self, stage: str) -> str:
+        left = self.remaining_s()
+        eta = "" if left is None else f", about {_duration(left)} left"
+        return f"{stage} {self.done[stage]}/{self.counts[stage]}{eta}"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def _run(
-    tasks: list[tuple], progress, cancel, done0: int, total: int, scheduler
-) -> list[Candidate]:
-    results: list[Candidate] = []
+    stage: str,
+    tasks: list[tuple],
+    estimate: WorkEstimate,
+    progress: Progress | None,
+    cancel: threading.Event | None,
+    scheduler,
+) -> tuple[list[Candidate], bool]:
+    """The candidates of the finished tasks (in task order) and whether `cancel` stopped it."""
+    estimate.start(stage, len(tasks))
+
+    def report() -> None:
+        estimate.finished(stage)
+        if progress is not None:
+            progress(estimate.fraction(), estimate.message(stage))
+
+    def cancelled() -> bool:
+        return cancel is not None and cancel.is_set()
+
     if scheduler is not None:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client, wait
 
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
         futures = client.map(_evaluate, tasks, pure=False)
         order = {future.key: number for number, future in enumerate(futures)}
         slots: list[Candidate | None] = [None] * len(tasks)
-        for count, future in enumerate(as_completed(futures), start=1):
-            if cancel is not None and cancel.is_set():
-                client.cancel(futures)
-                raise OperationCancelledError("design search cancelled")
-            slots[order[future.key]] = future.result()
-            if progress is not None:
-                progress(done0 + count, total)
-        results = [slot for slot in slots if slot is not None]
-        return results
+        pending = set(futures)
+        while pending:
+            if cancelled():
+                client.cancel(list(pending))
+                break
+            finished, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+            for future in finished:
+                slots[order[future.key]] = future.result()
+                report()
+        return [slot for slot in slots if slot is not None], cancelled()
+    results: list[Candidate] = []
     for task in tasks:
-        if cancel is not None and cancel.is_set():
-            raise OperationCancelledError("design search cancelled")
-        results.append(_evaluate(task))
-        if progress is not None:
-            progress(done0 + len(results), total)
-    return results
+        if cancelled():
+            break
+        try:
+            results.append(_evaluate(task, cancel))
+        except OperationCancelledError:
+            break
+        report()
+    return results, cancelled()
 
 
 def design_search(
     space: SearchSpace,
     catalog: LensCatalog | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
     cancel: threading.Event | None = None,
     scheduler=None,
 ) -> SearchResult:
-    """Search relay/collimator combinations of `space.parts`; `progress(done, total)` reports work
-    items, `cancel.set()` stops the search (OperationCancelledError), and `scheduler` (a Dask
-    scheduler address or Client) runs the work items on a cluster instead of in-process."""
+    """Search relay/collimator combinations of `space.parts`; `progress(fraction, message)`
+    reports the estimated fraction of the work (by each stage's measured time per item) with an
+    ETA, and `scheduler` (a Dask scheduler address or Client) runs the work items on a cluster
+    instead of in-process. `cancel.set()` stops the search within a spot trace (a poll on a
+    cluster): once pairs were traced it returns what was ranked so far (`complete` False),
+    before that it raises OperationCancelledError."""
     catalog = catalog or load_catalog()
     for part in space.parts:
         catalog.get(part)  # unknown parts fail before any work
@@ -376,8 +482,12 @@ def design_search(
     screen_tasks = [("pair", r, ideal_collimator, catalog, space) for r in relays]
     screen_tasks += [("pair", ideal_relay, c, catalog, space) for c in collimators]
     pairs = min(len(relays), space.shortlist) * min(len(collimators), space.shortlist)
-    total = len(screen_tasks) + pairs + space.refine
-    screened = _run(screen_tasks, progress, cancel, 0, total, scheduler)
+    weights = {**STAGE_WEIGHTS, "refinement": REFINE_WEIGHT_PER_NFEV * space.max_nfev}
+    counts = {"screening": len(screen_tasks), "pairing": pairs, "refinement": space.refine}
+    estimate = WorkEstimate(counts, weights)
+    screened, stopped = _run("screening", screen_tasks, estimate, progress, cancel, scheduler)
+    if stopped:
+        raise OperationCancelledError("design search cancelled while screening: nothing ranked")
     relay_rank = sorted(screened[: len(relays)], key=lambda c: c.worst_rms_um)
     collimator_rank = sorted(screened[len(relays) :], key=lambda c: c.worst_rms_um)
     pair_tasks = [
@@ -385,24 +495,23 @@ def design_search(
         for r in relay_rank[: space.shortlist]
         for c in collimator_rank[: space.shortlist]
     ]
-    paired = _run(pair_tasks, progress, cancel, len(screen_tasks), total, scheduler)
+    paired, stopped = _run("pairing", pair_tasks, estimate, progress, cancel, scheduler)
     paired = sorted((c for c in paired if c.feasible), key=lambda c: c.worst_rms_um)
     if not paired:
+        if stopped:
+            raise OperationCancelledError("design search cancelled before a feasible pair")
         raise RetinaError(
             "no relay/collimator pair from these parts has equivalent focal lengths inside the "
             "feasible region: add longer-focal or 2-inch lenses to the search"
         )
     refine_tasks = [
-        ("refine", c.relay, c.collimator, catalog, space) for c in paired[: space.refine]
+        ("refine", c.relay, c.collimator, catalog, space)
+        for c in paired[: 0 if stopped else space.refine]
     ]
-    refined = _run(
-        refine_tasks,
-        progress,
-        cancel,
-        len(screen_tasks) + len(pair_tasks),
-        len(screen_tasks) + len(pair_tasks) + len(refine_tasks),
-        scheduler,
+    refined, stopped_refining = _run(
+        "refinement", refine_tasks, estimate, progress, cancel, scheduler
     )
+    stopped = stopped or stopped_refining
     refined = sorted((c for c in refined if c.feasible), key=lambda c: c.worst_rms_um)
     ranked = refined + paired  # refined costs are spot tables, paired ones closed-form refocus
     pool = refined or paired
@@ -418,6 +527,5 @@ def design_search(
         "pairs_traced": len(pair_tasks),
         "groups_screened": len(screen_tasks),
     }
-    return SearchResult(
-        best, ranked, len(screen_tasks) + len(pair_tasks) + len(refine_tasks), notes
-    )
+    evaluated = sum(estimate.done.values())
+    return SearchResult(best, ranked, evaluated, notes, complete=not stopped)

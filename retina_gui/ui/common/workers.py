@@ -30,6 +30,14 @@ class TaskCancelled(Exception):
     """Raised inside a task by its progress callback once the task was cancelled."""
 
 
+@dataclass(frozen=True)
+class KeptOnCancel:
+    """What a task returns to be delivered even though it was cancelled (the results it had
+    when it stopped, e.g. a search's candidates so far); the outcome is still "cancelled"."""
+
+    value: Any
+
+
 @dataclass
 class TaskHandle:
     """What a caller keeps of a submitted task: its name, key and cancel flag."""
@@ -61,16 +69,11 @@ class _Task(QRunnable):
         self.signals = signals
         self.setAutoDelete(True)
 
-    def _report(self, fraction: float, message: str = "") -> None:
-        if self.handle.cancelled:
-            raise TaskCancelled(self.handle.name)
-        self.signals.progress.emit(self.handle, float(fraction), message)
-
     def run(self) -> None:
         try:
             if self.handle.cancelled:
                 raise TaskCancelled(self.handle.name)
-            value = self.fn(self._report)
+            value = self.fn(_Report(self.handle, self.signals))
         except TaskCancelled:
             self.signals.result.emit(self.handle, _CANCELLED)
         except Exception as error:  # delivered to the GUI thread as a readable message
@@ -81,6 +84,20 @@ class _Task(QRunnable):
 
 
 _CANCELLED = object()
+
+
+class _Report:
+    """The `progress` a task gets: a call reports, and raises TaskCancelled once the task was
+    cancelled; `cancel_event` lets work that cannot report often enough stop by itself."""
+
+    def __init__(self, handle: TaskHandle, signals: _TaskSignals) -> None:
+        self.handle, self.signals = handle, signals
+        self.cancel_event = handle.cancel_event
+
+    def __call__(self, fraction: float, message: str = "") -> None:
+        if self.handle.cancelled:
+            raise TaskCancelled(self.handle.name)
+        self.signals.progress.emit(self.handle, float(fraction), message)
 
 
 @dataclass
@@ -176,6 +193,10 @@ class TaskRunner(QObject):
 
     @Slot(object, object)
     def _on_result(self, handle: TaskHandle, value: Any) -> None:
+        if isinstance(value, KeptOnCancel) and not self._superseded(handle):
+            kept = value.value
+            self._finish(handle, "cancelled", lambda c: c.on_result and c.on_result(kept))
+            return
         dropped = self._dropped(handle) or ("cancelled" if value is _CANCELLED else None)
         if dropped is not None:
             self._finish(handle, dropped)
@@ -224,7 +245,7 @@ class ProgressBox(QWidget):
         self.bar.setMaximumWidth(220)
         self.cancel_button = QPushButton("Cancel")
         self.cancel_button.setEnabled(False)
-        self.cancel_button.clicked.connect(runner.cancel_all)
+        self.cancel_button.clicked.connect(self.cancel)
         layout = QHBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.label, 1)
@@ -233,6 +254,14 @@ class ProgressBox(QWidget):
         runner.started.connect(self._on_started)
         runner.progress.connect(self._on_progress)
         runner.finished.connect(self._on_finished)
+
+    def cancel(self) -> None:
+        """Cancel every task; until they have stopped the box says so (no second press)."""
+        names = self.runner.active_names()
+        self.runner.cancel_all()
+        if names:
+            self.label.setText(f"cancelling {', '.join(names)}…")
+            self.cancel_button.setEnabled(False)
 
     def _on_started(self, name: str) -> None:
         self.label.setText(f"{name}…")

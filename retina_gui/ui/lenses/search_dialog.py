@@ -41,7 +41,7 @@ from retina_gui.core.design.facility import FacilityDesign, LensGroup, save_desi
 from retina_gui.core.design.search import Candidate, SearchResult, SearchSpace, design_search
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.common.error_reporting import user_message
-from retina_gui.ui.common.workers import Progress, ProgressBox, TaskRunner
+from retina_gui.ui.common.workers import KeptOnCancel, Progress, ProgressBox, TaskRunner
 
 DEFAULT_PREFIX = "AC508-"  # the 2-inch achromats start checked
 TOP_ROWS = 10
@@ -362,11 +362,15 @@ class DesignSearchDialog(QDialog):
         scheduler = self.scheduler.text().strip() or None
         catalog = self.catalog
 
-        def search(progress: Progress) -> SearchResult:
-            def report(done: int, total: int) -> None:
-                progress(done / total, f"{done}/{total} work items")  # raises once cancelled
+        def search(progress: Progress) -> SearchResult | KeptOnCancel:
+            cancel = progress.cancel_event  # checked between spot traces: Cancel within a second
 
-            return design_search(space, catalog, report, scheduler=scheduler)
+            def report(fraction: float, message: str) -> None:
+                if not cancel.is_set():
+                    progress(fraction, message)
+
+            result = design_search(space, catalog, report, cancel, scheduler=scheduler)
+            return result if result.complete else KeptOnCancel(result)
 
         self.result, self.chosen = None, None
         self._show_candidates([], [])
@@ -378,8 +382,8 @@ class DesignSearchDialog(QDialog):
         self._say(f"The design search failed: {user_message(error)}", error=True)
 
     def _on_finished(self, _name: str, outcome: str) -> None:
-        if outcome == "cancelled":
-            self._say("The design search was cancelled; no result.")
+        if outcome == "cancelled" and self.result is None:
+            self._say("The design search was cancelled before any pair was traced; no result.")
         self.update_estimate()
 
     def shutdown(self) -> None:
@@ -399,8 +403,9 @@ class DesignSearchDialog(QDialog):
         self._show_candidates(rows, objectives)
         best = next(index for index, c in enumerate(rows) if c is result.best)
         self.table.selectRow(best)
+        stopped = "" if result.complete else "Cancelled: ranked from what was done; "
         self._say(
-            f"{result.evaluated:,} work items evaluated; best worst-case RMS spot "
+            f"{stopped}{result.evaluated:,} work items evaluated; best worst-case RMS spot "
             f"{result.best.worst_rms_um:.1f} µm (row {best + 1})."
         )
 
