@@ -20,8 +20,8 @@ What it models (see hardware.sim.facility for the geometric chain, hardware.sim.
   within their radii (paper section 4.2); the design fills the pupil, misplaced stages dim the
   field edge;
 - the error sources no calibration model holds, each drawn from the seed at the real facility's
-  size (ErrorScales; on seeds 1-5 with the 25 mm camera they put the calibration residual p99
-  at 1.7-2.5 arcsec and the sub-pixel compensation p99 at 2.0-2.5, against 5 and 8 in the paper):
+  size (ErrorScales; they put the calibration residual and the sub-pixel compensation p99 at a
+  few arcsec, against 5 and 8 in the paper: docs/figures.json has the measured figures):
   * OLED emission non-uniformity: every panel pixel emits 1 + 3 % RMS (Gaussian, fixed pattern)
     of the nominal radiance (TFT threshold and OLED efficiency spread), so a three-pixel
     sub-pixel split lands slightly off (truth.emission gives the pattern);

@@ -1,0 +1,143 @@
+"""The README's measured figures of the simulated bench: measured here, written to
+docs/figures.json and into the README's marked blocks, so the text and the program cannot part.
+
+    python docs/readme_figures.py            # measure (about a minute), write both
+    python docs/readme_figures.py --render   # rewrite the README from docs/figures.json only
+
+A block is the text between `<!-- figures:NAME -->` and `<!-- /figures:NAME -->`;
+tests/test_readme_figures.py fails when a block differs from what the JSON renders, and
+re-measures seed 1 to check the JSON against the program.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import textwrap
+from contextlib import closing
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "figures.json"
+README = ROOT / "README.md"
+KIND = "retina-readme-figures"
+SEEDS = (1, 2, 3, 4, 5)
+TARGETS = 2000  # validation targets per mode
+MODES = ("pixelic", "subpixel", "downstream")
+BLOCK = re.compile(
+    r"(<!-- figures:(?P<name>[\w-]+) -->)(?P<body>.*?)(<!-- /figures:(?P=name) -->)", re.S
+)
+
+
+def measure_seed(seed: int) -> dict:
+    """Calibrate the `sim` bench of `seed` and validate it in every mode on never-seen targets."""
+    from hardware.profile import load_bench
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+    from retina_gui.core.compensation.validation import validate_bench
+
+    with closing(load_bench("sim", seed=seed)) as bench:
+        calibration = calibrate_bench(bench, "sim").calibration
+        stats = calibration.statistics
+        result = {
+            "points": stats["points"],
+            "degree": stats["degree"],
+            "calibration_p99_arcsec": stats["residual_arcsec"]["p99"],
+            "camera_ifov_arcsec": stats["camera_ifov_arcsec"],
+            "screen_ifov_arcsec": stats["screen_ifov_arcsec"],
+        }
+        for mode in MODES:
+            errors = validate_bench(bench, calibration, mode, TARGETS).statistics["error_arcsec"]
+            result[mode] = {"p50_arcsec": errors["p50"], "p99_arcsec": errors["p99"]}
+    return result
+
+
+def measure() -> dict:
+    seeds = {}
+    for seed in SEEDS:
+        print(f"seed {seed}…", file=sys.stderr, flush=True)
+        seeds[str(seed)] = measure_seed(seed)
+    return {
+        "kind": "retina-readme-figures",
+        "format_version": 1,
+        "targets": TARGETS,
+        "seeds": seeds,
+    }
+
+
+def _span(values: list[float], unit: str = '"') -> str:
+    low, high = min(values), max(values)
+    return f"{low:.1f}{unit}" if f"{low:.1f}" == f"{high:.1f}" else f"{low:.1f}-{high:.1f}{unit}"
+
+
+def render(figures: dict) -> dict[str, str]:
+    """The README blocks, by name, from the measured figures."""
+    seeds = figures["seeds"]
+    rows = [
+        f'| {seed} | {s["calibration_p99_arcsec"]:.2f}" ({s["points"]}) | '
+        f'{s["pixelic"]["p50_arcsec"]:.1f}" / {s["pixelic"]["p99_arcsec"]:.1f}" | '
+        f'{s["subpixel"]["p50_arcsec"]:.2f}" / {s["subpixel"]["p99_arcsec"]:.2f}" |'
+        for seed, s in seeds.items()
+    ]
+    camera_ifov = _span([s["camera_ifov_arcsec"] for s in seeds.values()])
+    screen_ifov = _span([s["screen_ifov_arcsec"] for s in seeds.values()])
+    calibration = [s["calibration_p99_arcsec"] for s in seeds.values()]
+    subpixel = [s["subpixel"]["p99_arcsec"] for s in seeds.values()]
+    downstream = [s["downstream"]["p99_arcsec"] for s in seeds.values()]
+    first = seeds["1"]
+    heading = (
+        f"On the simulated `sim` bench (25 mm camera, camera IFoV {camera_ifov}, screen IFoV "
+        f"{screen_ifov}, {figures['targets']} validation targets per mode):"
+    )
+    table = "\n".join(
+        [
+            textwrap.fill(heading, 100),
+            "",
+            "| seed | calibration p99 (dots) | pixelic p50 / p99 | sub-pixel p50 / p99 |",
+            "|---|---|---|---|",
+            *rows,
+            "",
+            f"Downstream correction reaches {_span(downstream)} p99.",
+        ]
+    )
+    return {
+        "sim-table": f"\n{table}\n",
+        "sim-range": (
+            f"On seeds 1-5 the calibration residual p99 is {_span(calibration, ' arcsec')} and "
+            f"the sub-pixel compensation p99 {_span(subpixel, ' arcsec')}"
+        ),
+        "wizard-seed1": (
+            f"{first['points']} points, degree {first['degree']} chosen by held-out error, "
+            f"residual p99 {first['calibration_p99_arcsec']:.2f}″"
+        ),
+    }
+
+
+def blocks(text: str) -> dict[str, str]:
+    """The README's marked blocks, by name."""
+    return {m.group("name"): m.group("body") for m in BLOCK.finditer(text)}
+
+
+def rewrite(text: str, rendered: dict[str, str]) -> str:
+    missing = set(rendered) - set(blocks(text))
+    if missing:
+        raise SystemExit(f"README.md has no block {', '.join(sorted(missing))}: add the markers")
+    return BLOCK.sub(lambda m: m.group(1) + rendered[m.group("name")] + m.group(4), text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--render", action="store_true", help="only rewrite the README")
+    args = parser.parse_args(argv)
+    if args.render:
+        figures = json.loads(FIGURES.read_text())
+    else:
+        figures = measure()
+        FIGURES.write_text(json.dumps(figures, indent=1) + "\n")
+    README.write_text(rewrite(README.read_text(), render(figures)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
