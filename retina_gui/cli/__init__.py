@@ -7,6 +7,7 @@ import importlib
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from hardware.base import HardwareError
 from retina_gui.core.errors import RetinaError
@@ -42,15 +43,22 @@ def warn(command: str, warnings: Sequence[str]) -> None:
         print(f"retina {command}: warning: {warning}", file=sys.stderr)
 
 
+def _human(value: Any) -> str:
+    """A value as a person reads it: floats to 6 significant digits, in lists too."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_human(v) for v in value) + "]"
+    return str(value)
+
+
 def _print_human(result: dict, indent: str = "") -> None:
     for key, value in result.items():
         if isinstance(value, dict):
             print(f"{indent}{key}:")
             _print_human(value, indent + "  ")
-        elif isinstance(value, float):
-            print(f"{indent}{key}: {value:.6g}")
         else:
-            print(f"{indent}{key}: {value}")
+            print(f"{indent}{key}: {_human(value)}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -178,3 +178,12 @@ def test_bad_arguments_exit_2_with_a_readable_message(capsys, tmp_path, monkeypa
     assert captured.err.startswith(f"retina {argv[0]}: ")
     assert "Traceback" not in captured.err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_human_output_rounds_the_numbers_in_lists_too(capsys, tmp_path):
+    argv = ["envelope", "--relay-focal", "82.8", "--collimator-focal", "86.8"]
+    assert main([*argv, "--out", str(tmp_path / "envelope.npz")]) == 0
+    out = capsys.readouterr().out
+    line = next(line for line in out.splitlines() if line.startswith("served_fov_deg:"))
+    low, high = (float(v) for v in line.split("[")[1].rstrip("]").split(","))
+    assert line == f"served_fov_deg: [{low:.6g}, {high:.6g}]" and len(line) < 40

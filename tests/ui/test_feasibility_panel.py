@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from retina_gui.core.preliminary.feasibility import DesignClass, FacilityLimits, feasibility_map
-from retina_gui.ui.feasibility.panel import FeasibilityPanel
+from retina_gui.ui.feasibility.panel import FeasibilityPanel, share_text
 from retina_gui.ui.workbench import Workbench
 
 
@@ -36,7 +36,17 @@ def test_a_shorter_rail_turns_designs_red(panel, qtbot):
     qtbot.waitUntil(lambda: panel.map.limits.rail_max_mm == 500, timeout=5000)
     after = panel.map.counts()
     assert after["length"] > before
-    assert f"rail length {100 * after['length'] / 3600:.0f}%" in panel.legend.text()
+    assert f"rail length {share_text(100 * after['length'] / 3600)}" in panel.legend.text()
+
+
+def test_a_small_share_never_reads_zero():
+    assert [share_text(p) for p in (0.0, 0.04, 0.5, 9.96, 42.3)] == [
+        "0%",
+        "<0.1%",
+        "0.5%",
+        "10.0%",
+        "42%",
+    ]
 
 
 def test_hover_reads_out_a_click_chooses_and_use_picks(panel, qtbot):

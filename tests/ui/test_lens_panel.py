@@ -131,6 +131,8 @@ def test_a_design_file_fills_the_lists_and_is_ray_traced(panel, qtbot):
     rows = spot_table(focus_facility(same, camera.focal_mm, camera.f_number))
     for row in rows:
         assert f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" in panel.spots_label.text()
+    legend = [label.text for _, label in panel.spots_plot.getPlotItem().legend.items]
+    assert legend == ["486.1 nm", "587.6 nm", "656.3 nm"]  # one entry per wavelength
     panel.relay_table.item(0, 0).setText("")  # a lens without a part: no trace
     assert panel.spots_label.text() == "ray tracing needs a catalogue part for every lens"
 

@@ -261,6 +261,7 @@ class CampaignPanel(Panel):
         self.frames.valueChanged.connect(lambda _n: self.show_resume_state())
         self.out_dir = QLineEdit()
         self.out_dir.textChanged.connect(lambda _text: self.show_resume_state())
+        self.out_dir.textChanged.connect(self.out_dir.setToolTip)  # the whole path, when cut
         choose = QPushButton("Choose…")
         choose.clicked.connect(self.choose_out_dir)
         out_row = QHBoxLayout()

@@ -139,7 +139,7 @@ class ErrorDistributionPlot(pg.PlotWidget):
         self.setLabel("bottom", "error (arcsec, log scale)")
         self.getAxis("bottom").setLogMode(True)
         self.setLabel("left", "PDF (per decade)")
-        self.legend = self.addLegend(offset=(-10, -40))
+        self.legend = self.addLegend(offset=(10, 10))  # top left: the curves rise to the right
         self.cdf_box = pg.ViewBox()
         self.showAxis("right")
         self.scene().addItem(self.cdf_box)
@@ -193,13 +193,9 @@ class ErrorDistributionPlot(pg.PlotWidget):
             (camera_ifov_arcsec, CAMERA_PEN, "camera IFoV"),
             (screen_ifov_arcsec, SCREEN_PEN, "screen IFoV"),
         ):
-            if ifov is not None:
-                line = pg.InfiniteLine(
-                    np.log10(ifov), angle=90, pen=pen, label=f"{label} {ifov:.1f}″"
-                )
-                line.label.setPosition(0.95 if label.startswith("camera") else 0.85)
-                line.label.setAnchor((1.05, 0.5))
-                self.addItem(line)
+            if ifov is not None:  # named in the legend, not written over the curves
+                self.addItem(pg.InfiniteLine(np.log10(ifov), angle=90, pen=pen))
+                self.legend.addItem(pg.PlotDataItem(pen=pen), f"{label} {ifov:.1f}″")
         self.setXRange(np.log10(low), np.log10(high), padding=0.02)
         self._sync_views()
 

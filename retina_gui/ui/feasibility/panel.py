@@ -60,6 +60,16 @@ DEBOUNCE_MS = 250
 PAPER_DESIGN_MM = (82.8, 86.8)  # final design f_r, f_c (section 4.3)
 
 
+def share_text(percent: float) -> str:
+    """A class's share of the map: whole percents, one decimal below 10 %, "<0.1%" for a trace,
+    so a small feasible region never reads 0 %."""
+    if percent == 0:
+        return "0%"
+    if percent < 0.1:
+        return "<0.1%"
+    return f"{percent:.1f}%" if percent < 10 else f"{percent:.0f}%"
+
+
 @dataclass(frozen=True)
 class MapRequest:
     relay_focal_mm: np.ndarray
@@ -237,7 +247,8 @@ class FeasibilityPanel(Panel):
                 fc[-1] - fc[0] + step_c,
             )
         )
-        self.plot.setRange(xRange=(fr[0], fr[-1]), yRange=(fc[0], fc[-1]), padding=0)
+        # a little room beyond the map: the end ticks (250 mm) are drawn whole, not cut in half
+        self.plot.setRange(xRange=(fr[0], fr[-1]), yRange=(fc[0], fc[-1]), padding=0.02)
         self._show_legend()
         self.workbench.record("feasibility_map", counts=result.counts())
 
@@ -252,7 +263,7 @@ class FeasibilityPanel(Panel):
             colour = "#888" if design_class is DesignClass.FEASIBLE else f"rgb({r},{g},{b})"
             items.append(
                 f"<span style='color:{colour}; font-size:16pt'>{swatch}</span>"
-                f"&nbsp;{CLASS_TEXT[design_class]} {share:.0f}%"
+                f"&nbsp;{CLASS_TEXT[design_class]} {share_text(share)}"
             )
         self.legend.setText("&nbsp;&nbsp;&nbsp;".join(items))
 

@@ -93,11 +93,19 @@ def same_groups(kept: FacilityDesign, traced: FacilityDesign) -> bool:
 class LensTable(QTableWidget):
     """Editable lenses of one system: part, focal length, radius, gap to the next lens."""
 
-    COLUMNS = ("part", "focal (mm)", "radius (mm)", "gap after (mm)")
+    COLUMNS = ("part", "focal (mm)", "radius (mm)", "gap (mm)")
+    TIPS = (
+        "catalogue part (':R' mounted reversed); empty for a thin lens",
+        "focal length (the prescription's for a catalogue part)",
+        "clear radius",
+        "air gap from this lens's last vertex to the next lens's first",
+    )
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__(0, len(self.COLUMNS), parent)
         self.setHorizontalHeaderLabels(self.COLUMNS)
+        for column, tip in enumerate(self.TIPS):
+            self.horizontalHeaderItem(column).setToolTip(tip)
         self.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
         self.verticalHeader().setVisible(False)
         self.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)

@@ -113,6 +113,8 @@ def draw_spots(plot: pg.PlotWidget, spots: SpotDiagram, rows: list[dict[str, Any
     """Each field's spot diagram (three wavelengths, about its centroid), side by side in um,
     labelled with the screen height and the RMS radius of the spot table `rows`."""
     plot.clear()
+    if plot.getPlotItem().legend is None:
+        plot.addLegend(offset=(5, 5))
     centroids = spots.centroid_mm()
     for index, field in enumerate(spots.fields):
         offset = index * SPOT_SPACING_UM
@@ -127,6 +129,7 @@ def draw_spots(plot: pg.PlotWidget, spots: SpotDiagram, rows: list[dict[str, Any
                 symbolSize=2,
                 symbolPen=None,
                 symbolBrush=colour,
+                name=f"{spots.wavelengths_nm[w]:.1f} nm" if index == 0 else None,
             )
         text = f"{field:g} mm\n{rows[index]['rms_um']:.1f} µm"
         label = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 0))
