@@ -5,7 +5,7 @@ import dataclasses
 import time
 
 from PySide6.QtCore import QSettings
-from PySide6.QtWidgets import QCheckBox
+from PySide6.QtWidgets import QCheckBox, QPushButton
 
 from hardware.profile import load_bench
 from hardware.sim import truth
@@ -93,5 +93,43 @@ def test_the_status_bar_shows_the_calibrations_own_age(qtbot, sim_bench, seed1_c
     try:
         window.workbench.set_calibration("old.json", calibration=old)
         assert window.status.calibration.text() == "calibration old.json, 3.0 h ago"
+    finally:
+        window.shutdown()
+
+
+def test_the_calibration_group_checks_the_calibration_on_the_bench(
+    qtbot, sim_bench, seed1_calibration
+):
+    workbench = Workbench(sim_bench, "sim", 1)
+    panel = CampaignPanel(workbench)
+    qtbot.addWidget(panel)
+    try:
+        check = next(b for b in panel.findChildren(QPushButton) if b.text() == "Check on the bench")
+        check.click()  # nothing loaded yet: said, not run
+        assert "Load a calibration" in panel.banner.text and not panel.tasks.is_busy()
+        panel.banner.clear()
+        workbench.set_calibration("seed-1", calibration=seed1_calibration)
+        check.click()
+        qtbot.waitUntil(lambda: "health check" in panel.calibration_label.text(), timeout=30000)
+        text = panel.calibration_label.text()
+        assert "Calibration health check passed" in text and "against a limit of" in text
+        assert panel.banner.text == ""
+    finally:
+        panel.shutdown()
+
+
+def test_a_self_test_keeps_the_lens_lists_and_the_twin(qtbot, tmp_path):
+    settings = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+    window = connected_window(qtbot, settings)
+    try:
+        lenses = window.panels["lenses"]
+        qtbot.waitUntil(lambda: lenses.catalog is not None, timeout=20000)
+        lenses.select_design_file("retina-final")
+        loaded, errors = lenses.design, truth.hidden_errors(window.workbench.bench)
+        window.self_test()
+        qtbot.waitUntil(lambda: hasattr(window, "self_test_box"), timeout=60000)
+        qtbot.waitUntil(lambda: window.workbench.bench is not None, timeout=20000)
+        assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
+        assert truth.hidden_errors(window.workbench.bench) == errors
     finally:
         window.shutdown()

@@ -10,6 +10,7 @@ from PySide6.QtWidgets import (
     QCheckBox,
     QFileDialog,
     QGroupBox,
+    QHBoxLayout,
     QLabel,
     QPushButton,
     QVBoxLayout,
@@ -17,7 +18,9 @@ from PySide6.QtWidgets import (
 
 from retina_gui.core.calibration.bench_match import OtherBenchError, check_calibration_bench
 from retina_gui.core.calibration.calibration_file import load_calibration
+from retina_gui.core.compensation.health import HealthCheck, check_health
 from retina_gui.core.errors import RetinaError
+from retina_gui.ui.common.workers import Progress
 from retina_gui.ui.panels import Panel
 
 
@@ -47,6 +50,12 @@ def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
     label.setWordWrap(True)
     load = QPushButton("Load calibration…")
     load.clicked.connect(lambda: choose_calibration(panel))
+    check = QPushButton("Check on the bench")
+    check.setToolTip(
+        "a quick validation: never-seen targets shown and measured, against the calibration's "
+        "own residual (campaigns run it before they start)"
+    )
+    check.clicked.connect(lambda: check_calibration_health(panel, label))
     allow = QCheckBox("Allow a calibration of another camera or display")
     allow.setToolTip("for cross-bench studies: the compensation will not fit this bench")
     allow.toggled.connect(panel.workbench.set_allow_other_bench)
@@ -59,9 +68,34 @@ def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
     box = QGroupBox("Calibration")
     layout = QVBoxLayout(box)
     layout.addWidget(label)
-    layout.addWidget(load)
+    buttons = QHBoxLayout()
+    buttons.addWidget(load)
+    buttons.addWidget(check)
+    layout.addLayout(buttons)
     layout.addWidget(allow)
     return box, label
+
+
+def check_calibration_health(panel: Panel, label: QLabel) -> None:
+    """Run the calibration health check in the panel's worker; its verdict joins the label."""
+    calibration, bench = panel.workbench.calibration, panel.workbench.bench
+    if calibration is None or bench is None:
+        panel.banner.show_message("Load a calibration and connect a bench, then check it.")
+        return
+    lock = panel.workbench.device_lock
+
+    def run(progress: Progress) -> HealthCheck:
+        progress(0.1, "never-seen targets on the display")
+        with lock:
+            return check_health(bench, calibration, cancel=progress.cancel_event)
+
+    def show(result: HealthCheck) -> None:
+        panel.workbench.record("calibration_health", **result.as_dict())
+        label.setText(f"{label.text()} {result.message[0].upper()}{result.message[1:]}.")
+        if not result.ok:
+            panel.banner.show_message(result.message)
+
+    panel.tasks.submit("calibration health check", run, show)
 
 
 def calibration_state(panel: Panel, needed_by: str) -> tuple[str, bool]:

@@ -35,6 +35,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from hardware.base import Bench
 from hardware.config import shipped_names
 from hardware.presets import load_camera_preset
 from retina_gui.core.design.catalog import LensCatalog, bundled_catalog, read_lens_files
@@ -206,6 +207,7 @@ class LensPanel(Panel):
         # what the lens lists held before each replacement (a design file, a picked design)
         self.undo_stack: list[tuple[FacilityConfig, str, FacilityDesign | None]] = []
         self.loaded_file = NO_DESIGN  # the bundled design file the lens lists show
+        self.bench_optics = None  # the optics of the bench the lists were last started from
         self.search_dialog: DesignSearchDialog | None = None
         self._updating = False
 
@@ -358,7 +360,7 @@ class LensPanel(Panel):
         for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
             box.valueChanged.connect(self._on_camera_edited)
         workbench.focal_lengths_picked.connect(self.set_focal_lengths)
-        workbench.bench_changed.connect(lambda _bench: self.load_bench_design())
+        workbench.bench_changed.connect(self.follow_bench)
 
         self.tasks.submit(
             "lens catalogue", lambda _progress: self._load_catalog(), self._show_catalog
@@ -375,10 +377,18 @@ class LensPanel(Panel):
         self._updating = False
         self.recompute()
 
+    def follow_bench(self, bench: Bench | None) -> None:
+        """Start from a newly connected bench's optics; a disconnect, or a reconnect to the same
+        optics (a self-test, Bench ▸ Connect again), keeps the lens lists as the user left them."""
+        if bench is None or (self.bench_optics is not None and bench.optics == self.bench_optics):
+            return
+        self.load_bench_design()
+
     def load_bench_design(self) -> None:
         """Start from the bench's declared optics, or the paper's final design without a bench."""
         bench = self.workbench.bench
         self.show_design_file(NO_DESIGN)
+        self.bench_optics = bench.optics if bench is not None else None
         if bench is not None:
             design = bench_config(bench)
             self.screen_height_mm = design.screen_height_mm
