@@ -49,7 +49,11 @@ from retina_gui.core.hil.campaign import (
     run_campaign,
 )
 from retina_gui.core.hil.campaign.run import LOG, MANIFEST, spec_refusal
-from retina_gui.ui.common.current_calibration import calibration_box, calibration_state
+from retina_gui.ui.common.current_calibration import (
+    calibrate_then,
+    calibration_box,
+    calibration_state,
+)
 from retina_gui.ui.common.error_reporting import user_message
 from retina_gui.ui.common.plots import thumbnail
 from retina_gui.ui.common.workers import Progress, one_blas_thread
@@ -478,20 +482,7 @@ class CampaignPanel(Panel):
         if self.workbench.calibration is not None:
             self.start()
             return
-        from retina_gui.core.calibration.pipeline import calibrate_bench
-
-        bench, lock = self.workbench.bench, self.workbench.device_lock
-        profile = self.workbench.profile or "sim"
-
-        def calibrate(progress: Progress):
-            with lock:
-                return calibrate_bench(bench, profile)
-
-        def calibrated(run) -> None:
-            self.workbench.set_calibration("fitted for the campaign", calibration=run.calibration)
-            self.start()
-
-        self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
+        calibrate_then(self, "fitted for the campaign", self.start)
 
 
 def _arcsec(value: float | None) -> str:

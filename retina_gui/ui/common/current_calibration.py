@@ -3,6 +3,7 @@ opening a calibration file, the group that shows and changes it, and the text of
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import QSignalBlocker
@@ -20,7 +21,7 @@ from retina_gui.core.calibration.bench_match import OtherBenchError, check_calib
 from retina_gui.core.calibration.calibration_file import load_calibration
 from retina_gui.core.compensation.health import HealthCheck, check_health
 from retina_gui.core.errors import RetinaError
-from retina_gui.ui.common.workers import Progress
+from retina_gui.ui.common.workers import Progress, one_blas_thread
 from retina_gui.ui.panels import Panel
 
 
@@ -74,6 +75,25 @@ def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
     layout.addLayout(buttons)
     layout.addWidget(allow)
     return box, label
+
+
+def calibrate_then(panel: Panel, label: str, then: Callable[[], None]) -> None:
+    """Fit a calibration of the connected bench in the panel's worker, make it current under
+    `label`, then call `then` (a panel's screenshot needs a calibration to show anything)."""
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+
+    bench, lock = panel.workbench.bench, panel.workbench.device_lock
+    profile = panel.workbench.profile or "sim"
+
+    def calibrate(_progress: Progress):
+        with lock:
+            return calibrate_bench(bench, profile)
+
+    def calibrated(run) -> None:
+        panel.workbench.set_calibration(label, calibration=run.calibration)
+        then()
+
+    panel.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
 
 
 def check_calibration_health(panel: Panel, label: QLabel) -> None:

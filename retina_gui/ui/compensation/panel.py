@@ -51,7 +51,11 @@ from retina_gui.core.hil.stars import (
 )
 from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.radiometry import display_frame
-from retina_gui.ui.common.current_calibration import calibration_box, calibration_state
+from retina_gui.ui.common.current_calibration import (
+    calibrate_then,
+    calibration_box,
+    calibration_state,
+)
 from retina_gui.ui.common.plots import FrameView, Thumbnail, make_thumbnail
 from retina_gui.ui.common.widgets import restore_widget_values, widget_values
 from retina_gui.ui.common.workers import Progress, one_blas_thread
@@ -461,20 +465,7 @@ class CompensationPanel(Panel):
         if self.calibration() is not None:
             self.run()
             return
-        from retina_gui.core.calibration.pipeline import calibrate_bench
-
-        bench, lock = self.workbench.bench, self.workbench.device_lock
-        profile = self.workbench.profile or "sim"
-
-        def calibrate(progress: Progress):
-            with lock:
-                return calibrate_bench(bench, profile)
-
-        def calibrated(run) -> None:
-            self.workbench.set_calibration("fitted for the preview", calibration=run.calibration)
-            self.run()
-
-        self.tasks.submit("calibration", one_blas_thread(calibrate), calibrated)
+        calibrate_then(self, "fitted for the preview", self.run)
 
 
 register_panel("compensation", "Compensation preview", CompensationPanel)
