@@ -108,7 +108,7 @@ def check_calibration_bench(
         raise OtherBenchError(
             "the calibration was made on another bench (" + "; ".join(devices) + "): calibrate "
             "this bench or load its calibration (to use it anyway: --allow-other-bench, or "
-            "'Allow a calibration of another camera or display' in the panel)"
+            "'Allow another camera or display' in the panel)"
         )
     others = devices + bench_differences(calibration, bench, read_stages)
     if not others:

@@ -49,6 +49,7 @@ def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
     the workbench-wide choice to allow a calibration of another camera or display."""
     label = QLabel()
     label.setWordWrap(True)
+    label.setMinimumHeight(label.fontMetrics().lineSpacing() * 3)  # never squeezed to a line
     load = QPushButton("Load calibration…")
     load.clicked.connect(lambda: choose_calibration(panel))
     check = QPushButton("Check on the bench")
@@ -57,7 +58,7 @@ def calibration_box(panel: Panel) -> tuple[QGroupBox, QLabel]:
         "own residual (campaigns run it before they start)"
     )
     check.clicked.connect(lambda: check_calibration_health(panel, label))
-    allow = QCheckBox("Allow a calibration of another camera or display")
+    allow = QCheckBox("Allow another camera or display")
     allow.setToolTip("for cross-bench studies: the compensation will not fit this bench")
     allow.toggled.connect(panel.workbench.set_allow_other_bench)
 
