@@ -163,8 +163,11 @@ class MainWindow(QMainWindow):
         if ok and profile:
             self.connect_bench(profile)
 
-    def connect_bench(self, profile: str, seed: int | None = None) -> None:
-        """Open the bench `profile` in a worker; the panels follow when it is connected."""
+    def connect_bench(
+        self, profile: str, seed: int | None = None, stages_mm: dict[str, float] | None = None
+    ) -> None:
+        """Open the bench `profile` in a worker; the panels follow when it is connected.
+        `stages_mm` puts the stages back where a simulated bench had them (a self-test)."""
         from hardware.profile import load_bench
 
         profile = profile or "sim"
@@ -173,7 +176,13 @@ class MainWindow(QMainWindow):
 
         def connect(progress):
             progress(0.1, f"opening {profile}")
-            return load_bench(profile, seed=seed, operator=prompt)
+            bench = load_bench(profile, seed=seed, operator=prompt)
+            for name, position_mm in (stages_mm or {}).items():
+                if name in bench.stages:
+                    progress(0.5, f"{name} stage back to {position_mm:.2f} mm")
+                    bench.stages[name].move_to(position_mm)
+                    bench.stages[name].wait()
+            return bench
 
         self.tasks.submit(
             f"connect {profile}",
@@ -199,16 +208,23 @@ class MainWindow(QMainWindow):
 
         profile = self.workbench.profile or "sim"
         seed, prompt = self.workbench.seed, self.operator_prompt
-        self._release(self.workbench.set_bench(None, profile, seed))
+        bench = self.workbench.set_bench(None, profile, seed)
 
-        def report(result: dict) -> None:
+        def test(_progress) -> tuple[dict, dict[str, float]]:
+            stages_mm = {}  # real stages stay where they are; a simulated bench is rebuilt
+            if bench is not None:
+                if bench.settings.get("simulated"):
+                    stages_mm = {n: s.position_mm for n, s in bench.stages.items()}
+                bench.close()
+            return run_selftest(profile, seed, prompt), stages_mm
+
+        def report(outcome: tuple[dict, dict[str, float]]) -> None:
+            result, stages_mm = outcome
             self.workbench.record("self_test", result=result)
             self.show_self_test(result)
-            self.connect_bench(profile, seed)
+            self.connect_bench(profile, seed, stages_mm)
 
-        self.tasks.submit(
-            "self-test", lambda _progress: run_selftest(profile, seed, prompt), report
-        )
+        self.tasks.submit("self-test", test, report)
 
     def show_self_test(self, result: dict) -> None:
         lines = [result.get("error", "")] if "error" in result else []

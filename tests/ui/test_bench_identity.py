@@ -4,6 +4,7 @@ calibration of another camera is refused by the panels until allowed, and its ag
 import dataclasses
 import time
 
+import pytest
 from PySide6.QtCore import QSettings
 from PySide6.QtWidgets import QCheckBox, QPushButton
 
@@ -126,10 +127,16 @@ def test_a_self_test_keeps_the_lens_lists_and_the_twin(qtbot, tmp_path):
         qtbot.waitUntil(lambda: lenses.catalog is not None, timeout=20000)
         lenses.select_design_file("retina-final")
         loaded, errors = lenses.design, truth.hidden_errors(window.workbench.bench)
+        relay = window.workbench.bench.stages["relay"]
+        relay.move_to(relay.position_mm + 1.25)  # the operator's stage, moved before the test
+        relay.wait()
+        moved = relay.position_mm
         window.self_test()
         qtbot.waitUntil(lambda: hasattr(window, "self_test_box"), timeout=60000)
         qtbot.waitUntil(lambda: window.workbench.bench is not None, timeout=20000)
         assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
         assert truth.hidden_errors(window.workbench.bench) == errors
+        qtbot.waitUntil(lambda: not window.tasks.is_busy(), timeout=20000)
+        assert window.workbench.bench.stages["relay"].position_mm == pytest.approx(moved)
     finally:
         window.shutdown()
