@@ -24,6 +24,8 @@ FIGURES = ROOT / "docs" / "figures.json"
 README = ROOT / "README.md"
 KIND = "retina-readme-figures"
 SEEDS = (1, 2, 3, 4, 5)
+FACILITIES = ("sim-50mm", "sim-single-lens")
+FACILITY_SEED = 3
 TARGETS = 2000  # validation targets per mode
 MODES = ("pixelic", "subpixel", "downstream")
 BLOCK = re.compile(
@@ -31,14 +33,14 @@ BLOCK = re.compile(
 )
 
 
-def measure_seed(seed: int) -> dict:
-    """Calibrate the `sim` bench of `seed` and validate it in every mode on never-seen targets."""
+def measure_seed(seed: int, profile: str = "sim", modes: tuple[str, ...] = MODES) -> dict:
+    """Calibrate the `profile` bench of `seed` and validate it in `modes` on never-seen targets."""
     from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.compensation.validation import validate_bench
 
-    with closing(load_bench("sim", seed=seed)) as bench:
-        calibration = calibrate_bench(bench, "sim").calibration
+    with closing(load_bench(profile, seed=seed)) as bench:
+        calibration = calibrate_bench(bench, profile).calibration
         stats = calibration.statistics
         result = {
             "points": stats["points"],
@@ -47,10 +49,24 @@ def measure_seed(seed: int) -> dict:
             "camera_ifov_arcsec": stats["camera_ifov_arcsec"],
             "screen_ifov_arcsec": stats["screen_ifov_arcsec"],
         }
-        for mode in MODES:
+        for mode in modes:
             errors = validate_bench(bench, calibration, mode, TARGETS).statistics["error_arcsec"]
             result[mode] = {"p50_arcsec": errors["p50"], "p99_arcsec": errors["p99"]}
     return result
+
+
+def measure_other_bench(calibrated_seed: int, used_seed: int) -> dict:
+    """A calibration of one simulated bench used, allowed, on another seed's bench."""
+    from hardware.profile import load_bench
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+    from retina_gui.core.compensation.validation import validate_bench
+
+    with closing(load_bench("sim", seed=calibrated_seed)) as bench:
+        calibration = calibrate_bench(bench, "sim").calibration
+    with closing(load_bench("sim", seed=used_seed)) as other:
+        run = validate_bench(other, calibration, "subpixel", TARGETS, allow_other_bench=True)
+    errors = run.statistics["error_arcsec"]
+    return {"calibrated_seed": calibrated_seed, "used_seed": used_seed, "p50_arcsec": errors["p50"]}
 
 
 def measure() -> dict:
@@ -58,11 +74,17 @@ def measure() -> dict:
     for seed in SEEDS:
         print(f"seed {seed}…", file=sys.stderr, flush=True)
         seeds[str(seed)] = measure_seed(seed)
+    print("other facilities…", file=sys.stderr, flush=True)
+    facilities = {
+        profile: measure_seed(FACILITY_SEED, profile, ("subpixel",)) for profile in FACILITIES
+    }
     return {
-        "kind": "retina-readme-figures",
+        "kind": KIND,
         "format_version": 1,
         "targets": TARGETS,
         "seeds": seeds,
+        "facilities": facilities,
+        "other_bench": measure_other_bench(1, 2),
     }
 
 
@@ -101,8 +123,20 @@ def render(figures: dict) -> dict[str, str]:
             f"Downstream correction reaches {_span(downstream)} p99.",
         ]
     )
+    fifty, single = (figures["facilities"][name] for name in FACILITIES)
+    other = figures["other_bench"]
     return {
         "sim-table": f"\n{table}\n",
+        "other-benches": (
+            f"a calibration from seed {other['calibrated_seed']} used on seed "
+            f"{other['used_seed']}'s bench errs by ~{other['p50_arcsec']:.0f}\" (p50). The other "
+            f"facilities work the same way: `sim-50mm` (camera IFoV "
+            f'{fifty["camera_ifov_arcsec"]:.1f}") calibrates to '
+            f'{fifty["calibration_p99_arcsec"]:.2f}" p99 and `sim-single-lens` (screen upright) '
+            f'to {single["calibration_p99_arcsec"]:.2f}" p99, sub-pixel compensation '
+            f'{fifty["subpixel"]["p99_arcsec"]:.2f}" and {single["subpixel"]["p99_arcsec"]:.2f}" '
+            f"p99 (seed {FACILITY_SEED})"
+        ),
         "sim-range": (
             f"On seeds 1-5 the calibration residual p99 is {_span(calibration, ' arcsec')} and "
             f"the sub-pixel compensation p99 {_span(subpixel, ' arcsec')}"
