@@ -77,6 +77,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compensate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
     compensate.add_argument("input", type=Path, metavar="IN_IMAGE")
     compensate.add_argument("output", type=Path, metavar="OUT_IMAGE")
+    compensate.add_argument(
+        "--bench", help="the bench the image will be shown on: its calibration is checked"
+    )
+    compensate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    add_other_bench_flag(compensate)
     add_json_flag(compensate)
     compensate.set_defaults(func=_compensate)
 
@@ -230,6 +235,11 @@ def _compensate(args: argparse.Namespace) -> dict:
     from retina_gui.core.compensation.pixelic import PixelicCompensator
 
     calibration = load_calibration(args.calibration)
+    warnings = []
+    if args.bench is not None:  # the image is for this bench: its calibration must be this one's
+        with closing(load_bench(args.bench, seed=args.seed)) as bench:
+            warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
+        warn("compensate", warnings)
     if not args.input.is_file():
         raise RetinaError(f"input image {args.input} does not exist")
     image = _read_image(args.input)
@@ -241,4 +251,5 @@ def _compensate(args: argparse.Namespace) -> dict:
         "width": int(compensated.shape[1]),
         "height": int(compensated.shape[0]),
         "dtype": str(compensated.dtype),
+        "warnings": warnings,
     }

@@ -259,3 +259,26 @@ def test_calibrate_refuses_a_degree_the_wizard_does_not_offer_before_acquiring(
     assert main(argv) == 2
     assert "polynomial degree must be an integer from 1 to 7" in capsys.readouterr().err
     assert not (tmp_path / "c.json").exists()
+
+
+def test_compensate_checks_the_calibration_against_the_bench_it_is_for(tmp_path, capsys):
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+
+    bench = load_bench("sim", seed=2)
+    try:
+        calibration = calibrate_bench(bench, "sim").calibration.save(tmp_path / "c.json")
+        image = np.zeros((bench.display.height, bench.display.width), np.uint8)
+    finally:
+        bench.close()
+    cv2.circle(image, (960, 600), 100, 200, -1)
+    cv2.imwrite(str(tmp_path / "in.png"), image)
+    argv = ["compensate", "--calibration", str(calibration), str(tmp_path / "in.png")]
+    argv += [str(tmp_path / "out.png"), "--json"]
+    assert main([*argv, "--bench", "sim-50mm"]) == 2  # another camera: refused, nothing written
+    assert "another bench" in capsys.readouterr().err and not (tmp_path / "out.png").exists()
+    assert main([*argv, "--bench", "sim", "--seed", "3"]) == 0  # another seed: warned
+    out, err = capsys.readouterr()
+    assert "simulated bench seed 2 then, 3 now" in err and json.loads(out)["warnings"]
+    assert main([*argv, "--bench", "sim", "--seed", "2"]) == 0  # its own bench: silent
+    out, err = capsys.readouterr()
+    assert json.loads(out)["warnings"] == [] and "warning" not in err
