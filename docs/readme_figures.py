@@ -26,6 +26,7 @@ KIND = "retina-readme-figures"
 SEEDS = (1, 2, 3, 4, 5)
 FACILITIES = ("sim-50mm", "sim-single-lens")
 FACILITY_SEED = 3
+CAMPAIGNS = ("stars-subpixel", "moon")
 TARGETS = 2000  # validation targets per mode
 MODES = ("pixelic", "subpixel", "downstream")
 BLOCK = re.compile(
@@ -69,6 +70,29 @@ def measure_other_bench(calibrated_seed: int, used_seed: int) -> dict:
     return {"calibrated_seed": calibrated_seed, "used_seed": used_seed, "p50_arcsec": errors["p50"]}
 
 
+def measure_campaigns(seed: int = 1) -> dict:
+    """The bundled star and Moon campaign specs run on the seed-`seed` bench with its own
+    calibration: campaign-wide star errors (arcsec) and limb offsets (camera px)."""
+    import tempfile
+
+    from hardware.profile import load_bench
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+    from retina_gui.core.hil.campaign import load_campaign_spec, run_campaign
+
+    result = {}
+    with closing(load_bench("sim", seed=seed)) as bench, tempfile.TemporaryDirectory() as out:
+        calibration = calibrate_bench(bench, "sim").calibration
+        for name in CAMPAIGNS:
+            spec = load_campaign_spec(ROOT / "resources" / "campaigns" / f"{name}.toml")
+            summary = run_campaign(bench, calibration, spec, Path(out) / name)
+            result[name] = {
+                "frames": summary.frames,
+                "errors_arcsec": summary.errors_arcsec,
+                "errors_px": summary.errors_px,
+            }
+    return result
+
+
 def measure() -> dict:
     seeds = {}
     for seed in SEEDS:
@@ -85,6 +109,7 @@ def measure() -> dict:
         "seeds": seeds,
         "facilities": facilities,
         "other_bench": measure_other_bench(1, 2),
+        "campaigns": measure_campaigns(),
     }
 
 
@@ -125,7 +150,13 @@ def render(figures: dict) -> dict[str, str]:
     )
     fifty, single = (figures["facilities"][name] for name in FACILITIES)
     other = figures["other_bench"]
+    stars, moon = (figures["campaigns"][name] for name in CAMPAIGNS)
     return {
+        "campaigns": (
+            f"On the sim bench (seed 1), {stars['frames']} sub-pixel star frames give p99 "
+            f"{stars['errors_arcsec']['p99']:.1f} arcsec; {moon['frames']} Moon frames give limb "
+            f"offsets p95 {moon['errors_px']['p95']:.2f} camera px"
+        ),
         "sim-table": f"\n{table}\n",
         "other-benches": (
             f"a calibration from seed {other['calibrated_seed']} used on seed "
