@@ -126,7 +126,8 @@ def marker_segments(xy: NDArray, size: float, symbol: str) -> tuple[NDArray, NDA
 
 
 class ErrorDistributionPlot(pg.PlotWidget):
-    """PDF (bars) and CDF (line, right scale 0-1) of angular errors, with the IFoV lines.
+    """PDF (bars) and CDF (line, right scale 0-1) of angular errors, with the IFoV lines; a
+    colour key under the title names each error set and IFoV, so no legend covers a curve.
 
     The error axis is logarithmic so sub-arcsec residuals and the ~30 arcsec IFoVs share one
     readable plot; the PDF is per decade of error.
@@ -136,10 +137,10 @@ class ErrorDistributionPlot(pg.PlotWidget):
 
     def __init__(self, title: str = "angular error", parent: QWidget | None = None):
         super().__init__(parent=parent, title=title)
+        self.title = title
         self.setLabel("bottom", "error (arcsec, log scale)")
         self.getAxis("bottom").setLogMode(True)
-        self.setLabel("left", "PDF (per decade)")
-        self.legend = self.addLegend(offset=(10, 10))  # top left: the curves rise to the right
+        self.setLabel("left", "PDF (bars, per decade)")
         self.cdf_box = pg.ViewBox()
         self.showAxis("right")
         self.scene().addItem(self.cdf_box)
@@ -161,11 +162,11 @@ class ErrorDistributionPlot(pg.PlotWidget):
     ) -> None:
         """One PDF/CDF per named error set, on shared log-spaced bins."""
         self.clear()
-        self.legend.clear()
         for item in self.curves:
             self.cdf_box.removeItem(item)
         self.curves = []
         colours = [(31, 119, 180), (44, 160, 44), (255, 127, 14)]
+        keys: list[tuple[str, tuple[int, ...]]] = []  # (text, colour) of the title's key
         pooled = np.concatenate([np.ravel(v) for v in series.values()])
         ifovs = [v for v in (camera_ifov_arcsec, screen_ifov_arcsec) if v is not None]
         low = max(float(np.percentile(pooled, 0.5)) / 2, 1e-3)
@@ -182,20 +183,23 @@ class ErrorDistributionPlot(pg.PlotWidget):
                     fillLevel=0,
                     brush=(*colour, 70),
                     pen=pg.mkPen(colour),
-                    name=f"{name} PDF",
                 )
             )
             cdf = pg.PlotDataItem(dist.edges[1:], dist.cdf, pen=pg.mkPen(colour, width=2))
             self.cdf_box.addItem(cdf)
             self.curves.append(cdf)
-            self.legend.addItem(cdf, f"{name} CDF")
+            keys.append((name, colour))
         for ifov, pen, label in (
             (camera_ifov_arcsec, CAMERA_PEN, "camera IFoV"),
             (screen_ifov_arcsec, SCREEN_PEN, "screen IFoV"),
         ):
-            if ifov is not None:  # named in the legend, not written over the curves
+            if ifov is not None:  # named in the title's key, never written over the curves
                 self.addItem(pg.InfiniteLine(np.log10(ifov), angle=90, pen=pen))
-                self.legend.addItem(pg.PlotDataItem(pen=pen), f"{label} {ifov:.1f}″")
+                keys.append((f"┆ {label} {ifov:.1f}″", pen.color().getRgb()[:3]))
+        self.key = "&nbsp;&nbsp; ".join(
+            f"<span style='color:rgb{c}'>{text}</span>" for text, c in keys
+        )
+        self.setTitle(f"{self.title}<br><small>{self.key}</small>")
         self.setXRange(np.log10(low), np.log10(high), padding=0.02)
         self._sync_views()
 
