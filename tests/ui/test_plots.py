@@ -20,3 +20,14 @@ def test_the_error_plot_keys_its_series_and_ifovs_in_the_title(qtbot):
     assert len(plot.curves) == 2  # one CDF per series, on the right-hand scale
     plot.show_errors({"subpixel": errors["subpixel"]})  # shown again: the key follows
     assert "pixelic" not in plot.key and "IFoV" not in plot.key
+
+
+def test_the_error_axis_reads_plain_arcsec(qtbot):
+    plot = ErrorDistributionPlot()
+    qtbot.addWidget(plot)
+    assert plot.getAxis("bottom").tickStrings([-1.0, 0.0, 1.0, 2.0], 1.0, 1.0) == [
+        "0.1",
+        "1",
+        "10",
+        "100",
+    ]

@@ -125,6 +125,13 @@ def marker_segments(xy: NDArray, size: float, symbol: str) -> tuple[NDArray, NDA
     return points[..., 0].ravel(), points[..., 1].ravel()
 
 
+class ArcsecLogAxis(pg.AxisItem):
+    """A log axis labelled in plain numbers (0.1, 1, 10, 100), not 10 to a power."""
+
+    def logTickStrings(self, values, scale, spacing):  # noqa: N802 - pyqtgraph's name
+        return [f"{value:g}" for value in 10 ** np.asarray(values, dtype=float) * scale]
+
+
 class ErrorDistributionPlot(pg.PlotWidget):
     """PDF (bars) and CDF (line, right scale 0-1) of angular errors, with the IFoV lines; a
     colour key under the title names each error set and IFoV, so no legend covers a curve.
@@ -136,7 +143,7 @@ class ErrorDistributionPlot(pg.PlotWidget):
     BINS = 50
 
     def __init__(self, title: str = "angular error", parent: QWidget | None = None):
-        super().__init__(parent=parent, title=title)
+        super().__init__(parent=parent, title=title, axisItems={"bottom": ArcsecLogAxis("bottom")})
         self.title = title
         self.setLabel("bottom", "error (arcsec, log scale)")
         self.getAxis("bottom").setLogMode(True)
