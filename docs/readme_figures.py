@@ -70,6 +70,25 @@ def measure_other_bench(calibrated_seed: int, used_seed: int) -> dict:
     return {"calibrated_seed": calibrated_seed, "used_seed": used_seed, "p50_arcsec": errors["p50"]}
 
 
+def measure_health(calibrated_seed: int, other_seed: int) -> dict:
+    """The calibration health check of a calibration on its own bench and on another seed's."""
+    import time
+
+    from hardware.profile import load_bench
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+    from retina_gui.core.compensation.health import check_health
+
+    result = {"calibrated_seed": calibrated_seed, "other_seed": other_seed}
+    with closing(load_bench("sim", seed=calibrated_seed)) as bench:
+        calibration = calibrate_bench(bench, "sim").calibration
+        start = time.perf_counter()
+        own = check_health(bench, calibration)
+        result["own"] = {**own.as_dict(), "seconds": time.perf_counter() - start}
+    with closing(load_bench("sim", seed=other_seed)) as other:
+        result["other"] = check_health(other, calibration).as_dict()
+    return result
+
+
 def measure_campaigns(seed: int = 1) -> dict:
     """The bundled star and Moon campaign specs run on the seed-`seed` bench with its own
     calibration: campaign-wide star errors (arcsec) and limb offsets (camera px)."""
@@ -110,6 +129,7 @@ def measure() -> dict:
         "facilities": facilities,
         "other_bench": measure_other_bench(1, 2),
         "campaigns": measure_campaigns(),
+        "health": measure_health(3, 7),
     }
 
 
@@ -151,7 +171,15 @@ def render(figures: dict) -> dict[str, str]:
     fifty, single = (figures["facilities"][name] for name in FACILITIES)
     other = figures["other_bench"]
     stars, moon = (figures["campaigns"][name] for name in CAMPAIGNS)
+    health = figures["health"]
+    own, other_health = health["own"], health["other"]
     return {
+        "health": (
+            f"On the sim bench it takes {own['seconds']:.1f} s and passes at "
+            f'{own["p99_arcsec"]:.1f}" (limit {own["limit_arcsec"]:.1f}") for a seed-'
+            f"{health['calibrated_seed']} calibration on its own bench, and fails at "
+            f'{other_health["p99_arcsec"]:.0f}" on the seed-{health["other_seed"]} bench'
+        ),
         "campaigns": (
             f"On the sim bench (seed 1), {stars['frames']} sub-pixel star frames give p99 "
             f"{stars['errors_arcsec']['p99']:.1f} arcsec; {moon['frames']} Moon frames give limb "
