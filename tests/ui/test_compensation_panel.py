@@ -24,7 +24,7 @@ def run(panel, qtbot):
     panel.result = None
     panel.run_button.click()
     qtbot.waitUntil(lambda: panel.result is not None, timeout=60000)
-    return panel.result
+    return panel.result.shown
 
 
 def test_no_calibration_is_said_and_blocks_the_run(panel):

@@ -13,10 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import pyqtgraph as pg
-from numpy.typing import NDArray
 from PySide6.QtWidgets import (
     QComboBox,
     QDoubleSpinBox,
@@ -34,23 +32,21 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hardware.base import Bench
-from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.compensation.pixelic import PixelicCompensator
-from retina_gui.core.errors import RetinaError
-from retina_gui.core.hil.limb import LimbErrors, limb_errors
-from retina_gui.core.hil.scenes import moon_scene, render_star_field, star_field
+from retina_gui.core.hil.limb import LimbErrors
+from retina_gui.core.hil.preview import (
+    SCENES,
+    MoonSettings,
+    PreviewRequest,
+    ScenePreview,
+    StarSettings,
+    preview_scene,
+)
 from retina_gui.core.hil.stars import (
     StarErrors,
     error_heat_map,
-    star_display_image,
-    star_errors,
-    visible_stars,
 )
-from retina_gui.core.imaging import auto_exposure
-from retina_gui.core.imaging.radiometry import display_frame
 from retina_gui.ui.common.current_calibration import (
     calibrate_then,
     calibration_box,
@@ -62,42 +58,17 @@ from retina_gui.ui.common.workers import Progress, one_blas_thread
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
-SCENES = ("star field", "Moon", "image file")
 MODES = {"sub-pixel (three-pixel split)": "subpixel", "pixelic (nearest pixel)": "pixelic"}
-STAR_MARGIN_PX = 20.0  # stars stay this far inside the screen region the camera sees
-EXTENDED_TARGET_LEVEL = 0.6  # exposure of extended scenes: the 99.9th percentile at 60 %
 HEAT_CELL_PX = 128
 STALE = "STALE:"  # the start of a result's text once what it was measured on changed
 
 
 @dataclass(frozen=True)
 class PreviewResult:
-    """Everything one run shows: the three frames and the measured errors (None for images)."""
+    """A run's scene, compensated, shown and measured, with the three frames' thumbnails."""
 
-    scene: str
-    mode: str
-    intended: NDArray
-    display: NDArray
-    camera: NDArray
-    exposure_us: float
-    errors: StarErrors | LimbErrors | None
+    shown: ScenePreview
     thumbnails: tuple[Thumbnail, Thumbnail, Thumbnail]  # intended, display, camera
-
-
-def read_scene_image(path: Path, width: int, height: int) -> NDArray[np.float64]:
-    """A grey image file as relative intensity in [0, 1]; it must have the display's size."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise RetinaError(f"{path} is not a readable image (PNG, TIFF, JPEG)")
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    if image.shape != (height, width):
-        raise RetinaError(
-            f"{path} is {image.shape[1]}x{image.shape[0]} px but the display is "
-            f"{width}x{height}: render the scene at the display's resolution"
-        )
-    full_scale = float(np.iinfo(image.dtype).max) if image.dtype.kind in "ui" else 1.0
-    return image.astype(np.float64) / full_scale
 
 
 class CompensationPanel(Panel):
@@ -239,104 +210,54 @@ class CompensationPanel(Panel):
             self._compensator = (id(calibration), PixelicCompensator(calibration))
         return self._compensator[1]
 
+    def request(self) -> PreviewRequest:
+        """The scene the inputs describe."""
+        path = self.image_path.text().strip()
+        return PreviewRequest(
+            scene=self.scene.currentText(),
+            mode=MODES[self.mode.currentText()],
+            stars=StarSettings(
+                n_stars=self.n_stars.value(),
+                magnitude_range=(self.bright.value(), self.faint.value()),
+                min_separation_px=self.separation.value(),
+                seed=self.seed.value(),
+                psf_sigma_px=self.psf_sigma.value(),
+            ),
+            moon=MoonSettings(
+                angular_radius_deg=self.radius.value(),
+                phase_angle_deg=self.phase.value(),
+                sun_position_angle_deg=self.sun_angle.value(),
+                shading=self.shading.currentText(),
+            ),
+            image_path=Path(path) if path else None,
+        )
+
     def run(self) -> None:
         calibration, bench = self.calibration(), self.workbench.bench
         if calibration is None or bench is None:
             self.show_calibration()
             return
-        scene, mode = self.scene.currentText(), MODES[self.mode.currentText()]
-        stars = dict(
-            n_stars=self.n_stars.value(),
-            magnitude_range=(self.bright.value(), self.faint.value()),
-            min_separation_px=self.separation.value(),
-            seed=self.seed.value(),
-        )
-        psf_sigma_px = self.psf_sigma.value()
-        moon = dict(
-            angular_radius_deg=self.radius.value(),
-            phase_angle_deg=self.phase.value(),
-            sun_position_angle_deg=self.sun_angle.value(),
-            shading=self.shading.currentText(),
-        )
-        image_path = Path(self.image_path.text().strip())
-        lock = self.workbench.device_lock
+        request, lock = self.request(), self.workbench.device_lock
 
         def work(progress: Progress) -> PreviewResult:
-            return self.preview(
-                progress,
-                bench,
-                calibration,
-                scene,
-                mode,
-                stars,
-                moon,
-                image_path,
-                lock,
-                psf_sigma_px=psf_sigma_px,
+            remap = self.compensator(calibration) if request.scene != "star field" else None
+            shown = preview_scene(bench, calibration, request, progress, lock, remap)
+            point_like = isinstance(shown.errors, StarErrors)
+            stretch = "sqrt" if point_like else "linear"
+            thumbnails = tuple(
+                make_thumbnail(image, stretch, peak=point_like)
+                for image in (shown.intended, shown.display, shown.camera)
             )
+            return PreviewResult(shown, thumbnails)
 
         self.run_button.setEnabled(False)
         self.banner.clear()  # an earlier run's error no longer holds
-        self.statistics.setText(f"showing the {scene} on the bench…")
+        self.statistics.setText(f"showing the {request.scene} on the bench…")
         self.tasks.submit(
-            f"compensation preview ({scene})", one_blas_thread(work), self.show_result, self.failed
-        )
-
-    def preview(
-        self,
-        progress: Progress,
-        bench: Bench,
-        calibration: Calibration,
-        scene: str,
-        mode: str,
-        stars: dict,
-        moon: dict,
-        image_path: Path,
-        lock,
-        psf_sigma_px: float = 0.0,
-    ) -> PreviewResult:
-        """Worker side: render, compensate, show, grab and measure."""
-        screen, curve = calibration.screen, bench.display.radiometry
-        progress(0.05, "rendering the scene")
-        field = moon_truth = None
-        if scene == "star field":
-            region = visible_region(screen, calibration.camera, STAR_MARGIN_PX)
-            field = visible_stars(calibration, star_field(region, **stars))
-            intended = render_star_field(field, screen.width, screen.height, psf_sigma_px)
-            display = star_display_image(calibration, field, mode, psf_sigma_px)
-        else:
-            if scene == "Moon":
-                moon_truth = moon_scene(screen, screen.centre_px, **moon)
-                intended = moon_truth.image
-            else:
-                intended = read_scene_image(image_path, screen.width, screen.height)
-            progress(0.2, "compensating (pixelic remap)")
-            display = self.compensator(calibration).apply(intended.astype(np.float32))
-            mode = "pixelic"
-        frame_dn = display_frame(display, curve)
-        progress(0.4, "showing and grabbing")
-        with lock:
-            if field is not None:
-                exposure = auto_expose(bench, frame_dn)
-                frame = show_and_grab(bench, frame_dn)
-            else:
-                bench.display.show(frame_dn)
-                exposed = auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL)
-                exposure, frame = exposed.exposure_us, exposed.frame
-        progress(0.8, "measuring")
-        errors: StarErrors | LimbErrors | None = None
-        if field is not None:
-            errors = star_errors(calibration, field, frame.data, frame.bit_depth)
-        elif moon_truth is not None:
-            errors = limb_errors(calibration, moon_truth, frame.data)
-        point_like = field is not None
-        stretch = "sqrt" if point_like else "linear"
-        thumbnails = tuple(
-            make_thumbnail(image, stretch, peak=point_like)
-            for image in (intended, display, frame.data)
-        )
-        return PreviewResult(
-            scene, mode, intended, display, frame.data, exposure, errors, thumbnails
+            f"compensation preview ({request.scene})",
+            one_blas_thread(work),
+            self.show_result,
+            self.failed,
         )
 
     def failed(self, error: Exception) -> None:
@@ -368,7 +289,7 @@ class CompensationPanel(Panel):
         for view, thumb in zip(views, result.thumbnails, strict=True):
             view.show_thumbnail(thumb)
             view.clear_overlays()  # markers of an earlier scene
-        errors = result.errors
+        errors = result.shown.errors
         self.heat.getPlotItem().clear()
         self.heat.setLabel("bottom", "")
         self.heat_bar.setVisible(False)
@@ -379,7 +300,7 @@ class CompensationPanel(Panel):
         else:
             self.last_statistics = {}
             self.statistics.setText(
-                f"image shown with pixelic compensation at {result.exposure_us:.0f} µs (no "
+                f"image shown with pixelic compensation at {result.shown.exposure_us:.0f} µs (no "
                 "truth to measure against)"
             )
 
@@ -388,7 +309,8 @@ class CompensationPanel(Panel):
         self.last_statistics = stats
         arcsec, px = stats["error_arcsec"], stats["error_px"]
         self.statistics.setText(
-            f"{result.mode}: {stats['matched']} of the {stats['stars']} stars in view matched "
+            f"{result.shown.mode}: {stats['matched']} of the {stats['stars']} stars in view "
+            "matched "
             f"({stats['unmatched_stars']} unmatched). Centroid error vs intended LoS: p50 "
             f"{arcsec['p50']:.2f}″, p95 {arcsec['p95']:.2f}″, p99 {arcsec['p99']:.2f}″, max "
             f"{arcsec['max']:.2f}″; p99 {px['p99']:.3f} px"

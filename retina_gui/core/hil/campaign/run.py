@@ -35,6 +35,7 @@ from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.hil.limb import limb_errors
+from retina_gui.core.hil.preview import EXTENDED_TARGET_LEVEL
 from retina_gui.core.hil.scenes import StarField
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging import auto_exposure
@@ -43,7 +44,6 @@ from retina_gui.core.storage.frames import save_frame_tiff
 MANIFEST = "campaign.json"
 LOG = "frames.jsonl"
 MANIFEST_KIND = "retina-campaign"
-EXTENDED_TARGET_LEVEL = 0.6  # Moon exposure: the 99.9th percentile at 60 % (as the panel)
 Progress = Callable[[int, int], None]  # (frames done, frames in the campaign)
 FrameDone = Callable[[dict, np.ndarray], None]  # (the frame's log entry, its camera pixels)
 

@@ -18,11 +18,10 @@ from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.hil.campaign.spec import CampaignSpec
+from retina_gui.core.hil.preview import STAR_MARGIN_PX
 from retina_gui.core.hil.scenes import MoonScene, StarField, moon_scene, star_field
 from retina_gui.core.hil.stars import star_display_image, visible_stars
 from retina_gui.core.imaging.radiometry import display_frame
-
-STAR_MARGIN_PX = 20.0  # stars stay this far inside the screen region the camera sees
 
 
 @dataclass(frozen=True)
