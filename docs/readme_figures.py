@@ -27,6 +27,7 @@ SEEDS = (1, 2, 3, 4, 5)
 FACILITIES = ("sim-50mm", "sim-single-lens")
 FACILITY_SEED = 3
 CAMPAIGNS = ("stars-subpixel", "moon")
+MOON_PHASES_DEG = (0.0, 30.0, 60.0, 90.0)
 TARGETS = 2000  # validation targets per mode
 MODES = ("pixelic", "subpixel", "downstream")
 BLOCK = re.compile(
@@ -72,8 +73,6 @@ def measure_other_bench(calibrated_seed: int, used_seed: int) -> dict:
 
 def measure_health(calibrated_seed: int, other_seed: int) -> dict:
     """The calibration health check of a calibration on its own bench and on another seed's."""
-    import time
-
     from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.compensation.health import check_health
@@ -81,11 +80,41 @@ def measure_health(calibrated_seed: int, other_seed: int) -> dict:
     result = {"calibrated_seed": calibrated_seed, "other_seed": other_seed}
     with closing(load_bench("sim", seed=calibrated_seed)) as bench:
         calibration = calibrate_bench(bench, "sim").calibration
-        start = time.perf_counter()
-        own = check_health(bench, calibration)
-        result["own"] = {**own.as_dict(), "seconds": time.perf_counter() - start}
+        result["own"] = check_health(bench, calibration).as_dict()
     with closing(load_bench("sim", seed=other_seed)) as other:
         result["other"] = check_health(other, calibration).as_dict()
+    return result
+
+
+def measure_preview(seed: int = 1) -> dict:
+    """The compensation preview with its default scenes on the seed-`seed` bench: the star field
+    in both point modes, and the default Moon at phases 0-90 deg."""
+    import dataclasses
+
+    import numpy as np
+
+    from hardware.profile import load_bench
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+    from retina_gui.core.hil.preview import MoonSettings, PreviewRequest, preview_scene
+
+    result: dict = {"moon": {}}
+    with closing(load_bench("sim", seed=seed)) as bench:
+        calibration = calibrate_bench(bench, "sim").calibration
+        for mode in ("subpixel", "pixelic"):
+            stats = preview_scene(bench, calibration, PreviewRequest("star field", mode))
+            stats = stats.errors.statistics
+            result[mode] = {
+                "stars": stats["stars"],
+                "p50_arcsec": stats["error_arcsec"]["p50"],
+                "p99_arcsec": stats["error_arcsec"]["p99"],
+            }
+        for phase in MOON_PHASES_DEG:
+            moon = dataclasses.replace(MoonSettings(), phase_angle_deg=phase)
+            limb = preview_scene(bench, calibration, PreviewRequest("Moon", moon=moon)).errors
+            result["moon"][f"{phase:g}"] = {
+                "mean_offset_px": limb.statistics["mean_offset_px"],
+                "p95_abs_offset_px": float(np.percentile(np.abs(limb.offset_px), 95)),
+            }
     return result
 
 
@@ -130,6 +159,7 @@ def measure() -> dict:
         "other_bench": measure_other_bench(1, 2),
         "campaigns": measure_campaigns(),
         "health": measure_health(3, 7),
+        "preview": measure_preview(),
     }
 
 
@@ -172,10 +202,23 @@ def render(figures: dict) -> dict[str, str]:
     other = figures["other_bench"]
     stars, moon = (figures["campaigns"][name] for name in CAMPAIGNS)
     health = figures["health"]
+    preview = figures["preview"]
+    sub, pix = preview["subpixel"], preview["pixelic"]
+    means = [abs(m["mean_offset_px"]) for m in preview["moon"].values()]
+    p95s = [m["p95_abs_offset_px"] for m in preview["moon"].values()]
     own, other_health = health["own"], health["other"]
     return {
+        "preview-stars": (
+            f"On seed 1, 300 stars of magnitude 2-6 ({sub['stars']} in view): sub-pixel p50 "
+            f"{sub['p50_arcsec']:.1f}″, p99 {sub['p99_arcsec']:.1f}″; pixelic p50 "
+            f"{pix['p50_arcsec']:.0f}″, p99 {pix['p99_arcsec']:.0f}″"
+        ),
+        "preview-moon": (
+            f"a compensated 0.8° Moon lands within ±{max(means):.2f} camera px on average at "
+            f"phases 0-90° (p95 {min(p95s):.2f}-{max(p95s):.2f} px)"
+        ),
         "health": (
-            f"On the sim bench it takes {own['seconds']:.1f} s and passes at "
+            f"On the sim bench it passes at "
             f'{own["p99_arcsec"]:.1f}" (limit {own["limit_arcsec"]:.1f}") for a seed-'
             f"{health['calibrated_seed']} calibration on its own bench, and fails at "
             f'{other_health["p99_arcsec"]:.0f}" on the seed-{health["other_seed"]} bench'
