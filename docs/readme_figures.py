@@ -28,6 +28,19 @@ FACILITIES = ("sim-50mm", "sim-single-lens")
 FACILITY_SEED = 3
 CAMPAIGNS = ("stars-subpixel", "moon")
 MOON_PHASES_DEG = (0.0, 30.0, 60.0, 90.0)
+OBJECTIVES_MM, FNUM = (25.0, 50.0), 2.8
+# README row -> (design file, camera placement, focus criterion), as `retina spot --design` takes
+DESIGN_ROWS = {
+    "`first-design.toml`": ("first-design", "vignetting", "sum"),
+    "`retina-final.toml`": ("retina-final", "vignetting", "sum"),
+    "`retina-final.toml`, `--camera best`": ("retina-final", "best", "sum"),
+    "`retina-final.toml`, `--camera best --criterion worst`": ("retina-final", "best", "worst"),
+}
+# the paper's own tables (section 4.3), quoted beside ours
+PAPER_ROWS = {
+    "paper, first solution": ((62.7, 50.6, 47.4, 128.3), (219.3, 224.3, 246.0, 298.9)),
+    "paper, final design": ((10.4, 7.7, 5.0, 17.3), (12.0, 11.8, 12.6, 17.6)),
+}
 TARGETS = 2000  # validation targets per mode
 MODES = ("pixelic", "subpixel", "downstream")
 BLOCK = re.compile(
@@ -118,6 +131,29 @@ def measure_preview(seed: int = 1) -> dict:
     return result
 
 
+def measure_designs() -> dict:
+    """The spot table (RMS radii at the table's screen heights) of the bundled designs for each
+    objective, with the screen focused and the camera placed as `retina spot --design` does."""
+    from retina_gui.core.design.catalog import load_catalog
+    from retina_gui.core.design.facility import DESIGN_DIR, focus_facility, load_design, spot_table
+
+    catalog, rows = load_catalog(), {}
+    for label, (name, camera, criterion) in DESIGN_ROWS.items():
+        design = load_design(DESIGN_DIR / f"{name}.toml")
+        rows[label] = {
+            f"{objective:g}": [
+                row["rms_um"]
+                for row in spot_table(
+                    focus_facility(
+                        design, objective, FNUM, catalog, camera=camera, criterion=criterion
+                    )
+                )
+            ]
+            for objective in OBJECTIVES_MM
+        }
+    return rows
+
+
 def measure_campaigns(seed: int = 1) -> dict:
     """The bundled star and Moon campaign specs run on the seed-`seed` bench with its own
     calibration: campaign-wide star errors (arcsec) and limb offsets (camera px)."""
@@ -160,6 +196,7 @@ def measure() -> dict:
         "campaigns": measure_campaigns(),
         "health": measure_health(3, 7),
         "preview": measure_preview(),
+        "designs": measure_designs(),
     }
 
 
@@ -207,7 +244,33 @@ def render(figures: dict) -> dict[str, str]:
     means = [abs(m["mean_offset_px"]) for m in preview["moon"].values()]
     p95s = [m["p95_abs_offset_px"] for m in preview["moon"].values()]
     own, other_health = health["own"], health["other"]
+
+    def spots(values) -> str:
+        return ", ".join(f"{v:.1f}" for v in values)
+
+    designs = figures["designs"]
+    measured = {
+        label: tuple(designs[label][f"{f:g}"] for f in OBJECTIVES_MM) for label in DESIGN_ROWS
+    }
+    order = [
+        "paper, first solution",
+        "`first-design.toml`",
+        "paper, final design",
+        *list(DESIGN_ROWS)[1:],
+    ]
+    every = {**PAPER_ROWS, **measured}
+    design_table = "\n".join(
+        [
+            "| design | 25 mm objective (um) | 50 mm objective (um) |",
+            "|---|---|---|",
+            *(
+                f"| {label} | {spots(every[label][0])} | {spots(every[label][1])} |"
+                for label in order
+            ),
+        ]
+    )
     return {
+        "design-table": f"\n{design_table}\n",
         "preview-stars": (
             f"On seed 1, 300 stars of magnitude 2-6 ({sub['stars']} in view): sub-pixel p50 "
             f"{sub['p50_arcsec']:.1f}″, p99 {sub['p99_arcsec']:.1f}″; pixelic p50 "
