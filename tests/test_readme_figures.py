@@ -40,3 +40,15 @@ def test_the_figures_are_what_the_bench_measures():
     for mode in readme_figures.MODES:
         for key in ("p50_arcsec", "p99_arcsec"):
             assert measured[mode][key] == pytest.approx(recorded[mode][key], rel=0.05), mode
+
+
+@pytest.mark.slow
+def test_the_design_table_is_what_the_tracer_gives():
+    from retina_gui.core.design.catalog import load_catalog
+    from retina_gui.core.design.facility import DESIGN_DIR, focus_facility, load_design, spot_table
+
+    design = load_design(DESIGN_DIR / "retina-final.toml")
+    model = focus_facility(design, 25.0, readme_figures.FNUM, load_catalog())
+    traced = [row["rms_um"] for row in spot_table(model)]
+    recorded = FIGURES["designs"]["`retina-final.toml`"]["25"]
+    assert traced == pytest.approx(recorded, rel=1e-6)
