@@ -19,8 +19,8 @@ CORE = "retina_gui.core"
 CORE_ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "storage": {"errors"},
-    "preliminary": {"errors"},
-    "design": {"errors", "preliminary"},
+    "preliminary": {"errors", "storage"},
+    "design": {"errors", "storage", "preliminary"},
     "imaging": {"errors", "storage"},
     "calibration": {"errors", "storage", "preliminary", "imaging"},
     "compensation": {"errors", "storage", "preliminary", "imaging", "calibration"},

@@ -13,6 +13,7 @@ from hardware.config import shipped_names
 from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
 from retina_gui.cli import add_json_flag
+from retina_gui.core.storage.atomic import atomic_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -79,8 +80,8 @@ def _truth(args: argparse.Namespace) -> dict:
         camera = truth.screen_to_camera(bench, screen)
     finally:
         bench.close()
-    with args.out.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
+    with atomic_path(args.out) as temporary, temporary.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
         writer.writerow(["x", "y"])
         writer.writerows(camera.round(6).tolist())
     return {"bench": bench.name, "seed": args.seed, "points": len(screen), "out": str(args.out)}

@@ -25,6 +25,7 @@ from retina_gui.core.calibration.report import write_error_figures
 from retina_gui.core.compensation.thermal import fit_drift, monitor_drift
 from retina_gui.core.compensation.validation import MODES, validate_bench
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 DRIFT_KIND = "retina-drift"
@@ -199,9 +200,8 @@ def _drift(args: argparse.Namespace) -> dict:
         "warnings": warnings,
     }
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
         document = {"kind": DRIFT_KIND, "format_version": DRIFT_FORMAT_VERSION, **result}
-        args.out.write_text(json.dumps(document, indent=1))
+        write_text_atomic(args.out, json.dumps(document, indent=1))
         result["out"] = str(args.out)
     return result
 
@@ -222,13 +222,13 @@ def _read_image(path: Path) -> np.ndarray:
 def _write_image(path: Path, image: np.ndarray) -> None:
     import cv2
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() in TIFF_SUFFIXES:
-        import tifffile
+    with atomic_path(path) as temporary:
+        if path.suffix.lower() in TIFF_SUFFIXES:
+            import tifffile
 
-        tifffile.imwrite(path, image)
-    elif not cv2.imwrite(str(path), image):
-        raise RetinaError(f"cannot write {path}: use a .png or .tif name")
+            tifffile.imwrite(temporary, image)
+        elif not cv2.imwrite(str(temporary), image):
+            raise RetinaError(f"cannot write {path}: use a .png or .tif name")
 
 
 def _compensate(args: argparse.Namespace) -> dict:

@@ -18,6 +18,7 @@ from PySide6.QtWidgets import QApplication
 
 from hardware.base import HardwareError
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import atomic_path
 from retina_gui.ui.common.error_reporting import install_excepthook, user_message
 from retina_gui.ui.common.garbage import GuiThreadCollector
 from retina_gui.ui.main_window import MainWindow, app_data_dir
@@ -71,9 +72,9 @@ def screenshot(window: MainWindow, path: Path, panel: str | None) -> None:
     wait_until_idle(window)
     for _ in range(5):
         QApplication.processEvents()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not window.grab().save(str(path), "PNG"):
-        raise OSError(f"could not write the screenshot {path}")
+    with atomic_path(path) as temporary:
+        if not window.grab().save(str(temporary), "PNG"):
+            raise OSError(f"could not write the screenshot {path}")
 
 
 def _configure_logging() -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import write_text_atomic
 from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
 
 FORMAT_VERSION = 1
@@ -30,11 +31,7 @@ def save_session(path: Path, session: Session) -> None:
         "current_panel": session.current_panel,
         "panels": session.panels,
     }
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_suffix(path.suffix + ".tmp")
-    temporary.write_text(json.dumps(document, indent=2), encoding="utf-8")
-    temporary.replace(path)  # never leave a half-written session behind
+    write_text_atomic(path, json.dumps(document, indent=2))  # never a half-written session
 
 
 def load_session(path: Path) -> Session:

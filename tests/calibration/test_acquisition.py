@@ -113,3 +113,15 @@ def test_an_interrupted_calibration_resumes_with_the_session_exposure(bench, tmp
     assert bench.camera.exposure_us == exposure
     assert bench.display.frame_counter - shown == run.calibration.metadata["patterns"] - 2
     assert run.calibration.statistics["residual_arcsec"]["p99"] <= 5.0
+
+
+def test_a_session_directory_has_one_writer(bench, tmp_path):
+    from retina_gui.core.storage.lock import DirectoryBusyError, directory_lock
+
+    session = tmp_path / "session"
+    busy = pytest.raises(DirectoryBusyError, match="in use by another calibration acquisition")
+    with directory_lock(session, "another calibration acquisition"), busy:
+        acquire(bench, jobs(2), session)
+    assert not list(session.glob("*.npz"))  # the refused run wrote nothing
+    assert len(acquire(bench, jobs(2), session)) == 2  # once free, it runs
+    assert not (session / ".retina.lock").exists()

@@ -292,3 +292,51 @@ def test_a_calibration_of_another_camera_is_refused_before_anything_is_written(
     finally:
         other.close()
     assert not (tmp_path / "run").exists()
+
+
+def test_a_second_campaign_on_the_same_directory_is_refused_while_the_first_runs(
+    calibration, tmp_path, capsys
+):
+    import subprocess
+    import sys
+    import time
+
+    calib = calibration.save(tmp_path / "calib.json")
+    spec = tmp_path / "spec.toml"
+    spec.write_text('format_version = 1\nkind = "stars"\nframes = 6\n[stars]\nn_stars = 60\n')
+    out = tmp_path / "run"
+    argv = ["campaign", "--seed", str(SEED), "--calibration", str(calib), "--spec", str(spec)]
+    argv += ["--out", str(out), "--json"]
+    code = "import sys; from retina_gui.cli import main; sys.exit(main(sys.argv[1:]))"
+    first = subprocess.Popen([sys.executable, "-c", code, *argv], stdout=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / ".retina.lock").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (out / ".retina.lock").exists(), "the first campaign never took its directory"
+        assert main(argv) == 2  # the second run: refused, naming the holder
+        err = capsys.readouterr().err
+        assert f"is in use by a stars campaign (pid {first.pid}" in err
+    finally:
+        assert first.wait(timeout=120) == 0
+    lines = (out / "frames.jsonl").read_text().splitlines()
+    assert [json.loads(line)["frame"] for line in lines] == list(range(6))  # one line a frame
+    assert not (out / ".retina.lock").exists()  # released when the first run ended
+
+
+def test_a_lock_left_by_a_dead_run_is_taken_over(tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    from retina_gui.core.storage.lock import LOCK_NAME, directory_lock
+
+    child = [sys.executable, "-c", "import os; print(os.getpid())"]
+    dead_pid = int(subprocess.run(child, capture_output=True, text=True).stdout)  # it has ended
+    (tmp_path / LOCK_NAME).write_text(
+        json.dumps({"pid": dead_pid, "host": socket.gethostname(), "purpose": "a crashed run"})
+    )
+    with directory_lock(tmp_path, "a new run") as lock:
+        record = json.loads(lock.read_text())
+        assert record["pid"] != dead_pid and record["took_over_from"]["pid"] == dead_pid
+    assert not (tmp_path / LOCK_NAME).exists()

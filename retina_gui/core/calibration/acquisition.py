@@ -23,6 +23,8 @@ from hardware.base import Bench, DeviceLostError, Frame, OperationCancelledError
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import Spots, detect_spots
+from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.lock import directory_lock
 
 FORMAT_VERSION = 1
 MANIFEST = "session.json"
@@ -105,18 +107,17 @@ def session_exposure(bench: Bench, image: NDArray, session_dir: str | Path | Non
 
 def _save_spots(path: Path, capture: Capture) -> None:
     arrays = {key: getattr(capture.spots, key) for key in SPOT_ARRAYS}
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(
-        tmp,
-        format_version=FORMAT_VERSION,
-        background_dn=capture.spots.background_dn,
-        noise_dn=capture.spots.noise_dn,
-        exposure_us=capture.exposure_us,
-        temperature_c=capture.temperature_c,
-        timestamp=capture.timestamp,
-        **arrays,
-    )
-    tmp.replace(path)  # a capture file is complete or absent, never half-written
+    with atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        np.savez(  # a capture file is complete or absent, never half-written
+            stream,
+            format_version=FORMAT_VERSION,
+            background_dn=capture.spots.background_dn,
+            noise_dn=capture.spots.noise_dn,
+            exposure_us=capture.exposure_us,
+            temperature_c=capture.temperature_c,
+            timestamp=capture.timestamp,
+            **arrays,
+        )
 
 
 def load_capture(path: Path) -> Capture:
@@ -165,7 +166,7 @@ def _check_manifest(session: Path, jobs: Sequence[DisplayJob], settings: dict) -
                 "choose a new session directory or empty this one"
             )
     else:
-        path.write_text(json.dumps(manifest, indent=1))
+        write_text_atomic(path, json.dumps(manifest, indent=1))
 
 
 def acquire(
@@ -187,10 +188,23 @@ def acquire(
     names = [job.name for job in jobs]
     if len(set(names)) != len(names):
         raise RetinaError("acquisition job names must be unique")
-    session = Path(session_dir) if session_dir is not None else None
-    if session is not None:
-        session.mkdir(parents=True, exist_ok=True)
+    if session_dir is None:
+        return _acquire(bench, jobs, None, progress, cancel, save_frames, settle_s)
+    session = Path(session_dir)
+    with directory_lock(session, "a calibration acquisition"):  # one writer per session
         _check_manifest(session, jobs, settings or {})
+        return _acquire(bench, jobs, session, progress, cancel, save_frames, settle_s)
+
+
+def _acquire(
+    bench: Bench,
+    jobs: Sequence[DisplayJob],
+    session: Path | None,
+    progress: Progress | None,
+    cancel: threading.Event | None,
+    save_frames: bool,
+    settle_s: float,
+) -> list[Capture]:
     captures = []
     for done, job in enumerate(jobs):
         if cancel is not None and cancel.is_set():
@@ -212,13 +226,15 @@ def acquire(
             )
             if path is not None:
                 if save_frames:
-                    np.savez_compressed(
-                        session / f"{job.name}.frame.npz",
-                        format_version=FORMAT_VERSION,
-                        data=frame.data,
-                        frame_id=frame.frame_id,
-                        bit_depth=frame.bit_depth,
-                    )
+                    frame_file = session / f"{job.name}.frame.npz"
+                    with atomic_path(frame_file) as temporary, open(temporary, "wb") as stream:
+                        np.savez_compressed(
+                            stream,
+                            format_version=FORMAT_VERSION,
+                            data=frame.data,
+                            frame_id=frame.frame_id,
+                            bit_depth=frame.bit_depth,
+                        )
                 _save_spots(path, capture)
             captures.append(capture)
         if progress is not None:

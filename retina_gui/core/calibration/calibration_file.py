@@ -16,6 +16,7 @@ from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.error_model import ErrorModel, error_model_from_dict
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import write_text_atomic
 from retina_gui.core.storage.documents import check_document
 
 FORMAT_VERSION = 1
@@ -53,10 +54,8 @@ class Calibration:
         }
 
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
-        return path
+        """Write the file whole or not at all (a crash leaves the previous one intact)."""
+        return write_text_atomic(path, json.dumps(self.to_dict(), indent=1))
 
 
 def _section(data: dict, key: str, path: Path) -> dict:

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from retina_gui.core.calibration.statistics import distribution
+from retina_gui.core.storage.atomic import atomic_path
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def write_error_figures(
@@ -48,7 +53,7 @@ def write_error_figures(
     pdf_axis.legend(loc="center right")
     figure.tight_layout()
     paths.append(out / f"{prefix}_pdf_cdf.png")
-    figure.savefig(paths[-1], dpi=110)
+    save_figure(figure, paths[-1])
 
     figure = Figure(figsize=(5.2, 4.6))
     axis = figure.subplots()
@@ -62,7 +67,7 @@ def write_error_figures(
     axis.set_aspect("equal")
     figure.tight_layout()
     paths.append(out / f"{prefix}_2d_pdf.png")
-    figure.savefig(paths[-1], dpi=110)
+    save_figure(figure, paths[-1])
 
     if positions_px is not None:
         positions = np.asarray(positions_px, dtype=float)
@@ -84,5 +89,11 @@ def write_error_figures(
         axis.set_aspect("equal")
         figure.tight_layout()
         paths.append(out / f"{prefix}_error_field.png")
-        figure.savefig(paths[-1], dpi=110)
+        save_figure(figure, paths[-1])
         return paths
+
+
+def save_figure(figure: Figure, path: Path) -> None:
+    """A report figure, written whole or not at all."""
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=110)

@@ -6,5 +6,5 @@ traced facility (`facility`: screen -> relay -> collimator -> camera, placed and
 lens configuration the lens panel edits (`configuration`: catalogue parts and thin lenses reduced
 to equivalent lenses, the stage targets) and the low-aberration search (`search`).
 
-May import: `errors`, `preliminary`.
+May import: `errors`, `storage`, `preliminary`.
 """

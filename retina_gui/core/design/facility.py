@@ -31,6 +31,7 @@ from retina_gui.core.preliminary.lens_systems import (
 )
 from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM, paraxial_layout
 from retina_gui.core.preliminary.vignetting import optimal_camera_distance_mm
+from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 
 DESIGN_FORMAT_VERSION = 1
 DESIGN_DIR = Path(__file__).resolve().parents[3] / "resources" / "designs"
@@ -151,7 +152,7 @@ def design_to_toml(design: FacilityDesign) -> str:
 
 
 def save_design(design: FacilityDesign, path: str | Path) -> None:
-    Path(path).write_text(design_to_toml(design))
+    write_text_atomic(path, design_to_toml(design))
 
 
 IDEAL_PREFIX = "IDEAL:"  # a part "IDEAL:86.8" is an ideal lens of 86.8 mm, 1 inch in radius
@@ -544,5 +545,6 @@ def spot_png(
     axes[0].legend(fontsize=7, loc="upper left")
     figure.suptitle(f"{model.design.name}: {model.objective_mm:g} mm objective at f/{model.fnum:g}")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=110)
     plt.close(figure)

@@ -6,5 +6,5 @@ magnification (`paraxial`), the camera pupil distance and ray heights that bound
 (`lens_systems`), the feasibility map of (f_r, f_c) (`feasibility`), the camera envelope
 (`envelope`) and their figures (`figures`).
 
-May import: `errors` only.
+May import: `errors`, `storage`.
 """

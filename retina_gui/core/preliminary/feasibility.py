@@ -23,6 +23,7 @@ from retina_gui.core.preliminary.paraxial import (
     paraxial_layout,
 )
 from retina_gui.core.preliminary.vignetting import Vignetting, cast_extremal_rays
+from retina_gui.core.storage.atomic import atomic_path
 
 FORMAT_VERSION = 1
 INCH_MM = 25.4
@@ -255,8 +256,10 @@ def limits_from_arrays(data: dict[str, NDArray], prefix: str = "") -> FacilityLi
 
 
 def write_npz(path: str | Path, kind: str, **arrays: ArrayLike) -> None:
-    """Save arrays with `kind` and this module's `format_version` (no pickles)."""
-    np.savez_compressed(path, format_version=FORMAT_VERSION, kind=kind, **arrays)
+    """Save arrays with `kind` and this module's `format_version` (no pickles), whole or not at
+    all, at exactly `path` (numpy would append .npz to a name without it)."""
+    with atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        np.savez_compressed(stream, format_version=FORMAT_VERSION, kind=kind, **arrays)
 
 
 def read_npz(path: str | Path, kind: str, keys: list[str]) -> dict[str, NDArray]:

@@ -13,6 +13,7 @@ import numpy as np
 
 from retina_gui.core.preliminary.envelope import CameraEnvelope, sensor_diagonals_mm
 from retina_gui.core.preliminary.feasibility import CLASS_NAMES, DesignClass, FeasibilityMap
+from retina_gui.core.storage.atomic import atomic_path
 
 CLASS_COLOURS: dict[str, str] = {
     "feasible": "#ffffff",
@@ -81,7 +82,8 @@ def feasibility_png(
     axes.set_xlabel("relay focal length f_r [mm]")
     axes.set_ylabel("collimator focal length f_c [mm]")
     axes.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.9)
-    figure.savefig(path, format="png")
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png")
     return Path(path)
 
 
@@ -128,5 +130,6 @@ def envelope_png(envelope: CameraEnvelope, path: str | Path) -> Path:
     )
     axes.set_xlabel("sensor diagonal [mm]")
     axes.set_ylabel("camera focal length [mm]")
-    figure.savefig(path, format="png")
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png")
     return Path(path)

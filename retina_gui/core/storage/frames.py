@@ -15,6 +15,7 @@ import tifffile
 
 from hardware.base import Frame
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import atomic_path
 from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
 
 FORMAT_VERSION = 1
@@ -40,7 +41,10 @@ def save_frame_tiff(path: str | Path, frame: Frame, **extra: Any) -> Path:
             f"a frame to save must be a 2-D 8- or 16-bit integer image, got {data.dtype} "
             f"{data.shape}"
         )
-    tifffile.imwrite(path, data.astype(np.uint16), description=json.dumps(metadata), metadata=None)
+    with atomic_path(path) as temporary:
+        tifffile.imwrite(
+            temporary, data.astype(np.uint16), description=json.dumps(metadata), metadata=None
+        )
     return path
 
 

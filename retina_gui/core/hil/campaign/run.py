@@ -39,7 +39,9 @@ from retina_gui.core.hil.preview import EXTENDED_TARGET_LEVEL
 from retina_gui.core.hil.scenes import StarField
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 from retina_gui.core.storage.frames import save_frame_tiff
+from retina_gui.core.storage.lock import directory_lock
 
 MANIFEST = "campaign.json"
 LOG = "frames.jsonl"
@@ -114,7 +116,7 @@ def _write_manifest(out: Path, spec: CampaignSpec, bench_info: dict, exposure_us
         "bench": bench_info,
         "exposure_us": exposure_us,
     }
-    (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
+    write_text_atomic(out / MANIFEST, json.dumps(manifest, indent=1))
 
 
 def read_log(out: Path) -> dict[int, dict]:
@@ -131,7 +133,7 @@ def read_log(out: Path) -> dict[int, dict]:
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             continue
     if len(entries) != len(lines):  # rewrite without the broken line before appending
-        path.write_text("".join(json.dumps(e) + "\n" for e in entries.values()))
+        write_text_atomic(path, "".join(json.dumps(e) + "\n" for e in entries.values()))
     return entries
 
 
@@ -176,7 +178,8 @@ def _run_frame(
 ) -> tuple[dict, np.ndarray]:
     """Show, grab, save and measure one frame; its log entry and the camera pixels."""
     display_name = f"display-{index:04d}.tif"
-    tifffile.imwrite(out / display_name, scene.display_dn, compression="zlib")
+    with atomic_path(out / display_name) as temporary:
+        tifffile.imwrite(temporary, scene.display_dn, compression="zlib")
     frame = show_and_grab(bench, scene.display_dn, spec.settle_s)
     frame_name = f"frame-{index:04d}.tif"
     save_frame_tiff(
@@ -279,48 +282,48 @@ def run_campaign(
     """
     warnings = check_calibration_bench(calibration, bench, allow_other_bench)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    bench_info = bench_identity(bench, calibration)
-    exposure_us = _open_manifest(out, spec, bench_info)
-    log = read_log(out)
-    health = None
-    if health_ratio is not None and len(log) < spec.frames:
-        health = check_health(bench, calibration, max_ratio=health_ratio, cancel=cancel)
-        if not health.ok:
-            raise CalibrationHealthError(
-                f"{health.message}; no frame was acquired (to run the campaign anyway, raise "
-                "the health check's ratio or skip it)"
-            )
-    compensator = PixelicCompensator(calibration) if spec.kind == "moon" else None
-    curve = bench.display.radiometry
-    if exposure_us is not None:
-        bench.camera.set_exposure(exposure_us)
-    with open(out / LOG, "a") as stream:
-        for index in range(spec.frames):
-            if index in log:
-                continue
-            if cancel is not None and cancel.is_set():
-                raise OperationCancelledError(
-                    f"campaign cancelled after {len(log)} of {spec.frames} frames; run it again "
-                    f"with the same output directory ({out}) to resume"
+    with directory_lock(out, f"a {spec.kind} campaign"):  # one writer per directory
+        bench_info = bench_identity(bench, calibration)
+        exposure_us = _open_manifest(out, spec, bench_info)
+        log = read_log(out)
+        health = None
+        if health_ratio is not None and len(log) < spec.frames:
+            health = check_health(bench, calibration, max_ratio=health_ratio, cancel=cancel)
+            if not health.ok:
+                raise CalibrationHealthError(
+                    f"{health.message}; no frame was acquired (to run the campaign anyway, raise "
+                    "the health check's ratio or skip it)"
                 )
-            scene = build_scene(calibration, spec, index, curve, compensator)
-            if exposure_us is None:
-                exposure_us = _expose(bench, spec, scene)
-                _write_manifest(out, spec, bench_info, exposure_us)
-            try:
-                entry, pixels = _run_frame(bench, calibration, spec, out, scene, index)
-            except DeviceLostError as error:
-                raise DeviceLostError(
-                    f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames kept "
-                    f"in {out}: reconnect and run it again with the same output directory"
-                ) from error
-            stream.write(json.dumps(entry) + "\n")
-            stream.flush()
-            log[index] = entry
-            if on_frame is not None:
-                on_frame(entry, pixels)
-            if progress is not None:
-                progress(len(log), spec.frames)
-    summary = summarise(spec, out, exposure_us, log)
-    return replace(summary, warnings=warnings, health=health.as_dict() if health else None)
+        compensator = PixelicCompensator(calibration) if spec.kind == "moon" else None
+        curve = bench.display.radiometry
+        if exposure_us is not None:
+            bench.camera.set_exposure(exposure_us)
+        with open(out / LOG, "a") as stream:
+            for index in range(spec.frames):
+                if index in log:
+                    continue
+                if cancel is not None and cancel.is_set():
+                    raise OperationCancelledError(
+                        f"campaign cancelled after {len(log)} of {spec.frames} frames; run it "
+                        f"again with the same output directory ({out}) to resume"
+                    )
+                scene = build_scene(calibration, spec, index, curve, compensator)
+                if exposure_us is None:
+                    exposure_us = _expose(bench, spec, scene)
+                    _write_manifest(out, spec, bench_info, exposure_us)
+                try:
+                    entry, pixels = _run_frame(bench, calibration, spec, out, scene, index)
+                except DeviceLostError as error:
+                    raise DeviceLostError(
+                        f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames "
+                        f"kept in {out}: reconnect and run it again with the same output directory"
+                    ) from error
+                stream.write(json.dumps(entry) + "\n")
+                stream.flush()
+                log[index] = entry
+                if on_frame is not None:
+                    on_frame(entry, pixels)
+                if progress is not None:
+                    progress(len(log), spec.frames)
+        summary = summarise(spec, out, exposure_us, log)
+        return replace(summary, warnings=warnings, health=health.as_dict() if health else None)
