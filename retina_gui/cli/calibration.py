@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Callable
 from contextlib import closing
@@ -26,6 +27,7 @@ from retina_gui.core.compensation.thermal import fit_drift, monitor_drift
 from retina_gui.core.compensation.validation import MODES, validate_bench
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.paths import new_session_dir
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 DRIFT_KIND = "retina-drift"
@@ -90,6 +92,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _calibrate(args: argparse.Namespace) -> dict:
     intrinsics = load_opencv_intrinsics(args.intrinsics) if args.intrinsics else None
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
+        if args.session is None:  # captures always land somewhere an interruption can resume
+            seed = bench.settings.get("seed")
+            name = Path(args.bench).stem + (f"-seed{seed}" if seed is not None else "")
+            args.session = new_session_dir("calibration-sessions", name)
+            print(
+                f"retina calibrate: captures go to {args.session}; if interrupted, run again "
+                f"with --session {args.session} to resume",
+                file=sys.stderr,
+            )
         run = calibrate_bench(
             bench,
             profile=args.bench,

@@ -282,3 +282,18 @@ def test_compensate_checks_the_calibration_against_the_bench_it_is_for(tmp_path,
     assert main([*argv, "--bench", "sim", "--seed", "2"]) == 0  # its own bench: silent
     out, err = capsys.readouterr()
     assert json.loads(out)["warnings"] == [] and "warning" not in err
+
+
+def test_calibrate_without_a_session_keeps_its_captures_where_it_says(
+    tmp_path, capsys, monkeypatch
+):
+    from retina_gui.core.calibration.calibration_file import load_calibration
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    out = tmp_path / "c.json"
+    assert main(["calibrate", "--seed", "2", "--out", str(out), "--json"]) == 0
+    err = capsys.readouterr().err
+    (session,) = (tmp_path / "data" / "RETINA" / "workbench" / "calibration-sessions").iterdir()
+    assert session.name.startswith("sim-seed2-")
+    assert f"captures go to {session}; if interrupted, run again with --session {session}" in err
+    assert len(list(session.glob("*.npz"))) == load_calibration(out).metadata["patterns"]

@@ -340,3 +340,15 @@ def test_a_lock_left_by_a_dead_run_is_taken_over(tmp_path):
         record = json.loads(lock.read_text())
         assert record["pid"] != dead_pid and record["took_over_from"]["pid"] == dead_pid
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_a_campaign_warns_when_its_frames_will_not_fit_on_the_disk(
+    bench, calibration, tmp_path, monkeypatch
+):
+    import retina_gui.core.hil.campaign.run as run
+
+    monkeypatch.setattr(run, "free_mb", lambda _directory: 10.0)
+    spec = campaign_spec_from_dict(star_spec(2, exposure_us=16000, stars={"n_stars": 40}))
+    summary = run_campaign(bench, calibration, spec, tmp_path / "run", health_ratio=None)
+    (warning,) = summary.warnings
+    assert "has 10 MB free and the 2 frames left need about 13 MB" in warning

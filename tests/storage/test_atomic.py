@@ -83,3 +83,23 @@ def test_an_npz_is_written_at_exactly_the_path_given(tmp_path):
     assert path.exists() and not (tmp_path / "map.npz").exists()
     assert read_npz(path, "test", ["values"])["values"].tolist() == [0, 1, 2]
     assert os.listdir(tmp_path) == ["map"]
+
+
+def test_a_full_disk_names_the_file_the_free_space_and_the_fix(tmp_path, monkeypatch):
+    import errno
+
+    from retina_gui.core.errors import RetinaError
+
+    path = write_text_atomic(tmp_path / "calib.json", "old")
+
+    def no_space(self, *_args, **_kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(type(path), "write_text", no_space)
+    with pytest.raises(RetinaError) as error:
+        write_text_atomic(path, "new")
+    monkeypatch.undo()
+    message = str(error.value)
+    assert f"{path} could not be written" in message and "MB free" in message
+    assert "free some space or write to another disk" in message
+    assert path.read_text() == "old" and leftovers(tmp_path) == []

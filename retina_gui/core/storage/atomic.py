@@ -10,11 +10,15 @@ target left as it was.
 
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from retina_gui.core.errors import RetinaError
 
 
 @contextmanager
@@ -32,10 +36,29 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with open(temporary, "rb+") as written:
             os.fsync(written.fileno())
         os.replace(temporary, target)
-    except BaseException:
+    except BaseException as error:
         temporary.unlink(missing_ok=True)
+        if isinstance(error, OSError) and error.errno == errno.ENOSPC:
+            raise DiskFullError(disk_full_message(target)) from error
         raise
     _fsync_directory(target.parent)
+
+
+class DiskFullError(RetinaError, OSError):
+    """A write that did not fit on its disk (nothing of it was left behind)."""
+
+
+def free_mb(directory: str | Path) -> float:
+    """Free space on the disk holding `directory`, in MB."""
+    return shutil.disk_usage(directory).free / 1e6
+
+
+def disk_full_message(target: Path) -> str:
+    return (
+        f"the disk is full: {target} could not be written ({free_mb(target.parent):.0f} MB free "
+        f"on the disk of {target.parent}); free some space or write to another disk, then run "
+        "again (what was already written is kept)"
+    )
 
 
 def _fsync_directory(directory: Path) -> None:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from PySide6.QtCore import QStandardPaths, SignalInstance
+from PySide6.QtCore import SignalInstance
 
 from hardware.base import Bench, CameraIntrinsics
 from retina_gui.core.calibration.acquisition import Capture
@@ -20,13 +19,13 @@ from retina_gui.core.calibration.pipeline import (
     PatternSettings,
 )
 from retina_gui.core.compensation.validation import ValidationRun
+from retina_gui.core.storage.paths import new_session_dir
 from retina_gui.ui.common.workers import TaskRunner
 from retina_gui.ui.workbench import Workbench
 
 
 def default_session_dir() -> Path:
-    base = Path(QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation))
-    return base / "calibration-sessions" / time.strftime("session-%Y%m%d-%H%M%S")
+    return new_session_dir("calibration-sessions", "session")
 
 
 class CalibrationState:

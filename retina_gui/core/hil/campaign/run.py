@@ -9,6 +9,7 @@ frames already logged.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import threading
@@ -39,11 +40,18 @@ from retina_gui.core.hil.preview import EXTENDED_TARGET_LEVEL
 from retina_gui.core.hil.scenes import StarField
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging import auto_exposure
-from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.atomic import (
+    DiskFullError,
+    atomic_path,
+    disk_full_message,
+    free_mb,
+    write_text_atomic,
+)
 from retina_gui.core.storage.frames import save_frame_tiff
 from retina_gui.core.storage.lock import directory_lock
 
 MANIFEST = "campaign.json"
+FRAME_MB = 6.5  # a camera frame and its display frame on disk (16-bit 2048x1536 + zlib TIFF)
 LOG = "frames.jsonl"
 MANIFEST_KIND = "retina-campaign"
 Progress = Callable[[int, int], None]  # (frames done, frames in the campaign)
@@ -286,6 +294,14 @@ def run_campaign(
         bench_info = bench_identity(bench, calibration)
         exposure_us = _open_manifest(out, spec, bench_info)
         log = read_log(out)
+        needed_mb = (spec.frames - len(log)) * FRAME_MB
+        if free_mb(out) < needed_mb:
+            warnings = [
+                *warnings,
+                f"{out} has {free_mb(out):.0f} MB free and the {spec.frames - len(log)} frames "
+                f"left need about {needed_mb:.0f} MB: free some space, or the campaign will stop "
+                "when the disk is full (the frames done are kept and resume)",
+            ]
         health = None
         if health_ratio is not None and len(log) < spec.frames:
             health = check_health(bench, calibration, max_ratio=health_ratio, cancel=cancel)
@@ -318,8 +334,13 @@ def run_campaign(
                         f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames "
                         f"kept in {out}: reconnect and run it again with the same output directory"
                     ) from error
-                stream.write(json.dumps(entry) + "\n")
-                stream.flush()
+                try:
+                    stream.write(json.dumps(entry) + "\n")
+                    stream.flush()
+                except OSError as error:
+                    if error.errno == errno.ENOSPC:
+                        raise DiskFullError(disk_full_message(out / LOG)) from error
+                    raise
                 log[index] = entry
                 if on_frame is not None:
                     on_frame(entry, pixels)
