@@ -1,5 +1,7 @@
 """The current calibration, for the panels that need one (compensation, campaign) and the wizard:
-opening a calibration file, the group that shows and changes it, and the text of its state."""
+opening a calibration file, the group that shows and changes it (with the health check and the
+choice to allow another camera or display), the text of its state against the connected bench,
+and fitting one for a screenshot."""
 
 from __future__ import annotations
 
