@@ -49,11 +49,11 @@ def small_calibration(note: int) -> Calibration:
 def test_a_calibration_save_cut_short_keeps_the_previous_calibration(tmp_path, monkeypatch):
     path = small_calibration(1).save(tmp_path / "calib.json")
 
-    def disk_full(_fd):
-        raise OSError(28, "No space left on device")
+    def cut_short(_fd):
+        raise OSError(5, "Input/output error")  # the write never reached the disk
 
-    monkeypatch.setattr(atomic.os, "fsync", disk_full)
-    with pytest.raises(OSError, match="No space"):
+    monkeypatch.setattr(atomic.os, "fsync", cut_short)
+    with pytest.raises(OSError, match="Input/output error"):
         small_calibration(2).save(path)
     monkeypatch.undo()
     assert load_calibration(path).metadata == {"n": 1} and leftovers(tmp_path) == []
