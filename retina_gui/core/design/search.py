@@ -435,7 +435,10 @@ def _run(
             if cancelled():
                 client.cancel(list(pending))
                 break
-            finished, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+            try:
+                finished, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished within the poll: check the cancel flag
+                continue
             for future in finished:
                 slots[order[future.key]] = future.result()
                 report()
