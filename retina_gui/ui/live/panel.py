@@ -383,11 +383,15 @@ class LiveViewPanel(Panel):
         self.frames_shown += 1
         self.follow_camera(frame.exposure_us, frame.gain_db)
         saturated = saturation_dn(frame.bit_depth)
-        self.view.setImage(
-            frame.data.T, autoRange=first, autoLevels=False, autoHistogramRange=first
+        follow = self.auto_levels.isChecked() or first
+        levels = display_levels(frame.data, frame.bit_depth) if follow else None
+        self.view.setImage(  # the levels go in with the image: one render per frame, not two
+            frame.data.T,
+            autoRange=first,
+            autoLevels=False,
+            levels=levels,
+            autoHistogramRange=first,
         )
-        if self.auto_levels.isChecked() or first:
-            self.view.setLevels(*display_levels(frame.data, frame.bit_depth))
         self.saturated.setImage(
             saturation_mask(frame.data, saturated).T, lut=SATURATION_LUT, levels=(0, 1)
         )
