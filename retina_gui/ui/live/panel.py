@@ -141,7 +141,9 @@ class LiveViewPanel(Panel):
         self.pattern = QComboBox()
         self.pattern.addItems(PATTERNS)
         self.pattern.setPlaceholderText("shown by another panel")
-        self.shown_pattern: np.ndarray | None = None  # the display frame this panel showed last
+        # display.frame_counter just after this panel's last pattern (None while one is on its
+        # way): a later count means another panel has shown something since
+        self.shown_counter: int | None = -1
         self.save_button = QPushButton("Save frame…")
         self.readout = QLabel("x —, y —: —")
         self.rate = QLabel("— fps")
@@ -321,8 +323,15 @@ class LiveViewPanel(Panel):
             return
         display = bench.display
         frame = render_pattern(name, display.width, display.height, display.bit_depth)
-        self.shown_pattern = frame
-        self.tasks.submit("display pattern", lambda _progress: display.show(frame), key="pattern")
+        self.shown_counter = None
+
+        def show(_progress) -> int:
+            display.show(frame)
+            return display.frame_counter
+
+        self.tasks.submit(
+            "display pattern", show, lambda n: setattr(self, "shown_counter", n), key="pattern"
+        )
         self.workbench.record("display_pattern", pattern=name)
 
     def follow_camera(self, exposure_us: float, gain_db: float) -> None:
@@ -338,10 +347,10 @@ class LiveViewPanel(Panel):
         bench = self.workbench.bench
         if bench is None:
             return
-        shown = bench.display.current_frame()
-        mine = self.shown_pattern
-        ours = mine is not None and mine.shape == shown.shape and np.array_equal(mine, shown)
-        if not ours and self.pattern.currentIndex() != -1:
+        if self.shown_counter is None:  # our pattern is on its way to the display
+            return
+        others = bench.display.frame_counter != self.shown_counter
+        if others and self.pattern.currentIndex() != -1:
             with QSignalBlocker(self.pattern):
                 self.pattern.setCurrentIndex(-1)
 
