@@ -8,8 +8,7 @@ relative to air, as vendors publish them; the tracer treats air as n = 1.
 
 from __future__ import annotations
 
-import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.schema import Fields, read_json
 
 GLASS_FORMAT_VERSION = 1
 RESOURCES = Path(__file__).resolve().parents[3] / "resources"
@@ -201,23 +201,70 @@ def glasses_to_json(glasses: Iterable[Glass], provenance: dict[str, str]) -> dic
     return {"format_version": GLASS_FORMAT_VERSION, "vendors": vendors}
 
 
+D_LINE_NM = 587.5618  # helium d line, where nd is defined
+ND_TOLERANCE = 1e-3  # vendors' formulas reproduce their nd to ~4e-5
+INDEX_RANGE = (1.0, 5.0)  # no optical glass outside (germanium, the densest, is ~4)
+
+
+def _in_range(low: float, high: float) -> Callable[[float], str | None]:
+    return lambda value: None if low <= value < high else f"must be in [{low:g}, {high:g})"
+
+
+def _glass_entry(vendor: str, name: str, row: Fields) -> Glass:
+    """One catalogue row [formula, coefficients, nd, vd, min_nm, max_nm], checked for sanity."""
+    formula = row.get(
+        0, int, check=lambda f: None if f in FORMULAS else f"formula {sorted(FORMULAS)}"
+    )
+    count = FORMULAS[formula][2]
+    coefficients = row.floats(1)
+    if len(coefficients) < count:
+        raise row.bad_value(
+            1, f"formula {formula} needs {count} coefficients, got {len(coefficients)}"
+        )
+    glass = Glass(
+        name,
+        vendor,
+        formula,
+        coefficients,
+        nd=row.get(2, float, check=_in_range(*INDEX_RANGE)),
+        vd=row.get(3, float, check=_in_range(1.0, 200.0)),
+        min_wavelength_nm=row.get(4, float, check=_in_range(100.0, 1e5)),
+        max_wavelength_nm=row.get(5, float, check=_in_range(100.0, 1e5)),
+    )
+    low, high = glass.min_wavelength_nm, glass.max_wavelength_nm
+    if not low < high:
+        raise row.bad_value(5, f"the range {low:g}-{high:g} nm is empty")
+    with np.errstate(all="ignore"):
+        index = glass.index(np.linspace(low, high, 7))
+        nd = glass.index(D_LINE_NM) if low <= D_LINE_NM <= high else glass.nd
+    if not np.all(np.isfinite(index) & (index >= INDEX_RANGE[0]) & (index < INDEX_RANGE[1])):
+        raise row.bad_value(1, f"the coefficients give indices {np.round(index, 4).tolist()}")
+    if abs(nd - glass.nd) > ND_TOLERANCE:
+        raise row.bad_value(1, f"the coefficients give nd = {nd:.5f}, the entry says {glass.nd}")
+    return glass
+
+
 @cache
 def load_glass_catalog(path: Path = GLASS_FILE) -> dict[str, dict[str, Glass]]:
     """vendor -> name -> Glass, from the bundled JSON catalogue (or another of the same format)."""
-    try:
-        document = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        raise RetinaError(f"cannot read glass catalogue {path}: {error}") from None
-    if document.get("format_version") != GLASS_FORMAT_VERSION:
+    path = Path(path)
+    root = Fields(path, "", read_json(path, "glass catalogue"), "correct the glass catalogue")
+    version = root.get("format_version", int)
+    if version != GLASS_FORMAT_VERSION:
         raise RetinaError(
-            f"glass catalogue {path} has format_version {document.get('format_version')!r}; "
+            f"glass catalogue {path} has format_version {version!r}; "
             f"this workbench reads version {GLASS_FORMAT_VERSION}"
         )
+    vendors = root.table("vendors")
+    root.done()
     catalog = {}
-    for vendor, entry in document["vendors"].items():
+    for vendor in vendors.names():
+        entry = vendors.table(vendor)
+        entry.get("provenance", str)
+        glasses = entry.table("glasses")
+        entry.done()
         catalog[vendor] = {
-            name: Glass(name, vendor, int(f), tuple(c), nd, vd, lo, hi)
-            for name, (f, c, nd, vd, lo, hi) in entry["glasses"].items()
+            name: _glass_entry(vendor, name, glasses.sequence(name, 6)) for name in glasses.names()
         }
     return catalog
 
