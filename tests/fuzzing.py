@@ -8,6 +8,7 @@ result once and says whether the reader held: a project error naming the file, o
 
 from __future__ import annotations
 
+import io
 import math
 import re
 import tempfile
@@ -231,8 +232,13 @@ def array_mutants(
             del mutant[name]
         elif how == "extra":
             mutant[f"{name}_extra"] = array
+        elif how == "dtype" and value is object:
+            mutant[name] = np.array([array], object)
         elif how == "dtype":
-            mutant[name] = array.astype(value) if value is not object else np.array([array], object)
+            try:
+                mutant[name] = array.astype(value)
+            except ValueError:  # text that is no number
+                mutant[name] = np.zeros(array.shape, value)
         elif how == "shape":
             mutant[name] = value(array)
         else:  # a value: everywhere, or at one place
@@ -261,6 +267,22 @@ def array_mutants(
         st.tuples(names, st.just("shape"), shapes).map(change),
         st.tuples(names, st.sampled_from(["all", "one"]), values).map(change),
     )
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz archive of `arrays` (object arrays pickled, as numpy does by default)."""
+    stream = io.BytesIO()
+    np.savez_compressed(stream, **arrays)
+    return stream.getvalue()
+
+
+def saved_arrays(save: Callable[[Path], Any]) -> dict[str, np.ndarray]:
+    """The arrays `save(path)` writes to an .npz file."""
+    with tempfile.TemporaryDirectory() as directory:
+        path = Path(directory) / "valid.npz"
+        save(path)
+        with np.load(path) as archive:
+            return {name: archive[name] for name in archive.files}
 
 
 def outcome(

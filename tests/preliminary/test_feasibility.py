@@ -107,7 +107,7 @@ def test_bad_files_and_parameters_are_explained(tmp_path):
     with pytest.raises(RetinaError, match="format_version 99"):
         load_feasibility_map(tmp_path / "old.npz")
     (tmp_path / "junk.npz").write_text("not an archive")
-    with pytest.raises(RetinaError, match="not a readable"):
+    with pytest.raises(RetinaError, match="junk.npz is not a feasibility map"):
         load_feasibility_map(tmp_path / "junk.npz")
     with pytest.raises(RetinaError, match="pupil_mm"):
         FacilityLimits(pupil_mm=0.0)

@@ -13,10 +13,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.feasibility import (
     DEFAULT_LIMITS,
     FacilityLimits,
+    class_array,
     evaluate_design,
+    file_axis,
     grid_axis,
     limit_keys,
     limits_from_arrays,
@@ -25,6 +28,7 @@ from retina_gui.core.preliminary.feasibility import (
     write_npz,
 )
 from retina_gui.core.preliminary.paraxial import check_positive
+from retina_gui.core.storage.schema import check_array, scalar
 
 # Standard sensor formats: (width, height) in mm of the optical-format name; diagonals 6.0, 8.0,
 # 8.93, 11.0 and 16.0 mm.
@@ -119,14 +123,39 @@ def camera_envelope(
 
 
 def load_camera_envelope(path: str | Path) -> CameraEnvelope:
-    """Read an envelope written by CameraEnvelope.save."""
+    """Read an envelope written by CameraEnvelope.save, its grids checked against its axes."""
     scalars = ["relay_focal_mm", "collimator_focal_mm", "f_number"]
     arrays = [item.name for item in fields(CameraEnvelope) if item.name not in scalars + ["limits"]]
     data = read_npz(path, "camera_envelope", scalars + arrays + limit_keys(LIMIT_PREFIX))
+    values = {name: float(scalar(path, name, data[name], "fiu", positive=True)) for name in scalars}
+    focal = file_axis(path, "camera_focal_mm", data["camera_focal_mm"])
+    diagonal = file_axis(path, "sensor_diagonal_mm", data["sensor_diagonal_mm"])
+    grid = (focal.size, diagonal.size)
+    with np.errstate(over="ignore"):  # a subnormal focal length: a FoV of 180 deg, refused below
+        fov = camera_fov_deg(focal[:, None], diagonal[None, :])
+    derived = {
+        "fov_deg": (grid, fov),
+        "pupil_mm": ((focal.size,), focal / values["f_number"]),
+    }
+    for name, (shape, expected) in derived.items():
+        found = check_array(path, name, data[name], shape=shape)
+        if not np.allclose(found, expected, rtol=1e-9, atol=0):
+            raise RetinaError(
+                f"{path}: {name!r} does not follow from the camera axes and f-number; "
+                "re-create the file"
+            )
+    for name in ("lens_usage_pct", "camera_distance_mm"):
+        check_array(path, name, data[name], shape=grid, minimum=0.0)
     return CameraEnvelope(
-        **{name: float(data[name]) for name in scalars},
-        limits=limits_from_arrays(data, LIMIT_PREFIX),
-        **{name: data[name] for name in arrays},
+        **values,
+        limits=limits_from_arrays(data, LIMIT_PREFIX, path),
+        camera_focal_mm=focal,
+        sensor_diagonal_mm=diagonal,
+        fov_deg=data["fov_deg"],
+        pupil_mm=data["pupil_mm"],
+        classes=class_array(path, "classes", data["classes"], grid),
+        lens_usage_pct=data["lens_usage_pct"],
+        camera_distance_mm=data["camera_distance_mm"],
     )
 
 

@@ -24,6 +24,8 @@ from retina_gui.core.preliminary.paraxial import (
 )
 from retina_gui.core.preliminary.vignetting import Vignetting, cast_extremal_rays
 from retina_gui.core.storage.atomic import atomic_path
+from retina_gui.core.storage.schema import check_array, scalar
+from retina_gui.core.storage.schema import read_npz as read_arrays
 
 FORMAT_VERSION = 1
 INCH_MM = 25.4
@@ -231,11 +233,40 @@ def feasibility_map(
 def load_feasibility_map(path: str | Path) -> FeasibilityMap:
     """Read a map written by FeasibilityMap.save."""
     data = read_npz(path, "feasibility_map", ["fr", "fc", "classes", "fov_deg", *limit_keys()])
-    limits = limits_from_arrays(data)
-    classes = data["classes"].astype(np.int8)
-    if classes.shape != (data["fr"].size, data["fc"].size):
-        raise RetinaError(f"{path}: classes shape {classes.shape} does not match the fr/fc axes")
-    return FeasibilityMap(data["fr"], data["fc"], data["fov_deg"], limits, classes)
+    fr, fc = file_axis(path, "fr", data["fr"]), file_axis(path, "fc", data["fc"])
+    fov = check_array(path, "fov_deg", data["fov_deg"], shape=(None,))
+    check_fov_array(path, "fov_deg", fov)
+    classes = class_array(path, "classes", data["classes"], (fr.size, fc.size))
+    return FeasibilityMap(fr, fc, fov, limits_from_arrays(data, path=path), classes)
+
+
+def file_axis(path: str | Path, name: str, array: NDArray) -> NDArray[np.float64]:
+    """A map axis read from `path` (see grid_axis); RetinaError naming the file and the array."""
+    axis = check_array(path, name, array, shape=(None,), positive=True)
+    if axis.size == 0 or np.any(np.diff(axis) <= 0):
+        raise RetinaError(
+            f"{path}: {name!r} must be a non-empty axis of strictly increasing values, got "
+            f"{axis[:8].tolist()}; re-create the file"
+        )
+    return axis
+
+
+def check_fov_array(path: str | Path, name: str, fov: NDArray) -> None:
+    """Raise RetinaError naming `path` unless every FoV lies strictly between 0 and 180 deg."""
+    if not np.all((fov > 0) & (fov < 180)):
+        raise RetinaError(f"{path}: {name!r} holds FoVs outside (0, 180) degrees; re-create it")
+
+
+def class_array(path: str | Path, name: str, array: NDArray, shape: tuple) -> NDArray[np.int8]:
+    """Design class codes read from `path`: integers of `shape`, each a DesignClass."""
+    classes = check_array(path, name, array, "iu", shape=shape)
+    unknown = sorted(set(np.unique(classes).tolist()) - {int(c) for c in DesignClass})
+    if unknown:
+        raise RetinaError(
+            f"{path}: {name!r} holds class codes {unknown[:5]}, expected "
+            f"{[int(c) for c in DesignClass]}; re-create the file"
+        )
+    return classes.astype(np.int8)
 
 
 def limit_keys(prefix: str = "") -> list[str]:
@@ -248,10 +279,17 @@ def limits_to_arrays(limits: FacilityLimits, prefix: str = "") -> dict[str, floa
     return {prefix + name: value for name, value in asdict(limits).items()}
 
 
-def limits_from_arrays(data: dict[str, NDArray], prefix: str = "") -> FacilityLimits:
-    """FacilityLimits back from .npz entries written by limits_to_arrays."""
+def limits_from_arrays(
+    data: dict[str, NDArray], prefix: str = "", path: str | Path = "<arrays>"
+) -> FacilityLimits:
+    """FacilityLimits back from .npz entries written by limits_to_arrays (read from `path`)."""
     return FacilityLimits(
-        **{item.name: float(data[prefix + item.name]) for item in fields(FacilityLimits)}
+        **{
+            item.name: float(
+                scalar(path, prefix + item.name, data[prefix + item.name], "fiu", positive=True)
+            )
+            for item in fields(FacilityLimits)
+        }
     )
 
 
@@ -263,22 +301,29 @@ def write_npz(path: str | Path, kind: str, **arrays: ArrayLike) -> None:
 
 
 def read_npz(path: str | Path, kind: str, keys: list[str]) -> dict[str, NDArray]:
-    """Load an .npz of `kind`, checking its format_version and that `keys` are present."""
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            data = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError) as error:
-        raise RetinaError(f"{path} is not a readable .npz file ({error}); re-create it") from error
-    version = data["format_version"].tolist() if "format_version" in data else None
-    if version != FORMAT_VERSION:
+    """The arrays of an .npz of `kind`: its format_version and kind checked, exactly `keys`."""
+    data = read_arrays(path, kind.replace("_", " "))
+    version = data.pop("format_version", None)
+    if version is None or version.shape != () or version.dtype.kind not in "iu":
+        found = None if version is None else version.tolist()
         raise RetinaError(
-            f"{path} has format_version {version!r}; this workbench reads "
+            f"{path} has format_version {found!r}, expected {FORMAT_VERSION}; re-create it"
+        )
+    if version.item() != FORMAT_VERSION:
+        raise RetinaError(
+            f"{path} has format_version {version.item()!r}; this workbench reads "
             f"version {FORMAT_VERSION}; re-create the file"
         )
-    found = data["kind"].tolist() if "kind" in data else None
+    found = data.pop("kind", None)
+    found = found.tolist() if found is not None and found.dtype.kind == "U" else found
     if found != kind:
         raise RetinaError(f"{path} holds a {found!r}, not a {kind!r}; pick the right file")
     missing = [name for name in keys if name not in data]
     if missing:
         raise RetinaError(f"{path} lacks {', '.join(missing)}; re-create the file")
+    unknown = sorted(set(data) - set(keys))
+    if unknown:
+        raise RetinaError(
+            f"{path} holds arrays {', '.join(unknown)} that no {kind!r} has; re-create the file"
+        )
     return data
