@@ -64,7 +64,7 @@ def read_text(
             )
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise error(f"{path}: no such file; give an existing {what}") from None
+        raise error(f"{path} does not exist; give an existing {what}") from None
     except OSError as problem:
         raise error(f"{path}: cannot read the {what} ({problem.strerror or problem})") from None
     try:

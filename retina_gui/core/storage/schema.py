@@ -170,7 +170,7 @@ def read_npz(path: str | Path, what: str, max_bytes: int = MAX_NPZ_BYTES) -> dic
                 with archive.open(member) as stream:
                     arrays[name] = _read_member(stream, member.file_size, path, name)
     except FileNotFoundError:
-        raise RetinaError(f"{path}: no such file; give an existing {what}") from None
+        raise RetinaError(f"{path} does not exist; give an existing {what}") from None
     except IsADirectoryError:
         raise RetinaError(f"{path} is a directory, not a {what} (.npz file)") from None
     except zipfile.BadZipFile as error:
