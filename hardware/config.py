@@ -51,10 +51,10 @@ def shipped_names(folder: str) -> list[str]:
     return sorted(p.stem for p in directory.glob("*.toml"))
 
 
-def read_text(
+def read_bytes(
     path: Path, what: str, error: type[Exception] = ProfileError, max_bytes: int = MAX_TEXT_BYTES
-) -> str:
-    """The UTF-8 text of the `what` at `path`, at most `max_bytes` long; `error` otherwise."""
+) -> bytes:
+    """The bytes of the `what` at `path`, at most `max_bytes` of them; `error` otherwise."""
     try:
         size = path.stat().st_size
         if size > max_bytes:
@@ -62,11 +62,18 @@ def read_text(
                 f"{path}: {size} bytes is too large for a {what} (at most {max_bytes}); "
                 "is this the right file?"
             )
-        raw = path.read_bytes()
+        return path.read_bytes()
     except FileNotFoundError:
         raise error(f"{path} does not exist; give an existing {what}") from None
     except OSError as problem:
         raise error(f"{path}: cannot read the {what} ({problem.strerror or problem})") from None
+
+
+def read_text(
+    path: Path, what: str, error: type[Exception] = ProfileError, max_bytes: int = MAX_TEXT_BYTES
+) -> str:
+    """The UTF-8 text of the `what` at `path`, at most `max_bytes` long; `error` otherwise."""
+    raw = read_bytes(path, what, error, max_bytes)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as problem:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hardware.config import read_bytes
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.schema import Fields, read_json
 
@@ -169,12 +170,18 @@ def parse_agf(text: str, vendor: str, source: str) -> dict[str, Glass]:
     return glasses
 
 
-def read_text(path: Path) -> str:
+def read_text(path: Path, what: str = "vendor file") -> str:
     """Text of a vendor file, UTF-16 when it starts with a byte-order mark, else Latin-1."""
-    raw = Path(path).read_bytes()
-    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+    raw = read_bytes(Path(path), what, RetinaError)
+    if raw[:2] not in (b"\xff\xfe", b"\xfe\xff"):
+        return raw.decode("latin-1")
+    try:
         return raw.decode("utf-16")
-    return raw.decode("latin-1")
+    except UnicodeDecodeError as error:
+        raise RetinaError(
+            f"{path}: starts as UTF-16 text but byte {error.start} breaks it; save the {what} "
+            "again (UTF-16 or ANSI)"
+        ) from None
 
 
 def read_agf(path: Path, vendor: str | None = None) -> dict[str, Glass]:

@@ -19,6 +19,25 @@ class LensSurface:
     semi_diameter_mm: float
 
 
+MAX_LENS_MM = 10_000.0  # no catalogue lens is 10 m across or thick
+
+
+def _surface_problem(surface: LensSurface, inner: bool) -> str | None:
+    """What makes `surface` impossible (None if nothing): a zero or NaN radius, a semi-diameter
+    not in (0, |radius|], a negative or non-finite thickness between surfaces."""
+    radius, semi, thickness = surface.radius_mm, surface.semi_diameter_mm, surface.thickness_mm
+    if radius == 0 or math.isnan(radius):
+        return f"radius must be non-zero (inf for flat), got {radius}"
+    if not 0 < semi <= min(abs(radius), MAX_LENS_MM):
+        return (
+            f"semi-diameter must be > 0 and at most the radius {abs(radius):g} mm "
+            f"(and {MAX_LENS_MM:g} mm), got {semi}"
+        )
+    if inner and not 0 <= thickness <= MAX_LENS_MM:
+        return f"thickness must be in [0, {MAX_LENS_MM:g}] mm, got {thickness}"
+    return None
+
+
 @dataclass(frozen=True)
 class Lens:
     """A commercial lens (singlet, cemented or air-spaced group) as its vendor specifies it."""
@@ -35,13 +54,9 @@ class Lens:
         if self.surfaces[-1].material:
             raise RetinaError(f"lens {self.part}: the last surface must leave the light in air")
         for number, surface in enumerate(self.surfaces):
-            if surface.radius_mm == 0 or not surface.semi_diameter_mm > 0:
-                raise RetinaError(
-                    f"lens {self.part}, surface {number}: radius must be non-zero (inf for flat) "
-                    f"and semi-diameter > 0, got {surface.radius_mm} and {surface.semi_diameter_mm}"
-                )
-            if number < len(self.surfaces) - 1 and not surface.thickness_mm >= 0:
-                raise RetinaError(f"lens {self.part}, surface {number}: negative thickness")
+            problem = _surface_problem(surface, inner=number < len(self.surfaces) - 1)
+            if problem:
+                raise RetinaError(f"lens {self.part}, surface {number}: {problem}")
 
     @property
     def diameter_mm(self) -> float:

@@ -19,16 +19,19 @@ from pathlib import Path
 
 import numpy as np
 
-from retina_gui.core.design.glass import read_text
-from retina_gui.core.design.prescription import Lens, LensSurface
+from hardware.config import read_bytes
+from retina_gui.core.design.glass import find_glass, read_text
+from retina_gui.core.design.prescription import MAX_LENS_MM, Lens, LensSurface
 from retina_gui.core.errors import RetinaError
 
 ZMF_VERSION = 1001
+MAX_ZMF_BYTES = 256 * 2**20  # vendors' whole catalogues are tens of MB
 ZMF_HEADER = struct.Struct("<100s7I2d")
 SUPPORTED_TYPES = {"STANDARD"}
 
 
 def _number(fields: list[str], source: str, line: int, keyword: str) -> float:
+    """The value of a keyword line: a finite number, or inf where Zemax writes INFINITY."""
     try:
         text = fields[1]
     except IndexError:
@@ -36,11 +39,12 @@ def _number(fields: list[str], source: str, line: int, keyword: str) -> float:
     if text.upper() in ("INFINITY", "INF"):
         return math.inf
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
-        raise RetinaError(
-            f"{source}, line {line}: {keyword} value {text!r} is not a number"
-        ) from None
+        value = math.nan
+    if not math.isfinite(value):
+        raise RetinaError(f"{source}, line {line}: {keyword} value {text!r} is not a number")
+    return value
 
 
 def parse_zmx(text: str, source: str = "<zmx>", part: str | None = None) -> Lens:
@@ -75,6 +79,7 @@ def parse_zmx(text: str, source: str = "<zmx>", part: str | None = None) -> Lens
             if fields[1].upper() == "MIRROR":
                 raise RetinaError(f"{source}, line {number}: mirrors are not supported")
             surface["glass"] = "" if fields[1].upper() == "AIR" else fields[1]
+            surface["glass_line"] = number
         elif keyword == "TYPE" and fields[1:2] and fields[1].upper() not in SUPPORTED_TYPES:
             raise RetinaError(
                 f"{source}, line {number}: surface type {fields[1]} is not supported; the tracer "
@@ -96,6 +101,11 @@ def parse_zmx(text: str, source: str = "<zmx>", part: str | None = None) -> Lens
             raise RetinaError(f"{source}, line {surface['line']}: lens surface has no DIAM line")
         if not math.isfinite(surface["disz"]) and surface is not surfaces[last]:
             raise RetinaError(f"{source}, line {surface['line']}: infinite thickness inside a lens")
+        if surface["glass"]:
+            try:
+                find_glass(surface["glass"], vendors)
+            except RetinaError as error:
+                raise RetinaError(f"{source}, line {surface['glass_line']}: {error}") from None
         curvature = surface["curv"]
         lens_surfaces.append(
             LensSurface(
@@ -105,25 +115,23 @@ def parse_zmx(text: str, source: str = "<zmx>", part: str | None = None) -> Lens
                 semi_diameter_mm=surface["diam"],
             )
         )
-    return Lens(
-        part=part or name or Path(source).stem,
-        surfaces=tuple(lens_surfaces),
-        description=" ".join(text.split("NAME", 1)[1].splitlines()[0].split()[1:])
-        if "NAME" in text
-        else "",
-        provenance=f"Zemax file {source}",
-        glass_vendors=vendors,
-    )
+    _, _, after_name = text.partition("NAME")
+    try:
+        return Lens(
+            part=part or name or Path(source).stem,
+            surfaces=tuple(lens_surfaces),
+            description=" ".join(after_name.partition("\n")[0].split()[1:]),
+            provenance=f"Zemax file {source}",
+            glass_vendors=vendors,
+        )
+    except RetinaError as error:
+        raise RetinaError(f"{source}: {error}") from None
 
 
 def read_zmx(path: str | Path) -> Lens:
     """The lens of a vendor's .zmx file (UTF-16 or Latin-1 text)."""
     path = Path(path)
-    try:
-        text = read_text(path)
-    except OSError as error:
-        raise RetinaError(f"cannot read lens file {path}: {error}") from None
-    return parse_zmx(text, str(path))
+    return parse_zmx(read_text(path, "Zemax lens file"), str(path))
 
 
 def zmf_key(length: int, efl: float, epd: float) -> np.ndarray:
@@ -157,10 +165,7 @@ class ZmfRecord:
 def read_zmf_records(path: str | Path) -> list[ZmfRecord]:
     """Every record of a .zmf catalogue with its decoded .zmx text."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as error:
-        raise RetinaError(f"cannot read lens catalogue {path}: {error}") from None
+    data = read_bytes(path, "Zemax lens catalogue", RetinaError, MAX_ZMF_BYTES)
     if len(data) < 4 or struct.unpack_from("<I", data)[0] != ZMF_VERSION:
         raise RetinaError(
             f"{path}: not a Zemax .zmf catalogue (it must start with format version {ZMF_VERSION})"
@@ -175,6 +180,12 @@ def read_zmf_records(path: str | Path) -> list[ZmfRecord]:
         offset += ZMF_HEADER.size
         if offset + size > len(data):
             raise RetinaError(f"{path}: record at byte {offset} runs past the end of the file")
+        if not (0 < efl < MAX_LENS_MM or -MAX_LENS_MM < efl < 0) or not 0 < epd < MAX_LENS_MM:
+            raise RetinaError(
+                f"{path}: record at byte {offset} gives EFL {efl!r} and EPD {epd!r} mm; a lens "
+                f"needs a non-zero EFL and a positive EPD below {MAX_LENS_MM:g} mm: the file is "
+                "corrupt"
+            )
         raw = np.frombuffer(data, np.uint8, size, offset)
         offset += size
         text = (raw ^ zmf_key(size, efl, epd)).tobytes().decode("latin-1")
@@ -204,4 +215,9 @@ def read_zmf(path: str | Path, parts: list[str] | None = None) -> dict[str, Lens
             lenses[name] = parse_zmx(record.text, f"{path}:{name}", name)
         except RetinaError:
             continue  # conic, mirror or other surfaces the tracer does not model
+    if not lenses:
+        raise RetinaError(
+            f"{path}: none of its {len(records)} lenses is one the tracer models (spherical "
+            "surfaces and catalogued glasses); pick another catalogue or name the parts"
+        )
     return lenses
