@@ -8,7 +8,6 @@ the vendor's nominal EFL, its description, provenance, glass catalogue order and
 from __future__ import annotations
 
 import difflib
-import json
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -16,10 +15,11 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from retina_gui.core.design.glass import RESOURCES
+from retina_gui.core.design.glass import RESOURCES, find_glass
 from retina_gui.core.design.prescription import Lens, LensSurface
 from retina_gui.core.design.zemax import read_zmf, read_zmx
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.schema import Fields, read_json
 
 CATALOG_FORMAT_VERSION = 1
 LENS_DIR = RESOURCES / "lenses"
@@ -44,24 +44,35 @@ def lens_to_entry(lens: Lens, efl_mm: float) -> dict:
     }
 
 
-def lens_from_entry(part: str, entry: Mapping, source: str) -> Lens:
+def lens_from_entry(part: str, entry: Fields) -> tuple[Lens, float]:
+    """The lens of a catalogue entry (its glasses known, its geometry sane) and its nominal EFL."""
+    vendors = entry.sequence("glass_vendors", default=[])
+    glass_vendors = tuple(vendors.get(i, str) for i in vendors.names())
+    rows = entry.sequence("surfaces")
+    surfaces = []
+    for i in rows.names():
+        row = rows.sequence(i, 4)
+        radius = math.inf if row.data[0] is None else row.get(0, float)
+        material = row.get(2, str)
+        if material.strip():
+            try:
+                find_glass(material, glass_vendors)
+            except RetinaError as error:
+                raise row.bad_value(2, str(error)) from None
+        surfaces.append(LensSurface(radius, row.get(1, float), material, row.get(3, float)))
     try:
-        surfaces = tuple(
-            LensSurface(math.inf if r is None else float(r), float(t), str(m), float(sd))
-            for r, t, m, sd in entry["surfaces"]
-        )
-        return Lens(
+        lens = Lens(
             part=part,
-            surfaces=surfaces,
-            description=str(entry.get("description", "")),
-            provenance=str(entry["provenance"]),
-            glass_vendors=tuple(entry.get("glass_vendors", ())),
+            surfaces=tuple(surfaces),
+            description=entry.get("description", str, ""),
+            provenance=entry.get("provenance", str),
+            glass_vendors=glass_vendors,
         )
-    except (KeyError, TypeError, ValueError) as error:
-        raise RetinaError(
-            f"{source}: lens {part} is malformed ({error!r}); an entry needs 'provenance' and "
-            "'surfaces' rows [radius_mm or null, thickness_mm, material, semi_diameter_mm]"
-        ) from None
+    except RetinaError as error:
+        raise entry.bad_value("surfaces", str(error)) from None
+    efl = entry.get("efl_mm", float, check=lambda f: None if f != 0 else "must be non-zero")
+    entry.done()
+    return lens, efl
 
 
 def _natural_key(part: str) -> list[tuple[int, int | str]]:
@@ -105,18 +116,22 @@ class LensCatalog:
 
 def read_catalog_json(path: Path) -> LensCatalog:
     """A catalogue JSON file (format above)."""
-    try:
-        document = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        raise RetinaError(f"cannot read lens catalogue {path}: {error}") from None
-    if not isinstance(document, dict) or document.get("format_version") != CATALOG_FORMAT_VERSION:
+    path = Path(path)
+    root = Fields(path, "", read_json(path, "lens catalogue"), "correct the lens catalogue")
+    version = root.get("format_version", int)
+    if version != CATALOG_FORMAT_VERSION:
         raise RetinaError(
             f"lens catalogue {path}: format_version must be {CATALOG_FORMAT_VERSION}, got "
-            f"{document.get('format_version') if isinstance(document, dict) else document!r}"
+            f"{version!r}; open it with a matching workbench version"
         )
-    entries = document.get("lenses", {})
-    lenses = {part: lens_from_entry(part, entry, str(path)) for part, entry in entries.items()}
-    return LensCatalog(lenses, {p: float(e.get("efl_mm", math.nan)) for p, e in entries.items()})
+    root.get("source", str, "")
+    entries = root.table("lenses", {})
+    root.done()
+    read = {part: lens_from_entry(part, entries.table(part)) for part in entries.names()}
+    return LensCatalog(
+        {part: lens for part, (lens, _) in read.items()},
+        {part: efl for part, (_, efl) in read.items()},
+    )
 
 
 def read_lens_files(paths: Iterable[str | Path]) -> LensCatalog:
