@@ -22,7 +22,7 @@ from retina_gui.ui.common.error_reporting import show_error
 from retina_gui.ui.common.operator_prompt import GuiOperatorPrompt
 from retina_gui.ui.common.workers import ProgressBox, TaskRunner
 from retina_gui.ui.panels import Panel, load_panels
-from retina_gui.ui.session import Session, load_session, save_session
+from retina_gui.ui.session import Session, check_panel_inputs, load_session, save_session
 from retina_gui.ui.status_bar import BenchStatus
 from retina_gui.ui.workbench import Workbench
 
@@ -255,6 +255,8 @@ class MainWindow(QMainWindow):
     def open_session(self, path: Path) -> None:
         """Restore the panels' inputs and the current tab from a session file."""
         session = load_session(path)
+        saved = {name: panel.session_state() for name, panel in self.panels.items()}
+        check_panel_inputs(path, session, saved)
         for name, state in session.panels.items():
             if name in self.panels:
                 self.panels[name].restore_session(state)

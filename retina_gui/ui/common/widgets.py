@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QLineEdit, QSpinBox, QWidget
@@ -38,9 +39,10 @@ def restore_widget_values(widgets: dict[str, QWidget], state: dict[str, Any]) ->
     for name, value in state.items():
         widget = widgets.get(name)
         if isinstance(widget, QSpinBox) and isinstance(value, int):
-            widget.setValue(value)
+            widget.setValue(min(max(value, widget.minimum()), widget.maximum()))
         elif isinstance(widget, QDoubleSpinBox) and isinstance(value, int | float):
-            widget.setValue(float(value))
+            if math.isfinite(value):
+                widget.setValue(min(max(float(value), widget.minimum()), widget.maximum()))
         elif isinstance(widget, QComboBox) and isinstance(value, str):
             index = widget.findText(value)
             if index >= 0:
