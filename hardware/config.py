@@ -87,7 +87,7 @@ def read_text(
 
 
 def check_depth(
-    tree: Any, path: Path, what: str, error: type[Exception], limit: int = MAX_DEPTH
+    tree: Any, path: Path | str, what: str, error: type[Exception], limit: int = MAX_DEPTH
 ) -> None:
     """Raise `error` when lists and tables in `tree` nest deeper than `limit`."""
     level = [tree]

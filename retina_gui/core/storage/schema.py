@@ -18,9 +18,10 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from hardware.config import MAX_DEPTH, REQUIRED, Section, check_depth, read_text
+from hardware.config import MAX_DEPTH, MAX_TEXT_BYTES, REQUIRED, Section, check_depth, read_text
 from retina_gui.core.errors import RetinaError
 
+MAX_LOG_BYTES = 2**28  # a session log of a long day is a few MB
 MAX_NPZ_BYTES = 2**30  # uncompressed; a feasibility map of 2000 x 2000 points is ~50 MB
 _STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
 _DEPTH_STEP = np.zeros(256, np.int8)
@@ -77,29 +78,46 @@ def json_depth(text: str) -> int:
     return int(np.cumsum(_DEPTH_STEP[skeleton], dtype=np.int64).max(initial=0))
 
 
-def parse_json(text: str, path: Path, what: str, max_depth: int = MAX_DEPTH) -> Any:
-    """The JSON value of `text` (from `path`), refused when nested deeper than `max_depth`."""
+def parse_json(text: str, where: str, what: str, max_depth: int = MAX_DEPTH) -> Any:
+    """The JSON value of `text` (from `where`: the file, or its line), refused when nested
+    deeper than `max_depth`."""
     if json_depth(text) > max_depth:
-        raise RetinaError(f"{path}: nested deeper than {max_depth} levels, unlike any {what}")
+        raise RetinaError(f"{where}: nested deeper than {max_depth} levels, unlike any {what}")
     try:
-        return json.loads(text)
+        value = json.loads(text)
     except json.JSONDecodeError as error:
         raise RetinaError(
-            f"{path}: not a {what}: invalid JSON at line {error.lineno} column {error.colno} "
+            f"{where}: not a {what}: invalid JSON at line {error.lineno} column {error.colno} "
             f"({error.msg})"
         ) from None
     except ValueError as error:  # an integer with more digits than Python converts
-        raise RetinaError(f"{path}: not a {what}: {error}") from None
+        raise RetinaError(f"{where}: not a {what}: {error}") from None
+    check_depth(value, where, what, RetinaError, max_depth)
+    return value
 
 
-def read_json(path: str | Path, what: str, max_bytes: int | None = None) -> Any:
+def read_json(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> Any:
     """The JSON value in the `what` at `path`: UTF-8, bounded in size and depth."""
     path = Path(path)
-    limits = {} if max_bytes is None else {"max_bytes": max_bytes}
-    text = read_text(path, what, RetinaError, **limits)
-    value = parse_json(text, path, what)
-    check_depth(value, path, what, RetinaError)
-    return value
+    return parse_json(read_text(path, what, RetinaError, max_bytes), str(path), what)
+
+
+def read_json_lines(path: str | Path, what: str, max_bytes: int = MAX_LOG_BYTES) -> list[Any]:
+    """The values of a JSON Lines `what` (one per non-blank line). A last line that lacks its
+    newline and is no JSON was cut short by a crash while it was written: it is left out."""
+    path = Path(path)
+    text = read_text(path, what, RetinaError, max_bytes)
+    lines = text.split("\n")
+    values = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            values.append(parse_json(line, f"{path}, line {number}", what))
+        except RetinaError:
+            if number < len(lines):
+                raise
+    return values
 
 
 def check_array(

@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
+from retina_gui.core.storage.schema import Fields, read_json_lines
 
 FORMAT_VERSION = 1
 KIND = "retina-session-log"
@@ -54,14 +54,19 @@ class SessionLog:
 
 
 def read_session_log(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The header and the events of a log file; RetinaError when it is not one we can read."""
-    lines = Path(path).read_text(encoding="utf-8").splitlines()
-    try:
-        entries = [json.loads(line) for line in lines if line.strip()]
-    except json.JSONDecodeError as error:
-        raise RetinaError(
-            f"{path} is not a session log (line {error.lineno}: {error.msg})"
-        ) from None
+    """The header and the events of a log file; RetinaError when it is not one we can read.
+    An event cut short by a crash (the last line, half written) is left out."""
+    path = Path(path)
+    entries = read_json_lines(path, "session log")
     header = entries[0] if entries else None
     check_document(header, KIND, FORMAT_VERSION, path, "session log", OTHER_VERSION_ADVICE)
+    Fields(path, "line 1", header).get("started", float, check=_time_problem)
+    for number, entry in enumerate(entries[1:], start=2):
+        event = Fields(path, f"event {number}", entry, "the log is corrupt")
+        event.get("t", float, check=_time_problem)
+        event.get("event", str, check=lambda name: None if name else "must not be empty")
     return entries[0], entries[1:]
+
+
+def _time_problem(seconds: float) -> str | None:
+    return None if seconds >= 0 else "must be a time in Unix seconds (>= 0)"
