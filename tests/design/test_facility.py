@@ -137,10 +137,10 @@ def test_design_file_round_trip_and_errors(tmp_path):
     again = load_design(path)
     assert again.relay == design.relay and again.collimator == design.collimator
     path.write_text(design_to_toml(design).replace("format_version = 1", "format_version = 7"))
-    with pytest.raises(RetinaError, match="format_version must be 1"):
+    with pytest.raises(RetinaError, match="format_version is 7, this workbench reads 1"):
         load_design(path)
     path.write_text("format_version = 1\n[relay]\nlenses = ['AC508-075-A']\n")
-    with pytest.raises(RetinaError, match=r"missing \[collimator\]"):
+    with pytest.raises(RetinaError, match=r"copy.toml: 'collimator' is missing"):
         load_design(path)
     with pytest.raises(RetinaError, match="n - 1 gaps"):
         LensGroup(("AC508-075-A", "AC508-100-A"), ())
@@ -183,5 +183,5 @@ def test_a_smaller_screen_moves_the_stages_and_the_design_file_keeps_it(tmp_path
     save_design(bench_screen, path)
     assert load_design(path).screen_height_mm == pytest.approx(11.52)
     path.write_text(path.read_text().replace("screen_height_mm = 11.52", 'screen_height_mm = "x"'))
-    with pytest.raises(RetinaError, match="screen_height_mm must be a positive length in mm"):
+    with pytest.raises(RetinaError, match="'screen_height_mm': must be float, got str 'x'"):
         load_design(path)

@@ -16,10 +16,10 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import tomllib
 from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
+from hardware.config import read_toml
 from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, SpotDiagram, spot_diagram
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.tracer import OpticalSystem, Surface, stack
@@ -32,6 +32,7 @@ from retina_gui.core.preliminary.lens_systems import (
 from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM, paraxial_layout
 from retina_gui.core.preliminary.vignetting import optimal_camera_distance_mm
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.schema import Fields
 
 DESIGN_FORMAT_VERSION = 1
 DESIGN_DIR = Path(__file__).resolve().parents[3] / "resources" / "designs"
@@ -43,6 +44,7 @@ CAMERA_CLEARANCE_MM = 2.0  # the camera pupil sits at least this far behind the 
 CAMERA_PLACEMENTS = ("vignetting", "best")  # least-vignetting pupil distance, or spot-fitted
 FOCUS_CRITERIA = ("sum", "worst")  # summed squared field spots, or the worst field's (minimax)
 VIGNETTING_PENALTY_UM2 = 1e6  # focus cost of losing every ray of one field
+MAX_LENGTH_MM = 10_000.0  # no facility length (a gap, a sensor or screen height) is 10 m
 
 
 @dataclass(frozen=True)
@@ -75,47 +77,62 @@ class FacilityDesign:
     notes: dict = field(default_factory=dict, compare=False)
 
 
-def _group(table: dict, key: str, path: str) -> LensGroup:
-    entry = table.get(key)
-    if not isinstance(entry, dict) or "lenses" not in entry:
-        raise RetinaError(f"{path}: missing [{key}] table with a 'lenses' list of part numbers")
-    try:
-        return LensGroup(
-            tuple(str(p) for p in entry["lenses"]),
-            tuple(float(g) for g in entry.get("gaps_mm", [])),
-        )
-    except (TypeError, ValueError) as error:
-        raise RetinaError(f"{path}: [{key}] is malformed: {error}") from None
+def _part_problem(part: str) -> str | None:
+    """What is wrong with a part name (None if nothing): a catalogue part with an optional ':F'
+    or ':R', or IDEAL:<focal mm> with a finite non-zero focal length."""
+    name, _, orientation = part.strip().partition(":")
+    if name.upper() == IDEAL_PREFIX[:-1]:
+        try:
+            focal = float(orientation)
+        except ValueError:
+            focal = math.nan
+        return None if math.isfinite(focal) and focal != 0 else "IDEAL:<focal mm> needs a focal"
+    if not name:
+        return "a part number must not be empty"
+    if orientation.upper() not in ("", "F", "R"):
+        return "orientation must be ':F' (as sold) or ':R' (reversed)"
+    return None
 
 
-def _length(table: dict, key: str, default: float, path: Path) -> float:
-    value = table.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise RetinaError(f"{path}: {key} must be a positive length in mm, got {value!r}")
-    return float(value)
+def _group(root: Fields, key: str) -> LensGroup:
+    table = root.table(key)
+    parts = table.sequence("lenses")
+    gaps = table.floats("gaps_mm", default=())
+    if any(not 0 <= gap <= MAX_LENGTH_MM for gap in gaps):
+        raise table.bad_value("gaps_mm", f"gaps must be in [0, {MAX_LENGTH_MM:g}] mm")
+    group = LensGroup(
+        tuple(parts.get(i, str, check=_part_problem) for i in parts.names()),
+        tuple(gaps),
+    )
+    table.done()
+    return group
+
+
+def _length(value: float) -> str | None:
+    return None if 0 < value <= MAX_LENGTH_MM else f"must be a length in (0, {MAX_LENGTH_MM:g}] mm"
 
 
 def load_design(path: str | Path) -> FacilityDesign:
     """Read a design TOML file (format_version 1)."""
     path = Path(path)
+    data = read_toml(path, "design file", RetinaError, DESIGN_FORMAT_VERSION)
+    root = Fields(path, "", data, "correct the design file")
     try:
-        table = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as error:
-        raise RetinaError(f"cannot read design file {path}: {error}") from None
-    if table.get("format_version") != DESIGN_FORMAT_VERSION:
-        raise RetinaError(
-            f"{path}: format_version must be {DESIGN_FORMAT_VERSION}, got "
-            f"{table.get('format_version')!r}"
+        design = FacilityDesign(
+            name=root.get("name", str, path.stem),
+            relay=_group(root, "relay"),
+            collimator=_group(root, "collimator"),
+            description=root.get("description", str, ""),
+            sensor_height_mm=root.get("sensor_height_mm", float, SENSOR_HEIGHT_MM, _length),
+            screen_height_mm=root.get("screen_height_mm", float, SCREEN_HEIGHT_MM, _length),
+            notes=root.table("search", {}).data,
         )
-    return FacilityDesign(
-        name=str(table.get("name", path.stem)),
-        relay=_group(table, "relay", str(path)),
-        collimator=_group(table, "collimator", str(path)),
-        description=str(table.get("description", "")),
-        sensor_height_mm=_length(table, "sensor_height_mm", SENSOR_HEIGHT_MM, path),
-        screen_height_mm=_length(table, "screen_height_mm", SCREEN_HEIGHT_MM, path),
-        notes=dict(table.get("search", {})),
-    )
+    except RetinaError as error:
+        if str(path) in str(error):
+            raise
+        raise RetinaError(f"{path}: {error}") from None
+    root.done()
+    return design
 
 
 def _toml_value(value) -> str:
