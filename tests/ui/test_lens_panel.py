@@ -295,5 +295,5 @@ def test_a_design_file_from_anywhere_fills_the_lists(panel, tmp_path):
     assert panel.design_file.currentText() == "—"  # not one of the bundled design files
     path.write_text("format_version = 1\n[relay]\nlenses = ['AC508-075-A']\n")
     panel.open_design_file(path)
-    assert "missing [collimator]" in panel.banner.text
+    assert "mine.toml: 'collimator' is missing" in panel.banner.text
     assert panel.kept_design.name == "mine"  # the lists stay as they were
