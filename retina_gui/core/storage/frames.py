@@ -6,7 +6,9 @@ The description holds {"format_version", "kind": "retina-frame", "timestamp", "e
 
 from __future__ import annotations
 
+import io
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -14,12 +16,15 @@ import numpy as np
 import tifffile
 
 from hardware.base import Frame
+from hardware.config import non_negative, positive, read_bytes
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import atomic_path
 from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
+from retina_gui.core.storage.schema import Fields, parse_json
 
 FORMAT_VERSION = 1
 KIND = "retina-frame"
+MAX_FRAME_BYTES = 2**28  # a 16-bit frame of 8192 x 8192 pixels is 128 MB
 
 
 def save_frame_tiff(path: str | Path, frame: Frame, **extra: Any) -> Path:
@@ -49,19 +54,51 @@ def save_frame_tiff(path: str | Path, frame: Frame, **extra: Any) -> Path:
 
 
 def load_frame_tiff(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
-    """The pixels and the metadata of a frame written by `save_frame_tiff`."""
+    """The pixels and the metadata of a frame written by `save_frame_tiff`: its metadata checked
+    before any pixel is decoded, the pixels a 2-D uint16 image within the frame's bit depth."""
+    path = Path(path)
+    data = read_bytes(path, "frame TIFF", RetinaError, MAX_FRAME_BYTES)
     try:
-        with tifffile.TiffFile(path) as tiff:
+        with tifffile.TiffFile(io.BytesIO(data)) as tiff:
             page = tiff.pages[0]
-            data = page.asarray()
-            description = page.description
-    except (OSError, tifffile.TiffFileError) as error:
-        raise RetinaError(f"{path} is not a readable TIFF ({error})") from None
-    try:
-        metadata = json.loads(description)
-    except json.JSONDecodeError:
+            metadata = _metadata(path, page.description)
+            if len(page.shape) != 2 or page.dtype != np.uint16:
+                raise RetinaError(
+                    f"{path}: the frame is {page.dtype} {page.shape}; a workbench frame is a "
+                    "2-D uint16 image: save it again with the workbench"
+                )
+            if math.prod(page.shape) * 2 > MAX_FRAME_BYTES:
+                raise RetinaError(
+                    f"{path}: a frame of {page.shape} pixels is larger than any camera's"
+                )
+            pixels = page.asarray()
+    except RetinaError:
+        raise
+    except (tifffile.TiffFileError, ValueError, KeyError, IndexError, EOFError) as error:
+        raise RetinaError(f"{path} is not a readable TIFF or is cut short ({error})") from None
+    except NotImplementedError as error:  # a compression or layout the workbench never writes
+        raise RetinaError(f"{path}: not a workbench frame TIFF ({error})") from None
+    top = 2 ** metadata["bit_depth"] - 1
+    if pixels.size == 0 or pixels.max() > top:
+        found = "no pixel" if pixels.size == 0 else f"pixel values up to {pixels.max()}"
         raise RetinaError(
-            f"{path} has no workbench frame metadata; it was not saved by RETINA"
-        ) from None
+            f"{path}: holds {found}; a {metadata['bit_depth']}-bit frame holds 0..{top}"
+        )
+    return pixels, metadata
+
+
+def _metadata(path: Path, description: str) -> dict[str, Any]:
+    """The frame's acquisition metadata (the TIFF description), checked."""
+    metadata = parse_json(description or "", f"{path}: its description", "workbench frame")
     check_document(metadata, KIND, FORMAT_VERSION, path, "workbench frame", OTHER_VERSION_ADVICE)
-    return data, metadata
+    fields = Fields(path, "metadata", metadata, "the frame's metadata is corrupt")
+    fields.get("kind", str)
+    fields.get("format_version", int)
+    fields.get("timestamp", float, check=non_negative)
+    fields.get("exposure_us", float, check=positive)
+    fields.get("gain_db", float)
+    fields.get("frame_id", int, check=non_negative)
+    fields.get("bit_depth", int, check=lambda bits: None if 8 <= bits <= 16 else "must be 8..16")
+    for key in fields.names():  # the caller's extra metadata
+        fields.get(key, (str, int, float, bool, list, dict, type(None)))
+    return metadata
