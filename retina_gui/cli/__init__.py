@@ -5,20 +5,25 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import re
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 from hardware.base import HardwareError
+from retina_gui.cli.arguments import ArgumentParser
 from retina_gui.core.errors import RetinaError
 
 # Each module `retina_gui/cli/<name>.py` defines `register(subparsers)`; the parser it adds sets
-# `func` to a callable taking the parsed arguments and returning a JSON-serialisable dict.
+# `func` to a callable taking the parsed arguments and returning a JSON-serialisable dict, and
+# may set `check`: a callable validating the arguments and reading the input files before any
+# device opens or any computation starts, returning the keyword arguments `func` takes besides.
 COMMAND_MODULES: tuple[str, ...] = ("optics", "design", "bench", "calibration", "campaign")
+USER_ERRORS = (RetinaError, HardwareError, OSError)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="retina", description=__doc__)
+    parser = ArgumentParser(prog="retina", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"retina_gui.cli.{name}").register(subparsers)
@@ -61,13 +66,32 @@ def _print_human(result: dict, indent: str = "") -> None:
             print(f"{indent}{key}: {_human(value)}")
 
 
+def _fail(args: argparse.Namespace, message: object) -> int:
+    """The message on one line of stderr; exit code 2."""
+    command = " ".join(filter(None, (args.command, getattr(args, "action", None))))
+    line = re.sub(r"\s*\n\s*", "; ", str(message).strip())
+    print(f"retina {command}: {line}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
-        result = args.func(args)
-    except (RetinaError, HardwareError, OSError) as error:
-        print(f"retina {args.command}: {error}", file=sys.stderr)
-        return 2
+        args, unknown = build_parser().parse_known_args(argv)
+    except SystemExit as stop:  # --help, or a bad argument already reported on one line
+        return stop.code
+    if unknown:  # named after the command, not the bare `retina`
+        return _fail(args, f"unrecognized arguments: {' '.join(unknown)} (see --help)")
+    check = getattr(args, "check", None)
+    try:
+        inputs = check(args) if check else {}
+    except USER_ERRORS as error:
+        return _fail(args, error)
+    except Exception as error:  # a reader's own error on a file the user gave
+        return _fail(args, f"{type(error).__name__}: {error}")
+    try:
+        result = args.func(args, **inputs)
+    except USER_ERRORS as error:
+        return _fail(args, error)
     if getattr(args, "json", False):
         print(json.dumps(result))
     else:

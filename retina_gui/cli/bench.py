@@ -13,6 +13,7 @@ from hardware.config import shipped_names
 from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
 from retina_gui.cli import add_json_flag
+from retina_gui.cli.arguments import pathname, readable_file, seed, writable_file
 from retina_gui.core.storage.atomic import atomic_path
 
 
@@ -21,13 +22,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = bench.add_subparsers(dest="action", required=True, metavar="ACTION")
     selftest = actions.add_parser("selftest", help="exercise every device of a profile")
     selftest.add_argument("--bench", default="sim", help="profile name or .toml path")
-    selftest.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    selftest.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
     add_json_flag(selftest)
     selftest.set_defaults(func=_selftest)
     check = actions.add_parser("check", help="read and check a profile without opening devices")
     check.add_argument("--bench", default="sim", help="profile name or .toml path")
     add_json_flag(check)
-    check.set_defaults(func=lambda args: parse_profile(args.bench).summary())
+    check.set_defaults(func=_profile_summary)
     listing = actions.add_parser("list", help="shipped profiles, camera presets, USB devices")
     add_json_flag(listing)
     listing.set_defaults(func=_list)
@@ -36,11 +37,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
     truth = sim_actions.add_parser("truth", help="true camera pixels of screen pixels")
     truth.add_argument("--bench", default="sim", help="simulated profile name or .toml path")
-    truth.add_argument("--seed", type=int, required=True, help="the bench's seed")
-    truth.add_argument("--points", type=Path, required=True, help="CSV with columns x,y (screen)")
-    truth.add_argument("--out", type=Path, required=True, help="CSV written with columns x,y")
+    truth.add_argument("--seed", type=seed, required=True, help="the bench's seed")
+    truth.add_argument(
+        "--points", type=pathname, required=True, help="CSV with columns x,y (screen)"
+    )
+    truth.add_argument(
+        "--out",
+        type=pathname,
+        required=True,
+        metavar="FILE.csv",
+        help="CSV written with columns x,y",
+    )
     add_json_flag(truth)
-    truth.set_defaults(func=_truth)
+    truth.set_defaults(func=_truth, check=_check_truth)
+
+
+def _profile_summary(args: argparse.Namespace) -> dict:
+    return parse_profile(args.bench).summary()
 
 
 def _selftest(args: argparse.Namespace) -> dict:
@@ -66,15 +79,28 @@ def _read_points(path: Path) -> np.ndarray:
     if not rows or not {"x", "y"} <= set(rows[0]):
         raise ProfileError(f"{path}: needs a header with columns x,y and at least one row")
     try:
-        return np.array([[float(row["x"]), float(row["y"])] for row in rows])
+        points = np.array([[float(row["x"]), float(row["y"])] for row in rows])
     except (TypeError, ValueError) as error:
         raise ProfileError(f"{path}: x and y must be numbers ({error}); fix the file") from error
+    if not np.isfinite(points).all():
+        raise ProfileError(f"{path}: x and y must be finite numbers; fix the file")
+    return points
 
 
-def _truth(args: argparse.Namespace) -> dict:
+def _check_truth(args: argparse.Namespace) -> dict:
+    """The points, a simulated profile (no device opened) and the output."""
+    screen = _read_points(readable_file(args.points, "--points"))
+    if parse_profile(args.bench, args.seed).ctx.sim is None:
+        raise ProfileError(
+            f"--bench {args.bench} is not a simulated bench: only the twin has a truth"
+        )
+    writable_file(args.out, "--out", (".csv",))
+    return {"screen": screen}
+
+
+def _truth(args: argparse.Namespace, screen: np.ndarray) -> dict:
     from hardware.sim import truth
 
-    screen = _read_points(args.points)
     bench = load_bench(args.bench, seed=args.seed)
     try:
         camera = truth.screen_to_camera(bench, screen)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -12,95 +13,169 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.base import Bench, HardwareError
-from hardware.profile import load_bench
+from hardware.base import Bench, CameraIntrinsics, HardwareError
+from hardware.profile import load_bench, parse_profile
 from hardware.sim import sim_clock
 from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
+from retina_gui.cli.arguments import (
+    integer,
+    pathname,
+    readable_file,
+    real,
+    seed,
+    writable_directory,
+    writable_file,
+)
 from retina_gui.core.calibration.bench_match import check_calibration_bench
-from retina_gui.core.calibration.calibration_file import load_calibration
-from retina_gui.core.calibration.error_model import ROBUST_CHOICES
+from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
+from retina_gui.core.calibration.error_model import DEGREES, ROBUST_CHOICES
 from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import project_ideal
 from retina_gui.core.calibration.report import write_error_figures
 from retina_gui.core.compensation.thermal import fit_drift, monitor_drift
-from retina_gui.core.compensation.validation import MODES, validate_bench
+from retina_gui.core.compensation.validation import MIN_POINTS, MODES, validate_bench
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 from retina_gui.core.storage.paths import new_session_dir
 
 TIFF_SUFFIXES = (".tif", ".tiff")
+OUT_SUFFIXES = (".png", *TIFF_SUFFIXES)  # lossless: a compensated image is exact to the pixel
+REMAP_DTYPES = ("uint8", "uint16", "int16", "float32", "float64")  # what cv2.remap takes
+PNG_DTYPES = ("uint8", "uint16")
+MAX_POINTS = 100_000  # validation targets: about 60 display patterns
+MAX_SAMPLES = 10_000
+MAX_INTERVAL_S = 7 * 86400.0
 DRIFT_KIND = "retina-drift"
 DRIFT_FORMAT_VERSION = 1
 
 
+def _add_bench(
+    parser: argparse.ArgumentParser,
+    default: str | None = "sim",
+    text: str = "profile name or .toml path",
+) -> None:
+    parser.add_argument("--bench", default=default, help=text)
+    parser.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+
+
 def _add_bench_run(parser: argparse.ArgumentParser) -> None:
     """Options of a run on a bench: the bench, its seed, the session directory, the figures."""
-    parser.add_argument("--bench", default="sim", help="profile name or .toml path")
-    parser.add_argument("--seed", type=int, default=None, help="simulated bench seed")
-    parser.add_argument("--session", type=Path, help="directory to keep (and resume) captures")
+    _add_bench(parser)
+    parser.add_argument("--session", type=pathname, help="directory to keep (and resume) captures")
     parser.add_argument("--save-frames", action="store_true", help="keep frames in --session")
-    parser.add_argument("--report", type=Path, help="directory for PNG error figures")
+    parser.add_argument("--report", type=pathname, help="directory for PNG error figures")
+
+
+TARGETS = integer(
+    "the number of targets",
+    MIN_POINTS,
+    MAX_POINTS,
+    f"at least {MIN_POINTS} targets for robust association and percentiles",
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate = subparsers.add_parser("calibrate", help="geometric calibration of a bench")
-    calibrate.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
-    calibrate.add_argument("--degree", type=int, default=None, help="polynomial degree (auto)")
+    calibrate.add_argument(
+        "--out", type=pathname, required=True, metavar="FILE.json", help="calibration JSON to write"
+    )
+    calibrate.add_argument(
+        "--degree",
+        type=integer("polynomial degree", DEGREES[0], DEGREES[-1]),
+        default=None,
+        help=f"polynomial degree, {DEGREES[0]} to {DEGREES[-1]} (default: by held-out error)",
+    )
     calibrate.add_argument("--model", choices=("polynomial", "homography"), default="polynomial")
     calibrate.add_argument("--robust", choices=ROBUST_CHOICES, default=None, help="IRLS loss")
-    calibrate.add_argument("--intrinsics", type=Path, help="OpenCV camera calibration file")
+    calibrate.add_argument("--intrinsics", type=pathname, help="OpenCV camera calibration file")
     _add_bench_run(calibrate)
     add_json_flag(calibrate)
-    calibrate.set_defaults(func=_calibrate)
+    calibrate.set_defaults(func=_calibrate, check=_check_calibrate)
 
     validate = subparsers.add_parser("validate", help="compensation on never-seen patterns")
-    validate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
+    validate.add_argument("--calibration", type=pathname, required=True, help="calibration JSON")
     validate.add_argument("--mode", choices=MODES, default="subpixel", help="compensation")
-    validate.add_argument("--points", type=int, default=2000, help="number of targets")
+    validate.add_argument("--points", type=TARGETS, default=2000, help="number of targets")
     _add_bench_run(validate)
     add_other_bench_flag(validate)
     add_json_flag(validate)
-    validate.set_defaults(func=_validate)
+    validate.set_defaults(func=_validate, check=_check_validate)
 
     drift = subparsers.add_parser("drift", help="thermal stability of a calibration (5.4)")
-    drift.add_argument("--bench", default="sim", help="profile name or .toml path")
-    drift.add_argument("--seed", type=int, default=None, help="simulated bench seed")
-    drift.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
-    drift.add_argument("--samples", type=int, required=True, help="validations (>= 3)")
-    drift.add_argument("--interval-s", type=float, required=True, help="seconds between them")
+    _add_bench(drift)
+    drift.add_argument("--calibration", type=pathname, required=True, help="calibration JSON")
+    drift.add_argument(
+        "--samples",
+        type=integer(
+            "the number of samples", 3, MAX_SAMPLES, "a drift fit needs at least 3 samples"
+        ),
+        required=True,
+        help=f"validations, 3 to {MAX_SAMPLES}",
+    )
+    drift.add_argument(
+        "--interval-s",
+        type=real("the interval", 0.0, MAX_INTERVAL_S, unit="s"),
+        required=True,
+        help=f"seconds between them (at most {MAX_INTERVAL_S:g}, a week)",
+    )
     drift.add_argument("--mode", choices=("subpixel", "pixelic"), default="subpixel")
-    drift.add_argument("--points", type=int, default=300, help="targets per validation")
-    drift.add_argument("--out", type=Path, help="JSON file for the samples and the fit")
+    drift.add_argument("--points", type=TARGETS, default=300, help="targets per validation")
+    drift.add_argument(
+        "--out", type=pathname, metavar="FILE.json", help="JSON file for the samples and the fit"
+    )
     add_other_bench_flag(drift)
     add_json_flag(drift)
-    drift.set_defaults(func=_drift)
+    drift.set_defaults(func=_drift, check=_check_drift)
 
     compensate = subparsers.add_parser("compensate", help="pixelic upstream remap of an image")
-    compensate.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
-    compensate.add_argument("input", type=Path, metavar="IN_IMAGE")
-    compensate.add_argument("output", type=Path, metavar="OUT_IMAGE")
+    compensate.add_argument("--calibration", type=pathname, required=True, help="calibration JSON")
+    compensate.add_argument("input", type=pathname, metavar="IN_IMAGE", help="PNG, TIFF, ...")
     compensate.add_argument(
-        "--bench", help="the bench the image will be shown on: its calibration is checked"
+        "output", type=pathname, metavar="OUT_IMAGE", help=f"{' or '.join(OUT_SUFFIXES)} file"
     )
-    compensate.add_argument("--seed", type=int, default=None, help="simulated bench seed")
+    _add_bench(compensate, None, "the bench the image will be shown on: its calibration is checked")
     add_other_bench_flag(compensate)
     add_json_flag(compensate)
-    compensate.set_defaults(func=_compensate)
+    compensate.set_defaults(func=_compensate, check=_check_compensate)
 
 
-def _calibrate(args: argparse.Namespace) -> dict:
-    intrinsics = load_opencv_intrinsics(args.intrinsics) if args.intrinsics else None
+def _calibration(args: argparse.Namespace) -> Calibration:
+    return load_calibration(readable_file(args.calibration, "--calibration"))
+
+
+def _check_run(args: argparse.Namespace) -> None:
+    """The bench profile (read, no device opened) and the directories of a run."""
+    parse_profile(args.bench, args.seed)
+    for option, directory in (("--session", args.session), ("--report", args.report)):
+        if directory is not None:
+            writable_directory(directory, option)
+
+
+def _check_calibrate(args: argparse.Namespace) -> dict:
+    intrinsics = None
+    if args.intrinsics:
+        intrinsics = load_opencv_intrinsics(readable_file(args.intrinsics, "--intrinsics"))
+    _check_run(args)
+    session = args.session
+    if session is None:  # captures always land somewhere an interruption can resume
+        seed_part = f"-seed{args.seed}" if args.seed is not None else ""
+        session = new_session_dir("calibration-sessions", Path(args.bench).stem + seed_part)
+        writable_directory(session, "the session directory")
+    writable_file(args.out, "--out", (".json",))
+    return {"intrinsics": intrinsics, "session": session}
+
+
+def _calibrate(
+    args: argparse.Namespace, intrinsics: CameraIntrinsics | None, session: Path
+) -> dict:
+    if args.session is None:
+        print(
+            f"retina calibrate: captures go to {session}; if interrupted, run again "
+            f"with --session {session} to resume",
+            file=sys.stderr,
+        )
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
-        if args.session is None:  # captures always land somewhere an interruption can resume
-            seed = bench.settings.get("seed")
-            name = Path(args.bench).stem + (f"-seed{seed}" if seed is not None else "")
-            args.session = new_session_dir("calibration-sessions", name)
-            print(
-                f"retina calibrate: captures go to {args.session}; if interrupted, run again "
-                f"with --session {args.session} to resume",
-                file=sys.stderr,
-            )
         run = calibrate_bench(
             bench,
             profile=args.bench,
@@ -108,7 +183,7 @@ def _calibrate(args: argparse.Namespace) -> dict:
             model_kind=args.model,
             robust=args.robust,
             intrinsics=intrinsics,
-            session_dir=args.session,
+            session_dir=session,
             save_frames=args.save_frames,
         )
     path = run.calibration.save(args.out)
@@ -135,8 +210,13 @@ def _calibrate(args: argparse.Namespace) -> dict:
     return result
 
 
-def _validate(args: argparse.Namespace) -> dict:
-    calibration = load_calibration(args.calibration)
+def _check_validate(args: argparse.Namespace) -> dict:
+    calibration = _calibration(args)
+    _check_run(args)
+    return {"calibration": calibration}
+
+
+def _validate(args: argparse.Namespace, calibration: Calibration) -> dict:
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
         run = validate_bench(
             bench,
@@ -172,15 +252,20 @@ def _bench_wait(bench: Bench) -> Callable[[float], None]:
         return time.sleep
 
 
-def _drift(args: argparse.Namespace) -> dict:
-    if args.samples < 3:
-        raise RetinaError(f"--samples {args.samples}: a drift fit needs at least 3 samples")
-    calibration = load_calibration(args.calibration)
-    calibration_temperature_c = calibration.metadata.get("temperature_c")
-    if calibration_temperature_c is None:
+def _check_drift(args: argparse.Namespace) -> dict:
+    calibration = _calibration(args)
+    temperature_c = calibration.metadata.get("temperature_c")
+    if not isinstance(temperature_c, int | float) or not math.isfinite(temperature_c):
         raise RetinaError(
             f"{args.calibration} records no temperature_c: recalibrate with `retina calibrate`"
         )
+    parse_profile(args.bench, args.seed)
+    if args.out:
+        writable_file(args.out, "--out", (".json",))
+    return {"calibration": calibration, "temperature_c": float(temperature_c)}
+
+
+def _drift(args: argparse.Namespace, calibration: Calibration, temperature_c: float) -> dict:
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
         warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
         warn("drift", warnings)
@@ -194,7 +279,7 @@ def _drift(args: argparse.Namespace) -> dict:
             n_points=args.points,
             allow_other_bench=args.allow_other_bench,
         )
-    fit = fit_drift(samples, float(calibration_temperature_c))
+    fit = fit_drift(samples, temperature_c)
     result = {
         "samples": [
             {
@@ -218,16 +303,52 @@ def _drift(args: argparse.Namespace) -> dict:
 
 
 def _read_image(path: Path) -> np.ndarray:
+    """The image in `path` (TIFF by tifffile, other formats by OpenCV), or RetinaError."""
     import cv2
 
     if path.suffix.lower() in TIFF_SUFFIXES:
         import tifffile
 
-        return tifffile.imread(path)
+        try:
+            return tifffile.imread(path)
+        except (tifffile.TiffFileError, ValueError, OSError) as error:
+            raise RetinaError(f"{path} is not a readable TIFF image ({error})") from None
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise RetinaError(f"{path} is not a readable image (PNG, TIFF, ...)")
     return image
+
+
+def _check_image(path: Path, image: np.ndarray, calibration: Calibration, output: Path) -> None:
+    """An image the remap takes, of the display's size, that the output format can hold."""
+    width, height = calibration.screen.width, calibration.screen.height
+    if image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3, 4)):
+        if image.shape[:2] != (height, width):
+            raise RetinaError(
+                f"{path} is {image.shape[1]}x{image.shape[0]} px but {width}x{height} px are "
+                "expected: render the scene at the display's resolution"
+            )
+    else:
+        raise RetinaError(
+            f"{path} holds a {'x'.join(map(str, image.shape))} array, not one {width}x{height} px "
+            "image of 1, 3 or 4 channels: render the scene at the display's resolution"
+        )
+    if image.dtype.name not in REMAP_DTYPES:
+        raise RetinaError(
+            f"{path} holds {image.dtype} pixels; the remap takes {', '.join(REMAP_DTYPES)}"
+        )
+    if output.suffix.lower() == ".png" and image.dtype.name not in PNG_DTYPES:
+        raise RetinaError(f"a PNG holds 8- or 16-bit pixels, not {image.dtype}: write a .tif")
+
+
+def _check_compensate(args: argparse.Namespace) -> dict:
+    calibration = _calibration(args)
+    image = _read_image(readable_file(args.input, "IN_IMAGE"))
+    writable_file(args.output, "OUT_IMAGE", OUT_SUFFIXES)
+    _check_image(args.input, image, calibration, args.output)
+    if args.bench is not None:
+        parse_profile(args.bench, args.seed)
+    return {"calibration": calibration, "image": image}
 
 
 def _write_image(path: Path, image: np.ndarray) -> None:
@@ -242,18 +363,14 @@ def _write_image(path: Path, image: np.ndarray) -> None:
             raise RetinaError(f"cannot write {path}: use a .png or .tif name")
 
 
-def _compensate(args: argparse.Namespace) -> dict:
+def _compensate(args: argparse.Namespace, calibration: Calibration, image: np.ndarray) -> dict:
     from retina_gui.core.compensation.pixelic import PixelicCompensator
 
-    calibration = load_calibration(args.calibration)
     warnings = []
     if args.bench is not None:  # the image is for this bench: its calibration must be this one's
         with closing(load_bench(args.bench, seed=args.seed)) as bench:
             warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
         warn("compensate", warnings)
-    if not args.input.is_file():
-        raise RetinaError(f"input image {args.input} does not exist")
-    image = _read_image(args.input)
     compensated = PixelicCompensator(calibration).apply(image)
     _write_image(args.output, compensated)
     return {

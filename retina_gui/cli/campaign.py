@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from contextlib import closing
-from pathlib import Path
 
-from hardware.profile import load_bench
+from hardware.profile import load_bench, parse_profile
 from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
-from retina_gui.core.calibration.calibration_file import load_calibration
+from retina_gui.cli.arguments import pathname, readable_file, real, seed, writable_directory
+from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
 from retina_gui.core.compensation.health import HEALTH_RATIO
-from retina_gui.core.hil.campaign import load_campaign_spec, run_campaign
+from retina_gui.core.hil.campaign import CampaignSpec, load_campaign_spec, run_campaign
 
 PROGRESS_STEPS = 10  # progress lines on stderr: about every tenth of the frames
 
@@ -19,13 +20,15 @@ PROGRESS_STEPS = 10  # progress lines on stderr: about every tenth of the frames
 def register(subparsers: argparse._SubParsersAction) -> None:
     campaign = subparsers.add_parser("campaign", help="HIL campaign of star fields or Moon scenes")
     campaign.add_argument("--bench", default="sim", help="profile name or .toml path")
-    campaign.add_argument("--seed", type=int, default=None, help="simulated bench seed")
-    campaign.add_argument("--calibration", type=Path, required=True, help="calibration JSON")
-    campaign.add_argument("--spec", type=Path, required=True, help="campaign spec TOML")
-    campaign.add_argument("--out", type=Path, required=True, help="directory (resumed if present)")
+    campaign.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    campaign.add_argument("--calibration", type=pathname, required=True, help="calibration JSON")
+    campaign.add_argument("--spec", type=pathname, required=True, help="campaign spec TOML")
+    campaign.add_argument(
+        "--out", type=pathname, required=True, help="directory (resumed if present)"
+    )
     campaign.add_argument(
         "--health-ratio",
-        type=float,
+        type=real("the health ratio", high=math.inf, unit=""),
         default=HEALTH_RATIO,
         help="refuse to start when a quick validation's p99 exceeds this many times the "
         f"calibration's residual p99 (default {HEALTH_RATIO:g})",
@@ -35,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_other_bench_flag(campaign)
     add_json_flag(campaign)
-    campaign.set_defaults(func=_campaign)
+    campaign.set_defaults(func=_campaign, check=_check_campaign)
 
 
 def _report_progress(done: int, total: int) -> None:
@@ -44,9 +47,16 @@ def _report_progress(done: int, total: int) -> None:
         print(f"campaign: {done}/{total} frames", file=sys.stderr)
 
 
-def _campaign(args: argparse.Namespace) -> dict:
-    spec = load_campaign_spec(args.spec)
-    calibration = load_calibration(args.calibration)
+def _check_campaign(args: argparse.Namespace) -> dict:
+    """The spec, the calibration, the profile (no device opened) and the output directory."""
+    spec = load_campaign_spec(readable_file(args.spec, "--spec"))
+    calibration = load_calibration(readable_file(args.calibration, "--calibration"))
+    parse_profile(args.bench, args.seed)
+    writable_directory(args.out, "--out")
+    return {"spec": spec, "calibration": calibration}
+
+
+def _campaign(args: argparse.Namespace, spec: CampaignSpec, calibration: Calibration) -> dict:
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
         summary = run_campaign(
             bench,

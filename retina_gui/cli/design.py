@@ -3,13 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import math
 import signal
+import socket
 import sys
 import threading
 import time
 from pathlib import Path
 
 from retina_gui.cli import add_json_flag
+from retina_gui.cli.arguments import (
+    count_range,
+    f_number,
+    integer,
+    name,
+    numbers,
+    pathname,
+    readable_file,
+    real,
+    scheduler_address,
+    scheduler_host_port,
+    writable_file,
+)
 from retina_gui.core.design.analysis import (
     FRAUNHOFER_NM,
     ObjectSpec,
@@ -20,10 +36,12 @@ from retina_gui.core.design.analysis import (
     paraxial_image_z,
     spot_diagram,
 )
-from retina_gui.core.design.catalog import load_catalog
+from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
     CAMERA_PLACEMENTS,
     FOCUS_CRITERIA,
+    FacilityDesign,
+    FacilityModel,
     build_facility,
     focus_facility,
     load_design,
@@ -31,35 +49,94 @@ from retina_gui.core.design.facility import (
     spot_png,
     spot_table,
 )
+from retina_gui.core.design.prescription import Lens
 from retina_gui.core.design.search import SearchSpace, design_search
-from retina_gui.core.design.tracer import collimated_stack
+from retina_gui.core.design.tracer import OpticalSystem, collimated_stack
 from retina_gui.core.errors import RetinaError
 
-
-def _floats(text: str, what: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise RetinaError(f"{what} must be comma-separated numbers, got {text!r}") from None
-
-
-def _range(text: str, what: str) -> tuple[int, int]:
-    low, _, high = text.partition("-")
-    try:
-        return int(low), int(high or low)
-    except ValueError:
-        raise RetinaError(f"{what} must read N or N-M (e.g. 1-3), got {text!r}") from None
+CAMERA_DEFAULTS = ("vignetting", "sum")  # --camera and --criterion
+MAX_RINGS = 50  # hexapolar rings: 7651 rays per field and wavelength
+MAX_VALUES = 50  # in a comma-separated list of fields, gaps or objectives
+MAX_WAVELENGTHS = 20
+MAX_RAYS = 2_000_000  # traced at once: about 1 GB of ray state
+MAX_SHORTLIST = 100  # the search traces shortlist x shortlist pairs
+MAX_REFINE = 100
+MAX_NFEV = 1000
+SCHEDULER_TIMEOUT_S = 5.0
 
 
-def _stack_spot(args: argparse.Namespace) -> dict:
-    catalog = load_catalog(args.lens_file or ())
-    lenses = [catalog.get(p) for p in args.lens.split(",") if p.strip()]
-    gaps = _floats(args.gaps, "--gaps") if args.gaps else []
+def _lenses(catalog: LensCatalog, text: str) -> list[Lens]:
+    lenses = [catalog.get(part) for part in text.split(",") if part.strip()]
+    if not lenses:
+        raise RetinaError(f"--lens takes catalogue parts PART[,PART...], got {text!r}")
+    return lenses
+
+
+def _check_stack(args: argparse.Namespace, catalog: LensCatalog) -> dict:
+    """A lens-stack spot: its lenses, their gaps, and a beam that the first lens lets through."""
     if args.epd is None or args.fields is None:
         raise RetinaError("a lens-stack spot needs --epd MM and --fields DEG,...")
-    system = collimated_stack(lenses, gaps, args.epd)
-    wavelengths = _floats(args.wavelengths, "--wavelengths")
-    obj = ObjectSpec(tuple(_floats(args.fields, "--fields")))
+    facility = (args.objective, args.fnum, args.png, args.camera, args.criterion)
+    if facility != (None, None, None, *CAMERA_DEFAULTS):
+        raise RetinaError(
+            "--objective, --fnum, --png, --camera and --criterion are for a facility spot "
+            "(--design), not for --lens"
+        )
+    lenses = _lenses(catalog, args.lens)
+    gaps = args.gaps or ()
+    if len(gaps) != len(lenses) - 1:
+        raise RetinaError(
+            f"--gaps gives {len(gaps)} air gaps for {len(lenses)} lenses: give {len(lenses) - 1}"
+        )
+    aperture = 2 * lenses[0].surfaces[0].semi_diameter_mm
+    if args.epd > aperture:
+        raise RetinaError(
+            f"--epd {args.epd:g} mm is wider than {lenses[0].part}'s clear aperture "
+            f"({aperture:g} mm): give at most {aperture:g}"
+        )
+    rays = (1 + 3 * args.rings * (args.rings + 1)) * len(args.fields) * len(args.wavelengths)
+    if rays > MAX_RAYS:
+        raise RetinaError(
+            f"{rays} rays ({len(args.fields)} fields x {len(args.wavelengths)} wavelengths x "
+            f"--rings {args.rings}) do not fit in memory: at most {MAX_RAYS}"
+        )
+    return {"lenses": lenses, "system": collimated_stack(lenses, gaps, args.epd)}
+
+
+def _check_facility(args: argparse.Namespace, catalog: LensCatalog) -> dict:
+    """A facility spot: the design, placed for the camera (a quick paraxial placement)."""
+    if args.objective is None or args.fnum is None:
+        raise RetinaError("a facility spot needs --objective MM and --fnum N with --design")
+    if args.epd is not None or args.fields is not None or args.gaps is not None:
+        raise RetinaError("--epd, --fields and --gaps are for a lens-stack spot, not --design")
+    if (args.focus or "best") != "best" and (args.camera, args.criterion) != CAMERA_DEFAULTS:
+        raise RetinaError("--camera best and --criterion worst fit the placement: add --focus best")
+    design = load_design(readable_file(args.design, "--design"))
+    placed = build_facility(design, args.objective, args.fnum, catalog)
+    if args.png:
+        writable_file(args.png, "--png", (".png",))
+    return {"design": design, "placed": placed}
+
+
+def check_spot(args: argparse.Namespace) -> dict:
+    """The lenses or the design, the beam and the outputs, before any ray is traced."""
+    if (args.lens is None) == (args.design is None):
+        raise RetinaError("give either --lens PART[,PART...] or --design FILE.toml")
+    catalog = load_catalog(_lens_files(args))
+    if args.lens is not None:
+        inputs = _check_stack(args, catalog)
+    else:
+        inputs = _check_facility(args, catalog)
+    return {"catalog": catalog, **inputs}
+
+
+def _lens_files(args: argparse.Namespace) -> list[Path]:
+    return [readable_file(file, "--lens-file") for file in args.lens_file or ()]
+
+
+def _stack_spot(args: argparse.Namespace, lenses: list[Lens], system: OpticalSystem) -> dict:
+    wavelengths = list(args.wavelengths)
+    obj = ObjectSpec(args.fields)
     paraxial_z = paraxial_image_z(system)
     focus = args.focus or "paraxial"
     spots = spot_diagram(system, obj, paraxial_z, wavelengths, args.rings, focus=focus)
@@ -82,11 +159,9 @@ def _stack_spot(args: argparse.Namespace) -> dict:
     }
 
 
-def _facility_spot(args: argparse.Namespace) -> dict:
-    if args.objective is None or args.fnum is None:
-        raise RetinaError("a facility spot needs --objective MM and --fnum N with --design")
-    design = load_design(args.design)
-    catalog = load_catalog(args.lens_file or ())
+def _facility_spot(
+    args: argparse.Namespace, catalog: LensCatalog, design: FacilityDesign, placed: FacilityModel
+) -> dict:
     focus = args.focus or "best"
     if focus == "best":
         model = focus_facility(
@@ -97,10 +172,8 @@ def _facility_spot(args: argparse.Namespace) -> dict:
             camera=args.camera,
             criterion=args.criterion,
         )
-    elif args.camera != "vignetting" or args.criterion != "sum":
-        raise RetinaError("--camera best and --criterion worst fit the placement: add --focus best")
     else:
-        model = build_facility(design, args.objective, args.fnum, catalog)
+        model = placed
     result = {
         "design": design.name,
         "focus": focus,
@@ -119,14 +192,14 @@ def _facility_spot(args: argparse.Namespace) -> dict:
     }
     if args.png:
         spot_png(model, args.png, rings=args.rings)
-        result["png"] = args.png
+        result["png"] = str(args.png)
     return result
 
 
-def run_spot(args: argparse.Namespace) -> dict:
-    if (args.lens is None) == (args.design is None):
-        raise RetinaError("give either --lens PART[,PART...] or --design FILE.toml")
-    return _stack_spot(args) if args.lens else _facility_spot(args)
+def run_spot(args: argparse.Namespace, catalog: LensCatalog, **inputs) -> dict:
+    if args.lens is not None:
+        return _stack_spot(args, **inputs)
+    return _facility_spot(args, catalog, **inputs)
 
 
 def search_progress(start: float, step: float = 0.05, every_s: float = 30.0):
@@ -147,25 +220,62 @@ def search_progress(start: float, step: float = 0.05, every_s: float = 30.0):
     return report
 
 
-def run_search(args: argparse.Namespace) -> dict:
+def _scheduler(address: str) -> str:
+    """A Dask scheduler that answers, with dask.distributed installed to talk to it."""
+    if importlib.util.find_spec("distributed") is None:
+        raise RetinaError(
+            '--scheduler needs dask.distributed: pip install ".[cluster]" (or search in-process)'
+        )
+    host, port = scheduler_host_port(address)
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT_S).close()
+    except OSError as error:
+        raise RetinaError(
+            f"--scheduler {address}: no Dask scheduler answers there ({error.strerror or error}); "
+            "start one (dask scheduler) or fix the address"
+        ) from None
+    return address
+
+
+def check_search(args: argparse.Namespace) -> dict:
+    """The catalogue, the parts, the cluster and the output, before any group is screened."""
+    catalog = load_catalog(_lens_files(args))
     parts = tuple(p.strip() for p in args.parts.split(",") if p.strip())
+    for part in parts:
+        catalog.get(part)
     space = SearchSpace(
         parts=parts,
-        relay_lenses=_range(args.relay_lenses, "--relay-lenses"),
-        collimator_lenses=_range(args.collimator_lenses, "--collimator-lenses"),
-        objectives_mm=tuple(_floats(args.objectives, "--objectives")),
+        relay_lenses=args.relay_lenses,
+        collimator_lenses=args.collimator_lenses,
+        objectives_mm=args.objectives,
         fnum=args.fnum,
         shortlist=args.shortlist,
         refine=args.refine,
         max_nfev=args.max_nfev,
         prefer_within=args.prefer_within,
     )
+    writable_file(args.out, "--out", (".toml",))
+    try:
+        design_name = args.name or name(args.out.stem)
+    except argparse.ArgumentTypeError:
+        raise RetinaError(
+            f"--out: the file name {args.out.name!r} cannot name the design (printable, one "
+            "line): give --name"
+        ) from None
+    if args.scheduler is not None:
+        _scheduler(args.scheduler)
+    return {"space": space, "catalog": catalog, "design_name": design_name}
+
+
+def run_search(
+    args: argparse.Namespace, space: SearchSpace, catalog: LensCatalog, design_name: str
+) -> dict:
     start, cancel = time.perf_counter(), threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: cancel.set())  # Ctrl-C keeps the ranking
     try:
         result = design_search(
             space,
-            load_catalog(args.lens_file or ()),
+            catalog,
             progress=search_progress(start),
             cancel=cancel,
             scheduler=args.scheduler,
@@ -173,8 +283,9 @@ def run_search(args: argparse.Namespace) -> dict:
     finally:
         signal.signal(signal.SIGINT, previous)
     runtime = time.perf_counter() - start
-    name = args.name or Path(args.out).stem
-    design = result.design(name, f"found by retina design-search over {', '.join(parts)}")
+    design = result.design(
+        design_name, f"found by retina design-search over {', '.join(space.parts)}"
+    )
     design.notes["runtime_s"] = round(runtime, 1)
     if not result.complete:
         design.notes["cancelled"] = True
@@ -186,7 +297,7 @@ def run_search(args: argparse.Namespace) -> dict:
     save_design(design, args.out)
     best = result.best
     return {
-        "out": args.out,
+        "out": str(args.out),
         "relay": list(best.relay.parts),
         "relay_gaps_mm": list(best.relay.gaps_mm),
         "collimator": list(best.collimator.parts),
@@ -202,62 +313,137 @@ def run_search(args: argparse.Namespace) -> dict:
 def register(subparsers: argparse._SubParsersAction) -> None:
     spot = subparsers.add_parser("spot", help="real-ray spot diagram of a lens stack or facility")
     spot.add_argument("--lens", metavar="PART[,PART...]", help="catalogue parts, ':R' reversed")
-    spot.add_argument("--gaps", metavar="MM,...", help="air gaps between the lenses")
-    spot.add_argument("--epd", type=float, metavar="MM", help="entrance pupil diameter")
-    spot.add_argument("--fields", metavar="DEG,...", help="field angles of the collimated beam")
-    spot.add_argument("--wavelengths", default=",".join(map(str, FRAUNHOFER_NM)), metavar="NM,...")
+    spot.add_argument(
+        "--gaps",
+        type=numbers("--gaps", real("each air gap", open_low=False), MAX_VALUES),
+        metavar="MM,...",
+        help="air gaps between the lenses",
+    )
+    spot.add_argument(
+        "--epd",
+        type=real("the entrance pupil diameter"),
+        metavar="MM",
+        help="entrance pupil diameter, at most the first lens's clear aperture",
+    )
+    spot.add_argument(
+        "--fields",
+        type=numbers(
+            "--fields",
+            real("each field angle", -90, 90, open_high=True, unit="degrees"),
+            MAX_VALUES,
+        ),
+        metavar="DEG,...",
+        help=f"field angles of the collimated beam (at most {MAX_VALUES})",
+    )
+    spot.add_argument(
+        "--wavelengths",
+        type=numbers("--wavelengths", real("each wavelength", unit="nm"), MAX_WAVELENGTHS),
+        default=FRAUNHOFER_NM,
+        metavar="NM,...",
+        help=f"at most {MAX_WAVELENGTHS} (default {','.join(map(str, FRAUNHOFER_NM))})",
+    )
     spot.add_argument(
         "--focus",
         choices=("paraxial", "best"),
         help="image plane: paraxial or best focus (default paraxial for --lens; for --design "
         "best, the screen stage focused as on the bench)",
     )
-    spot.add_argument("--design", metavar="FILE.toml", help="facility design file")
-    spot.add_argument("--objective", type=float, metavar="MM", help="camera focal length")
-    spot.add_argument("--fnum", type=float, metavar="N", help="camera f-number")
+    spot.add_argument("--design", type=pathname, metavar="FILE.toml", help="facility design file")
+    spot.add_argument(
+        "--objective",
+        type=real("the objective focal length"),
+        metavar="MM",
+        help="camera focal length",
+    )
+    spot.add_argument("--fnum", type=f_number, metavar="N", help="camera f-number")
     spot.add_argument(
         "--camera",
         choices=CAMERA_PLACEMENTS,
-        default="vignetting",
+        default=CAMERA_DEFAULTS[0],
         help="facility camera pupil: least-vignetting distance, or fitted with --focus best",
     )
     spot.add_argument(
         "--criterion",
         choices=FOCUS_CRITERIA,
-        default="sum",
+        default=CAMERA_DEFAULTS[1],
         help="--focus best on a facility: summed squared spots, or the worst field's",
     )
-    spot.add_argument("--png", metavar="FILE", help="write the facility spot diagram as PNG")
-    spot.add_argument("--rings", type=int, default=12, help="hexapolar pupil rings (default 12)")
+    spot.add_argument(
+        "--png", type=pathname, metavar="FILE.png", help="write the facility spot diagram as PNG"
+    )
+    spot.add_argument(
+        "--rings",
+        type=integer("pupil rings", 1, MAX_RINGS, "more rays do not fit in memory"),
+        default=12,
+        help=f"hexapolar pupil rings, 1 to {MAX_RINGS} (default 12)",
+    )
     spot.add_argument(
         "--lens-file",
         action="append",
+        type=pathname,
         metavar="FILE",
         help="extra vendor .zmx/.zmf or catalogue .json (repeatable)",
     )
     add_json_flag(spot)
-    spot.set_defaults(func=run_spot)
+    spot.set_defaults(func=run_spot, check=check_spot)
 
     search = subparsers.add_parser("design-search", help="low-aberration relay/collimator search")
     search.add_argument("--parts", required=True, metavar="PART,...", help="catalogue parts")
-    search.add_argument("--relay-lenses", default="1-3", metavar="N-M")
-    search.add_argument("--collimator-lenses", default="1-2", metavar="N-M")
-    search.add_argument("--objectives", default="25,50", metavar="MM,...")
-    search.add_argument("--fnum", type=float, default=2.8)
-    search.add_argument("--shortlist", type=int, default=8, help="groups of each kind paired")
-    search.add_argument("--refine", type=int, default=6, help="pairs whose gaps are fitted")
-    search.add_argument("--max-nfev", type=int, default=40, help="least-squares evaluations")
+    search.add_argument(
+        "--relay-lenses", type=count_range("relay lens counts", 1, 3), default=(1, 3), metavar="N-M"
+    )
+    search.add_argument(
+        "--collimator-lenses",
+        type=count_range("collimator lens counts", 1, 3),
+        default=(1, 2),
+        metavar="N-M",
+    )
+    search.add_argument(
+        "--objectives",
+        type=numbers("--objectives", real("each objective focal length"), MAX_VALUES),
+        default=(25.0, 50.0),
+        metavar="MM,...",
+        help="camera focal lengths (default 25,50)",
+    )
+    search.add_argument("--fnum", type=f_number, default=2.8, help="camera f-number")
+    search.add_argument(
+        "--shortlist",
+        type=integer("the shortlist", 1, MAX_SHORTLIST, "the search traces its square of pairs"),
+        default=8,
+        help=f"groups of each kind paired, 1 to {MAX_SHORTLIST}",
+    )
+    search.add_argument(
+        "--refine",
+        type=integer("the refined pairs", 0, MAX_REFINE),
+        default=6,
+        help=f"pairs whose gaps are fitted, 0 to {MAX_REFINE}",
+    )
+    search.add_argument(
+        "--max-nfev",
+        type=integer("the least-squares evaluations", 1, MAX_NFEV),
+        default=40,
+        help=f"least-squares evaluations per refinement, 1 to {MAX_NFEV}",
+    )
     search.add_argument(
         "--prefer-within",
-        type=float,
+        type=real("the preference margin", 0.0, math.inf, open_low=False, unit=""),
         default=0.1,
         metavar="FRACTION",
         help="choose the longest focal lengths among designs this close to the best worst spot "
         "(default 0.1; 0: the smallest worst spot)",
     )
-    search.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://host:port)")
-    search.add_argument("--name", help="the design's name (default: the --out file's stem)")
-    search.add_argument("--lens-file", action="append", metavar="FILE")
-    search.add_argument("--out", required=True, metavar="FILE.toml")
+    search.add_argument(
+        "--scheduler",
+        type=scheduler_address,
+        metavar="ADDRESS",
+        help="Dask scheduler (tcp://host:port)",
+    )
+    search.add_argument(
+        "--name", type=name, help="the design's name (default: the --out file's stem)"
+    )
+    search.add_argument("--lens-file", action="append", type=pathname, metavar="FILE")
+    search.add_argument(
+        "--out", type=pathname, required=True, metavar="FILE.toml", help="the design file written"
+    )
     add_json_flag(search)
-    search.set_defaults(func=run_search)
+    search.set_defaults(func=run_search, check=check_search)

@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+from collections.abc import Callable
 
 import numpy as np
 
 from retina_gui.cli import add_json_flag
+from retina_gui.cli.arguments import (
+    MAX_LENGTH_MM,
+    angle,
+    f_number,
+    integer,
+    pathname,
+    real,
+    writable_file,
+)
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.envelope import camera_envelope, sensor_focal_ranges_mm
 from retina_gui.core.preliminary.feasibility import (
@@ -30,6 +39,8 @@ LIMIT_OPTIONS = (
     ("--rail-max", "rail_max_mm", "maximum screen-to-collimator length"),
     ("--min-gap", "min_gap_mm", "minimum gap between stages"),
 )
+MAX_SAMPLES = 1000  # per map axis: a million design points per FoV sample
+MAX_FOV_SAMPLES = 1000
 
 
 def _add_limits(parser: argparse.ArgumentParser, pupil: bool = True) -> None:
@@ -40,11 +51,20 @@ def _add_limits(parser: argparse.ArgumentParser, pupil: bool = True) -> None:
         group.add_argument(
             option,
             dest=field,
-            type=float,
+            type=real(field),
             default=getattr(DEFAULT_LIMITS, field),
             metavar="MM",
             help=f"{text} (default %(default)s)",
         )
+
+
+def _add_focal_lengths(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--relay-focal", type=real("relay focal length"), required=True, metavar="MM"
+    )
+    parser.add_argument(
+        "--collimator-focal", type=real("collimator focal length"), required=True, metavar="MM"
+    )
 
 
 def _limits(args: argparse.Namespace) -> FacilityLimits:
@@ -57,20 +77,65 @@ def _limits(args: argparse.Namespace) -> FacilityLimits:
     )
 
 
+def _samples(what: str) -> Callable[[str], int]:
+    return integer(
+        what, 2, MAX_SAMPLES, f"at least 2 samples; at most {MAX_SAMPLES}, a map must fit in memory"
+    )
+
+
 def _axis(name: str, low: float, high: float, count: int) -> np.ndarray:
-    if not (count >= 2 and 0 < low < high):
-        raise RetinaError(
-            f"{name} grid needs 0 < min < max and at least 2 samples, got {low}..{high} x {count}"
-        )
+    if not low < high:
+        raise RetinaError(f"{name} grid needs min < max, got {low:g}..{high:g}")
     return np.linspace(low, high, count)
 
 
 def _design(text: str) -> tuple[float, float]:
     try:
         f_r, f_c = (float(part) for part in text.split(","))
-    except ValueError as error:
-        raise RetinaError(f"--design takes FR,FC in mm (e.g. 82.8,86.8), got {text!r}") from error
+    except ValueError:
+        f_r = f_c = np.nan
+    if not all(np.isfinite(f) and 0 < f <= MAX_LENGTH_MM for f in (f_r, f_c)):
+        raise RetinaError(
+            f"--design takes FR,FC in mm, two focal lengths above 0 and up to "
+            f"{MAX_LENGTH_MM:g} mm (e.g. 82.8,86.8), got {text!r}"
+        )
     return f_r, f_c
+
+
+def _fovs(args: argparse.Namespace) -> np.ndarray:
+    """The FoV samples, refused when there would be more than MAX_FOV_SAMPLES."""
+    if (args.fov_max - args.fov_min) / args.fov_step >= MAX_FOV_SAMPLES:
+        raise RetinaError(
+            f"--fov-step {args.fov_step:g} gives more than {MAX_FOV_SAMPLES} FoV samples from "
+            f"{args.fov_min:g} to {args.fov_max:g} deg: take a larger step"
+        )
+    return fov_range_deg(args.fov_min, args.fov_max, args.fov_step)
+
+
+def check_feasibility(args: argparse.Namespace) -> dict:
+    """The grid, the FoV samples, the design and the outputs, before the map is computed."""
+    inputs = {
+        "relay": _axis("relay focal", args.fr_min, args.fr_max, args.n),
+        "collimator": _axis("collimator focal", args.fc_min, args.fc_max, args.n),
+        "fovs": _fovs(args),
+        "design": None if args.design is None else _design(args.design),
+    }
+    writable_file(args.out, "--out", (".npz",))
+    if args.png:
+        writable_file(args.png, "--png", (".png",))
+    return inputs
+
+
+def check_envelope(args: argparse.Namespace) -> dict:
+    """The grid and the outputs, before the envelope is computed."""
+    inputs = {
+        "focal": _axis("camera focal", args.focal_min, args.focal_max, args.focal_n),
+        "diagonal": _axis("sensor diagonal", args.diag_min, args.diag_max, args.diag_n),
+    }
+    writable_file(args.out, "--out", (".npz",))
+    if args.png:
+        writable_file(args.png, "--png", (".png",))
+    return inputs
 
 
 def run_paraxial(args: argparse.Namespace) -> dict:
@@ -91,17 +156,16 @@ def run_paraxial(args: argparse.Namespace) -> dict:
     }
 
 
-def run_feasibility(args: argparse.Namespace) -> dict:
+def run_feasibility(
+    args: argparse.Namespace,
+    relay: np.ndarray,
+    collimator: np.ndarray,
+    fovs: np.ndarray,
+    design: tuple[float, float] | None,
+) -> dict:
     """Class map over an (f_r, f_c) grid, written as .npz (and optionally PNG)."""
     limits = _limits(args)
-    fovs = fov_range_deg(args.fov_min, args.fov_max, args.fov_step)
-    design = _design(args.design) if args.design else None
-    grid = feasibility_map(
-        _axis("relay focal", args.fr_min, args.fr_max, args.n),
-        _axis("collimator focal", args.fc_min, args.fc_max, args.n),
-        fovs,
-        limits,
-    )
+    grid = feasibility_map(relay, collimator, fovs, limits)
     grid.save(args.out)
     result = {"counts": grid.counts(), "fov_samples": int(fovs.size), "out": str(args.out)}
     if design is not None:
@@ -112,11 +176,9 @@ def run_feasibility(args: argparse.Namespace) -> dict:
     return result
 
 
-def run_envelope(args: argparse.Namespace) -> dict:
+def run_envelope(args: argparse.Namespace, focal: np.ndarray, diagonal: np.ndarray) -> dict:
     """Camera envelope of a design over (camera focal length, sensor diagonal), as .npz/PNG."""
     limits = _limits(args)
-    focal = _axis("camera focal", args.focal_min, args.focal_max, args.focal_n)
-    diagonal = _axis("sensor diagonal", args.diag_min, args.diag_max, args.diag_n)
     envelope = camera_envelope(
         args.relay_focal, args.collimator_focal, focal, diagonal, args.fnum, limits
     )
@@ -153,10 +215,13 @@ def run_envelope(args: argparse.Namespace) -> dict:
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the three optics commands to the `retina` parser."""
     parser = subparsers.add_parser("paraxial", help="layout and vignetting of one design at a FoV")
-    parser.add_argument("--relay-focal", type=float, required=True, metavar="MM")
-    parser.add_argument("--collimator-focal", type=float, required=True, metavar="MM")
+    _add_focal_lengths(parser)
     parser.add_argument(
-        "--fov", type=float, required=True, metavar="DEG", help="camera full-cone FoV in degrees"
+        "--fov",
+        type=angle("field of view"),
+        required=True,
+        metavar="DEG",
+        help="camera full-cone FoV in degrees",
     )
     _add_limits(parser)
     add_json_flag(parser)
@@ -164,34 +229,51 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     parser = subparsers.add_parser("feasibility", help="(f_r, f_c) feasibility map")
     grid = parser.add_argument_group("grid")
-    grid.add_argument("--fr-min", type=float, default=20.0, metavar="MM")
-    grid.add_argument("--fr-max", type=float, default=200.0, metavar="MM")
-    grid.add_argument("--fc-min", type=float, default=20.0, metavar="MM")
-    grid.add_argument("--fc-max", type=float, default=200.0, metavar="MM")
-    grid.add_argument("--n", type=int, default=181, help="samples per axis (default %(default)s)")
-    grid.add_argument("--fov-min", type=float, default=4.0, metavar="DEG")
-    grid.add_argument("--fov-max", type=float, default=22.0, metavar="DEG")
-    grid.add_argument("--fov-step", type=float, default=0.25, metavar="DEG")
+    for option, default in (("--fr-min", 20.0), ("--fr-max", 200.0)):
+        grid.add_argument(option, type=real("relay focal length"), default=default, metavar="MM")
+    for option, default in (("--fc-min", 20.0), ("--fc-max", 200.0)):
+        grid.add_argument(
+            option, type=real("collimator focal length"), default=default, metavar="MM"
+        )
+    grid.add_argument(
+        "--n",
+        type=_samples("samples per axis"),
+        default=181,
+        help=f"samples per axis, 2 to {MAX_SAMPLES} (default %(default)s)",
+    )
+    for option, default in (("--fov-min", 4.0), ("--fov-max", 22.0)):
+        grid.add_argument(option, type=angle("field of view"), default=default, metavar="DEG")
+    grid.add_argument(
+        "--fov-step",
+        type=real("the FoV step", 0.0, 180.0, unit="degrees"),
+        default=0.25,
+        metavar="DEG",
+        help=f"at most {MAX_FOV_SAMPLES} FoV samples in all (default %(default)s)",
+    )
     _add_limits(parser)
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE.npz")
-    parser.add_argument("--png", type=Path, metavar="FILE", help="also draw the map")
+    parser.add_argument("--out", type=pathname, required=True, metavar="FILE.npz")
+    parser.add_argument("--png", type=pathname, metavar="FILE.png", help="also draw the map")
     parser.add_argument("--design", metavar="FR,FC", help="mark and classify this design (mm)")
     add_json_flag(parser)
-    parser.set_defaults(func=run_feasibility)
+    parser.set_defaults(func=run_feasibility, check=check_feasibility)
 
     parser = subparsers.add_parser("envelope", help="cameras a design accommodates")
-    parser.add_argument("--relay-focal", type=float, required=True, metavar="MM")
-    parser.add_argument("--collimator-focal", type=float, required=True, metavar="MM")
-    parser.add_argument("--fnum", type=float, default=2.8, help="camera F# (default %(default)s)")
+    _add_focal_lengths(parser)
+    parser.add_argument(
+        "--fnum",
+        type=f_number,
+        default=2.8,
+        help="camera F# (default %(default)s)",
+    )
     grid = parser.add_argument_group("grid")
-    grid.add_argument("--focal-min", type=float, default=5.0, metavar="MM")
-    grid.add_argument("--focal-max", type=float, default=100.0, metavar="MM")
-    grid.add_argument("--focal-n", type=int, default=96)
-    grid.add_argument("--diag-min", type=float, default=2.0, metavar="MM")
-    grid.add_argument("--diag-max", type=float, default=20.0, metavar="MM")
-    grid.add_argument("--diag-n", type=int, default=91)
+    grid.add_argument("--focal-min", type=real("camera focal length"), default=5.0, metavar="MM")
+    grid.add_argument("--focal-max", type=real("camera focal length"), default=100.0, metavar="MM")
+    grid.add_argument("--focal-n", type=_samples("focal length samples"), default=96, metavar="N")
+    grid.add_argument("--diag-min", type=real("sensor diagonal"), default=2.0, metavar="MM")
+    grid.add_argument("--diag-max", type=real("sensor diagonal"), default=20.0, metavar="MM")
+    grid.add_argument("--diag-n", type=_samples("diagonal samples"), default=91, metavar="N")
     _add_limits(parser, pupil=False)
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE.npz")
-    parser.add_argument("--png", type=Path, metavar="FILE", help="also draw the envelope")
+    parser.add_argument("--out", type=pathname, required=True, metavar="FILE.npz")
+    parser.add_argument("--png", type=pathname, metavar="FILE.png", help="also draw the envelope")
     add_json_flag(parser)
-    parser.set_defaults(func=run_envelope)
+    parser.set_defaults(func=run_envelope, check=check_envelope)
