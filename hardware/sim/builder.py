@@ -38,12 +38,12 @@ class SimBuilder:
         self.sparse_limit = self.section.get("sparse_limit", int, 20000, check=non_negative)
         profile_seed = self.section.get("seed", int, DEFAULT_SEED, check=non_negative)
         self.seed = profile_seed if ctx.seed is None else ctx.seed
-        errors_seq, noise_seq, panel_seq, jitter_seq = np.random.SeedSequence(self.seed).spawn(4)
+        errors_seq, noise_seq, panel_seq, frame_seq = np.random.SeedSequence(self.seed).spawn(4)
         rng = np.random.default_rng(errors_seq)
         self.errors = FacilityErrors.draw(rng, ErrorScales.scaled(scale))
-        self.noise_rng = np.random.default_rng(noise_seq)
+        self.noise_seq = noise_seq  # the sensor's pool of normal samples
         self.panel_seq = panel_seq  # the panel's fixed pattern: the same whenever it opens
-        self.jitter_rng = np.random.default_rng(jitter_seq)
+        self.frame_seq = frame_seq  # each camera frame's draws, keyed by what it shows
         self.display_settings: dict[str, Any] | None = None
         self.display_device: SimDisplay | None = None
         self.twin: SimTwin | None = None
@@ -148,9 +148,9 @@ class SimBuilder:
                 preset,
                 self.errors,
                 self.clock,
-                self.noise_rng,
+                self.noise_seq,
                 np.random.default_rng(self.panel_seq),
-                self.jitter_rng,
+                self.frame_seq,
                 d.radiometry.gamma,
                 self.peak_rate,
                 sparse_limit=self.sparse_limit,

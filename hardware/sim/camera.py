@@ -2,13 +2,44 @@
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+from collections import OrderedDict
+
+import numpy as np
 
 from hardware.base import DeviceLostError, Frame, HardwareError
 from hardware.camera_base import CameraBase
 from hardware.presets import CameraPreset
 from hardware.sim.display import SimDisplay
 from hardware.sim.twin import SimTwin
+
+KEPT_SCENES = 4096  # shown images whose grab counts are remembered
+
+
+class GrabKeys:
+    """The key of each grab: a digest of the image shown and how many times it was grabbed before.
+
+    The twin draws a frame's noise and jitter from this key, so the k-th grab of a scene is the same
+    in a run resumed after a crash as in one that never stopped, and repeated grabs of one scene
+    stay independent.
+    """
+
+    def __init__(self) -> None:
+        self._shown: tuple[int, tuple[int, ...]] | None = None  # display frame counter, digest
+        self._grabs: OrderedDict[tuple[int, ...], int] = OrderedDict()
+
+    def next(self, display: SimDisplay) -> tuple[int, ...]:
+        counter = display.frame_counter
+        if self._shown is None or self._shown[0] != counter:
+            digest = hashlib.blake2b(display.current_frame().data, digest_size=16).digest()
+            self._shown = (counter, tuple(int(w) for w in np.frombuffer(digest, np.uint32)))
+        digest = self._shown[1]
+        count = self._grabs.pop(digest, 0)
+        self._grabs[digest] = count + 1
+        if len(self._grabs) > KEPT_SCENES:
+            self._grabs.popitem(last=False)
+        return (*digest, count)
 
 
 class SimCamera(CameraBase):
@@ -29,6 +60,7 @@ class SimCamera(CameraBase):
         self.set_gain(gain_db)
         self._display, self._twin = display, twin
         self._ids = itertools.count(1)
+        self._keys = GrabKeys()
         self._connected, self._closed = True, False
 
     def grab(self, timeout_s: float = 5.0) -> Frame:
@@ -41,8 +73,9 @@ class SimCamera(CameraBase):
                 )
             exposure, gain = self._exposure_us, self._gain_db
             clock = self._twin.clock
+            key = self._keys.next(self._display)
             data = self._twin.render(
-                self._display.current_frame(), self._display.bit_depth, exposure, gain
+                self._display.current_frame(), self._display.bit_depth, exposure, gain, key
             )
             timestamp = clock.now()
             # simulated time moves on by one frame period (or the exposure, when longer)

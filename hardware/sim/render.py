@@ -204,27 +204,34 @@ class SensorModel:
     """Shot + read noise, full well, gain, dark level and ADC of one camera.
 
     Noise is Gaussian with variance e + read^2 (shot noise in the Gaussian limit); its samples come
-    from a pool drawn once from the seeded generator and read at a random offset per frame, which
-    keeps frames reproducible per seed and independent pixel by pixel at a fraction of the cost.
+    from a pool drawn once from the seed and read at an offset drawn from the frame's own generator,
+    which keeps each frame a function of the seed and that frame alone, independent pixel by pixel,
+    at a fraction of the cost.
     """
 
-    def __init__(self, noise: SensorNoise, bit_depth: int, rng: np.random.Generator) -> None:
-        self.noise, self.bit_depth, self._rng = noise, bit_depth, rng
+    def __init__(
+        self, noise: SensorNoise, bit_depth: int, pool_seed: np.random.SeedSequence
+    ) -> None:
+        self.noise, self.bit_depth, self._pool_seed = noise, bit_depth, pool_seed
         self._pool: np.ndarray | None = None
 
-    def _normal(self, shape: tuple[int, int]) -> np.ndarray:
+    def _normal(self, shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
         size = shape[0] * shape[1]
         if self._pool is None or len(self._pool) < 2 * size:
-            self._pool = self._rng.standard_normal(max(NOISE_POOL, 2 * size), dtype=np.float32)
-        start = int(self._rng.integers(0, len(self._pool) - size))
+            pool = np.random.default_rng(self._pool_seed)
+            self._pool = pool.standard_normal(max(NOISE_POOL, 2 * size), dtype=np.float32)
+        start = int(rng.integers(0, len(self._pool) - size))
         return self._pool[start : start + size].reshape(shape)
 
-    def readout(self, electrons: np.ndarray, gain_db: float) -> np.ndarray:
-        """DN image (uint16, or uint8 for 8-bit sensors) of a photo-electron image."""
+    def readout(
+        self, electrons: np.ndarray, gain_db: float, rng: np.random.Generator
+    ) -> np.ndarray:
+        """DN image (uint16, or uint8 for 8-bit sensors) of a photo-electron image; this frame's
+        random draws come from rng."""
         noise = self.noise
         noisy = cv2.add(electrons, noise.read_noise_e**2)
         cv2.sqrt(noisy, noisy)
-        cv2.multiply(noisy, self._normal(electrons.shape), noisy)
+        cv2.multiply(noisy, self._normal(electrons.shape, rng), noisy)
         cv2.add(noisy, electrons, noisy)
         cv2.min(noisy, noise.full_well_e, noisy)
         gain = noise.conversion_gain_dn_per_e * 10.0 ** (gain_db / 20.0)

@@ -35,21 +35,21 @@ class SimTwin:
         camera: CameraPreset,
         errors: FacilityErrors,
         clock: SimClock,
-        noise_rng: np.random.Generator,
+        noise_seed: np.random.SeedSequence,
         panel_rng: np.random.Generator,
-        jitter_rng: np.random.Generator,
+        frame_seed: np.random.SeedSequence,
         nominal_gamma: float,
         peak_rate_e_per_us: float,
         sparse_limit: int,
     ) -> None:
         self.display, self.optics, self.camera, self.clock = display, optics_spec, camera, clock
         self._errors = errors
-        self._sensor = SensorModel(camera.noise, camera.bit_depth, noise_rng)
+        self._sensor = SensorModel(camera.noise, camera.bit_depth, noise_seed)
         self._true_gamma = nominal_gamma + errors.gamma_offset
         # fixed pattern of the panel: each OLED pixel's emission relative to the nominal one
         shape = (display.height, display.width)
         self._emission = 1.0 + errors.emission_rms * panel_rng.standard_normal(shape, np.float32)
-        self._jitter_rng = jitter_rng
+        self._frame_seed = frame_seed
         self._jitter_px = errors.jitter_rad / camera.ifov_rad
         self._spot_jitter_px = errors.spot_jitter_rad / camera.ifov_rad
         self._peak_rate = peak_rate_e_per_us
@@ -153,21 +153,35 @@ class SimTwin:
         level = dn.astype(np.float32) / np.float32((1 << bit_depth) - 1)
         return np.float32(self._peak_rate) * level ** np.float32(self._true_gamma)
 
+    def frame_rng(self, key: tuple[int, ...]) -> np.random.Generator:
+        """The generator of one camera frame's random draws (noise, jitter): a function of the seed
+        and the key alone, so a frame is the same whatever was grabbed before it."""
+        seed = self._frame_seed
+        return np.random.default_rng(
+            np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, *key))
+        )
+
     def render(
-        self, frame: np.ndarray, bit_depth: int, exposure_us: float, gain_db: float
+        self,
+        frame: np.ndarray,
+        bit_depth: int,
+        exposure_us: float,
+        gain_db: float,
+        key: tuple[int, ...],
     ) -> np.ndarray:
-        """The camera's DN image of a display frame."""
+        """The camera's DN image of a display frame; key names the grab (see frame_rng)."""
+        rng = self.frame_rng(key)
         with self._lock:
             model = self.model()
             lit = np.flatnonzero(frame)
             # the frame's LoS jitter (vibration, air in the enclosure): common to all spots
-            shift = self._jitter_rng.normal(0.0, self._jitter_px, 2)
+            shift = rng.normal(0.0, self._jitter_px, 2)
             if len(lit) <= self.sparse_limit:
                 rows, cols = np.divmod(lit, frame.shape[1])
                 xy = np.column_stack([cols, rows]).astype(np.float64)
                 rate = self.radiance_rate(frame.ravel()[lit], bit_depth)
                 rate *= self._emission.ravel()[lit]
-                shift = shift + self._jitter_rng.normal(0.0, self._spot_jitter_px, (len(lit), 2))
+                shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(lit), 2))
                 rate = render_sparse(model, xy, rate, shift)
             else:
                 if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
@@ -180,4 +194,4 @@ class SimTwin:
                 maps = self._moving_maps(model) if moving else self._dense_maps(model)
                 rate = render_dense(radiance, maps, tuple(shift))
             electrons = rate * np.float32(exposure_us)
-            return self._sensor.readout(electrons, gain_db)
+            return self._sensor.readout(electrons, gain_db, rng)

@@ -41,7 +41,12 @@ def test_offset_follows_the_temperature_while_the_spread_stays(drifting_bench):
     )
     # the twin's drift is a LoS shift in camera axes (up to the camera's small roll)
     assert np.allclose(fit.slope_arcsec_per_c, true_slope, atol=0.3)
-    assert np.linalg.norm(fit.offset_at_calibration_arcsec) < 0.3
+    # the offset at the calibration's temperature is the LoS jitter of the calibration's frames and
+    # of the samples (one frame each): within 3 sigma of that, per axis
+    jitter = truth.hidden_errors(bench)["jitter_arcsec"]
+    captures = calibration.metadata["patterns"]
+    sigma = jitter * np.sqrt(1.0 / captures + 1.0 / len(samples))
+    assert np.all(np.abs(fit.offset_at_calibration_arcsec) < 3.0 * sigma)
     spreads = np.array([np.linalg.norm(s.std_arcsec) for s in samples])
     assert spreads.max() < 1.5 * spreads.min()  # the precision is constant (paper section 5.4)
 

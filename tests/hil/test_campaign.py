@@ -3,6 +3,7 @@
 import json
 import re
 import threading
+from contextlib import closing
 
 import numpy as np
 import pytest
@@ -76,8 +77,9 @@ def test_subpixel_star_campaign_is_logged_saved_and_within_6_arcsec(bench, calib
     done = []
     result = run_campaign(bench, calibration, spec, tmp_path, progress=lambda *p: done.append(p))
     assert done == [(1, 3), (2, 3), (3, 3)]
-    log = read_log(tmp_path)
-    assert sorted(log) == [0, 1, 2] and result.frames == 3 and result.failed_frames == []
+    log, redone = read_log(tmp_path)
+    assert redone == [] and sorted(log) == [0, 1, 2]
+    assert result.frames == 3 and result.failed_frames == []
     assert len((tmp_path / "frames.jsonl").read_text().splitlines()) == 3
     for index, entry in log.items():
         data, meta = load_frame_tiff(tmp_path / entry["camera_frame"])
@@ -138,7 +140,7 @@ def test_cancel_then_resume_grabs_only_the_missing_frames(
     grabs = count_grabs(monkeypatch, bench)
     with pytest.raises(OperationCancelledError, match="after 1 of 3 frames.*resume"):
         run_campaign(bench, calibration, spec, tmp_path, lambda done, _: cancel.set(), cancel)
-    assert sorted(read_log(tmp_path)) == [0] and len(grabs) > 1  # auto exposure, then frame 0
+    assert sorted(read_log(tmp_path)[0]) == [0] and len(grabs) > 1  # auto exposure, then frame 0
     exposure_us = json.loads((tmp_path / "campaign.json").read_text())["exposure_us"]
 
     grabs.clear()
@@ -172,12 +174,51 @@ def test_cancel_then_resume_grabs_only_the_missing_frames(
     other_bench.close()
 
 
+def test_a_logged_frame_whose_file_is_gone_or_changed_is_acquired_again_identically(
+    calibration, tmp_path, monkeypatch
+):
+    spec = campaign_spec_from_dict(star_spec(3, exposure_us=16000, stars={"n_stars": 60}))
+    with closing(load_bench("sim", seed=SEED)) as bench:
+        run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
+    first, _ = read_log(tmp_path)
+    pixels = {k: load_frame_tiff(tmp_path / e["camera_frame"])[0] for k, e in first.items()}
+    (tmp_path / "frame-0001.tif").unlink()
+    changed = tmp_path / "display-0002.tif"
+    changed.write_bytes(changed.read_bytes()[:-1] + b"\x01")  # same size, another checksum
+    with closing(load_bench("sim", seed=SEED)) as bench:  # as a new process would
+        grabs = count_grabs(monkeypatch, bench)
+        result = run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
+    assert len(grabs) == 2 and result.frames == 3
+    assert result.warnings == [
+        "frame 1 is acquired again: frame-0001.tif is missing",
+        "frame 2 is acquired again: display-0002.tif was changed since it was written (its "
+        "checksum differs)",
+    ]
+    log, redone = read_log(tmp_path)
+    assert redone == [] and sorted(log) == [0, 1, 2]
+    for k, entry in log.items():  # the frames acquired again are the frames first acquired
+        assert np.array_equal(load_frame_tiff(tmp_path / entry["camera_frame"])[0], pixels[k])
+        assert entry["statistics"] == first[k]["statistics"]
+    lines = (tmp_path / "frames.jsonl").read_text().splitlines()
+    assert [json.loads(line)["frame"] for line in lines] == [0, 1, 2]
+
+
+def test_frames_logged_without_their_manifest_are_refused(bench, calibration, tmp_path):
+    spec = campaign_spec_from_dict(star_spec(2, exposure_us=16000, stars={"n_stars": 60}))
+    run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
+    (tmp_path / "campaign.json").unlink()
+    moon = load_campaign_spec("resources/campaigns/moon.toml")
+    with pytest.raises(RetinaError, match=r"holds 2 logged frames but no campaign.json.*restore"):
+        run_campaign(bench, calibration, moon, tmp_path, health_ratio=None)
+    assert sorted(read_log(tmp_path)[0]) == [0, 1]  # nothing touched
+
+
 def test_lost_camera_ends_the_run_and_keeps_the_frames(bench, calibration, tmp_path, monkeypatch):
     spec = campaign_spec_from_dict(star_spec(3, exposure_us=16000, stars={"n_stars": 60}))
     grabs = count_grabs(monkeypatch, bench, lose_from=2)  # frame 1 and its retry fail
     with pytest.raises(DeviceLostError, match="1 of 3 frames kept.*run it again"):
         run_campaign(bench, calibration, spec, tmp_path, health_ratio=None)
-    assert len(grabs) == 3 and sorted(read_log(tmp_path)) == [0]
+    assert len(grabs) == 3 and sorted(read_log(tmp_path)[0]) == [0]
     monkeypatch.undo()
     assert run_campaign(bench, calibration, spec, tmp_path).frames == 3
     # a crash while writing the last line: that frame is acquired again, the others are kept

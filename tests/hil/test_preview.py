@@ -24,7 +24,9 @@ def test_a_star_field_is_compensated_shown_and_measured(bench_and_calibration):
     shown = preview_scene(bench, calibration, request)
     stats = shown.errors.statistics
     assert shown.mode == "subpixel" and stats["matched"] >= 0.97 * stats["stars"]
-    assert stats["error_arcsec"]["p99"] < 6.0  # paper section 5.3: 99 % below 8 arcsec
+    # paper section 5.3: 99 % below 8 arcsec (one frame of 120 stars: its p99 is its second
+    # worst star, 2.9-6.1 arcsec over 18 star seeds on this bench)
+    assert stats["error_arcsec"]["p99"] < 8.0
     pixelic = preview_scene(bench, calibration, PreviewRequest("star field", "pixelic"))
     screen_ifov = calibration.statistics["screen_ifov_arcsec"]
     assert stats["error_arcsec"]["p50"] < pixelic.errors.statistics["error_arcsec"]["p50"]

@@ -10,10 +10,11 @@ from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
 from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.projection import ScreenCamera
-from retina_gui.core.hil.campaign.run import LOG, read_log
+from retina_gui.core.hil.campaign.directory import LOG, read_log
 from retina_gui.core.preliminary.feasibility import read_npz, write_npz
 from retina_gui.core.storage import atomic
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.lock import directory_lock
 
 
 def leftovers(directory) -> list[str]:
@@ -34,6 +35,15 @@ def test_the_temporary_keeps_the_extension_writers_choose_formats_by(tmp_path):
     with atomic_path(tmp_path / "frame.png") as temporary:
         assert temporary.suffix == ".png" and temporary.parent == tmp_path
         temporary.write_bytes(b"x")
+
+
+def test_the_next_writer_removes_the_temporaries_of_a_killed_write(tmp_path):
+    frame = write_text_atomic(tmp_path / "frame-0001.tif", "whole")
+    (tmp_path / ".frame-0002.x1y2z3.part.tif").write_text("half of a fra")  # killed mid-write
+    (tmp_path / "notes.part.txt").write_text("the user's")  # not a temporary: kept
+    with directory_lock(tmp_path, "a test campaign"):
+        assert leftovers(tmp_path) == ["notes.part.txt"]
+    assert frame.read_text() == "whole"
 
 
 def small_calibration(note: int) -> Calibration:
@@ -60,7 +70,10 @@ def test_a_calibration_save_cut_short_keeps_the_previous_calibration(tmp_path, m
 
 
 def test_the_campaign_log_rewrite_is_whole_or_not_done(tmp_path, monkeypatch):
-    lines = [json.dumps({"frame": k}) for k in range(60)]
+    for name in ("frame.tif", "display.tif"):
+        (tmp_path / name).write_bytes(b"pixels")
+    files = {"camera_frame": "frame.tif", "display_frame": "display.tif"}
+    lines = [json.dumps({"frame": k, **files}) for k in range(60)]
     log = tmp_path / LOG
     log.write_text("\n".join(lines) + '\n{"frame": 60, "stat')  # a crash cut the last line
     before = log.read_text()
@@ -73,7 +86,7 @@ def test_the_campaign_log_rewrite_is_whole_or_not_done(tmp_path, monkeypatch):
         read_log(tmp_path)
     assert log.read_text() == before  # not 7 lines of 60: untouched
     monkeypatch.undo()
-    assert sorted(read_log(tmp_path)) == list(range(60))
+    assert sorted(read_log(tmp_path)[0]) == list(range(60))
     assert len(log.read_text().splitlines()) == 60 and leftovers(tmp_path) == []
 
 

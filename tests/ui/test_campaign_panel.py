@@ -82,7 +82,7 @@ def test_cancel_then_start_resumes_only_the_missing_frames(panel, qtbot, tmp_pat
     out = tmp_path / "resume"
     panel.tasks.progress.connect(lambda *_: panel.tasks.cancel_all())  # at the first report
     run(panel, qtbot, out, 3)
-    done = len(read_log(out))
+    done = len(read_log(out)[0])
     assert 1 <= done < 3 and panel.summary is None
     assert f"{done} of 3 frames kept" in panel.status.text()
     assert "Start" in panel.status.text() and "resume" in panel.status.text()

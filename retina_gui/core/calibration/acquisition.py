@@ -90,10 +90,19 @@ def auto_expose(
     ).exposure_us
 
 
+def _has_captures(session: Path) -> bool:
+    """Whether any job of the session was acquired (its capture file written)."""
+    return any(not p.name.endswith(".frame.npz") for p in session.glob("*.npz"))
+
+
 def session_exposure(bench: Bench, image: NDArray, session_dir: str | Path | None) -> float:
-    """The exposure of a session being resumed (set on the camera), else a fresh auto exposure."""
-    manifest = Path(session_dir) / MANIFEST if session_dir is not None else None
-    if manifest is not None and manifest.exists():
+    """The exposure of a session being resumed (set on the camera), else a fresh auto exposure.
+
+    A session with no capture yet is exposed afresh, as an uninterrupted run is: on the twin the
+    same frames then follow, and on a bench the light of now."""
+    session = Path(session_dir) if session_dir is not None else None
+    manifest = session / MANIFEST if session is not None else None
+    if manifest is not None and manifest.exists() and _has_captures(session):
         try:
             exposure = float(json.loads(manifest.read_text())["settings"]["exposure_us"])
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
@@ -155,7 +164,7 @@ def _check_manifest(session: Path, jobs: Sequence[DisplayJob], settings: dict) -
         "settings": settings,
     }
     path = session / MANIFEST
-    if path.exists():
+    if path.exists() and _has_captures(session):  # without captures, a session starts anew
         try:
             existing = json.loads(path.read_text())
         except json.JSONDecodeError:

@@ -20,6 +20,8 @@ from pathlib import Path
 
 from retina_gui.core.errors import RetinaError
 
+PART = ".part"  # in the name of a temporary file being written: .<stem>.<random>.part<suffix>
+
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -27,7 +29,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(
-        prefix=f".{target.stem}.", suffix=f".part{target.suffix}", dir=target.parent
+        prefix=f".{target.stem}.", suffix=f"{PART}{target.suffix}", dir=target.parent
     )
     os.close(handle)
     temporary = Path(name)
@@ -42,6 +44,17 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             raise DiskFullError(disk_full_message(target)) from error
         raise
     _fsync_directory(target.parent)
+
+
+def remove_leftovers(directory: str | Path) -> list[str]:
+    """Remove the temporary files of writes a crash cut short in `directory` (their targets were
+    left as they were); the names removed. Only the directory's one writer may call it."""
+    removed = []
+    for path in Path(directory).glob(f".*{PART}*"):
+        if path.is_file():
+            path.unlink(missing_ok=True)
+            removed.append(path.name)
+    return removed
 
 
 class DiskFullError(RetinaError, OSError):

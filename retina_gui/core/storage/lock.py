@@ -4,7 +4,8 @@ A campaign or a calibration session writes its directory for minutes or hours; a
 the same directory would interleave log lines and overwrite frames. `directory_lock` creates
 `.retina.lock` exclusively (O_EXCL) with the holder's pid, host, start time and purpose, and
 removes it when the work ends, however it ends. A lock whose holder is gone (same host, pid no
-longer running) is stale: it is taken over and said so in the new lock's record.
+longer running) is stale: it is taken over and said so in the new lock's record. The holder, the
+directory's one writer, first removes the temporary files of writes a crash cut short.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import remove_leftovers
 
 LOCK_NAME = ".retina.lock"
 
@@ -84,6 +86,7 @@ def directory_lock(directory: str | Path, purpose: str) -> Iterator[Path]:
     else:  # pragma: no cover - another run retook the stale lock between our two attempts
         raise DirectoryBusyError(f"{directory} was taken by another run just now; try again")
     try:
+        remove_leftovers(directory)
         yield path
     finally:
         if _holder(path).get("pid") == os.getpid():

@@ -10,7 +10,6 @@ frames; Start on the same directory resumes.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import tempfile
 from dataclasses import dataclass
@@ -45,10 +44,9 @@ from retina_gui.core.hil.campaign import (
     CampaignSpec,
     CampaignSummary,
     load_campaign_spec,
-    read_log,
     run_campaign,
 )
-from retina_gui.core.hil.campaign.run import LOG, MANIFEST, spec_refusal
+from retina_gui.core.hil.campaign.directory import parse_log, read_manifest, spec_refusal
 from retina_gui.ui.common.current_calibration import (
     calibrate_then,
     calibration_box,
@@ -100,40 +98,27 @@ def frame_row(entry: dict) -> FrameRow:
 def resume_state(out: Path, spec: CampaignSpec) -> tuple[str, bool]:
     """What Start will do with `out` (a new campaign, a resume, an extension, or a refusal, in
     plain words) and whether it will start at all."""
-    manifest = out / MANIFEST
-    if not manifest.exists():
-        return f"new campaign of {spec.frames} frames", True
     try:
-        recorded = json.loads(manifest.read_text()).get("spec")
-    except (OSError, json.JSONDecodeError, AttributeError):
-        recorded = None
-    refusal = spec_refusal(recorded, spec, out)
+        manifest = read_manifest(out)
+    except RetinaError as error:
+        return f"Start will refuse it: {error}", False
+    except OSError as error:
+        return f"Start will refuse it: {out} cannot be read ({error.strerror})", False
+    if manifest is None:
+        return f"new campaign of {spec.frames} frames", True
+    refusal = spec_refusal(manifest.spec, spec, out)
     if refusal is not None:
         return f"Start will refuse it: {refusal}", False
-    done = sum(1 for index in logged_frames(out) if index < spec.frames)
+    done = sum(1 for index in parse_log(out)[0] if index < spec.frames)
     if done == spec.frames:
         return f"complete: all {done} frames are logged (Start only sums them up again)", True
-    if recorded["frames"] < spec.frames:
+    if manifest.spec["frames"] < spec.frames:
         return (
-            f"extends the campaign of {recorded['frames']} frames: {done} of {spec.frames} done",
+            f"extends the campaign of {manifest.spec['frames']} frames: {done} of {spec.frames} "
+            "done",
             True,
         )
     return f"resumes {done} of {spec.frames} frames", True
-
-
-def logged_frames(out: Path) -> set[int]:
-    """The frame indices logged in `out` (read only: a broken line is skipped, not rewritten)."""
-    try:
-        lines = (out / LOG).read_text().splitlines()
-    except OSError:
-        return set()
-    indices = set()
-    for line in lines:
-        try:
-            indices.add(int(json.loads(line)["frame"]))
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue
-    return indices
 
 
 def spec_details(spec: CampaignSpec) -> list[tuple[str, str]]:
@@ -376,7 +361,7 @@ class CampaignPanel(Panel):
         def work(progress: Progress) -> CampaignSummary:
             progress(0.0, f"frame 0/{spec.frames}")
             if out.is_dir():
-                for _, entry in sorted(read_log(out).items()):
+                for _, entry in sorted(parse_log(out)[0].items()):
                     self.frame_done.emit(entry, None)
 
             def frame_logged(entry: dict, pixels: NDArray) -> None:

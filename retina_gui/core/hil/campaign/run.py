@@ -1,10 +1,10 @@
 """Run a campaign on a bench: show each compensated scene, grab, save, measure, log (section 6).
 
-The output directory holds `campaign.json` (the spec, the bench, the calibration and the exposure:
-a run resumes only with the same ones), per frame `frame-NNNN.tif` (the camera frame, 16-bit, the
-scene truth in its metadata) and `display-NNNN.tif` (the display DN frame shown), and
-`frames.jsonl`: one JSON line per frame, written as the frame completes. A second run skips the
-frames already logged.
+The output directory (see directory.py) holds `campaign.json`, per frame `frame-NNNN.tif` (the
+camera frame, 16-bit, the scene truth in its metadata) and `display-NNNN.tif` (the display DN frame
+shown), and `frames.jsonl`: one JSON line per frame, written as the frame completes. A second run
+skips the frames logged whose files are there as written. On the twin a frame's draws depend on
+the seed and the frame alone, so a resumed campaign equals one that never stopped.
 """
 
 from __future__ import annotations
@@ -33,6 +33,14 @@ from retina_gui.core.compensation.health import (
 )
 from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign.directory import (
+    LOG,
+    file_record,
+    read_log,
+    read_manifest,
+    spec_refusal,
+    write_manifest,
+)
 from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.hil.limb import limb_errors
@@ -45,15 +53,11 @@ from retina_gui.core.storage.atomic import (
     atomic_path,
     disk_full_message,
     free_mb,
-    write_text_atomic,
 )
 from retina_gui.core.storage.frames import save_frame_tiff
 from retina_gui.core.storage.lock import directory_lock
 
-MANIFEST = "campaign.json"
 FRAME_MB = 6.5  # a camera frame and its display frame on disk (16-bit 2048x1536 + zlib TIFF)
-LOG = "frames.jsonl"
-MANIFEST_KIND = "retina-campaign"
 Progress = Callable[[int, int], None]  # (frames done, frames in the campaign)
 FrameDone = Callable[[dict, np.ndarray], None]  # (the frame's log entry, its camera pixels)
 
@@ -70,79 +74,23 @@ def bench_identity(bench: Bench, calibration: Calibration) -> dict[str, Any]:
     }
 
 
-def spec_refusal(recorded: Any, spec: CampaignSpec, out: Path) -> str | None:
-    """Why `spec` cannot go on with the campaign whose spec `out` records (None: it can). Frame
-    k is drawn from (seed, k) alone, so more frames extend a campaign; anything else, or fewer
-    frames, is another campaign."""
-    if not isinstance(recorded, dict):
-        return f"{out / MANIFEST} records no spec; choose a new output directory"
-    mine = spec.to_dict()
-    if {**recorded, "frames": None} != {**mine, "frames": None}:
-        return (
-            f"{out} holds a campaign with another spec; resume it with the same spec (more "
-            "frames extend it), or choose a new output directory"
-        )
-    if not isinstance(recorded.get("frames"), int) or spec.frames < recorded["frames"]:
-        return (
-            f"{out} holds a campaign of {recorded.get('frames')} frames; run it with at least "
-            f"as many (more extend it), or choose a new output directory"
-        )
-    return None
-
-
 def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> float | None:
     """The exposure of a campaign being resumed or extended (None: a new campaign); RetinaError
     when the directory holds another campaign, or one of another bench or calibration."""
-    path = out / MANIFEST
-    if not path.exists():
+    manifest = read_manifest(out)
+    if manifest is None:
         return None
-    try:
-        manifest = json.loads(path.read_text())
-        exposure_us = float(manifest["exposure_us"])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-        raise RetinaError(
-            f"{path} is not a campaign manifest; choose a new output directory"
-        ) from None
-    refusal = spec_refusal(manifest.get("spec"), spec, out)
+    refusal = spec_refusal(manifest.spec, spec, out)
     if refusal is not None:
         raise RetinaError(refusal)
-    if manifest.get("bench") != bench_info:
+    if manifest.bench != bench_info:
         raise RetinaError(
             f"{out} holds a campaign with another bench or calibration; resume it with the same "
             "bench and calibration, or choose a new output directory"
         )
-    if manifest["spec"]["frames"] != spec.frames:  # extended: the manifest says so from now on
-        _write_manifest(out, spec, bench_info, exposure_us)
-    return exposure_us
-
-
-def _write_manifest(out: Path, spec: CampaignSpec, bench_info: dict, exposure_us: float) -> None:
-    manifest = {
-        "kind": MANIFEST_KIND,
-        "format_version": 1,
-        "spec": spec.to_dict(),
-        "bench": bench_info,
-        "exposure_us": exposure_us,
-    }
-    write_text_atomic(out / MANIFEST, json.dumps(manifest, indent=1))
-
-
-def read_log(out: Path) -> dict[int, dict]:
-    """The frames logged in `out` so far, by index (a line cut short by a crash is dropped)."""
-    path = out / LOG
-    if not path.exists():
-        return {}
-    entries: dict[int, dict] = {}
-    lines = path.read_text().splitlines()
-    for line in lines:
-        try:
-            entry = json.loads(line)
-            entries[int(entry["frame"])] = entry
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue
-    if len(entries) != len(lines):  # rewrite without the broken line before appending
-        write_text_atomic(path, "".join(json.dumps(e) + "\n" for e in entries.values()))
-    return entries
+    if manifest.spec["frames"] != spec.frames:  # extended: the manifest says so from now on
+        write_manifest(out, spec, bench_info, manifest.exposure_us)
+    return manifest.exposure_us
 
 
 def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
@@ -204,6 +152,7 @@ def _run_frame(
         "camera_frame": frame_name,
         "display_frame": display_name,
         "exposure_us": frame.exposure_us,
+        "files": {name: file_record(out / name) for name in (frame_name, display_name)},
         "timestamp": frame.timestamp,
         "temperature_c": bench.probe.read().celsius,
     }
@@ -293,7 +242,10 @@ def run_campaign(
     with directory_lock(out, f"a {spec.kind} campaign"):  # one writer per directory
         bench_info = bench_identity(bench, calibration)
         exposure_us = _open_manifest(out, spec, bench_info)
-        log = read_log(out)
+        log, redone = read_log(out)
+        warnings = [*warnings, *redone]
+        if not log:  # nothing acquired yet: exposed afresh, as a run that never stopped is
+            exposure_us = None
         needed_mb = (spec.frames - len(log)) * FRAME_MB
         if free_mb(out) < needed_mb:
             warnings = [
@@ -326,7 +278,7 @@ def run_campaign(
                 scene = build_scene(calibration, spec, index, curve, compensator)
                 if exposure_us is None:
                     exposure_us = _expose(bench, spec, scene)
-                    _write_manifest(out, spec, bench_info, exposure_us)
+                    write_manifest(out, spec, bench_info, exposure_us)
                 try:
                     entry, pixels = _run_frame(bench, calibration, spec, out, scene, index)
                 except DeviceLostError as error:
