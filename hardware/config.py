@@ -66,7 +66,10 @@ def read_bytes(
     except FileNotFoundError:
         raise error(f"{path} does not exist; give an existing {what}") from None
     except OSError as problem:
-        raise error(f"{path}: cannot read the {what} ({problem.strerror or problem})") from None
+        raise error(
+            f"{path}: cannot read the {what} ({problem.strerror or problem}). "
+            "Check the path and the permissions."
+        ) from None
 
 
 def read_text(

@@ -37,9 +37,12 @@ def test_round_trip_keeps_model_and_metadata(tmp_path, calibration):
     [
         (lambda d: d.update(format_version=99), "format_version 99"),
         (lambda d: d.update(kind="other"), "not a RETINA calibration"),
-        (lambda d: d.pop("camera"), "'camera' section"),
+        (lambda d: d.pop("camera"), "'camera' is missing"),
         (lambda d: d["model"].update(kind="spline"), "unknown error model"),
-        (lambda d: d["model"]["inverse"].update(coefficients=[[1, 2]]), "malformed degree-4"),
+        (
+            lambda d: d["model"]["inverse"].update(coefficients=[[1, 2]]),
+            r"'model.inverse.coefficients' has shape \(1, 2\), expected 15 x 2",
+        ),
     ],
 )
 def test_bad_files_are_refused_with_a_clear_message(tmp_path, calibration, edit, message):
@@ -55,7 +58,7 @@ def test_missing_and_non_json_files(tmp_path):
     with pytest.raises(RetinaError, match="retina calibrate"):
         load_calibration(tmp_path / "absent.json")
     (tmp_path / "junk.json").write_text("{not json")
-    with pytest.raises(RetinaError, match="not valid JSON"):
+    with pytest.raises(RetinaError, match="junk.json: not a calibration file: invalid JSON"):
         load_calibration(tmp_path / "junk.json")
 
 

@@ -133,7 +133,7 @@ def test_polynomial_refuses_wrong_coefficient_count():
         "scale": [1, 1],
         "coefficients": [[0, 0]] * 5,
     }
-    with pytest.raises(RetinaError, match="expected \\(10, 2\\)"):
+    with pytest.raises(RetinaError, match="expected 10 x 2"):
         Polynomial2D.from_dict(data)
 
 

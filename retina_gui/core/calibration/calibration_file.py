@@ -9,15 +9,18 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.error_model import ErrorModel, error_model_from_dict
+from retina_gui.core.calibration.intrinsics import check_intrinsics
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import write_text_atomic
 from retina_gui.core.storage.documents import check_document
+from retina_gui.core.storage.schema import Fields, read_json
 
 FORMAT_VERSION = 1
 KIND = "retina-calibration"
@@ -58,61 +61,61 @@ class Calibration:
         return write_text_atomic(path, json.dumps(self.to_dict(), indent=1))
 
 
-def _section(data: dict, key: str, path: Path) -> dict:
-    value = data.get(key)
-    if not isinstance(value, dict):
-        raise RetinaError(f"{path}: missing or malformed '{key}' section; recalibrate")
-    return value
+MAX_SIDE_PX = 100_000
+MAX_FOCAL_PX = 1e8  # a screen seen through a 10 m focal length from 1 um pixels
+ADVICE = "recalibrate, or open it with the workbench that wrote it"
 
 
-def calibration_from_dict(data: dict, path: Path | str = "<calibration>") -> Calibration:
-    """Rebuild a Calibration from `to_dict` output, checking version and content."""
+def _side(value: int) -> str | None:
+    return None if 0 < value <= MAX_SIDE_PX else f"must be in 1..{MAX_SIDE_PX} px"
+
+
+def _focal(value: float) -> str | None:
+    return None if 1 <= abs(value) <= MAX_FOCAL_PX else f"|focal| must be in 1..{MAX_FOCAL_PX:g} px"
+
+
+def calibration_from_dict(data: Any, path: Path | str = "<calibration>") -> Calibration:
+    """Rebuild a Calibration from `to_dict` output, checking version and content: the error
+    model must map the screen's lines of sight to finite ones and back."""
     path = Path(path)
-    check_document(
-        data,
-        KIND,
-        FORMAT_VERSION,
-        path,
-        "RETINA calibration file",
-        "recalibrate, or open it with the workbench that wrote it",
+    check_document(data, KIND, FORMAT_VERSION, path, "RETINA calibration file", ADVICE)
+    root = Fields(path, "", data, "recalibrate")
+    root.get("kind", str)
+    root.get("format_version", int)
+    screen_fields = root.table("screen")
+    screen = ScreenCamera(
+        screen_fields.get("width", int, check=_side),
+        screen_fields.get("height", int, check=_side),
+        screen_fields.get("focal_px", float, check=_focal),
     )
-    screen, camera = _section(data, "screen", path), _section(data, "camera", path)
-    try:
-        screen_camera = ScreenCamera(
-            int(screen["width"]), int(screen["height"]), float(screen["focal_px"])
-        )
-        intrinsics = CameraIntrinsics(
-            camera_matrix=np.asarray(camera["camera_matrix"], dtype=float),
-            dist_coeffs=np.asarray(camera["dist_coeffs"], dtype=float),
-            width=int(camera["width"]),
-            height=int(camera["height"]),
-        )
-    except (KeyError, TypeError, ValueError) as error:
-        raise RetinaError(f"{path}: malformed screen or camera section ({error!r})") from None
-    if intrinsics.camera_matrix.shape != (3, 3) or intrinsics.dist_coeffs.ndim != 1:
-        raise RetinaError(f"{path}: camera_matrix must be 3x3 and dist_coeffs a flat list")
-    if screen_camera.width <= 0 or screen_camera.height <= 0 or screen_camera.focal_px == 0:
-        raise RetinaError(f"{path}: the screen section needs a positive size and non-zero focal")
-    try:
-        model = error_model_from_dict(_section(data, "model", path))
-    except RetinaError as error:
-        raise RetinaError(f"{path}: {error}") from None
-    metadata = data.get("metadata", {})
-    statistics = data.get("statistics", {})
-    if not isinstance(metadata, dict) or not isinstance(statistics, dict):
-        raise RetinaError(f"{path}: 'metadata' and 'statistics' must be JSON objects")
-    return Calibration(screen_camera, intrinsics, model, metadata, statistics)
+    screen_fields.done()
+    camera_fields = root.table("camera")
+    camera = CameraIntrinsics(
+        camera_matrix=camera_fields.array("camera_matrix", (3, 3)),
+        dist_coeffs=camera_fields.array("dist_coeffs", (None,)),
+        width=camera_fields.get("width", int, check=_side),
+        height=camera_fields.get("height", int, check=_side),
+    )
+    camera_fields.done()
+    check_intrinsics(camera, path, "camera.camera_matrix", "recalibrate")
+    model_fields = root.table("model")
+    model = error_model_from_dict(model_fields.data, path, "model")
+    w, h = screen.width, screen.height
+    corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]])
+    with np.errstate(all="ignore"):
+        forward = model.forward(screen.los(corners))
+        finite = np.all(np.isfinite(forward)) and np.all(np.isfinite(model.inverse(forward)))
+    if not finite:
+        raise RetinaError(f"{path}: 'model' maps the screen's corners to infinity; recalibrate")
+    metadata = root.get("metadata", dict, {})
+    statistics = root.get("statistics", dict, {})
+    root.done()
+    return Calibration(screen, camera, model, metadata, statistics)
 
 
 def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration file; RetinaError naming the file on any problem."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise RetinaError(
-            f"calibration file {path} does not exist; run `retina calibrate`"
-        ) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise RetinaError(f"{path} is not valid JSON ({error}); recalibrate") from None
-    return calibration_from_dict(data, path)
+    if not path.exists():
+        raise RetinaError(f"calibration file {path} does not exist; run `retina calibrate`")
+    return calibration_from_dict(read_json(path, "calibration file"), path)

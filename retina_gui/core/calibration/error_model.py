@@ -9,7 +9,8 @@ reweighted least squares (Huber or Tukey). A homography model is kept for compar
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -19,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from retina_gui.core.calibration.projection import as_points
 from retina_gui.core.calibration.statistics import angular_error_arcsec
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.schema import Fields
 
 Robust = Literal["huber", "tukey"] | None
 ROBUST_CHOICES = ("huber", "tukey")
@@ -95,34 +97,22 @@ class Polynomial2D:
         }
 
     @classmethod
-    def from_dict(cls, data: dict) -> Polynomial2D:
-        try:
-            if data["basis"] != "legendre":
-                raise RetinaError(
-                    f"unknown polynomial basis {data['basis']!r}; expected 'legendre'"
-                )
-            degree = int(data["degree"])
-            centre = np.asarray(data["centre"], dtype=float)
-            scale = np.asarray(data["scale"], dtype=float)
-            coefficients = np.asarray(data["coefficients"], dtype=float)
-        except (KeyError, TypeError, ValueError) as error:
-            raise RetinaError(
-                f"malformed polynomial in the calibration file ({error!r}); recalibrate"
-            ) from None
-        if (
-            degree < 1
-            or centre.shape != (2,)
-            or scale.shape != (2,)
-            or np.any(scale <= 0)
-            or coefficients.shape != (n_terms(degree), 2)
-            or not np.all(np.isfinite(coefficients))
-        ):
-            raise RetinaError(
-                f"malformed degree-{degree} polynomial: centre {centre.shape}, "
-                f"scale {scale.shape}, "
-                f"coefficients {coefficients.shape} (expected ({n_terms(degree)}, 2)); recalibrate"
-            )
+    def from_dict(
+        cls, data: Any, path: Path | str = "<polynomial>", where: str = ""
+    ) -> Polynomial2D:
+        """The polynomial `to_dict` wrote (read from `path` at key `where`), checked."""
+        fields = Fields(Path(path), where, data, "recalibrate")
+        fields.get("basis", str, check=lambda b: None if b == "legendre" else "must be 'legendre'")
+        degree = fields.get("degree", int, check=_degree_problem)
+        centre = fields.array("centre", (2,))
+        scale = fields.array("scale", (2,), positive=True)
+        coefficients = fields.array("coefficients", (n_terms(degree), 2))
+        fields.done()
         return cls(degree, centre, scale, coefficients)
+
+
+def _degree_problem(degree: int) -> str | None:
+    return None if degree in DEGREES else f"must be one of {DEGREES.start}..{DEGREES.stop - 1}"
 
 
 def robust_weights(residual_norm: NDArray[np.float64], robust: Robust) -> NDArray[np.float64]:
@@ -280,21 +270,28 @@ def fit_homography_model(los_screen: ArrayLike, los_camera: ArrayLike) -> Homogr
     return HomographyErrorModel(matrix)
 
 
-def error_model_from_dict(data: dict) -> ErrorModel:
-    """Rebuild a model written by `to_dict`; RetinaError on an unknown kind or bad content."""
-    kind = data.get("kind") if isinstance(data, dict) else None
+UNKNOWN_KIND = "unknown error model kind; expected 'polynomial' or 'homography'"
+
+
+def error_model_from_dict(data: Any, path: Path | str = "<model>", where: str = "") -> ErrorModel:
+    """Rebuild a model written by `to_dict` (read from `path` at key `where`); RetinaError
+    naming the key on an unknown kind or bad content."""
+    fields = Fields(Path(path), where, data, "recalibrate")
+    kinds = (PolynomialErrorModel.kind, HomographyErrorModel.kind)
+    kind = fields.get("kind", str, check=lambda k: None if k in kinds else UNKNOWN_KIND)
     if kind == PolynomialErrorModel.kind:
-        if not isinstance(data.get("forward"), dict) or not isinstance(data.get("inverse"), dict):
-            raise RetinaError("polynomial error model lacks its 'forward'/'inverse' maps")
-        return PolynomialErrorModel(
-            Polynomial2D.from_dict(data["forward"]), Polynomial2D.from_dict(data["inverse"])
+        forward, inverse = fields.table("forward"), fields.table("inverse")
+        model: ErrorModel = PolynomialErrorModel(
+            Polynomial2D.from_dict(forward.data, path, forward.where),
+            Polynomial2D.from_dict(inverse.data, path, inverse.where),
         )
-    if kind == HomographyErrorModel.kind:
-        matrix = np.asarray(data.get("matrix"), dtype=float)
-        if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
-            raise RetinaError("homography error model needs a finite 3x3 'matrix'")
-        return HomographyErrorModel(matrix)
-    raise RetinaError(f"unknown error model kind {kind!r}; expected 'polynomial' or 'homography'")
+    else:
+        matrix = fields.array("matrix", (3, 3))
+        if not np.linalg.cond(matrix) < 1e12:
+            raise fields.bad_value("matrix", "the homography must be invertible")
+        model = HomographyErrorModel(matrix)
+    fields.done()
+    return model
 
 
 def select_degree(

@@ -23,15 +23,13 @@ def load_opencv_intrinsics(path: str | Path) -> CameraIntrinsics:
     checked to be a pinhole camera whose distortion undistorts the image corners."""
     path = Path(path)
     text = read_text(path, "camera calibration file", RetinaError)
+    not_storage = f"{path} is not an OpenCV FileStorage file (YAML, XML or JSON)"
     try:  # OpenCV's parser reports a syntax error as cv2.error (SystemError from the binding)
         storage = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
     except (cv2.error, SystemError):
-        storage = None
-    if storage is None or not storage.isOpened():
-        raise RetinaError(
-            f"{path} is not an OpenCV FileStorage file (YAML, XML or JSON) or its syntax is "
-            f"broken; {ADVICE}"
-        )
+        raise RetinaError(f"{not_storage}: its syntax is broken; {ADVICE}") from None
+    if not storage.isOpened():
+        raise RetinaError(f"{not_storage}; {ADVICE}")
     try:
         matrix = _matrix(storage, "camera_matrix", path)
         dist = _matrix(storage, "distortion_coefficients", path)
@@ -47,7 +45,7 @@ def load_opencv_intrinsics(path: str | Path) -> CameraIntrinsics:
             f"{', '.join(map(str, DIST_SIZES))} values; {ADVICE}"
         )
     camera = CameraIntrinsics(matrix, dist.ravel(), width, height)
-    _check_pinhole(camera, path)
+    check_intrinsics(camera, path, "camera_matrix", ADVICE)
     return camera
 
 
@@ -98,11 +96,14 @@ def _matrix(storage: cv2.FileStorage, key: str, path: Path) -> np.ndarray:
     )
 
 
-def _check_pinhole(camera: CameraIntrinsics, path: Path) -> None:
-    """Positive focal lengths, the principal point on the image, no projective row, and a
-    distortion that takes the image corners to finite points."""
+def check_intrinsics(camera: CameraIntrinsics, path: Path, key: str, advice: str) -> None:
+    """RetinaError naming `path` and `key` unless `camera` is a pinhole camera: positive focal
+    lengths, the principal point on the image, no projective row, distortion coefficients of an
+    OpenCV model that take the image corners to finite points."""
     (fx, _, cx), (zero, fy, cy), last = camera.camera_matrix
     problems = []
+    if camera.dist_coeffs.size not in DIST_SIZES:
+        problems.append(f"distortion must have {', '.join(map(str, DIST_SIZES))} coefficients")
     if not (fx > 0 and fy > 0):
         problems.append(f"focal lengths fx = {fx:g}, fy = {fy:g} px must be > 0")
     if not (0 <= cx <= camera.width and 0 <= cy <= camera.height):
@@ -117,9 +118,7 @@ def _check_pinhole(camera: CameraIntrinsics, path: Path) -> None:
         if not np.all(np.isfinite(undistorted)):
             problems.append("its distortion sends the image corners to infinity")
     if problems:
-        raise RetinaError(
-            f"{path}: 'camera_matrix' is no pinhole camera: {'; '.join(problems)}; {ADVICE}"
-        )
+        raise RetinaError(f"{path}: {key!r} is no pinhole camera: {'; '.join(problems)}; {advice}")
 
 
 def save_opencv_intrinsics(intrinsics: CameraIntrinsics, path: str | Path) -> Path:

@@ -69,6 +69,7 @@ class Fields(Section):
         except (TypeError, ValueError, OverflowError):
             expected = " x ".join("n" if n is None else str(n) for n in shape)
             raise self.bad_value(key, f"must be a {expected} array of numbers") from None
+        checks.setdefault("advice", self.advice)
         return check_array(self.path, self._child(key), array, shape=shape, **checks)
 
 
