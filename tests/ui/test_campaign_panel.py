@@ -77,6 +77,15 @@ def test_star_campaign_fills_the_table_from_the_log(panel, qtbot, tmp_path, hear
     assert summary.frames == 3 and [line["frame"] for line in log_lines(out)] == [0, 1, 2]
     assert panel.table.rowCount() == 3
 
+    (out / "frame-0001.tif").unlink()  # a logged frame's file lost: Start acquires it again
+    summary = run(panel, qtbot, out, 3)
+    assert summary.frames == 3 and panel.table.rowCount() == 3
+    assert "warning: frame 1 is acquired again: frame-0001.tif is missing" in panel.status.text()
+    (out / "campaign.json").unlink()  # frames nothing says the making of: refused
+    panel.frames.setValue(4)
+    assert "holds 3 logged frames but no campaign.json" in panel.resume_label.text()
+    assert not panel.start_button.isEnabled()
+
 
 def test_cancel_then_start_resumes_only_the_missing_frames(panel, qtbot, tmp_path):
     out = tmp_path / "resume"
