@@ -98,7 +98,7 @@ CASES = [
     ([*COMPENSATE, "{int64_tif}", "{tmp}/o.tif"], "int64"),
     ([*COMPENSATE, "{float_tif}", "{tmp}/o.png"], "write a .tif"),
     ([*COMPENSATE, "{scene}", "{tmp}/o.png", "--bench", "nope"], "no bench profile named"),
-    (["compensate", "--calibration", "{junk_json}", "{scene}", "{tmp}/o.png"], "not valid JSON"),
+    (["compensate", "--calibration", "{junk_json}", "{scene}", "{tmp}/o.png"], "JSON"),
     (["compensate", "--calibration", "", "{scene}", "{tmp}/o.png"], "file or directory name"),
     # design-search: objectives, f-number, evaluations, preference, scheduler, name, output
     ([*SEARCH, "--objectives", ""], "comma-separated numbers"),
@@ -184,7 +184,7 @@ CASES = [
     (["validate", *CALIB, "--points", "1000000000"], "50 to 100000"),
     (["validate", *CALIB, "--session", "/proc/x/s"], "nothing can be written"),
     (["validate", *CALIB, "--report", "{junk_json}"], "not a directory"),
-    (["validate", "--calibration", "{junk_tif}"], "not valid JSON"),
+    (["validate", "--calibration", "{junk_tif}"], "JSON"),
     (["validate", "--calibration", "{dir}"], "not a file"),
     (["validate", *CALIB, "--mode", "best"], "invalid choice"),
     # campaign

@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except USER_ERRORS as error:
         return _fail(args, error)
     except Exception as error:  # a reader's own error on a file the user gave
-        return _fail(args, f"{type(error).__name__}: {error}")
+        return _fail(args, f"the arguments could not be checked ({type(error).__name__}: {error})")
     try:
         result = args.func(args, **inputs)
     except USER_ERRORS as error:

@@ -169,13 +169,13 @@ def _check_calibrate(args: argparse.Namespace) -> dict:
 def _calibrate(
     args: argparse.Namespace, intrinsics: CameraIntrinsics | None, session: Path
 ) -> dict:
-    if args.session is None:
-        print(
-            f"retina calibrate: captures go to {session}; if interrupted, run again "
-            f"with --session {session} to resume",
-            file=sys.stderr,
-        )
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
+        if args.session is None:
+            print(
+                f"retina calibrate: captures go to {session}; if interrupted, run again "
+                f"with --session {session} to resume",
+                file=sys.stderr,
+            )
         run = calibrate_bench(
             bench,
             profile=args.bench,
