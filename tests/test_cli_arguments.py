@@ -98,6 +98,8 @@ CASES = [
     ([*COMPENSATE, "{int64_tif}", "{tmp}/o.tif"], "int64"),
     ([*COMPENSATE, "{float_tif}", "{tmp}/o.png"], "write a .tif"),
     ([*COMPENSATE, "{scene}", "{tmp}/o.png", "--bench", "nope"], "no bench profile named"),
+    ([*COMPENSATE, "{scene}", "{tmp}/o.png", "--seed", "3"], "for the --bench"),
+    ([*COMPENSATE, "{scene}", "{tmp}/o.png", "--allow-other-bench"], "for the --bench"),
     (["compensate", "--calibration", "{junk_json}", "{scene}", "{tmp}/o.png"], "JSON"),
     (["compensate", "--calibration", "", "{scene}", "{tmp}/o.png"], "file or directory name"),
     # design-search: objectives, f-number, evaluations, preference, scheduler, name, output
@@ -178,6 +180,8 @@ CASES = [
     (["calibrate", "--out", "{tmp}/c.json", "--bench", "{junk_toml}"], "TOML"),
     (["calibrate", "--out", "{tmp}/c.json", "--model", "spline"], "invalid choice"),
     (["calibrate"], "required: --out"),
+    (["calibrate", "--out", "{tmp}/c.json", "--model", "homography", "--degree", "3"], "--degree"),
+    (["calibrate", "--out", "{tmp}/c.json", "--model", "homography", "--robust", "huber"], "not"),
     # validate
     (["validate", *CALIB, "--points", "5"], "at least 50 targets"),
     (["validate", *CALIB, "--points", "abc"], "number of targets"),
@@ -187,13 +191,15 @@ CASES = [
     (["validate", "--calibration", "{junk_tif}"], "JSON"),
     (["validate", "--calibration", "{dir}"], "not a file"),
     (["validate", *CALIB, "--mode", "best"], "invalid choice"),
+    (["validate", *CALIB, "--save-frames"], "give --session DIR"),
     # campaign
     ([*CAMPAIGN, "--out", "{tmp}/run", "--health-ratio", "nan"], "health ratio"),
     ([*CAMPAIGN, "--out", "{tmp}/run", "--health-ratio", "0"], "health ratio"),
+    ([*CAMPAIGN, "--out", "{tmp}/run", "--health-ratio", "2", "--no-health-check"], "skips"),
     ([*CAMPAIGN, "--out", "{junk_json}"], "not a directory"),
     ([*CAMPAIGN, "--out", "/proc/x/run"], "nothing can be written"),
     ([*CAMPAIGN, "--out", "{tmp}/run", "--bench", "nope"], "no bench profile named"),
-    (["campaign", *CALIB, "--spec", "{junk_toml}", "--out", "{tmp}/run"], "campaign spec"),
+    (["campaign", *CALIB, "--spec", "{junk_toml}", "--out", "{tmp}/run"], "TOML"),
     (["campaign", *CALIB, "--spec", "{missing}", "--out", "{tmp}/run"], "no such file"),
     (["campaign", "--calibration", "{dir}", "--spec", "{spec}", "--out", "{tmp}/r"], "not a file"),
     # bench and sim

@@ -153,6 +153,8 @@ def _check_run(args: argparse.Namespace) -> None:
 
 
 def _check_calibrate(args: argparse.Namespace) -> dict:
+    if args.model == "homography" and (args.degree, args.robust) != (None, None):
+        raise RetinaError("--degree and --robust fit the polynomial model, not --model homography")
     intrinsics = None
     if args.intrinsics:
         intrinsics = load_opencv_intrinsics(readable_file(args.intrinsics, "--intrinsics"))
@@ -211,6 +213,8 @@ def _calibrate(
 
 
 def _check_validate(args: argparse.Namespace) -> dict:
+    if args.save_frames and args.session is None:
+        raise RetinaError("--save-frames keeps the frames in --session: give --session DIR")
     calibration = _calibration(args)
     _check_run(args)
     return {"calibration": calibration}
@@ -348,6 +352,8 @@ def _check_compensate(args: argparse.Namespace) -> dict:
     _check_image(args.input, image, calibration, args.output)
     if args.bench is not None:
         parse_profile(args.bench, args.seed)
+    elif args.seed is not None or args.allow_other_bench:
+        raise RetinaError("--seed and --allow-other-bench are for the --bench the image is for")
     return {"calibration": calibration, "image": image}
 
 

@@ -12,6 +12,7 @@ from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
 from retina_gui.cli.arguments import pathname, readable_file, real, seed, writable_directory
 from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
 from retina_gui.core.compensation.health import HEALTH_RATIO
+from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign import CampaignSpec, load_campaign_spec, run_campaign
 
 PROGRESS_STEPS = 10  # progress lines on stderr: about every tenth of the frames
@@ -29,7 +30,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     campaign.add_argument(
         "--health-ratio",
         type=real("the health ratio", high=math.inf, unit=""),
-        default=HEALTH_RATIO,
         help="refuse to start when a quick validation's p99 exceeds this many times the "
         f"calibration's residual p99 (default {HEALTH_RATIO:g})",
     )
@@ -49,6 +49,8 @@ def _report_progress(done: int, total: int) -> None:
 
 def _check_campaign(args: argparse.Namespace) -> dict:
     """The spec, the calibration, the profile (no device opened) and the output directory."""
+    if args.no_health_check and args.health_ratio is not None:
+        raise RetinaError("--health-ratio sets the health check that --no-health-check skips")
     spec = load_campaign_spec(readable_file(args.spec, "--spec"))
     calibration = load_calibration(readable_file(args.calibration, "--calibration"))
     parse_profile(args.bench, args.seed)
@@ -65,7 +67,7 @@ def _campaign(args: argparse.Namespace, spec: CampaignSpec, calibration: Calibra
             args.out,
             _report_progress,
             allow_other_bench=args.allow_other_bench,
-            health_ratio=None if args.no_health_check else args.health_ratio,
+            health_ratio=None if args.no_health_check else args.health_ratio or HEALTH_RATIO,
         )
     warn("campaign", summary.warnings)
     result = summary.to_dict()
