@@ -39,7 +39,8 @@ LIMIT_OPTIONS = (
     ("--rail-max", "rail_max_mm", "maximum screen-to-collimator length"),
     ("--min-gap", "min_gap_mm", "minimum gap between stages"),
 )
-MAX_SAMPLES = 1000  # per map axis: a million design points per FoV sample
+MAX_CELLS = 1_000_000  # grid points of a map or an envelope held in memory at once
+MAX_SAMPLES = 1000  # per axis of the square (f_r, f_c) map
 MAX_FOV_SAMPLES = 1000
 
 
@@ -77,9 +78,9 @@ def _limits(args: argparse.Namespace) -> FacilityLimits:
     )
 
 
-def _samples(what: str) -> Callable[[str], int]:
+def _samples(what: str, most: int) -> Callable[[str], int]:
     return integer(
-        what, 2, MAX_SAMPLES, f"at least 2 samples; at most {MAX_SAMPLES}, a map must fit in memory"
+        what, 2, most, f"at least 2 samples; at most {most}: the grid must fit in memory"
     )
 
 
@@ -128,6 +129,11 @@ def check_feasibility(args: argparse.Namespace) -> dict:
 
 def check_envelope(args: argparse.Namespace) -> dict:
     """The grid and the outputs, before the envelope is computed."""
+    if args.focal_n * args.diag_n > MAX_CELLS:
+        raise RetinaError(
+            f"--focal-n {args.focal_n} x --diag-n {args.diag_n} cameras do not fit in memory: "
+            f"at most {MAX_CELLS}"
+        )
     inputs = {
         "focal": _axis("camera focal", args.focal_min, args.focal_max, args.focal_n),
         "diagonal": _axis("sensor diagonal", args.diag_min, args.diag_max, args.diag_n),
@@ -237,7 +243,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         )
     grid.add_argument(
         "--n",
-        type=_samples("samples per axis"),
+        type=_samples("samples per axis", MAX_SAMPLES),
         default=181,
         help=f"samples per axis, 2 to {MAX_SAMPLES} (default %(default)s)",
     )
@@ -268,10 +274,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     grid = parser.add_argument_group("grid")
     grid.add_argument("--focal-min", type=real("camera focal length"), default=5.0, metavar="MM")
     grid.add_argument("--focal-max", type=real("camera focal length"), default=100.0, metavar="MM")
-    grid.add_argument("--focal-n", type=_samples("focal length samples"), default=96, metavar="N")
+    grid.add_argument(
+        "--focal-n", type=_samples("focal length samples", MAX_CELLS // 2), default=96, metavar="N"
+    )
     grid.add_argument("--diag-min", type=real("sensor diagonal"), default=2.0, metavar="MM")
     grid.add_argument("--diag-max", type=real("sensor diagonal"), default=20.0, metavar="MM")
-    grid.add_argument("--diag-n", type=_samples("diagonal samples"), default=91, metavar="N")
+    grid.add_argument(
+        "--diag-n",
+        type=_samples("diagonal samples", MAX_CELLS // 2),
+        default=91,
+        metavar="N",
+        help=f"--focal-n x --diag-n is at most {MAX_CELLS}",
+    )
     _add_limits(parser, pupil=False)
     parser.add_argument("--out", type=pathname, required=True, metavar="FILE.npz")
     parser.add_argument("--png", type=pathname, metavar="FILE.png", help="also draw the envelope")
