@@ -24,6 +24,7 @@ FORMAT_VERSION = 1
 REQUIRED = object()
 MAX_TEXT_BYTES = 16 * 2**20  # the largest workbench text file (the glass catalogue) is ~250 kB
 MAX_DEPTH = 32  # deeper than any workbench file nests
+MAX_PIXELS = 100_000  # more pixels along a side than any sensor or display has
 KINDS = {"benches": "bench profile", "cameras": "camera preset"}
 # resources/ is shipped beside hardware/, in a checkout and in an installed wheel alike
 RESOURCES = Path(__file__).resolve().parents[1] / "resources"
@@ -111,7 +112,7 @@ def parse_toml(path: Path, what: str, error: type[Exception] = ProfileError) -> 
     text = read_text(path, what, error)
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as problem:
+    except ValueError as problem:  # TOMLDecodeError, or an integer of more digits than Python takes
         raise error(f"{path}: cannot be read as TOML ({problem}); fix the syntax") from None
     except RecursionError:
         raise error(f"{path}: nested too deeply to be a {what}; pick the right file") from None
@@ -270,6 +271,11 @@ def _found(value: Any) -> str:
 
 def positive(value: float) -> str | None:
     return None if value > 0 else "must be > 0"
+
+
+def pixels(value: int) -> str | None:
+    """A sensor's or a display's side: 1..MAX_PIXELS."""
+    return None if 0 < value <= MAX_PIXELS else f"must be in 1..{MAX_PIXELS}"
 
 
 def non_negative(value: float) -> str | None:

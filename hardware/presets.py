@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hardware.base import CameraIntrinsics, CameraOptics, ProfileError
-from hardware.config import Section, non_negative, positive, read_toml, resource_file
+from hardware.config import Section, non_negative, pixels, positive, read_toml, resource_file
 
 
 @dataclass(frozen=True)
@@ -38,19 +38,24 @@ def load_camera_preset(name_or_path: str) -> CameraPreset:
     """Read resources/cameras/<name>.toml (or a path); ProfileError names the key at fault."""
     path = resource_file("cameras", name_or_path)
     root = Section(path, "", read_toml(path))
-    width = root.get("width", int, check=positive)
-    height = root.get("height", int, check=positive)
+    width = root.get("width", int, check=pixels)
+    height = root.get("height", int, check=pixels)
     bit_depth = root.get("bit_depth", int, check=lambda v: None if 8 <= v <= 16 else "8..16")
     intr = root.table("intrinsics")
     fx, fy = intr.get("fx", float, check=positive), intr.get("fy", float, check=positive)
-    cx, cy = intr.get("cx", float), intr.get("cy", float)
+    cx = intr.get("cx", float, check=lambda v: None if 0 <= v <= width else "must be on the image")
+    cy = intr.get("cy", float, check=lambda v: None if 0 <= v <= height else "must be on the image")
     dist = intr.floats("dist", 5)
     intr.done()
     noise_t = root.table("noise")
     noise = SensorNoise(
         full_well_e=noise_t.get("full_well_e", float, check=positive),
         read_noise_e=noise_t.get("read_noise_e", float, check=non_negative),
-        dark_level_dn=noise_t.get("dark_level_dn", float, check=non_negative),
+        dark_level_dn=noise_t.get(
+            "dark_level_dn",
+            float,
+            check=lambda v: None if 0 <= v < 2**bit_depth else f"must be in [0, 2**{bit_depth})",
+        ),
         conversion_gain_dn_per_e=noise_t.get("conversion_gain_dn_per_e", float, check=positive),
     )
     noise_t.done()
@@ -58,10 +63,16 @@ def load_camera_preset(name_or_path: str) -> CameraPreset:
     field_mm = spot.floats("field_mm")
     rms_um = spot.floats("rms_radius_um")
     spot.done()
-    if len(field_mm) != len(rms_um) or len(field_mm) < 2 or np.any(np.diff(field_mm) <= 0):
+    if (
+        len(field_mm) != len(rms_um)
+        or len(field_mm) < 2
+        or np.any(np.diff(field_mm) <= 0)
+        or field_mm[0] < 0
+        or min(rms_um) <= 0
+    ):
         raise ProfileError(
             f"{path}: [spot] field_mm and rms_radius_um must be lists of the same length (>= 2) "
-            "with field_mm increasing"
+            "with field_mm increasing from >= 0 and every radius > 0"
         )
     preset = CameraPreset(
         name=root.get("name", str),
@@ -89,6 +100,9 @@ def load_camera_preset(name_or_path: str) -> CameraPreset:
 
 def _range(section: Section, key: str) -> tuple[float, float]:
     low, high = section.floats(key, 2)
-    if not low <= high:
-        raise ProfileError(f"{section.path}: {key} must be [low, high] with low <= high")
+    if not low <= high or key.startswith("exposure") and not low > 0:
+        raise ProfileError(
+            f"{section.path}: {key} must be [low, high] with low <= high (exposures > 0), got "
+            f"[{low:g}, {high:g}]"
+        )
     return low, high

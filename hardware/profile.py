@@ -182,7 +182,11 @@ def _lens_system(section: Section) -> LensSystemSpec:
 
 def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
     section = root.table("optics")
-    preset = load_camera_preset(section.get("camera_preset", str))
+    name = section.get("camera_preset", str)
+    try:
+        preset = load_camera_preset(name)
+    except ProfileError as error:
+        raise ProfileError(f"{root.path}: [optics] camera_preset: {error}") from None
     collimator = _lens_system(section.table("collimator"))
     relay = _lens_system(section.table("relay")) if section.has("relay") else None
     fov = section.get(

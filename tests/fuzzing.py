@@ -55,6 +55,9 @@ WEIRD_NUMBERS = (
     "-2.5",
     "65536",
     "",
+    "1" + "0" * 400,  # beyond float's range
+    "9" * 5000,  # more digits than Python converts to int
+    "[" * 5000 + "1" + "]" * 5000,  # a recursion bomb where a number was
 )
 WEIRD_VALUES: tuple[Any, ...] = (
     None,

@@ -29,7 +29,7 @@ def zmf_bytes(records: list[tuple[str, bytes, float, float]], size_change: int =
 
 
 VALID_BYTES = zmf_bytes([("DOUBLET-A", ZMX, 100.0, 25.4), ("DOUBLET-B", ZMX, 74.9, 45.72)])
-numbers = st.sampled_from([float(n) for n in WEIRD_NUMBERS if n] + [100.0])
+numbers = st.sampled_from([float(n) for n in WEIRD_NUMBERS if n[:1] not in "[9"] + [100.0])
 MUTANTS = st.one_of(
     byte_mutants(VALID_BYTES),
     text_mutants(ZMX).map(lambda text: zmf_bytes([("A", text, 100.0, 25.4), ("B", ZMX, 1, 2)])),

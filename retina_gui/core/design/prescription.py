@@ -24,7 +24,8 @@ MAX_LENS_MM = 10_000.0  # no catalogue lens is 10 m across or thick
 
 def _surface_problem(surface: LensSurface, inner: bool) -> str | None:
     """What makes `surface` impossible (None if nothing): a zero or NaN radius, a semi-diameter
-    not in (0, |radius|], a negative or non-finite thickness between surfaces."""
+    not in (0, |radius|], a negative or non-finite thickness between surfaces, any thickness
+    after the last one."""
     radius, semi, thickness = surface.radius_mm, surface.semi_diameter_mm, surface.thickness_mm
     if radius == 0 or math.isnan(radius):
         return f"radius must be non-zero (inf for flat), got {radius}"
@@ -33,8 +34,8 @@ def _surface_problem(surface: LensSurface, inner: bool) -> str | None:
             f"semi-diameter must be > 0 and at most the radius {abs(radius):g} mm "
             f"(and {MAX_LENS_MM:g} mm), got {semi}"
         )
-    if inner and not 0 <= thickness <= MAX_LENS_MM:
-        return f"thickness must be in [0, {MAX_LENS_MM:g}] mm, got {thickness}"
+    if not 0 <= thickness <= (MAX_LENS_MM if inner else 0):
+        return f"thickness must be in [0, {MAX_LENS_MM if inner else 0:g}] mm, got {thickness}"
     return None
 
 

@@ -17,19 +17,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hardware.config import parse_toml
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.scenes import SHADINGS
 from retina_gui.core.hil.stars import POINT_MODES
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 FORMAT_VERSION = 1
 KINDS = ("stars", "moon")
@@ -114,7 +109,8 @@ class _Table:
         value = self.get(key, default)
         kind = "an integer" if integer else "a number"
         wrong = isinstance(value, bool) or not isinstance(value, int if integer else (int, float))
-        if wrong or not math.isfinite(value) or not low <= value <= high:
+        wrong = wrong or not integer and isinstance(value, int) and abs(value) >= 2**1024
+        if wrong or isinstance(value, float) and math.isnan(value) or not low <= value <= high:
             limit = f">= {low:g}" if high == math.inf else f"in [{low:g}, {high:g}]"
             raise self.fail(key, f"must be {kind} {limit}, got {value!r}; correct the value")
         return value if integer else float(value)
@@ -130,7 +126,7 @@ class _Table:
         value = self.get(key, default)
         ok = isinstance(value, (list, tuple)) and len(value) == 2
         ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-        if not ok or not low <= value[0] <= value[1] <= high:
+        if not ok or not low <= value[0] <= value[1] <= high:  # NaN and huge integers fail here
             raise self.fail(
                 key,
                 f"must be [low, high] with {low:g} <= low <= high <= {high:g}, got {value!r}; "
@@ -219,8 +215,4 @@ def campaign_spec_from_dict(data: dict, path: Path | str = "<campaign spec>") ->
 def load_campaign_spec(path: str | Path) -> CampaignSpec:
     """Read and validate a campaign spec TOML file."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-        raise RetinaError(f"cannot read campaign spec {path}: {error}") from None
-    return campaign_spec_from_dict(data, path)
+    return campaign_spec_from_dict(parse_toml(path, "campaign spec", RetinaError), path)
