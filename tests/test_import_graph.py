@@ -27,6 +27,9 @@ CORE_ALLOWED: dict[str, set[str]] = {
     "alignment": {"errors", "preliminary", "imaging", "calibration"},
     "hil": {"errors", "storage", "preliminary", "imaging", "calibration", "compensation"},
 }
+# Sub-packages below the rest of their part: they import nothing else of it, the rest may use
+# them. `hil.sky` (catalogue, attitudes, tracker, scoring) is what HIL's campaigns build on.
+CORE_LOWER_SUBPARTS = ("hil.sky",)
 
 
 def module_files(packages: Iterable[str] = PACKAGES) -> dict[str, Path]:
@@ -162,6 +165,30 @@ def test_every_package_says_what_it_holds(package):
     assert doc and len(doc.split()) >= 5, f"{package}/__init__.py needs a docstring"
     if core_unit(package) and package.count(".") == 2:
         assert "May import" in doc, f"{package}: say which parts of the core it may import"
+
+
+def lower_subpart(module: str) -> str | None:
+    """The lower sub-package (CORE_LOWER_SUBPARTS) a core module belongs to, if any."""
+    for sub in CORE_LOWER_SUBPARTS:
+        prefix = f"{CORE}.{sub}"
+        if module == prefix or module.startswith(prefix + "."):
+            return prefix
+    return None
+
+
+@pytest.mark.parametrize("module", sorted(m for m in GRAPH if lower_subpart(m)))
+def test_a_lower_subpart_imports_nothing_else_of_its_part(module):
+    part = f"{CORE}.{core_unit(module)}"
+    wrong = {
+        t for t in GRAPH[module] if (t == part or t.startswith(part + ".")) and not lower_subpart(t)
+    }
+    assert not wrong, f"{module} is below the rest of {part}: it may not import {sorted(wrong)}"
+
+
+def test_every_lower_subpart_is_a_package():
+    assert {lower_subpart(m) for m in GRAPH} - {None} == {
+        f"{CORE}.{sub}" for sub in CORE_LOWER_SUBPARTS
+    }
 
 
 UI = "retina_gui.ui"

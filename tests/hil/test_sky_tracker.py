@@ -1,0 +1,117 @@
+"""The reference star tracker on ideal frames rendered from the truth (real Hipparcos geometry,
+two cameras), and frames it must leave unsolved. Its tolerances are its defaults (0.3 px
+centroids), not the frames' noise."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from sky_frames import hipparcos, ideal_frame
+
+from hardware.presets import load_camera_preset
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.sky.attitudes import random_attitude
+from retina_gui.core.hil.sky.field import field_stars
+from retina_gui.core.hil.sky.scoring import attitude_summary, frame_score
+from retina_gui.core.hil.sky.tracker import StarTracker, wahba
+
+FRAMES = 300
+
+
+@pytest.fixture(scope="module", params=[("cam-25mm", 6.5), ("cam-50mm", 7.5)], ids=str)
+def setup(request):
+    camera, limit = request.param
+    intrinsics = load_camera_preset(camera).intrinsics
+    catalogue = hipparcos(limit)
+    return catalogue, intrinsics, StarTracker(catalogue, intrinsics)
+
+
+def test_ideal_frames_are_solved_to_an_arcsecond(setup):
+    catalogue, intrinsics, tracker = setup
+    rng = np.random.default_rng(2024)
+    scores, wrong_ids, false_matched, false_total = [], 0, 0, 0
+    for k in range(FRAMES):
+        truth = random_attitude(99, k)
+        frame = ideal_frame(catalogue, truth, intrinsics, rng)
+        solution = tracker.solve(frame.centroids_px, frame.brightness)
+        scores.append(frame_score(truth, solution.attitude if solution.solved else None))
+        if solution.solved:
+            real = (frame.true_ids >= 0) & ~frame.double & (solution.matched_ids >= 0)
+            wrong_ids += int(np.sum(solution.matched_ids[real] != frame.true_ids[real]))
+            false_matched += int(np.sum(solution.matched_ids[frame.true_ids < 0] >= 0))
+            false_total += int(np.sum(frame.true_ids < 0))
+            assert solution.n_matched == int(np.sum(solution.matched_ids >= 0))
+            assert solution.n_matched >= 0.8 * np.sum(frame.true_ids >= 0)
+            assert 0 < solution.residual_arcsec < 10
+    summary = attitude_summary(scores)
+    print(summary)
+    assert summary["solved_pct"] >= 99.5
+    assert summary["ape_over_300_pct"] == 0
+    assert summary["cross_boresight_arcsec"]["p99"] <= 1.0
+    assert summary["about_boresight_arcsec"]["p99"] <= 15.0
+    assert wrong_ids == 0
+    assert false_matched <= 0.01 * false_total
+
+
+def test_noisier_centroids_still_solve(setup):
+    """Centroids at the paper's 0.3 px: solved, the errors grow with the noise."""
+    catalogue, intrinsics, tracker = setup
+    rng = np.random.default_rng(5)
+    scores = []
+    for k in range(60):
+        truth = random_attitude(5, k)
+        frame = ideal_frame(catalogue, truth, intrinsics, rng, sigma_px=0.3, false_stars=5)
+        solution = tracker.solve(frame.centroids_px, frame.brightness)
+        scores.append(frame_score(truth, solution.attitude))
+    summary = attitude_summary(scores)
+    assert summary["solved_pct"] >= 98
+    assert summary["cross_boresight_arcsec"]["max"] < 15
+
+
+def test_random_points_are_not_solved(setup):
+    catalogue, intrinsics, tracker = setup
+    rng = np.random.default_rng(1)
+    for n in (6, 30, 80):
+        for _ in range(5):
+            points = rng.uniform([0, 0], [intrinsics.width, intrinsics.height], (n, 2))
+            solution = tracker.solve(points, rng.random(n))
+            assert not solution.solved and solution.attitude is None
+            assert solution.matched_ids.tolist() == [-1] * n and solution.n_matched == 0
+
+
+def test_too_few_stars_are_not_solved(setup):
+    catalogue, intrinsics, tracker = setup
+    truth = random_attitude(99, 0)
+    stars = field_stars(catalogue, truth, intrinsics)
+    for n in (0, 3, 4):
+        solution = tracker.solve(stars.xy_px[:n])
+        assert not solution.solved and len(solution.matched_ids) == n
+    assert tracker.solve(stars.xy_px[:12]).solved  # enough of the same stars
+
+
+def test_brightness_orders_the_centroids_and_ids_follow_them(setup):
+    catalogue, intrinsics, tracker = setup
+    truth = random_attitude(99, 7)
+    stars = field_stars(catalogue, truth, intrinsics)
+    reverse = slice(None, None, -1)
+    solution = tracker.solve(stars.xy_px[reverse], 10 ** (-0.4 * stars.magnitudes[reverse]))
+    single = ~stars.double[reverse]
+    assert solution.solved
+    assert np.array_equal(solution.matched_ids[single], stars.ids[reverse][single])
+
+
+def test_wahba_recovers_a_rotation_and_batches():
+    rng = np.random.default_rng(0)
+    truth = Rotation.random(4, random_state=1)
+    v = rng.normal(size=(4, 6, 3))
+    v /= np.linalg.norm(v, axis=2, keepdims=True)
+    camera = np.einsum("mij,mnj->mni", truth.as_matrix(), v)
+    assert np.allclose(wahba(camera, v), truth.as_matrix())
+    assert np.allclose(wahba(camera[0], v[0]), truth[0].as_matrix())
+
+
+def test_tracker_arguments_are_checked():
+    intrinsics = load_camera_preset("cam-25mm").intrinsics
+    with pytest.raises(RetinaError, match="fewer than 3 stars"):
+        StarTracker(hipparcos(-1.0), intrinsics)
+    with pytest.raises(RetinaError, match="min_matches"):
+        StarTracker(hipparcos(6.5), intrinsics, min_matches=3)
