@@ -3,6 +3,7 @@ independent propagation), its cache, the user CSV, and the stars in a camera's f
 
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from retina_gui.core.hil.sky import catalogue as catalogue_module
 from retina_gui.core.hil.sky.attitudes import random_attitude
 from retina_gui.core.hil.sky.catalogue import (
     HIPPARCOS_EPOCH,
+    cache_dir,
     hipparcos_path,
     load_hipparcos,
     load_user_catalogue,
@@ -136,6 +138,18 @@ def test_cache_follows_the_data_file(small_hip2, tmp_path):
     os.utime(small_hip2, ns=(1, 1))
     after = load_hipparcos(9.0, 2025.0, path=small_hip2, cache=cache)
     assert len(after) < len(before)
+
+
+def test_default_cache_directory_and_an_unwritable_cache(small_hip2, tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir() == tmp_path / "xdg" / "RETINA" / "workbench"
+    load_hipparcos(9.0, 2025.0, path=small_hip2)
+    assert len(list(cache_dir().glob("hipparcos-*.npz"))) == 1
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file where the cache directory should be")
+    catalogue = load_hipparcos(9.0, 2025.0, path=small_hip2, cache=blocked)
+    assert 32349 in catalogue.ids
 
 
 def test_a_file_not_of_the_hip2_layout_is_refused(tmp_path):

@@ -115,3 +115,8 @@ def test_tracker_arguments_are_checked():
         StarTracker(hipparcos(-1.0), intrinsics)
     with pytest.raises(RetinaError, match="min_matches"):
         StarTracker(hipparcos(6.5), intrinsics, min_matches=3)
+    tracker = StarTracker(hipparcos(6.5), intrinsics)
+    with pytest.raises(RetinaError, match="5 brightnesses for 6 centroids"):
+        tracker.solve(np.ones((6, 2)), np.ones(5))
+    with pytest.raises(RetinaError, match="centroids must be an"):
+        tracker.solve(np.ones((6, 3)))

@@ -2,7 +2,8 @@
 user CSV; unit vectors in ICRS, magnitudes, and a k-d tree over them.
 
 Hipparcos is parsed once per (data file, magnitude limit, epoch) and kept as a compact .npz in
-the user cache directory; a cache that cannot be read is rebuilt.
+the user cache directory; a cache that cannot be read is rebuilt, one that cannot be written is
+done without.
 """
 
 from __future__ import annotations
@@ -197,14 +198,17 @@ def load_hipparcos(
     catalogue = StarCatalogue(
         columns["HIP"][keep], vectors, columns["Hpmag"][keep], epoch_year, source
     )
-    with atomic_path(cached) as temporary:
-        np.savez(
-            temporary,
-            key=np.array(key),
-            ids=catalogue.ids,
-            vectors=catalogue.vectors,
-            magnitudes=catalogue.magnitudes,
-        )
+    try:
+        with atomic_path(cached) as temporary:
+            np.savez(
+                temporary,
+                key=np.array(key),
+                ids=catalogue.ids,
+                vectors=catalogue.vectors,
+                magnitudes=catalogue.magnitudes,
+            )
+    except OSError:
+        pass  # a cache that cannot be written (read-only or full disk) only costs the next parse
     return catalogue
 
 

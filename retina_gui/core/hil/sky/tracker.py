@@ -5,8 +5,8 @@ brings no algorithm, built from the catalogue and the calibrated camera model on
 Centroids -> camera LoS through the camera model -> triangles of the brightest centroids, each
 side looked up in the catalogue's inter-star angle table (sorted, searched by bisection: the
 k-vector's lookup) -> star triples consistent on all three sides and in handedness -> each
-candidate attitude verified by the catalogue stars it brings onto the centroids (the consensus
-of RANSAC) -> Wahba (Rotation.align_vectors) over every match, matched again, refined.
+candidate's 3-star attitude voted for by the centroids it brings onto catalogue stars (the
+consensus of RANSAC) -> Wahba's problem (by SVD) over every match, matched again, refined.
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ class StarTracker:
     centroid_sigma_px: the centroids' accuracy (1 sigma per axis), from which the angle tolerance
     of the pattern lookup and the match radius follow; brightest: how many of the brightest
     centroids form the triangles; min_matches: fewer matched stars leave the frame unsolved.
-    fov_deg: the widest inter-star angle in the pattern table (default the sensor's diagonal).
+    fov_deg: the widest inter-star angle in the pattern table (default the sensor's diagonal);
+    max_candidates: the star triples of one triangle that are voted on, at most.
     """
 
     def __init__(
@@ -99,7 +100,12 @@ class StarTracker:
         cam = los / np.linalg.norm(los, axis=1, keepdims=True)
         order = np.arange(len(xy))
         if brightness is not None:
-            order = np.argsort(-np.asarray(brightness, dtype=float), kind="stable")
+            brightness = np.asarray(brightness, dtype=float).ravel()
+            if brightness.shape != (len(xy),):
+                raise RetinaError(
+                    f"{len(brightness)} brightnesses for {len(xy)} centroids: give one each"
+                )
+            order = np.argsort(-brightness, kind="stable")
         bright = order[: self.brightest]
         for triangle in _triangles(len(bright)):
             triple = bright[list(triangle)]
@@ -122,7 +128,7 @@ class StarTracker:
         centroid triangle `c` (3 unit vectors)."""
         cosines = c @ c.T
         angles = np.arccos(np.clip(cosines[[0, 0, 1], [1, 2, 2]], -1, 1))  # sides 01, 02, 12
-        if angles.min() < 4 * self.pair_tolerance_rad:
+        if angles.min() < 4 * self.pair_tolerance_rad:  # a side too short to tell stars apart
             return np.zeros((0, 3), np.int64)
         (a1, b), (a2, cc) = self._side(angles[0]), self._side(angles[1])
         # join sides 01 and 02 on their first star: keep the first stars both sides hold, then
