@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from sky_frames import hipparcos, ideal_frame
 
+from hardware.base import CameraIntrinsics
 from hardware.presets import load_camera_preset
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.sky.attitudes import random_attitude
@@ -15,18 +16,28 @@ from retina_gui.core.hil.sky.scoring import attitude_summary, frame_score
 from retina_gui.core.hil.sky.tracker import StarTracker, wahba
 
 FRAMES = 300
+FOCAL_12MM_PX = 12.0 / 0.00345
+# a wide 12 mm objective (33 x 25 deg) with strong barrel distortion, beside the two presets
+WIDE = CameraIntrinsics(
+    np.array([[FOCAL_12MM_PX, 0, 1023.5], [0, FOCAL_12MM_PX, 767.5], [0, 0, 1]]),
+    np.array([-0.2, 0.05, 0.0, 0.0, 0.0]),
+    2048,
+    1536,
+)
+# camera, magnitude limit, cross-boresight p99 bound on ideal frames (0.05 px centroids)
+CAMERAS = [("cam-25mm", 6.5, 1.0), ("cam-50mm", 7.5, 1.0), ("wide-12mm", 5.5, 2.5)]
 
 
-@pytest.fixture(scope="module", params=[("cam-25mm", 6.5), ("cam-50mm", 7.5)], ids=str)
+@pytest.fixture(scope="module", params=CAMERAS, ids=lambda c: c[0])
 def setup(request):
-    camera, limit = request.param
-    intrinsics = load_camera_preset(camera).intrinsics
+    camera, limit, cross_p99 = request.param
+    intrinsics = WIDE if camera == "wide-12mm" else load_camera_preset(camera).intrinsics
     catalogue = hipparcos(limit)
-    return catalogue, intrinsics, StarTracker(catalogue, intrinsics)
+    return catalogue, intrinsics, StarTracker(catalogue, intrinsics), cross_p99
 
 
 def test_ideal_frames_are_solved_to_an_arcsecond(setup):
-    catalogue, intrinsics, tracker = setup
+    catalogue, intrinsics, tracker, cross_p99 = setup
     rng = np.random.default_rng(2024)
     scores, wrong_ids, false_matched, false_total = [], 0, 0, 0
     for k in range(FRAMES):
@@ -43,10 +54,9 @@ def test_ideal_frames_are_solved_to_an_arcsecond(setup):
             assert solution.n_matched >= 0.8 * np.sum(frame.true_ids >= 0)
             assert 0 < solution.residual_arcsec < 10
     summary = attitude_summary(scores)
-    print(summary)
     assert summary["solved_pct"] >= 99.5
     assert summary["ape_over_300_pct"] == 0
-    assert summary["cross_boresight_arcsec"]["p99"] <= 1.0
+    assert summary["cross_boresight_arcsec"]["p99"] <= cross_p99
     assert summary["about_boresight_arcsec"]["p99"] <= 15.0
     assert wrong_ids == 0
     assert false_matched <= 0.01 * false_total
@@ -54,7 +64,7 @@ def test_ideal_frames_are_solved_to_an_arcsecond(setup):
 
 def test_noisier_centroids_still_solve(setup):
     """Centroids at the paper's 0.3 px: solved, the errors grow with the noise."""
-    catalogue, intrinsics, tracker = setup
+    catalogue, intrinsics, tracker, _ = setup
     rng = np.random.default_rng(5)
     scores = []
     for k in range(60):
@@ -68,7 +78,7 @@ def test_noisier_centroids_still_solve(setup):
 
 
 def test_random_points_are_not_solved(setup):
-    catalogue, intrinsics, tracker = setup
+    catalogue, intrinsics, tracker, _ = setup
     rng = np.random.default_rng(1)
     for n in (6, 30, 80):
         for _ in range(5):
@@ -79,7 +89,7 @@ def test_random_points_are_not_solved(setup):
 
 
 def test_too_few_stars_are_not_solved(setup):
-    catalogue, intrinsics, tracker = setup
+    catalogue, intrinsics, tracker, _ = setup
     truth = random_attitude(99, 0)
     stars = field_stars(catalogue, truth, intrinsics)
     for n in (0, 3, 4):
@@ -89,7 +99,7 @@ def test_too_few_stars_are_not_solved(setup):
 
 
 def test_brightness_orders_the_centroids_and_ids_follow_them(setup):
-    catalogue, intrinsics, tracker = setup
+    catalogue, intrinsics, tracker, _ = setup
     truth = random_attitude(99, 7)
     stars = field_stars(catalogue, truth, intrinsics)
     reverse = slice(None, None, -1)
