@@ -37,7 +37,7 @@ class CameraPreset(CameraOptics):
 def load_camera_preset(name_or_path: str) -> CameraPreset:
     """Read resources/cameras/<name>.toml (or a path); ProfileError names the key at fault."""
     path = resource_file("cameras", name_or_path)
-    root = Section(path, "", read_toml(path))
+    root = Section(path, "", read_toml(path, "camera preset"))
     width = root.get("width", int, check=pixels)
     height = root.get("height", int, check=pixels)
     bit_depth = root.get("bit_depth", int, check=lambda v: None if 8 <= v <= 16 else "8..16")
