@@ -23,6 +23,7 @@ from retina_gui.core.errors import RetinaError
 
 MAX_LOG_BYTES = 2**28  # a session log of a long day is a few MB
 MAX_NPZ_BYTES = 2**30  # uncompressed; a feasibility map of 2000 x 2000 points is ~50 MB
+MAX_NPZ_ARRAYS = 1000  # a workbench archive holds a few dozen
 _STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
 _DEPTH_STEP = np.zeros(256, np.int8)
 _DEPTH_STEP[[ord("["), ord("{")]] = 1
@@ -171,13 +172,17 @@ def read_npz(path: str | Path, what: str, max_bytes: int = MAX_NPZ_BYTES) -> dic
     path = Path(path)
     redo = "re-create it"
     try:
+        if path.stat().st_size > max_bytes:
+            raise RetinaError(
+                f"{path}: larger than any {what} ({max_bytes} bytes); pick the right file"
+            )
         with zipfile.ZipFile(path) as archive:
             members = archive.infolist()
             total = sum(member.file_size for member in members)
-            if total > max_bytes:
+            if len(members) > MAX_NPZ_ARRAYS or total > max_bytes:
                 raise RetinaError(
-                    f"{path}: its arrays would take {total} bytes, more than any {what} "
-                    f"({max_bytes}); pick the right file"
+                    f"{path}: {len(members)} arrays of {total} bytes, more than any {what} "
+                    f"(at most {MAX_NPZ_ARRAYS} arrays, {max_bytes} bytes); pick the right file"
                 )
             arrays: dict[str, np.ndarray] = {}
             for member in members:
