@@ -23,7 +23,7 @@ from retina_gui.core.compensation.pixelic import pixelic_points, upstream_screen
 from retina_gui.core.compensation.subpixel import PixelSplit, accumulate, three_pixel_split
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.scenes import StarField, gaussian_split
-from retina_gui.core.imaging.centroids import detect_spots
+from retina_gui.core.imaging.centroids import Spots, detect_spots
 
 PointMode = Literal["pixelic", "subpixel"]
 POINT_MODES = ("pixelic", "subpixel")
@@ -83,10 +83,18 @@ class StarErrors:
     statistics: dict
 
 
-def star_errors(calibration: Calibration, field: StarField, frame: NDArray, bit_depth: int):
-    """Centroid errors vs the intended LoS of each star (arcsec, and camera px through K_f)."""
+def star_errors(
+    calibration: Calibration,
+    field: StarField,
+    frame: NDArray,
+    bit_depth: int,
+    spots: Spots | None = None,
+) -> StarErrors:
+    """Centroid errors vs the intended LoS of each star (arcsec, and camera px through K_f);
+    `spots` are the frame's, when already detected."""
     screen, camera = calibration.screen, calibration.camera
-    spots = detect_spots(frame, saturation_dn=(1 << bit_depth) - 1)
+    if spots is None:
+        spots = detect_spots(frame, saturation_dn=(1 << bit_depth) - 1)
     predicted = project_distorted(screen.los(field.xy_px), camera)
     match = associate(predicted, spots.xy_px, (camera.width, camera.height))
     targets = field.xy_px[match.dot_index]

@@ -31,6 +31,7 @@ class Manifest:
     spec: dict
     bench: dict
     exposure_us: float
+    pixel_response_e_per_us: float | None = None  # a sky campaign's measured display response
 
 
 def spec_refusal(recorded: Any, spec: CampaignSpec, out: Path) -> str | None:
@@ -69,8 +70,12 @@ def read_manifest(out: Path) -> Manifest | None:
         return None
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
+        response = document.get("pixel_response_e_per_us")
         manifest = Manifest(
-            dict(document["spec"]), dict(document["bench"]), float(document["exposure_us"])
+            dict(document["spec"]),
+            dict(document["bench"]),
+            float(document["exposure_us"]),
+            None if response is None else float(response),
         )
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
         raise RetinaError(
@@ -81,7 +86,13 @@ def read_manifest(out: Path) -> Manifest | None:
     return manifest
 
 
-def write_manifest(out: Path, spec: CampaignSpec, bench_info: dict, exposure_us: float) -> None:
+def write_manifest(
+    out: Path,
+    spec: CampaignSpec,
+    bench_info: dict,
+    exposure_us: float,
+    pixel_response_e_per_us: float | None = None,
+) -> None:
     manifest = {
         "kind": MANIFEST_KIND,
         "format_version": 1,
@@ -89,6 +100,8 @@ def write_manifest(out: Path, spec: CampaignSpec, bench_info: dict, exposure_us:
         "bench": bench_info,
         "exposure_us": exposure_us,
     }
+    if pixel_response_e_per_us is not None:
+        manifest["pixel_response_e_per_us"] = pixel_response_e_per_us
     write_text_atomic(out / MANIFEST, json.dumps(manifest, indent=1))
 
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import tifffile
 
-from hardware.base import Bench, DeviceLostError, OperationCancelledError
+from hardware.base import Bench, DeviceLostError, OperationCancelledError, RadiometricCurve
 from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
 from retina_gui.core.calibration.bench_match import bench_seed, check_calibration_bench
 from retina_gui.core.calibration.calibration_file import Calibration
@@ -35,6 +35,7 @@ from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.directory import (
     LOG,
+    Manifest,
     file_record,
     read_log,
     read_manifest,
@@ -42,12 +43,16 @@ from retina_gui.core.hil.campaign.directory import (
     write_manifest,
 )
 from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
+from retina_gui.core.hil.campaign.sky import SkyCampaign, SkyFrame
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.hil.limb import limb_errors
 from retina_gui.core.hil.preview import EXTENDED_TARGET_LEVEL
 from retina_gui.core.hil.scenes import StarField
+from retina_gui.core.hil.sky import FrameScore, attitude_summary, write_attitude_figures
+from retina_gui.core.hil.sky_scene import SkyRadiometry, camera_zero_point, measure_pixel_response
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.core.storage.atomic import (
     DiskFullError,
     atomic_path,
@@ -74,8 +79,8 @@ def bench_identity(bench: Bench, calibration: Calibration) -> dict[str, Any]:
     }
 
 
-def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> float | None:
-    """The exposure of a campaign being resumed or extended (None: a new campaign); RetinaError
+def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> Manifest | None:
+    """The manifest of a campaign being resumed or extended (None: a new campaign); RetinaError
     when the directory holds another campaign, or one of another bench or calibration."""
     manifest = read_manifest(out)
     if manifest is None:
@@ -89,8 +94,10 @@ def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> float | N
             "bench and calibration, or choose a new output directory"
         )
     if manifest.spec["frames"] != spec.frames:  # extended: the manifest says so from now on
-        write_manifest(out, spec, bench_info, manifest.exposure_us)
-    return manifest.exposure_us
+        write_manifest(
+            out, spec, bench_info, manifest.exposure_us, manifest.pixel_response_e_per_us
+        )
+    return manifest
 
 
 def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
@@ -98,15 +105,24 @@ def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
     if spec.exposure_us is not None:
         bench.camera.set_exposure(spec.exposure_us)
         return spec.exposure_us
-    if spec.kind == "stars":
+    if spec.kind in ("stars", "sky"):
         return auto_expose(bench, first.display_dn)
     bench.display.show(first.display_dn)
     return auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL).exposure_us
 
 
-def _measure(calibration: Calibration, scene: CampaignScene, data: np.ndarray, bits: int) -> dict:
+def _measure(
+    calibration: Calibration,
+    scene: CampaignScene,
+    data: np.ndarray,
+    bits: int,
+    sky: SkyCampaign | None,
+) -> dict:
     """Per-frame statistics and the errors behind them (arcsec and camera px, non-negative)."""
     try:
+        if isinstance(scene.truth, SkyFrame):
+            spots = detect_spots(data, saturation_dn=(1 << bits) - 1)
+            return sky.measure(scene.truth, data, bits, spots)
         if isinstance(scene.truth, StarField):
             errors = star_errors(calibration, scene.truth, data, bits)
             return {
@@ -131,6 +147,7 @@ def _run_frame(
     out: Path,
     scene: CampaignScene,
     index: int,
+    sky: SkyCampaign | None,
 ) -> tuple[dict, np.ndarray]:
     """Show, grab, save and measure one frame; its log entry and the camera pixels."""
     display_name = f"display-{index:04d}.tif"
@@ -156,7 +173,10 @@ def _run_frame(
         "timestamp": frame.timestamp,
         "temperature_c": bench.probe.read().celsius,
     }
-    return entry | _measure(calibration, scene, frame.data, frame.bit_depth), frame.data
+    if sky is not None:
+        entry |= sky.truth(scene.truth)
+    measured = _measure(calibration, scene, frame.data, frame.bit_depth, sky)
+    return entry | measured, frame.data
 
 
 @dataclass(frozen=True)
@@ -174,6 +194,8 @@ class CampaignSummary:
     failed_frames: list[int]  # frames whose measurement failed (logged with the reason)
     warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
     health: dict | None = None  # the calibration health check run before the frames, if any
+    attitude: dict | None = None  # sky campaigns: the reference tracker's score (scoring)
+    figures: list[str] = field(default_factory=list)  # sky campaigns: attitude error PNGs
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
@@ -188,6 +210,8 @@ class CampaignSummary:
             "failed_frames": self.failed_frames,
             "warnings": self.warnings,
             "health": self.health,
+            "attitude": self.attitude,
+            "figures": self.figures,
             "per_frame": self.per_frame,
         }
 
@@ -197,10 +221,8 @@ def summarise(
 ) -> CampaignSummary:
     """The summary of the logged frames."""
     entries = [log[k] for k in sorted(log)]
-    per_frame = [
-        {key: e.get(key) for key in ("frame", "camera_frame", "statistics", "measurement_error")}
-        for e in entries
-    ]
+    keys = ("frame", "camera_frame", "statistics", "solution", "measurement_error")
+    per_frame = [{key: e[key] for key in keys if key in e} for e in entries]
     arcsec = np.concatenate([np.asarray(e["errors_arcsec"], dtype=float) for e in entries] or [[]])
     px = np.concatenate([np.asarray(e["errors_px"], dtype=float) for e in entries] or [[]])
     unmatched = sum(1 for e in entries if (e.get("statistics") or {}).get("unmatched_stars", 0) > 0)
@@ -214,7 +236,27 @@ def summarise(
         summary(px) if px.size else None,
         unmatched,
         [e["frame"] for e in entries if "measurement_error" in e],
+        attitude=attitude_summary(logged_scores(entries)) if spec.kind == "sky" else None,
     )
+
+
+def logged_scores(entries: list[dict]) -> list[FrameScore]:
+    """The attitude scores logged with sky frames (a frame that could not be measured: unsolved)."""
+    scores = []
+    for entry in entries:
+        solution = entry.get("solution") or {}
+        if solution.get("solved"):
+            scores.append(
+                FrameScore(
+                    True,
+                    solution["cross_boresight_arcsec"],
+                    solution["about_boresight_arcsec"],
+                    solution["ape_arcsec"],
+                )
+            )
+        else:
+            scores.append(FrameScore(False))
+    return scores
 
 
 def run_campaign(
@@ -241,11 +283,12 @@ def run_campaign(
     out = Path(out_dir)
     with directory_lock(out, f"a {spec.kind} campaign"):  # one writer per directory
         bench_info = bench_identity(bench, calibration)
-        exposure_us = _open_manifest(out, spec, bench_info)
+        manifest = _open_manifest(out, spec, bench_info)
         log, redone = read_log(out)
         warnings = [*warnings, *redone]
-        if not log:  # nothing acquired yet: exposed afresh, as a run that never stopped is
-            exposure_us = None
+        exposure_us = response = None
+        if manifest is not None and log:  # else exposed afresh, as a run that never stopped is
+            exposure_us, response = manifest.exposure_us, manifest.pixel_response_e_per_us
         needed_mb = (spec.frames - len(log)) * FRAME_MB
         if free_mb(out) < needed_mb:
             warnings = [
@@ -264,6 +307,11 @@ def run_campaign(
                 )
         compensator = PixelicCompensator(calibration) if spec.kind == "moon" else None
         curve = bench.display.radiometry
+        sky = None
+        if spec.kind == "sky" and len(log) < spec.frames:
+            if response is None:
+                response = measure_pixel_response(bench, calibration)
+            sky = SkyCampaign(calibration, spec, sky_radiometry(bench, spec, response), curve)
         if exposure_us is not None:
             bench.camera.set_exposure(exposure_us)
         with open(out / LOG, "a") as stream:
@@ -275,12 +323,13 @@ def run_campaign(
                         f"campaign cancelled after {len(log)} of {spec.frames} frames; run it "
                         f"again with the same output directory ({out}) to resume"
                     )
-                scene = build_scene(calibration, spec, index, curve, compensator)
+                scene = _scene(calibration, spec, index, curve, compensator, sky, exposure_us)
                 if exposure_us is None:
                     exposure_us = _expose(bench, spec, scene)
-                    write_manifest(out, spec, bench_info, exposure_us)
+                    write_manifest(out, spec, bench_info, exposure_us, response)
+                    scene = _scene(calibration, spec, index, curve, compensator, sky, exposure_us)
                 try:
-                    entry, pixels = _run_frame(bench, calibration, spec, out, scene, index)
+                    entry, pixels = _run_frame(bench, calibration, spec, out, scene, index, sky)
                 except DeviceLostError as error:
                     raise DeviceLostError(
                         f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames "
@@ -299,4 +348,45 @@ def run_campaign(
                 if progress is not None:
                     progress(len(log), spec.frames)
         summary = summarise(spec, out, exposure_us, log)
-        return replace(summary, warnings=warnings, health=health.as_dict() if health else None)
+        figures = []
+        if spec.kind == "sky" and summary.attitude and summary.attitude["cross_boresight_arcsec"]:
+            ifov = calibration.statistics.get("camera_ifov_arcsec")
+            paths = write_attitude_figures(out, "attitude", logged_scores(list(log.values())), ifov)
+            figures = [str(path) for path in paths]
+        return replace(
+            summary,
+            warnings=warnings,
+            health=health.as_dict() if health else None,
+            figures=figures,
+        )
+
+
+def _scene(
+    calibration: Calibration,
+    spec: CampaignSpec,
+    index: int,
+    curve: RadiometricCurve,
+    compensator: PixelicCompensator | None,
+    sky: SkyCampaign | None,
+    exposure_us: float | None,
+) -> CampaignScene:
+    """Frame `index`'s scene (a sky frame's track spans the exposure: the camera's, until the
+    campaign's is known)."""
+    if sky is None:
+        return build_scene(calibration, spec, index, curve, compensator)
+    frame = sky.frame(index, exposure_us if exposure_us is not None else spec_exposure(spec))
+    return CampaignScene(frame, frame.scene.display_dn, sky.truth(frame))
+
+
+def spec_exposure(spec: CampaignSpec) -> float:
+    """The exposure a spec asks for, or a nominal one for 'auto' (only a slew's smear uses it)."""
+    return spec.exposure_us if spec.exposure_us is not None else 10_000.0
+
+
+def sky_radiometry(bench: Bench, spec: CampaignSpec, response: float) -> SkyRadiometry:
+    """The spec's zero point (or the camera's, from its pupil) and the display's response."""
+    zero_point = spec.sky.zero_point_e_per_s
+    if zero_point is None:
+        preset = bench.camera.preset
+        zero_point = camera_zero_point(preset.focal_length_mm, preset.f_number, spec.sky.qe)
+    return SkyRadiometry(zero_point, response)

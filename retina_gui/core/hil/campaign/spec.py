@@ -1,7 +1,7 @@
 """Campaign specs: a TOML file saying which scenes to feed the facility and how (paper section 6).
 
     format_version = 1
-    kind = "stars"             # or "moon"
+    kind = "stars"             # or "moon", or "sky" (catalogue stars at known attitudes)
     frames = 20
     seed = 7                   # frame k's scene is drawn from (seed, k) alone
     compensation = "subpixel"  # stars: "subpixel" or "pixelic"; the Moon is always remapped
@@ -9,6 +9,10 @@
     settle_s = 0.0
     [stars]                    # n_stars, magnitudes, count_slope, min_separation_px, psf_sigma_px
     [moon]                     # [low, high] ranges each frame's Moon is drawn from, and shading
+    [sky]                      # catalogue, magnitude_limit, epoch, zero_point_e_per_s, ...
+    [attitudes]                # source = "random", "file" (with file) or "slew" (start, rate)
+
+Files a spec names (a user catalogue, an attitude file) are relative to the spec's directory.
 
 Every problem is a RetinaError naming the file, the key and the fix.
 """
@@ -27,7 +31,10 @@ from retina_gui.core.hil.scenes import SHADINGS
 from retina_gui.core.hil.stars import POINT_MODES
 
 FORMAT_VERSION = 1
-KINDS = ("stars", "moon")
+KINDS = ("stars", "moon", "sky")
+KIND_TABLES_OF = {"stars": ("stars",), "moon": ("moon",), "sky": ("sky", "attitudes")}
+KIND_TABLES = ("stars", "moon", "sky", "attitudes")
+ATTITUDE_SOURCES = ("random", "file", "slew")
 _MISSING = object()
 
 
@@ -55,6 +62,33 @@ class MoonSettings:
 
 
 @dataclass(frozen=True)
+class SkySettings:
+    """The catalogue stars of a sky campaign and the flux they give at the camera (section 6.1).
+
+    zero_point_e_per_s None: computed from the camera's pupil (V band, quantum efficiency qe).
+    """
+
+    catalogue: str = "hipparcos"  # or a CSV file: id, ra_deg, dec_deg, magnitude
+    magnitude_limit: float = 6.5
+    epoch: float = 2026.0
+    zero_point_e_per_s: float | None = None
+    qe: float = 0.6
+    double_separation_px: float = 2.0  # closer pairs are one spot: reported, not scored
+
+
+@dataclass(frozen=True)
+class AttitudeSettings:
+    """Where each frame's attitude (ICRS -> camera) comes from (hil.sky.attitudes)."""
+
+    source: str = "random"  # uniform on SO(3) from (seed, frame)
+    file: str = ""  # source "file": q_x,q_y,q_z,q_w or ra_deg,dec_deg,roll_deg per frame
+    start_ra_dec_roll_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  # source "slew"
+    rate_deg_s: tuple[float, float, float] = (0.0, 0.0, 0.0)  # body rate, camera axes
+    interval_s: float = 1.0  # between frames of a slew
+    substeps: int = 8  # positions along each star's track over the exposure
+
+
+@dataclass(frozen=True)
 class CampaignSpec:
     """A validated campaign spec; exposure_us None: auto-expose on the first frame."""
 
@@ -66,12 +100,18 @@ class CampaignSpec:
     settle_s: float = 0.0
     stars: StarSettings = StarSettings()
     moon: MoonSettings = MoonSettings()
+    sky: SkySettings = SkySettings()
+    attitudes: AttitudeSettings = AttitudeSettings()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form (the manifest compares it on resume)."""
         data = dataclasses.asdict(self)
         data["exposure_us"] = "auto" if self.exposure_us is None else self.exposure_us
-        data.pop("moon" if self.kind == "stars" else "stars")
+        for table in KIND_TABLES:
+            if table not in KIND_TABLES_OF[self.kind]:
+                data.pop(table)
+        if self.kind == "sky" and self.sky.zero_point_e_per_s is None:
+            data["sky"]["zero_point_e_per_s"] = "camera"
         return {"format_version": FORMAT_VERSION, **_lists(data)}
 
 
@@ -168,6 +208,68 @@ def _moon(table: _Table) -> MoonSettings:
     return settings
 
 
+def _file(table: _Table, key: str, default: str, base: Path) -> str:
+    value = table.get(key, default)
+    if not isinstance(value, str) or "\n" in value or "\0" in value:
+        raise table.fail(key, f"must be a file name, got {value!r}")
+    if not value:
+        return value
+    path = Path(value) if Path(value).is_absolute() else base / value
+    if not path.is_file():
+        raise table.fail(key, f"{path} is not a file; give the path of the file, from the spec")
+    return str(path.resolve())
+
+
+def _sky(table: _Table, base: Path) -> SkySettings:
+    default = SkySettings()
+    catalogue = table.get("catalogue", default.catalogue)
+    if catalogue != "hipparcos":
+        catalogue = _file(table, "catalogue", default.catalogue, base)
+    zero_point = table.get("zero_point_e_per_s", "camera")
+    settings = SkySettings(
+        catalogue=catalogue,
+        magnitude_limit=table.number("magnitude_limit", default.magnitude_limit, -2.0, 12.0),
+        epoch=table.number("epoch", default.epoch, 1900.0, 2200.0),
+        zero_point_e_per_s=None
+        if zero_point == "camera"
+        else table.number("zero_point_e_per_s", zero_point, 1e-3, 1e15),
+        qe=table.number("qe", default.qe, 0.01, 1.0),
+        double_separation_px=table.number(
+            "double_separation_px", default.double_separation_px, 0.0, 100.0
+        ),
+    )
+    table.done()
+    return settings
+
+
+def _triple(table: _Table, key: str, default: tuple, bound: float) -> tuple[float, float, float]:
+    value = table.get(key, default)
+    ok = isinstance(value, (list, tuple)) and len(value) == 3
+    ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    if not ok or not all(-bound <= v <= bound for v in value):  # NaN fails here
+        raise table.fail(key, f"must be 3 numbers within +-{bound:g}, got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _attitudes(table: _Table, base: Path) -> AttitudeSettings:
+    default = AttitudeSettings()
+    source = table.choice("source", ATTITUDE_SOURCES, default.source)
+    settings = AttitudeSettings(
+        source=source,
+        file=_file(table, "file", "", base),
+        start_ra_dec_roll_deg=_triple(table, "start_ra_dec_roll_deg", (0.0, 0.0, 0.0), 360.0),
+        rate_deg_s=_triple(table, "rate_deg_s", (0.0, 0.0, 0.0), 90.0),
+        interval_s=table.number("interval_s", default.interval_s, 1e-3, 86400.0),
+        substeps=table.number("substeps", default.substeps, 1, 64, integer=True),
+    )
+    if source == "file" and not settings.file:
+        raise table.fail("file", "missing: source 'file' reads its attitudes from a CSV file")
+    if source != "file" and settings.file:
+        raise table.fail("file", f"given with source {source!r}; remove it or set source 'file'")
+    table.done()
+    return settings
+
+
 def _exposure(root: _Table) -> float | None:
     value = root.get("exposure_us", "auto")
     if value == "auto":
@@ -185,17 +287,17 @@ def campaign_spec_from_dict(data: dict, path: Path | str = "<campaign spec>") ->
     if version != FORMAT_VERSION:
         raise root.fail("format_version", f"is {version!r}; this workbench reads {FORMAT_VERSION}")
     kind = root.choice("kind", KINDS)
-    other = "moon" if kind == "stars" else "stars"
-    if other in data:
-        raise root.fail(
-            other, f"a [{other}] table in a {kind!r} campaign; remove it or change kind"
-        )
+    for other in KIND_TABLES:
+        if other in data and other not in KIND_TABLES_OF[kind]:
+            raise root.fail(
+                other, f"a [{other}] table in a {kind!r} campaign; remove it or change kind"
+            )
     spec = CampaignSpec(
         kind=kind,
         frames=root.number("frames", _MISSING, 1, integer=True),
         seed=root.number("seed", 0, 0, integer=True),
         compensation=root.choice(
-            "compensation", POINT_MODES, "subpixel" if kind == "stars" else "pixelic"
+            "compensation", POINT_MODES, "pixelic" if kind == "moon" else "subpixel"
         ),
         exposure_us=_exposure(root),
         settle_s=root.number("settle_s", 0.0, 0.0, 60.0),
@@ -205,6 +307,12 @@ def campaign_spec_from_dict(data: dict, path: Path | str = "<campaign spec>") ->
         moon=_moon(_Table(path, "moon", root.get("moon", {})))
         if kind == "moon"
         else MoonSettings(),
+        sky=_sky(_Table(path, "sky", root.get("sky", {})), path.parent)
+        if kind == "sky"
+        else SkySettings(),
+        attitudes=_attitudes(_Table(path, "attitudes", root.get("attitudes", {})), path.parent)
+        if kind == "sky"
+        else AttitudeSettings(),
     )
     if kind == "moon" and spec.compensation != "pixelic":
         raise root.fail("compensation", "a Moon campaign uses the pixelic remap; set 'pixelic'")

@@ -1,0 +1,188 @@
+"""Sky campaign frames (paper section 6.1): frame k's attitude, the catalogue stars it puts in the
+camera's field at their flux, the compensated display frame, and the frame's evaluation by the
+reference star tracker, scored against the attitude truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from hardware.base import RadiometricCurve
+from retina_gui.core.calibration.calibration_file import Calibration
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign.spec import CampaignSpec
+from retina_gui.core.hil.scenes import StarField
+from retina_gui.core.hil.sky import (
+    StarCatalogue,
+    StarTracker,
+    exposure_attitudes,
+    frame_score,
+    from_ra_dec_roll,
+    load_attitude_file,
+    load_hipparcos,
+    load_user_catalogue,
+    random_attitude,
+)
+from retina_gui.core.hil.sky.field import close_doubles, stars_in_field
+from retina_gui.core.hil.sky_scene import (
+    OFF_SENSOR,
+    TOO_FAINT,
+    SkyRadiometry,
+    SkyScene,
+    sky_scene,
+)
+from retina_gui.core.hil.stars import star_errors
+from retina_gui.core.imaging.centroids import Spots
+
+FIELD_GROW_PX = 40.0  # stars this far off the sensor are drawn too (a track may enter it)
+
+
+@dataclass(frozen=True)
+class SkyFrame:
+    """Frame k of a sky campaign: its true attitude (mid-exposure), its stars and the scene."""
+
+    attitude: Rotation  # ICRS -> camera
+    rows: NDArray[np.intp]  # catalogue rows of the stars drawn
+    magnitude: NDArray[np.float64]
+    double: NDArray[np.bool_]
+    scene: SkyScene
+    screen_xy_px: NDArray[np.float64]  # intended screen pixel of each star (K_s), NaN if behind
+
+    def star_field(self) -> StarField:
+        """The shown stars that are no double, as a screen star field (their compensation is
+        measured like any star field's)."""
+        keep = self.scene.shown & ~self.double
+        return StarField(self.screen_xy_px[keep], self.magnitude[keep], np.ones(int(keep.sum())))
+
+
+class SkyCampaign:
+    """What a sky campaign's frames share: the catalogue, the attitudes, the radiometry and the
+    reference tracker, built once."""
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        spec: CampaignSpec,
+        radiometry: SkyRadiometry,
+        curve: RadiometricCurve,
+    ) -> None:
+        sky, attitudes = spec.sky, spec.attitudes
+        self.calibration, self.spec, self.radiometry, self.curve = (
+            calibration,
+            spec,
+            radiometry,
+            curve,
+        )
+        self.catalogue: StarCatalogue = (
+            load_hipparcos(sky.magnitude_limit, sky.epoch)
+            if sky.catalogue == "hipparcos"
+            else load_user_catalogue(sky.catalogue, sky.epoch, sky.magnitude_limit)
+        )
+        self._file = (
+            load_attitude_file(attitudes.file, spec.frames) if attitudes.source == "file" else None
+        )
+        self._start = from_ra_dec_roll(*attitudes.start_ra_dec_roll_deg)
+        self.tracker = StarTracker(self.catalogue, calibration.camera)
+
+    def attitudes(self, index: int, exposure_us: float) -> Rotation:
+        """Frame `index`'s attitudes over its exposure (one for a still frame); the middle one
+        is its truth."""
+        attitudes = self.spec.attitudes
+        if attitudes.source == "random":
+            return Rotation.concatenate([random_attitude(self.spec.seed, index)])
+        if attitudes.source == "file":
+            return Rotation.concatenate([self._file[index]])
+        return exposure_attitudes(
+            self._start,
+            attitudes.rate_deg_s,
+            attitudes.interval_s,
+            index,
+            exposure_us * 1e-6,
+            attitudes.substeps,
+        )
+
+    def frame(self, index: int, exposure_us: float) -> SkyFrame:
+        """Frame `index`: the stars in the field at its attitude, compensated, in display DN."""
+        calibration, spec = self.calibration, self.spec
+        track = self.attitudes(index, exposure_us)
+        truth = track[len(track) // 2]
+        rows = stars_in_field(self.catalogue, truth, calibration.camera, -FIELD_GROW_PX)
+        vectors = self.catalogue.vectors[rows]
+        los = np.stack([attitude.apply(vectors) for attitude in track], axis=1)  # (N, S, 3)
+        flux = self.radiometry.display_flux(self.catalogue.magnitudes[rows])
+        scene = sky_scene(calibration, los, flux, spec.compensation, self.curve)
+        mid = los[:, len(track) // 2]
+        screen_xy = np.full((len(rows), 2), np.nan)
+        ahead = mid[:, 2] > 1e-6
+        screen_xy[ahead] = calibration.screen.pixels(mid[ahead, :2] / mid[ahead, 2:])
+        intended = np.nan_to_num(scene.intended_px, nan=-1e9)
+        double = close_doubles(intended, spec.sky.double_separation_px)
+        return SkyFrame(truth, rows, self.catalogue.magnitudes[rows], double, scene, screen_xy)
+
+    def truth(self, frame: SkyFrame) -> dict[str, Any]:
+        """The frame's truth, JSON-able: the attitude (scalar-last quaternion) and each star."""
+        scene = frame.scene
+        stars = [
+            {
+                "id": int(self.catalogue.ids[row]),
+                "camera_xy_px": None if np.isnan(x) else [float(x), float(y)],
+                "magnitude": float(frame.magnitude[i]),
+                "state": str(scene.state[i]),
+                "double": bool(frame.double[i]),
+                "saturated": bool(scene.saturated[i]),
+                "flux_ratio": None if np.isnan(r) else float(r),
+            }
+            for i, (row, (x, y), r) in enumerate(
+                zip(frame.rows, scene.intended_px, scene.flux_ratio, strict=True)
+            )
+        ]
+        return {
+            "attitude_icrs_to_camera_quat": frame.attitude.as_quat().tolist(),
+            "stars": stars,
+        }
+
+    def measure(self, frame: SkyFrame, data: NDArray, bits: int, spots: Spots) -> dict[str, Any]:
+        """The reference tracker's solution of the frame and its score against the truth, then
+        the star centroid errors (shown stars, doubles left out); a frame whose stars cannot be
+        associated keeps its solution and says why in `measurement_error`."""
+        order = np.argsort(-spots.flux_dn, kind="stable")
+        solution = self.tracker.solve(spots.xy_px[order], spots.flux_dn[order])
+        score = frame_score(frame.attitude, solution.attitude if solution.solved else None)
+        matched = np.full(len(spots), -1, np.int64)
+        matched[order] = solution.matched_ids
+        scene = frame.scene
+        counts = {
+            "stars_in_field": int(np.sum(scene.state != OFF_SENSOR)),
+            "stars_shown": int(scene.shown.sum()),
+            "stars_saturated": int(scene.saturated.sum()),
+            "stars_too_faint": int(np.sum(scene.state == TOO_FAINT)),
+            "doubles": int(np.sum(frame.double & scene.shown)),
+            "spots": len(spots),
+        }
+        result: dict[str, Any] = {
+            "solution": {
+                "attitude_icrs_to_camera_quat": solution.attitude.as_quat().tolist()
+                if solution.solved
+                else None,
+                "matched_ids": matched.tolist(),
+                "n_matched": int(solution.n_matched),
+            }
+            | score.as_dict(),
+            "statistics": counts,
+            "errors_arcsec": [],
+            "errors_px": [],
+        }
+        try:
+            errors = star_errors(self.calibration, frame.star_field(), data, bits, spots)
+        except RetinaError as error:
+            return result | {"measurement_error": str(error)}
+        return result | {
+            "statistics": errors.statistics | counts,
+            "errors_arcsec": errors.error_arcsec.tolist(),
+            "errors_px": np.linalg.norm(errors.error_px, axis=1).tolist(),
+        }
