@@ -10,6 +10,7 @@ from hardware.base import CameraIntrinsics
 from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
 from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.projection import ScreenCamera
+from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.directory import LOG, read_log
 from retina_gui.core.preliminary.feasibility import read_npz, write_npz
 from retina_gui.core.storage import atomic
@@ -29,6 +30,15 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
     assert path.read_text() == "old" and leftovers(tmp_path) == []
     write_text_atomic(path, "new")
     assert path.read_text() == "new" and leftovers(tmp_path) == []
+
+
+def test_a_directory_or_device_is_never_written_over(tmp_path):
+    (tmp_path / "out.json").mkdir()
+    for target in (tmp_path / "out.json", "/dev/null"):
+        with pytest.raises(RetinaError, match="is not a regular file"):
+            write_text_atomic(target, "{}")
+    assert (tmp_path / "out.json").is_dir() and os.path.exists("/dev/null")
+    assert not os.path.isfile("/dev/null")
 
 
 def test_the_temporary_keeps_the_extension_writers_choose_formats_by(tmp_path):

@@ -199,6 +199,7 @@ def test_a_session_of_other_patterns_is_refused_with_the_fix(panel, qtbot, tmp_p
     session.mkdir()
     manifest = {"format_version": 1, "jobs": {"x": "0"}, "settings": {"exposure_us": 8000.0}}
     (session / "session.json").write_text(json.dumps(manifest))
+    (session / "x.npz").write_bytes(b"a capture of pattern x")  # without one: a new session
     go_to_acquisition(panel, qtbot, session, split=2)
     acquisition = panel.page("acquisition")
     acquisition.start_button.click()

@@ -27,6 +27,8 @@ PART = ".part"  # in the name of a temporary file being written: .<stem>.<random
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path to write the whole of `path` to; renamed over it on success."""
     target = Path(path)
+    if target.exists() and not target.is_file():  # a rename would replace a directory or device
+        raise RetinaError(f"{target} is not a regular file; write to a file path instead")
     target.parent.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(
         prefix=f".{target.stem}.", suffix=f"{PART}{target.suffix}", dir=target.parent

@@ -1,0 +1,165 @@
+"""Sky campaigns on the simulated bench: catalogue stars at known attitudes, at their flux,
+compensated from camera-frame lines of sight, logged with their truth, solved and scored."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from hardware.base import RadiometricCurve
+from hardware.profile import load_bench
+from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.calibration.projection import project_distorted
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign import campaign_spec_from_dict, load_campaign_spec, read_log
+from retina_gui.core.hil.campaign.run import run_campaign
+from retina_gui.core.hil.sky import load_hipparcos
+from retina_gui.core.hil.sky_scene import (
+    EDGE_PX,
+    OFF_SCREEN,
+    OFF_SENSOR,
+    SHOWN,
+    TOO_FAINT,
+    measure_pixel_response,
+    sky_scene,
+)
+from retina_gui.core.storage.frames import load_frame_tiff
+
+pytestmark = pytest.mark.slow
+
+SKY_SPEC = "resources/campaigns/sky.toml"
+PEAK_RATE_E_PER_US = 14.0  # the sim profile's display: one pixel at full scale, at the camera
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    bench = load_bench("sim", seed=1)
+    try:
+        return calibrate_bench(bench, "sim").calibration
+    finally:
+        bench.close()
+
+
+@pytest.fixture
+def bench():
+    bench = load_bench("sim", seed=1)
+    yield bench
+    bench.close()
+
+
+def sky_spec(frames: int, **changes) -> dict:
+    return load_campaign_spec(SKY_SPEC).to_dict() | {"frames": frames} | changes
+
+
+def test_the_display_response_is_measured_through_the_camera(bench, calibration):
+    exposure = bench.camera.exposure_us
+    response = measure_pixel_response(bench, calibration)
+    # the twin's panel: 14 e-/us per full-scale pixel, each pixel within a 3 % RMS spread
+    assert response == pytest.approx(PEAK_RATE_E_PER_US, rel=0.02)
+    assert bench.camera.exposure_us == exposure  # put back
+
+
+def test_each_star_is_shown_or_says_why_not(calibration):
+    curve = RadiometricCurve(2.2, 8)
+    camera = calibration.camera
+    corner = project_distorted(np.array([[0.0, 0.0]]), camera)[0]
+    centre = np.linalg.solve(camera.camera_matrix, [*corner + [200, 150], 1.0])
+    los = np.array(
+        [
+            centre,  # well inside: shown
+            centre * [1, 1, -1],  # behind the camera
+            np.linalg.solve(camera.camera_matrix, [-40.0, 500.0, 1.0]),  # off the sensor
+            centre + [0.001, 0.0, 0.0],  # shown, but far too faint for one DN
+            centre + [0.0, 0.002, 0.0],  # shown, brighter than the display: clipped
+        ]
+    )
+    los /= np.linalg.norm(los, axis=1, keepdims=True)
+    flux = np.array([0.5, 0.5, 0.5, 1e-9, 5.0])
+    scene = sky_scene(calibration, los, flux, "subpixel", curve)
+    assert scene.state.tolist() == [SHOWN, OFF_SENSOR, OFF_SENSOR, TOO_FAINT, SHOWN]
+    assert scene.saturated.tolist() == [False, False, False, False, True]
+    assert scene.flux_ratio[0] == pytest.approx(1.0, abs=0.03)  # 8-bit DN of a 0.5 flux
+    assert np.isnan(scene.flux_ratio[1]) and scene.flux_ratio[4] < 0.6
+    # the shown star lights its three-pixel split, centred where D^-1 puts it
+    lit = np.argwhere(scene.display_dn > 0)
+    assert 4 <= len(lit) <= 6
+    assert np.allclose(scene.intended_px[0], corner + [200, 150], atol=0.5)  # distorted K_f
+    with pytest.raises(RetinaError, match="lines of sight"):
+        sky_scene(calibration, los[:, :2], flux, "subpixel", curve)
+    assert OFF_SCREEN != OFF_SENSOR
+
+
+def test_sky_specs_are_checked(tmp_path):
+    good = sky_spec(3)
+    assert campaign_spec_from_dict(good).sky.magnitude_limit == 6.5
+    cases = [
+        (good | {"stars": {"n_stars": 3}}, r"a \[stars\] table in a 'sky' campaign"),
+        (good | {"attitudes": {"source": "file"}}, r"attitudes.file: missing"),
+        (good | {"attitudes": {"source": "slew", "rate_deg_s": [0, "x", 0]}}, r"rate_deg_s"),
+        (good | {"attitudes": {"source": "spin"}}, r"attitudes.source: must be"),
+        (good | {"sky": {"magnitude_limit": float("nan")}}, r"sky.magnitude_limit"),
+        (good | {"sky": {"catalogue": "nowhere.csv"}}, r"sky.catalogue: .*nowhere.csv"),
+    ]
+    for data, message in cases:
+        with pytest.raises(RetinaError, match=message):
+            campaign_spec_from_dict(data, tmp_path / "sky.toml")
+
+
+def test_a_sky_campaign_is_solved_scored_and_its_truth_is_the_catalogue(
+    bench, calibration, tmp_path
+):
+    spec = campaign_spec_from_dict(sky_spec(6))
+    result = run_campaign(bench, calibration, spec, tmp_path)
+    attitude = result.attitude
+    print(f"6-frame sky campaign: {attitude}, stars {result.errors_arcsec}")
+    assert attitude["frames"] == 6 and attitude["solved_pct"] == 100.0
+    assert attitude["ape_over_300_pct"] == 0.0
+    assert attitude["cross_boresight_arcsec"]["p99"] <= 4.0
+    assert attitude["about_boresight_arcsec"]["p99"] <= 20.0
+    assert len(result.figures) == 2 and all(path.endswith(".png") for path in result.figures)
+
+    # the stars recorded are the catalogue's stars in the field, by an independent reprojection
+    catalogue = load_hipparcos(spec.sky.magnitude_limit, spec.sky.epoch)
+    camera = calibration.camera
+    log, _ = read_log(tmp_path)
+    for entry in log.values():
+        attitude = Rotation.from_quat(entry["attitude_icrs_to_camera_quat"])
+        v = attitude.apply(catalogue.vectors)
+        ahead = v[:, 2] > 0
+        xy = project_distorted(v[ahead, :2] / v[ahead, 2:], camera)
+        inside = np.all(
+            (xy >= EDGE_PX) & (xy <= [camera.width - 1 - EDGE_PX, camera.height - 1 - EDGE_PX]),
+            axis=1,
+        )
+        expected = set(catalogue.ids[ahead][inside].tolist())
+        recorded = {s["id"] for s in entry["stars"] if s["state"] != OFF_SENSOR}
+        assert recorded == expected and len(expected) >= 10
+        _, meta = load_frame_tiff(tmp_path / entry["camera_frame"])
+        assert (
+            meta["truth"]["attitude_icrs_to_camera_quat"] == entry["attitude_icrs_to_camera_quat"]
+        )
+        solution = entry["solution"]
+        assert (
+            solution["solved"] and solution["n_matched"] >= 0.8 * entry["statistics"]["stars_shown"]
+        )
+        # the tracker's identities are the shown stars' catalogue ids
+        shown = {s["id"] for s in entry["stars"] if s["state"] == SHOWN}
+        assert {i for i in solution["matched_ids"] if i >= 0} <= shown
+    manifest = json.loads((tmp_path / "campaign.json").read_text())
+    assert manifest["pixel_response_e_per_us"] == pytest.approx(PEAK_RATE_E_PER_US, rel=0.02)
+
+
+def test_a_calibration_of_another_bench_gives_thousands_of_arcsec(calibration, tmp_path):
+    other = load_bench("sim", seed=2)
+    try:
+        spec = campaign_spec_from_dict(sky_spec(3))
+        result = run_campaign(
+            other, calibration, spec, tmp_path, allow_other_bench=True, health_ratio=None
+        )
+    finally:
+        other.close()
+    attitude = result.attitude
+    print(f"seed-1 calibration on the seed-2 bench: {attitude}")
+    solved = attitude["cross_boresight_arcsec"]
+    assert attitude["solved_pct"] < 100.0 or solved["p50"] > 1000.0
