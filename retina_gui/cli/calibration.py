@@ -8,7 +8,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from contextlib import closing
+from contextlib import closing, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -33,10 +33,11 @@ from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import project_ideal
 from retina_gui.core.calibration.report import write_error_figures
-from retina_gui.core.compensation.thermal import fit_drift, monitor_drift
+from retina_gui.core.compensation.thermal import DriftSample, fit_drift, monitor_drift
 from retina_gui.core.compensation.validation import MIN_POINTS, MODES, validate_bench
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.lock import file_lock
 from retina_gui.core.storage.paths import new_session_dir
 
 TIFF_SUFFIXES = (".tif", ".tiff")
@@ -269,10 +270,35 @@ def _check_drift(args: argparse.Namespace) -> dict:
     return {"calibration": calibration, "temperature_c": float(temperature_c)}
 
 
+def _drift_samples(samples: list[DriftSample]) -> list[dict]:
+    return [
+        {
+            "time_s": s.time_s - samples[0].time_s,
+            "temperature_c": s.temperature_c,
+            "mean_arcsec": s.mean_arcsec.tolist(),
+            "std_arcsec": s.std_arcsec.tolist(),
+        }
+        for s in samples
+    ]
+
+
+def _write_drift(path: Path, result: dict) -> None:
+    document = {"kind": DRIFT_KIND, "format_version": DRIFT_FORMAT_VERSION, **result}
+    write_text_atomic(path, json.dumps(document, indent=1))
+
+
 def _drift(args: argparse.Namespace, calibration: Calibration, temperature_c: float) -> dict:
-    with closing(load_bench(args.bench, seed=args.seed)) as bench:
+    # --out is rewritten after every sample (complete: false until the fit), held by this run
+    held = file_lock(args.out, "a drift run") if args.out else nullcontext()
+    with held, closing(load_bench(args.bench, seed=args.seed)) as bench:
         warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
         warn("drift", warnings)
+
+        def keep(samples: list[DriftSample]) -> None:
+            if args.out:
+                so_far = {"complete": False, "samples": _drift_samples(samples)}
+                _write_drift(args.out, so_far | {"warnings": warnings})
+
         samples = monitor_drift(
             bench,
             calibration,
@@ -282,27 +308,20 @@ def _drift(args: argparse.Namespace, calibration: Calibration, temperature_c: fl
             mode=args.mode,
             n_points=args.points,
             allow_other_bench=args.allow_other_bench,
+            on_sample=keep,
         )
-    fit = fit_drift(samples, temperature_c)
-    result = {
-        "samples": [
-            {
-                "time_s": s.time_s - samples[0].time_s,
-                "temperature_c": s.temperature_c,
-                "mean_arcsec": s.mean_arcsec.tolist(),
-                "std_arcsec": s.std_arcsec.tolist(),
-            }
-            for s in samples
-        ],
-        "slope_arcsec_per_c": fit.slope_arcsec_per_c.tolist(),
-        "offset_at_calibration_arcsec": fit.offset_at_calibration_arcsec.tolist(),
-        "derivative_correlation": fit.derivative_correlation,
-        "warnings": warnings,
-    }
-    if args.out:
-        document = {"kind": DRIFT_KIND, "format_version": DRIFT_FORMAT_VERSION, **result}
-        write_text_atomic(args.out, json.dumps(document, indent=1))
-        result["out"] = str(args.out)
+        fit = fit_drift(samples, temperature_c)
+        result = {
+            "complete": True,
+            "samples": _drift_samples(samples),
+            "slope_arcsec_per_c": fit.slope_arcsec_per_c.tolist(),
+            "offset_at_calibration_arcsec": fit.offset_at_calibration_arcsec.tolist(),
+            "derivative_correlation": fit.derivative_correlation,
+            "warnings": warnings,
+        }
+        if args.out:
+            _write_drift(args.out, result)
+            result["out"] = str(args.out)
     return result
 
 

@@ -68,8 +68,8 @@ def _campaign(args: argparse.Namespace, spec: CampaignSpec, calibration: Calibra
             _report_progress,
             allow_other_bench=args.allow_other_bench,
             health_ratio=None if args.no_health_check else args.health_ratio or HEALTH_RATIO,
+            on_warning=lambda warning: warn("campaign", [warning]),  # said before the frames
         )
-    warn("campaign", summary.warnings)
     result = summary.to_dict()
     if not args.json:  # human text: one block per frame
         result["per_frame"] = {f"frame {entry['frame']}": entry for entry in result["per_frame"]}

@@ -297,3 +297,41 @@ def test_calibrate_without_a_session_keeps_its_captures_where_it_says(
     assert session.name.startswith("sim-seed2-")
     assert f"captures go to {session}; if interrupted, run again with --session {session}" in err
     assert len(list(session.glob("*.npz"))) == load_calibration(out).metadata["patterns"]
+
+
+def test_an_interrupted_drift_run_keeps_its_samples_and_holds_its_output(
+    tmp_path, capsys, monkeypatch
+):
+    import retina_gui.core.compensation.thermal as thermal
+    from hardware.base import DeviceLostError
+    from retina_gui.core.calibration.pipeline import calibrate_bench
+    from retina_gui.core.storage.lock import file_lock
+
+    path = drifting_sim_profile(tmp_path)
+    bench = load_bench(str(path), seed=8)
+    try:
+        calib = calibrate_bench(bench, profile=str(path)).calibration.save(tmp_path / "calib.json")
+    finally:
+        bench.close()
+    out = tmp_path / "drift.json"
+    args = ["drift", "--bench", str(path), "--seed", "8", "--calibration", str(calib)]
+    args += ["--samples", "5", "--interval-s", "3600", "--points", "100", "--out", str(out)]
+    validate, calls = thermal.validate_bench, []
+
+    def lost_at_the_fourth(*a, **k):
+        calls.append(1)
+        if len(calls) == 4:
+            raise DeviceLostError("simulated camera unplugged")
+        return validate(*a, **k)
+
+    monkeypatch.setattr(thermal, "validate_bench", lost_at_the_fourth)
+    assert main(args) == 2
+    assert "unplugged" in capsys.readouterr().err
+    kept = json.loads(out.read_text())  # the three samples taken are on disk
+    assert kept["complete"] is False and len(kept["samples"]) == 3
+    monkeypatch.undo()
+    with file_lock(out, "another drift run"):
+        assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "is in use by another drift run" in err
+    assert json.loads(out.read_text()) == kept  # untouched

@@ -390,6 +390,20 @@ def test_a_campaign_warns_when_its_frames_will_not_fit_on_the_disk(
 
     monkeypatch.setattr(run, "free_mb", lambda _directory: 10.0)
     spec = campaign_spec_from_dict(star_spec(2, exposure_us=16000, stars={"n_stars": 40}))
-    summary = run_campaign(bench, calibration, spec, tmp_path / "run", health_ratio=None)
+    heard = []
+
+    def progress(done, _total):
+        heard.append(f"frame {done}")
+
+    summary = run_campaign(
+        bench,
+        calibration,
+        spec,
+        tmp_path / "run",
+        progress,
+        health_ratio=None,
+        on_warning=heard.append,
+    )
     (warning,) = summary.warnings
     assert "has 10 MB free and the 2 frames left need about 13 MB" in warning
+    assert heard == [warning, "frame 1", "frame 2"]  # said before the first frame

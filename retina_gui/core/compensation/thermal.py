@@ -55,9 +55,11 @@ def monitor_drift(
     progress: Callable[[int, int], None] | None = None,
     cancel: threading.Event | None = None,
     allow_other_bench: bool = False,
+    on_sample: Callable[[list[DriftSample]], None] | None = None,
 ) -> list[DriftSample]:
     """Validate `samples` times, `interval_s` apart (`wait` lets simulated time pass); a
-    calibration of another bench is refused before the first sample unless allowed."""
+    calibration of another bench is refused before the first sample unless allowed.
+    `on_sample(samples so far)` hears of each sample as it is taken (to keep them on disk)."""
     if samples < 2 or interval_s <= 0:
         raise RetinaError(f"need >= 2 samples and a positive interval, got {samples}, {interval_s}")
     check_calibration_bench(calibration, bench, allow_other_bench)
@@ -83,6 +85,8 @@ def monitor_drift(
                 len(error),
             )
         )
+        if on_sample is not None:
+            on_sample(result)
         if progress is not None:
             progress(index + 1, samples)
     return result

@@ -58,7 +58,23 @@ def directory_lock(directory: str | Path, purpose: str) -> Iterator[Path]:
     when another live run holds it."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / LOCK_NAME
+    with _held(directory / LOCK_NAME, directory, purpose) as path:
+        remove_leftovers(directory)
+        yield path
+
+
+@contextmanager
+def file_lock(path: str | Path, purpose: str) -> Iterator[Path]:
+    """Hold the output file `path` for `purpose` (a run that rewrites it as it goes): the lock is
+    `.<name>.retina.lock` beside it, so other files of its directory stay free."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _held(path.parent / f".{path.name}{LOCK_NAME}", path, purpose) as lock:
+        yield lock
+
+
+@contextmanager
+def _held(path: Path, what: Path, purpose: str) -> Iterator[Path]:
     record = {
         "pid": os.getpid(),
         "host": socket.gethostname(),
@@ -75,18 +91,17 @@ def directory_lock(directory: str | Path, purpose: str) -> Iterator[Path]:
                 path.unlink(missing_ok=True)
                 continue
             raise DirectoryBusyError(
-                f"{directory} is in use by {holder.get('purpose', 'another run')} (pid "
+                f"{what} is in use by {holder.get('purpose', 'another run')} (pid "
                 f"{holder.get('pid', '?')} on {holder.get('host', '?')} since "
                 f"{holder.get('started', '?')}): wait for it to end, or choose another "
-                f"directory (if that run is gone, delete {path})"
+                f"{'directory' if what.is_dir() else 'output'} (if that run is gone, delete {path})"
             ) from None
         with os.fdopen(handle, "w", encoding="utf-8") as stream:
             json.dump(record, stream)
         break
     else:  # pragma: no cover - another run retook the stale lock between our two attempts
-        raise DirectoryBusyError(f"{directory} was taken by another run just now; try again")
+        raise DirectoryBusyError(f"{what} was taken by another run just now; try again")
     try:
-        remove_leftovers(directory)
         yield path
     finally:
         if _holder(path).get("pid") == os.getpid():

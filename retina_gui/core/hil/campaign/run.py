@@ -269,9 +269,11 @@ def run_campaign(
     on_frame: FrameDone | None = None,
     allow_other_bench: bool = False,
     health_ratio: float | None = HEALTH_RATIO,
+    on_warning: Callable[[str], None] | None = None,
 ) -> CampaignSummary:
     """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`;
-    `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`.
+    `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`;
+    `on_warning` of each warning when it arises, before any frame (the summary lists them too).
 
     Before any frame: a calibration of another bench is refused unless `allow_other_bench`
     (OtherBenchError), and, while frames remain, the calibration health check runs (skipped with
@@ -297,6 +299,9 @@ def run_campaign(
                 f"left need about {needed_mb:.0f} MB: free some space, or the campaign will stop "
                 "when the disk is full (the frames done are kept and resume)",
             ]
+        if on_warning is not None:
+            for warning in warnings:
+                on_warning(warning)
         health = None
         if health_ratio is not None and len(log) < spec.frames:
             health = check_health(bench, calibration, max_ratio=health_ratio, cancel=cancel)
