@@ -388,7 +388,7 @@ def test_a_campaign_warns_when_its_frames_will_not_fit_on_the_disk(
 ):
     import retina_gui.core.hil.campaign.run as run
 
-    monkeypatch.setattr(run, "free_mb", lambda _directory: 10.0)
+    monkeypatch.setattr(run, "free_mb", lambda _directory: 3.0)
     spec = campaign_spec_from_dict(star_spec(2, exposure_us=16000, stars={"n_stars": 40}))
     heard = []
 
@@ -405,5 +405,5 @@ def test_a_campaign_warns_when_its_frames_will_not_fit_on_the_disk(
         on_warning=heard.append,
     )
     (warning,) = summary.warnings
-    assert "has 10 MB free and the 2 frames left need about 13 MB" in warning
+    assert "has 3 MB free and the 2 frames left need about 4 MB" in warning
     assert heard == [warning, "frame 1", "frame 2"]  # said before the first frame

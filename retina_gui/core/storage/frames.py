@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +25,13 @@ from retina_gui.core.storage.schema import Fields, parse_json
 
 FORMAT_VERSION = 1
 KIND = "retina-frame"
+FRAME_DEFLATE_LEVEL = 1  # a campaign frame in ~50 ms at ~1.5 MB (6.3 MB raw); 6 is 20x slower
 MAX_FRAME_BYTES = 2**28  # a 16-bit frame of 8192 x 8192 pixels is 128 MB
 
 
 def save_frame_tiff(path: str | Path, frame: Frame, **extra: Any) -> Path:
-    """Write `frame` as an uncompressed 16-bit TIFF; `extra` goes into the metadata."""
+    """Write `frame` as a 16-bit TIFF, lossless (deflate with horizontal differencing, which any
+    TIFF reader opens); `extra` goes into the metadata."""
     path = Path(path)
     metadata = {
         "format_version": FORMAT_VERSION,
@@ -48,7 +51,13 @@ def save_frame_tiff(path: str | Path, frame: Frame, **extra: Any) -> Path:
         )
     with atomic_path(path) as temporary:
         tifffile.imwrite(
-            temporary, data.astype(np.uint16), description=json.dumps(metadata), metadata=None
+            temporary,
+            data.astype(np.uint16),
+            description=json.dumps(metadata),
+            metadata=None,
+            compression="zlib",
+            compressionargs={"level": FRAME_DEFLATE_LEVEL},
+            predictor=2,
         )
     return path
 
@@ -76,6 +85,10 @@ def load_frame_tiff(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
         raise
     except (tifffile.TiffFileError, ValueError, KeyError, IndexError, EOFError) as error:
         raise RetinaError(f"{path} is not a readable TIFF or is cut short ({error})") from None
+    except (zlib.error, RuntimeError) as error:  # the codec's (imagecodecs' errors are these)
+        raise RetinaError(
+            f"{path}: its pixels do not decode; the file is corrupt ({error})"
+        ) from None
     except NotImplementedError as error:  # a compression or layout the workbench never writes
         raise RetinaError(f"{path}: not a workbench frame TIFF ({error})") from None
     top = 2 ** metadata["bit_depth"] - 1

@@ -62,7 +62,7 @@ from retina_gui.core.storage.atomic import (
 from retina_gui.core.storage.frames import save_frame_tiff
 from retina_gui.core.storage.lock import directory_lock
 
-FRAME_MB = 6.5  # a camera frame and its display frame on disk (16-bit 2048x1536 + zlib TIFF)
+FRAME_MB = 2.0  # a camera frame and its display frame on disk (deflated 16-bit 2048x1536 + DN)
 Progress = Callable[[int, int], None]  # (frames done, frames in the campaign)
 FrameDone = Callable[[dict, np.ndarray], None]  # (the frame's log entry, its camera pixels)
 
