@@ -32,6 +32,14 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
     assert path.read_text() == "new" and leftovers(tmp_path) == []
 
 
+def test_a_new_file_has_the_usual_mode_and_a_rewritten_one_keeps_its_own(tmp_path):
+    path = write_text_atomic(tmp_path / "frame.json", "{}")
+    assert path.stat().st_mode & 0o777 == atomic.FILE_MODE and atomic.FILE_MODE & 0o044
+    path.chmod(0o640)
+    write_text_atomic(path, "[]")
+    assert path.stat().st_mode & 0o777 == 0o640
+
+
 def test_a_directory_or_device_is_never_written_over(tmp_path):
     (tmp_path / "out.json").mkdir()
     for target in (tmp_path / "out.json", "/dev/null"):

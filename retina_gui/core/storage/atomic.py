@@ -20,6 +20,9 @@ from pathlib import Path
 
 from retina_gui.core.errors import RetinaError
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)  # read once, at import: the process's umask
+FILE_MODE = 0o666 & ~_UMASK  # a new file's mode, as open() gives it (mkstemp's is 0600)
 PART = ".part"  # in the name of a temporary file being written: .<stem>.<random>.part<suffix>
 
 
@@ -35,6 +38,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     )
     os.close(handle)
     temporary = Path(name)
+    os.chmod(temporary, target.stat().st_mode & 0o7777 if target.exists() else FILE_MODE)
     try:
         yield temporary
         with open(temporary, "rb+") as written:
