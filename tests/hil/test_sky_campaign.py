@@ -163,3 +163,77 @@ def test_a_calibration_of_another_bench_gives_thousands_of_arcsec(calibration, t
     print(f"seed-1 calibration on the seed-2 bench: {attitude}")
     solved = attitude["cross_boresight_arcsec"]
     assert attitude["solved_pct"] < 100.0 or solved["p50"] > 1000.0
+
+
+ALGORITHM = """
+import json, sys, time
+from retina_gui.core.storage.frames import load_frame_tiff
+_, meta = load_frame_tiff(sys.argv[1])
+frame = meta["campaign_frame"]
+if frame == 0:
+    raise SystemExit("cannot open the frame")
+if frame == 1:
+    time.sleep(30)
+if frame == 2:
+    print("no star found")
+elif frame == 3:
+    print(json.dumps({"solved": False}))
+else:  # the truth turned by 20 arcsec about the boresight
+    from scipy.spatial.transform import Rotation
+    truth = Rotation.from_quat(meta["truth"]["attitude_icrs_to_camera_quat"])
+    turned = Rotation.from_euler("z", 20 / 3600, degrees=True) * truth
+    print(json.dumps({"q": turned.as_quat().tolist()}))
+"""
+
+
+def test_the_users_algorithm_is_scored_as_it_runs_and_from_its_results_file(
+    bench, calibration, tmp_path, capsys
+):
+    import sys
+
+    from retina_gui.cli import main
+
+    script = tmp_path / "tracker.py"
+    script.write_text(ALGORITHM)
+    spec = campaign_spec_from_dict(sky_spec(6))
+    result = run_campaign(
+        bench,
+        calibration,
+        spec,
+        tmp_path / "run",
+        health_ratio=None,
+        algorithm=f"{sys.executable} {script} {{frame}}",
+        algorithm_timeout_s=5.0,
+    )
+    log, _ = read_log(tmp_path / "run")
+    errors = [log[k]["algorithm"]["error"] for k in range(6)]
+    assert "exited with status 1: cannot open the frame" in errors[0]
+    assert "timed out" in errors[1] and "JSON" in errors[2]
+    assert errors[3:] == [None, None, None] and log[3]["algorithm"]["solved"] is False
+    for k in (4, 5):
+        assert log[k]["algorithm"]["about_boresight_arcsec"] == pytest.approx(20.0, abs=1e-3)
+        assert log[k]["algorithm"]["cross_boresight_arcsec"] == pytest.approx(0.0, abs=1e-3)
+    assert result.algorithm_attitude["frames"] == 6
+    assert result.algorithm_attitude["solved_pct"] == pytest.approx(100 * 2 / 6)
+    assert result.attitude["solved_pct"] == 100.0  # the reference tracker, beside it
+
+    # the reference tracker's attitudes written as a results file score as the campaign did
+    lines = ["frame,q_x,q_y,q_z,q_w"]
+    for k, entry in sorted(log.items()):
+        q = entry["solution"]["attitude_icrs_to_camera_quat"]
+        lines.append(f"{k}," + ",".join(repr(v) for v in q) if k != 2 else f"{k},,,,")
+    results = tmp_path / "results.csv"
+    results.write_text("\n".join(lines) + "\n")
+    argv = ["campaign", "score", "--out", str(tmp_path / "run"), "--results", str(results)]
+    assert main([*argv, "--json"]) == 0
+    scored = json.loads(capsys.readouterr().out)
+    assert scored["attitude"]["solved_pct"] == pytest.approx(100 * 5 / 6)
+    mine = [f for f in scored["per_frame"] if f["solved"]]
+    for frame in mine:
+        logged = log[frame["frame"]]["solution"]
+        assert frame["cross_boresight_arcsec"] == pytest.approx(logged["cross_boresight_arcsec"])
+        assert frame["about_boresight_arcsec"] == pytest.approx(logged["about_boresight_arcsec"])
+    results.write_text("frame,q_x,q_y,q_z,q_w\n0,0,0,0,2\n")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "line 2: the quaternion's norm is 2" in err

@@ -33,6 +33,11 @@ from retina_gui.core.compensation.health import (
 )
 from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.hil.campaign.algorithm import (
+    ALGORITHM_TIMEOUT_S,
+    logged_algorithm_scores,
+    run_algorithm,
+)
 from retina_gui.core.hil.campaign.directory import (
     LOG,
     Manifest,
@@ -195,6 +200,7 @@ class CampaignSummary:
     warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
     health: dict | None = None  # the calibration health check run before the frames, if any
     attitude: dict | None = None  # sky campaigns: the reference tracker's score (scoring)
+    algorithm_attitude: dict | None = None  # the user's algorithm's score, when one ran
     figures: list[str] = field(default_factory=list)  # sky campaigns: attitude error PNGs
 
     def to_dict(self) -> dict[str, Any]:
@@ -211,6 +217,7 @@ class CampaignSummary:
             "warnings": self.warnings,
             "health": self.health,
             "attitude": self.attitude,
+            "algorithm_attitude": self.algorithm_attitude,
             "figures": self.figures,
             "per_frame": self.per_frame,
         }
@@ -221,7 +228,7 @@ def summarise(
 ) -> CampaignSummary:
     """The summary of the logged frames."""
     entries = [log[k] for k in sorted(log)]
-    keys = ("frame", "camera_frame", "statistics", "solution", "measurement_error")
+    keys = ("frame", "camera_frame", "statistics", "solution", "algorithm", "measurement_error")
     per_frame = [{key: e[key] for key in keys if key in e} for e in entries]
     arcsec = np.concatenate([np.asarray(e["errors_arcsec"], dtype=float) for e in entries] or [[]])
     px = np.concatenate([np.asarray(e["errors_px"], dtype=float) for e in entries] or [[]])
@@ -237,6 +244,9 @@ def summarise(
         unmatched,
         [e["frame"] for e in entries if "measurement_error" in e],
         attitude=attitude_summary(logged_scores(entries)) if spec.kind == "sky" else None,
+        algorithm_attitude=attitude_summary(logged_algorithm_scores(entries))
+        if any("algorithm" in e for e in entries)
+        else None,
     )
 
 
@@ -270,10 +280,14 @@ def run_campaign(
     allow_other_bench: bool = False,
     health_ratio: float | None = HEALTH_RATIO,
     on_warning: Callable[[str], None] | None = None,
+    algorithm: str | None = None,
+    algorithm_timeout_s: float = ALGORITHM_TIMEOUT_S,
 ) -> CampaignSummary:
     """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`;
     `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`;
     `on_warning` of each warning when it arises, before any frame (the summary lists them too).
+    `algorithm` (sky campaigns): the user's command run on each frame as it is logged (see
+    algorithm.py), scored beside the reference tracker.
 
     Before any frame: a calibration of another bench is refused unless `allow_other_bench`
     (OtherBenchError), and, while frames remain, the calibration health check runs (skipped with
@@ -281,6 +295,10 @@ def run_campaign(
     OperationCancelledError when `cancel` is set between frames; a device lost twice in a row
     (show_and_grab retries once) ends the run with DeviceLostError; both keep the frames done.
     """
+    if algorithm is not None and spec.kind != "sky":
+        raise RetinaError(
+            f"an algorithm under test is scored on sky campaigns; this is {spec.kind}"
+        )
     warnings = check_calibration_bench(calibration, bench, allow_other_bench)
     out = Path(out_dir)
     with directory_lock(out, f"a {spec.kind} campaign"):  # one writer per directory
@@ -335,6 +353,11 @@ def run_campaign(
                     scene = _scene(calibration, spec, index, curve, compensator, sky, exposure_us)
                 try:
                     entry, pixels = _run_frame(bench, calibration, spec, out, scene, index, sky)
+                    if algorithm is not None:
+                        frame_path, truth = out / entry["camera_frame"], scene.truth.attitude
+                        entry["algorithm"] = run_algorithm(
+                            algorithm, frame_path, truth, algorithm_timeout_s
+                        )
                 except DeviceLostError as error:
                     raise DeviceLostError(
                         f"{error}; the campaign stopped with {len(log)} of {spec.frames} frames "
