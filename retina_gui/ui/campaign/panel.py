@@ -5,6 +5,12 @@ output directory are chosen here; `run_campaign` does the work in the panel's wo
 device lock. After each frame the worker reads the frame's log line (`frames.jsonl`) and its
 camera TIFF, so the table, the latest frame and the p99 plot follow the run. Cancel stops between
 frames; Start on the same directory resumes.
+
+The table's columns follow the campaign kind. A sky campaign's magnitude limit, zero point and
+attitude source can be changed here (checked as a spec file is); its table says per frame whether
+the reference tracker solved it, the cross- and about-boresight (roll) errors and the stars shown,
+with the stars not shown of the selected (or latest) frame under it, and its plots the attitude
+errors per frame and their PDF/CDF.
 """
 
 from __future__ import annotations
@@ -24,12 +30,14 @@ from PySide6.QtWidgets import (
     QComboBox,
     QFileDialog,
     QFormLayout,
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QHeaderView,
     QLabel,
     QLineEdit,
     QPushButton,
+    QScrollArea,
     QSpinBox,
     QSplitter,
     QTableWidget,
@@ -43,10 +51,18 @@ from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign import (
     CampaignSpec,
     CampaignSummary,
+    campaign_spec_from_dict,
     load_campaign_spec,
     run_campaign,
 )
 from retina_gui.core.hil.campaign.directory import parse_log, read_manifest, spec_refusal
+from retina_gui.ui.campaign.sky import (
+    EDITED,
+    AttitudePlots,
+    SkyEditors,
+    sky_details,
+    stars_not_shown,
+)
 from retina_gui.ui.common.current_calibration import (
     calibrate_then,
     calibration_box,
@@ -61,7 +77,19 @@ from retina_gui.ui.workbench import Workbench
 CAMPAIGN_DIR = RESOURCES / "campaigns"
 OPEN_ITEM = "Open…"
 TASK = "HIL campaign"
-COLUMNS = ("frame", "matched / visible", "p50 ″", "p99 ″", "measurement error")
+COLUMNS = {
+    "stars": ("frame", "matched / visible", "p50 ″", "p99 ″", "measurement error"),
+    "moon": ("frame", "limb points", "p50 ″", "p99 ″", "measurement error"),
+    "sky": (
+        "frame",
+        "solved",
+        "cross ″",
+        "roll ″",
+        "shown / in field",
+        "centroid p99 ″",
+        "measurement error",
+    ),
+}
 SCREENSHOT_FRAMES = 3
 
 
@@ -70,14 +98,16 @@ class FrameRow:
     """One frame as the table shows it: from its `frames.jsonl` entry."""
 
     frame: int
-    count: str  # matched/visible stars, or limb points used/rejected
-    p50_arcsec: float | None
+    cells: tuple[str, ...]  # under the kind's COLUMNS after "frame"
     p99_arcsec: float | None
-    error: str
+    attitude_arcsec: tuple[float, float] | None = None  # sky, solved: cross, about boresight
+    stars: str = ""  # sky: the stars not shown, in words
 
 
 def frame_row(entry: dict) -> FrameRow:
-    """The table row of a log entry (star or Moon frame)."""
+    """The table row of a log entry (star, Moon or sky frame)."""
+    if "attitude_icrs_to_camera_quat" in entry:
+        return sky_row(entry)
     stats = entry.get("statistics") or {}
     if "matched" in stats:
         count, arcsec = f"{stats['matched']} / {stats['stars']}", stats["error_arcsec"]
@@ -86,12 +116,29 @@ def frame_row(entry: dict) -> FrameRow:
         arcsec = stats["abs_offset_arcsec"]
     else:
         count, arcsec = "—", {}
+    cells = (count, _arcsec(arcsec.get("p50")), _arcsec(arcsec.get("p99")))
+    return FrameRow(
+        int(entry["frame"]), (*cells, entry.get("measurement_error", "")), arcsec.get("p99")
+    )
+
+
+def sky_row(entry: dict) -> FrameRow:
+    """The table row of a sky frame: its attitude solution and its stars."""
+    stats, solution = entry.get("statistics") or {}, entry.get("solution") or {}
+    solved = bool(solution.get("solved"))
+    attitude = (
+        (solution["cross_boresight_arcsec"], solution["about_boresight_arcsec"]) if solved else None
+    )
+    shown = f"{stats['stars_shown']} / {stats['stars_in_field']}" if "stars_shown" in stats else "—"
+    p99 = (stats.get("error_arcsec") or {}).get("p99")
+    cross, about = attitude or (None, None)
+    cells = ("yes" if solved else "no", _arcsec(cross), _arcsec(about), shown, _arcsec(p99))
     return FrameRow(
         int(entry["frame"]),
-        count,
-        arcsec.get("p50"),
-        arcsec.get("p99"),
-        entry.get("measurement_error", ""),
+        (*cells, entry.get("measurement_error", "")),
+        p99,
+        attitude,
+        stars_not_shown(entry.get("stars", [])),
     )
 
 
@@ -131,6 +178,8 @@ def spec_details(spec: CampaignSpec) -> list[tuple[str, str]]:
         ("compensation", spec.compensation),
         ("exposure", exposure),
     ]
+    if spec.kind == "sky":
+        return [*rows, *sky_details(spec)]
     if spec.kind == "stars":
         s = spec.stars
         scene = (
@@ -157,7 +206,7 @@ def default_out_dir(spec_path: Path) -> Path:
 
 def format_summary(summary: CampaignSummary) -> str:
     """The campaign-wide line shown when a run ends."""
-    what = "star centroid errors" if summary.kind == "stars" else "limb |offset|"
+    what = "limb |offset|" if summary.kind == "moon" else "star centroid errors"
     text = f"{summary.frames} frames at {summary.exposure_us:.0f} µs"
     if summary.errors_arcsec is not None:
         e = summary.errors_arcsec
@@ -167,11 +216,24 @@ def format_summary(summary: CampaignSummary) -> str:
         )
     if summary.kind == "stars":
         text += f"; {summary.frames_with_unmatched_stars} frames with unmatched stars"
+    if summary.attitude is not None:
+        text += f"; {attitude_summary_text(summary.attitude)}"
     if summary.failed_frames:
         text += f"; measurement failed on frames {', '.join(map(str, summary.failed_frames))}"
     if summary.health is not None:
         text += f"; {summary.health['message']}"
     return "; ".join([text, *(f"warning: {w}" for w in summary.warnings)])
+
+
+def attitude_summary_text(attitude: dict) -> str:
+    """The sky campaign's attitude score in words: solved %, APE > 300″ %, cross and roll p99."""
+    text = f"attitude solved on {attitude['solved_pct']:.0f}% of {attitude['frames']} frames"
+    if attitude["ape_over_300_pct"] is not None:
+        text += f", APE > 300″ on {attitude['ape_over_300_pct']:.1f}% of them"
+    for key, name in (("cross_boresight_arcsec", "cross"), ("about_boresight_arcsec", "roll")):
+        if attitude[key] is not None:
+            text += f", {name} p99 {attitude[key]['p99']:.2f}″"
+    return text
 
 
 class CampaignPanel(Panel):
@@ -186,6 +248,8 @@ class CampaignPanel(Panel):
         self.spec_path: Path | None = None
         self.summary: CampaignSummary | None = None
         self.rows: dict[int, FrameRow] = {}
+        self.table_kind = ""  # the campaign kind the table's columns and plots are for
+        self.sky_editors: SkyEditors | None = None
         self._done = (0, 0)
         self._scratch: tempfile.TemporaryDirectory | None = None
 
@@ -197,11 +261,20 @@ class CampaignPanel(Panel):
         left.addStretch(1)
         left_widget = QWidget()
         left_widget.setLayout(left)
-        left_widget.setMaximumWidth(380)
+        left_scroll = QScrollArea()  # scrolls, not squeezes, when the settings outgrow the height
+        left_scroll.setWidget(left_widget)
+        left_scroll.setWidgetResizable(True)
+        left_scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        left_scroll.setFrameShape(QFrame.Shape.NoFrame)
+        left_scroll.viewport().setAutoFillBackground(False)  # the panel's background, not the
+        left_widget.setAutoFillBackground(False)  # window's that setWidget gives it
+        left_scroll.setFixedWidth(380)
 
-        self.table = QTableWidget(0, len(COLUMNS))
-        self.table.setHorizontalHeaderLabels(COLUMNS)
+        self.table = QTableWidget(0, 0)
         self.table.verticalHeader().setVisible(False)
+        self.table.verticalHeader().setDefaultSectionSize(self.table.fontMetrics().height() + 8)
+        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.table.itemSelectionChanged.connect(self.show_stars)
         self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         header = self.table.horizontalHeader()
         header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
@@ -215,14 +288,22 @@ class CampaignPanel(Panel):
         self.p99_plot.setLabel("bottom", "frame")
         self.p99_plot.setLabel("left", "p99 error (arcsec)")
         self.p99_curve = self.p99_plot.plot([], [], symbol="o", symbolSize=6)
-        plots = QSplitter()
-        plots.addWidget(self.frame_view)
-        plots.addWidget(self.p99_plot)
+        self.attitude_plots = AttitudePlots()
+        self.plots = QSplitter()
+        for widget in (self.frame_view, self.p99_plot, self.attitude_plots):
+            self.plots.addWidget(widget)
+        self.stars_label = QLabel()
+        self.stars_label.setWordWrap(True)
+        table_box = QWidget()
+        table_layout = QVBoxLayout(table_box)
+        table_layout.setContentsMargins(0, 0, 0, 0)
+        table_layout.addWidget(self.table, 1)
+        table_layout.addWidget(self.stars_label)
         right = QSplitter(Qt.Orientation.Vertical)
-        right.addWidget(self.table)
-        right.addWidget(plots)
+        right.addWidget(table_box)
+        right.addWidget(self.plots)
         row = QHBoxLayout()
-        row.addWidget(left_widget)
+        row.addWidget(left_scroll)
         row.addWidget(right, 1)
         self.content.addLayout(row, 1)
 
@@ -309,15 +390,44 @@ class CampaignPanel(Panel):
             self.spec_combo.insertItem(self.spec_combo.count() - 1, path.name, str(path))
         self.spec, self.spec_path = spec, path
         self.spec_combo.setCurrentIndex(self.spec_combo.findData(str(path)))
-        while self.details.rowCount():
-            self.details.removeRow(0)
-        for label, value in spec_details(spec):
-            text = QLabel(value)
-            text.setWordWrap(True)
-            self.details.addRow(label, text)
+        self._show_details(spec)
+        if not self.tasks.is_busy():  # a running campaign keeps its table
+            self.show_kind(spec.kind)
         self.frames.setValue(spec.frames)
         self.out_dir.setText(str(default_out_dir(path)))
         self.show_resume_state()
+
+    def _show_details(self, spec: CampaignSpec) -> None:
+        """The spec's settings; a sky spec's most changed ones as editors."""
+        while self.details.rowCount():
+            self.details.removeRow(0)  # deletes the previous editors too
+        self.sky_editors = None
+        if spec.kind == "sky":
+            self.sky_editors = SkyEditors(spec, self.workbench.bench, self)
+            self.sky_editors.changed.connect(self.show_resume_state)
+        for label, value in spec_details(spec):
+            if self.sky_editors is not None and label in EDITED:
+                self.details.addRow(label, self.sky_editors.widgets[label])
+                continue
+            text = QLabel(value)
+            text.setWordWrap(True)
+            self.details.addRow(label, text)
+
+    def show_kind(self, kind: str) -> None:
+        """Columns and plots for campaigns of `kind`; rows of another kind are cleared."""
+        if kind == self.table_kind:
+            return
+        self.table_kind = kind
+        self.rows.clear()
+        self.table.setRowCount(0)
+        self.table.setColumnCount(len(COLUMNS[kind]))
+        self.table.setHorizontalHeaderLabels(COLUMNS[kind])
+        sky = kind == "sky"
+        self.p99_plot.setVisible(not sky)
+        self.attitude_plots.setVisible(sky)
+        self.plots.setSizes([1000, 0 if sky else 1000, 1200 if sky else 0])  # proportions
+        self.stars_label.setVisible(kind == "sky")
+        self._fill_table()
 
     def choose_out_dir(self) -> None:
         path = QFileDialog.getExistingDirectory(
@@ -327,15 +437,29 @@ class CampaignPanel(Panel):
             self.out_dir.setText(path)
 
     def run_spec(self) -> CampaignSpec | None:
-        """The spec with the chosen number of frames."""
-        if self.spec is None:
+        """The spec with the chosen number of frames (and sky settings), checked as a spec file
+        is; None without a spec. RetinaError names a value the check refuses."""
+        if self.spec is None or self.spec_path is None:
             return None
-        return dataclasses.replace(self.spec, frames=self.frames.value())
+        spec = dataclasses.replace(self.spec, frames=self.frames.value())
+        if self.sky_editors is None:
+            return spec
+        edited = self.sky_editors.apply(spec).to_dict()
+        try:
+            return campaign_spec_from_dict(edited, self.spec_path)
+        except RetinaError as error:  # the spec file is not at fault: its name left out
+            raise RetinaError(str(error).removeprefix(f"{self.spec_path}: ")) from None
 
     def show_resume_state(self) -> None:
-        spec, text = self.run_spec(), self.out_dir.text().strip()
+        text = self.out_dir.text().strip()
+        try:
+            spec = self.run_spec()
+        except RetinaError as error:
+            spec, refusal = None, f"Start will refuse these settings: {error}"
+        else:
+            refusal = ""
         words, self.directory_ok = (
-            resume_state(Path(text), spec) if spec is not None and text else ("", False)
+            resume_state(Path(text), spec) if spec is not None and text else (refusal, False)
         )
         self.resume_label.setText(words)
         self.show_calibration()
@@ -351,7 +475,11 @@ class CampaignPanel(Panel):
 
     def start(self) -> None:
         """Run (or resume) the campaign in the worker."""
-        bench, calibration, spec = self.workbench.bench, self.workbench.calibration, self.run_spec()
+        bench, calibration = self.workbench.bench, self.workbench.calibration
+        try:
+            spec = self.run_spec()
+        except RetinaError:  # said in the resume line, and Start disabled
+            spec = None
         if bench is None or calibration is None or spec is None:
             self.show_calibration()
             return
@@ -365,7 +493,7 @@ class CampaignPanel(Panel):
                     self.frame_done.emit(entry, None)
 
             def frame_logged(entry: dict, pixels: NDArray) -> None:
-                self.frame_done.emit(entry, thumbnail(pixels, peak=kind == "stars"))
+                self.frame_done.emit(entry, thumbnail(pixels, peak=kind != "moon"))
 
             def report(done: int, total: int) -> None:
                 progress(done / total, f"frame {done}/{total}")
@@ -382,9 +510,9 @@ class CampaignPanel(Panel):
                 )
 
         self.summary = None
+        self.show_kind(kind)
         self.rows.clear()
-        self.table.setRowCount(0)
-        self.p99_curve.setData([], [])
+        self._fill_table()
         self._done = (0, spec.frames)
         self.status.setText(f"running {spec.frames} frames into {out}")
         self.start_button.setEnabled(False)
@@ -406,15 +534,32 @@ class CampaignPanel(Panel):
         rows = [self.rows[k] for k in sorted(self.rows)]
         self.table.setRowCount(len(rows))
         for i, row in enumerate(rows):
-            values = (str(row.frame), row.count, _arcsec(row.p50_arcsec), _arcsec(row.p99_arcsec))
-            for column, value in enumerate((*values, row.error)):
-                self.table.setItem(i, column, QTableWidgetItem(value))
+            for column, value in enumerate((str(row.frame), *row.cells)):
+                item = QTableWidgetItem(value)
+                item.setToolTip(row.stars)
+                self.table.setItem(i, column, item)
+        step = max(1, math.ceil(len(rows) / 10))  # whole frames on the axes
         points = [(r.frame, r.p99_arcsec) for r in rows if r.p99_arcsec is not None]
         self.p99_curve.setData([p[0] for p in points], [p[1] for p in points])
         if points:
             self.p99_plot.setYRange(0.0, 1.1 * max(p[1] for p in points))
-            step = max(1, math.ceil(len(rows) / 10))  # whole frames on the axis
             self.p99_plot.getAxis("bottom").setTickSpacing(step, step)
+        solved = [(r.frame, *r.attitude_arcsec) for r in rows if r.attitude_arcsec is not None]
+        self.attitude_plots.show_errors(solved)
+        self.attitude_plots.per_frame.getAxis("bottom").setTickSpacing(step, step)
+        self.show_stars()
+
+    def show_stars(self) -> None:
+        """The stars not shown of the selected frame, or of the latest."""
+        selected = self.table.selectedItems()
+        if selected:
+            frame, which = int(self.table.item(selected[0].row(), 0).text()), "selected"
+        elif self.rows:
+            frame, which = max(self.rows), "latest"
+        else:
+            self.stars_label.setText("stars not shown: no frame yet")
+            return
+        self.stars_label.setText(f"frame {frame} ({which}): {self.rows[frame].stars}")
 
     def show_summary(self, summary: CampaignSummary) -> None:
         self.summary = summary
@@ -446,11 +591,14 @@ class CampaignPanel(Panel):
             "spec": str(self.spec_path) if self.spec_path else "",
             "frames": self.frames.value(),
             "out_dir": self.out_dir.text(),
+            "sky": self.sky_editors.state() if self.sky_editors is not None else {},
         }
 
     def restore_session(self, state: dict[str, Any]) -> None:
         if state.get("spec") and Path(state["spec"]).is_file():
             self.select_spec(Path(state["spec"]))
+        if self.sky_editors is not None and isinstance(state.get("sky"), dict):
+            self.sky_editors.restore(state["sky"])
         if isinstance(state.get("frames"), int):
             self.frames.setValue(state["frames"])
         if isinstance(state.get("out_dir"), str) and state["out_dir"]:

@@ -161,6 +161,14 @@ class ErrorDistributionPlot(pg.PlotWidget):
     def _sync_views(self) -> None:
         self.cdf_box.setGeometry(self.getPlotItem().vb.sceneBoundingRect())
 
+    def clear_errors(self) -> None:
+        """No error set: an empty plot under its bare title."""
+        self.clear()
+        for item in self.curves:
+            self.cdf_box.removeItem(item)
+        self.curves = []
+        self.setTitle(self.title)
+
     def show_errors(
         self,
         series: dict[str, NDArray],
@@ -168,10 +176,7 @@ class ErrorDistributionPlot(pg.PlotWidget):
         screen_ifov_arcsec: float | None = None,
     ) -> None:
         """One PDF/CDF per named error set, on shared log-spaced bins."""
-        self.clear()
-        for item in self.curves:
-            self.cdf_box.removeItem(item)
-        self.curves = []
+        self.clear_errors()
         colours = [(31, 119, 180), (44, 160, 44), (255, 127, 14)]
         keys: list[tuple[str, tuple[int, ...]]] = []  # (text, colour) of the title's key
         pooled = np.concatenate([np.ravel(v) for v in series.values()])
