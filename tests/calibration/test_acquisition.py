@@ -1,6 +1,7 @@
 """Acquisition on the simulated bench: progress, cancel, resume, retry on a lost device."""
 
 import threading
+from contextlib import closing
 
 import numpy as np
 import pytest
@@ -64,6 +65,18 @@ def test_cancel_then_resume_acquires_only_what_is_missing(bench, tmp_path):
     assert bench.display.frame_counter - shown_before == 2  # job-0 came from the session
     first = acquire(bench, jobs(), tmp_path)[0]
     assert np.array_equal(first.spots.xy_px, captures[0].spots.xy_px)
+
+
+def test_a_corrupt_capture_is_set_aside_and_acquired_again_as_it_was(bench, tmp_path):
+    first = acquire(bench, jobs(), tmp_path)
+    capture = tmp_path / "job-1.npz"
+    capture.write_bytes(capture.read_bytes()[:200])  # cut short
+    with closing(load_bench("sim", seed=4)) as again:  # as a new process would
+        shown_before = again.display.frame_counter
+        captures = acquire(again, jobs(), tmp_path)
+        assert again.display.frame_counter - shown_before == 1  # job-1 alone
+    assert (tmp_path / "job-1.corrupt").exists()
+    assert np.array_equal(captures[1].spots.xy_px, first[1].spots.xy_px)  # the same capture
 
 
 def test_a_session_of_other_patterns_is_refused(bench, tmp_path):

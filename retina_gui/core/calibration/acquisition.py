@@ -25,6 +25,7 @@ from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import Spots, detect_spots
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 from retina_gui.core.storage.lock import directory_lock
+from retina_gui.core.storage.schema import check_array, read_npz
 
 FORMAT_VERSION = 1
 MANIFEST = "session.json"
@@ -130,31 +131,55 @@ def _save_spots(path: Path, capture: Capture) -> None:
 
 
 def load_capture(path: Path) -> Capture:
-    """Read a capture written by the acquisition; RetinaError on other versions or bad files."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            version = int(data["format_version"])
-            if version != FORMAT_VERSION:
-                raise RetinaError(
-                    f"{path} has format_version {version}; expected {FORMAT_VERSION}: "
-                    "acquire again into a new session directory"
-                )
-            spots = Spots(
-                **{key: data[key] for key in SPOT_ARRAYS},
-                background_dn=float(data["background_dn"]),
-                noise_dn=float(data["noise_dn"]),
-            )
-            return Capture(
-                path.stem,
-                spots,
-                float(data["exposure_us"]),
-                float(data["temperature_c"]),
-                float(data["timestamp"]),
-            )
-    except (OSError, KeyError, ValueError) as error:
+    """Read a capture written by the acquisition, every array checked (storage.schema); a
+    RetinaError naming the file and the array otherwise."""
+    data = read_npz(path, "calibration capture")
+    advice = "delete it to acquire that pattern again"
+
+    def array(name: str, kinds: str, shape: tuple, **checks) -> np.ndarray:
+        if name not in data:
+            raise RetinaError(f"{path}: no {name!r} array; {advice}")
+        return check_array(path, name, data[name], kinds, shape, advice=advice, **checks)
+
+    def number(name: str, **checks) -> float:
+        return float(array(name, "fiu", (), **checks))
+
+    version = int(array("format_version", "iu", ()))
+    if version != FORMAT_VERSION:
         raise RetinaError(
-            f"{path} is not a readable capture ({error}); delete it to re-acquire"
-        ) from None
+            f"{path} has format_version {version}; expected {FORMAT_VERSION}: acquire again "
+            "into a new session directory"
+        )
+    xy = array("xy_px", "f", (None, 2))
+    n = len(xy)
+    spots = Spots(
+        xy_px=xy,
+        flux_dn=array("flux_dn", "f", (n,)),
+        peak_dn=array("peak_dn", "f", (n,)),
+        area_px=array("area_px", "iu", (n,), minimum=0),
+        snr=array("snr", "f", (n,)),
+        rejected_xy_px=array("rejected_xy_px", "f", (None, 2)),
+        rejected_reason=array("rejected_reason", "U", (len(data.get("rejected_xy_px", ())),)),
+        background_dn=number("background_dn"),
+        noise_dn=number("noise_dn", minimum=0.0),
+    )
+    return Capture(
+        path.stem,
+        spots,
+        number("exposure_us", positive=True),
+        number("temperature_c"),
+        number("timestamp", minimum=0.0),
+    )
+
+
+def _kept_capture(path: Path) -> Capture | None:
+    """The capture in `path`, or None when it cannot be read: it is set aside as
+    <name>.corrupt (kept for a look) and its pattern acquired again."""
+    try:
+        return load_capture(path)
+    except RetinaError:
+        path.replace(path.with_suffix(".corrupt"))
+        return None
 
 
 def _check_manifest(session: Path, jobs: Sequence[DisplayJob], settings: dict) -> None:
@@ -222,8 +247,9 @@ def _acquire(
                 "the same session directory to resume"
             )
         path = session / f"{job.name}.npz" if session is not None else None
-        if path is not None and path.exists():
-            captures.append(load_capture(path))
+        kept = _kept_capture(path) if path is not None and path.exists() else None
+        if kept is not None:
+            captures.append(kept)
         else:
             frame = show_and_grab(bench, job.frame, settle_s)
             capture = Capture(

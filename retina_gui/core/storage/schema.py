@@ -143,7 +143,8 @@ def check_array(
 
     if array.dtype.kind not in kinds:
         expected = " or ".join(
-            {"f": "float", "i": "integer", "u": "unsigned", "b": "bool"}[k] for k in kinds
+            {"f": "float", "i": "integer", "u": "unsigned", "b": "bool", "U": "text"}[k]
+            for k in kinds
         )
         raise fail(f"holds {array.dtype} values, expected {expected}")
     if shape is not None and (
