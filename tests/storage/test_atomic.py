@@ -90,7 +90,8 @@ def test_a_calibration_save_cut_short_keeps_the_previous_calibration(tmp_path, m
 def test_the_campaign_log_rewrite_is_whole_or_not_done(tmp_path, monkeypatch):
     for name in ("frame.tif", "display.tif"):
         (tmp_path / name).write_bytes(b"pixels")
-    files = {"camera_frame": "frame.tif", "display_frame": "display.tif"}
+    files = {"camera_frame": "frame.tif", "display_frame": "display.tif", "exposure_us": 1e4}
+    files |= {"errors_arcsec": [1.5], "errors_px": [0.05]}
     lines = [json.dumps({"frame": k, **files}) for k in range(60)]
     log = tmp_path / LOG
     log.write_text("\n".join(lines) + '\n{"frame": 60, "stat')  # a crash cut the last line

@@ -10,18 +10,23 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hardware.config import read_bytes
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.storage.atomic import write_text_atomic
+from retina_gui.core.storage.schema import parse_json, read_json
 
 MANIFEST = "campaign.json"
 LOG = "frames.jsonl"
 MANIFEST_KIND = "retina-campaign"
-FRAME_FILES = ("camera_frame", "display_frame")  # the log entry's keys naming the frame's files
+FRAME_FILES = ("camera_frame", "display_frame")
+SOLUTION_ERRORS = ("cross_boresight_arcsec", "about_boresight_arcsec", "ape_arcsec")
+MAX_LOG_BYTES = 2**30  # a log of ~10^5 sky frames  # the log entry's keys naming the frame's files
 
 
 @dataclass(frozen=True)
@@ -68,22 +73,21 @@ def read_manifest(out: Path) -> Manifest | None:
                 "directory"
             )
         return None
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-        response = document.get("pixel_response_e_per_us")
-        manifest = Manifest(
-            dict(document["spec"]),
-            dict(document["bench"]),
-            float(document["exposure_us"]),
-            None if response is None else float(response),
-        )
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
-        raise RetinaError(
-            f"{path} is not a campaign manifest; choose a new output directory"
-        ) from None
-    if document.get("kind") != MANIFEST_KIND:
-        raise RetinaError(f"{path} is not a campaign manifest; choose a new output directory")
-    return manifest
+    refused = f"{path} is not a campaign manifest; choose a new output directory"
+    document = read_json(path, "campaign manifest")
+    if not isinstance(document, dict) or document.get("kind") != MANIFEST_KIND:
+        raise RetinaError(refused)
+    spec, bench = document.get("spec"), document.get("bench")
+    exposure, response = document.get("exposure_us"), document.get("pixel_response_e_per_us")
+    if not (isinstance(spec, dict) and isinstance(spec.get("frames"), int)):
+        raise RetinaError(f"{refused} (its spec is damaged)")
+    if not isinstance(bench, dict):
+        raise RetinaError(f"{refused} (its bench is damaged)")
+    if not (_number(exposure, 0.0) and exposure > 0):
+        raise RetinaError(f"{refused} (its exposure_us is not a positive number)")
+    if response is not None and not (_number(response, 0.0) and response > 0):
+        raise RetinaError(f"{refused} (its pixel_response_e_per_us is not a positive number)")
+    return Manifest(spec, bench, float(exposure), None if response is None else float(response))
 
 
 def write_manifest(
@@ -106,20 +110,64 @@ def write_manifest(
 
 
 def parse_log(out: Path) -> tuple[dict[int, dict], int]:
-    """The frames logged in `out` by index, and the number of lines that are not a frame entry
-    (a line cut short by a crash); reads only."""
-    try:
-        lines = (out / LOG).read_text(encoding="utf-8", errors="replace").splitlines()
-    except FileNotFoundError:
+    """The frames logged in `out` by index, and the number of lines that are not a sound frame
+    entry (a line cut short by a crash, or damaged): those frames are acquired again; reads only.
+    """
+    if not (out / LOG).is_file():
         return {}, 0
+    data = read_bytes(out / LOG, "campaign log", RetinaError, MAX_LOG_BYTES)
+    lines = data.decode("utf-8", errors="replace").splitlines()
     entries: dict[int, dict] = {}
     for line in lines:
         try:
-            entry = json.loads(line)
-            entries[int(entry["frame"])] = entry
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            entry = parse_json(line, f"{out / LOG}", "campaign log line")
+        except RetinaError:
             continue
+        if entry_problem(entry) is None:
+            entries[entry["frame"]] = entry
     return entries, len(lines) - len(entries)
+
+
+def _number(value: Any, low: float = -math.inf) -> bool:
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and value >= low
+    )
+
+
+def entry_problem(entry: Any) -> str | None:
+    """What makes a log line unusable by the runner and its summary (None: nothing)."""
+    if not isinstance(entry, dict):
+        return "not a JSON object"
+    frame = entry.get("frame")
+    if not isinstance(frame, int) or isinstance(frame, bool) or frame < 0:
+        return "no frame index"
+    for key in ("errors_arcsec", "errors_px"):
+        values = entry.get(key)
+        if not isinstance(values, list) or not all(_number(v, 0.0) for v in values):
+            return f"{key} is not a list of non-negative numbers"
+    if not _number(entry.get("exposure_us"), 0.0) or entry["exposure_us"] == 0:
+        return "no exposure"
+    if not isinstance(entry.get("statistics", {}), (dict, type(None))):
+        return "statistics is not an object"
+    if not isinstance(entry.get("measurement_error", ""), str):
+        return "measurement_error is not text"
+    solution = entry.get("solution")
+    if solution is not None:
+        if not isinstance(solution, dict) or not isinstance(solution.get("solved"), bool):
+            return "solution is not an object saying whether the frame was solved"
+        errors = (solution.get(k) for k in SOLUTION_ERRORS)
+        if solution["solved"] and not all(_number(v, 0.0) for v in errors):
+            return "a solved frame's errors are not non-negative numbers"
+    if "attitude_icrs_to_camera_quat" in entry:
+        q = entry["attitude_icrs_to_camera_quat"]
+        if not isinstance(q, list) or len(q) != 4 or not all(_number(v) for v in q):
+            return "its attitude is not 4 numbers"
+        if abs(math.hypot(*q) - 1.0) > 1e-6:
+            return "its attitude is not a unit quaternion"
+    return None
 
 
 def file_record(path: Path) -> dict:
