@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
 
 from hardware.base import ProfileError
-from hardware.config import shipped_names
+from hardware.config import read_text, shipped_names
 from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
 from retina_gui.cli import add_json_flag
@@ -70,18 +71,25 @@ def _list(args: argparse.Namespace) -> dict:
     }
 
 
-def _read_points(path: Path) -> np.ndarray:
+def read_points(path: Path) -> np.ndarray:
+    """The x,y screen points of a CSV file (a header with columns x and y), checked: UTF-8,
+    bounded in size, every row two finite numbers."""
+    text = read_text(path, "points CSV", ProfileError)
     try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            rows = list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError) as error:
-        raise ProfileError(f"{path}: cannot be read ({error})") from error
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as error:
+        raise ProfileError(f"{path}: not a CSV file ({error}); fix the file") from None
     if not rows or not {"x", "y"} <= set(rows[0]):
         raise ProfileError(f"{path}: needs a header with columns x,y and at least one row")
-    try:
-        points = np.array([[float(row["x"]), float(row["y"])] for row in rows])
-    except (TypeError, ValueError) as error:
-        raise ProfileError(f"{path}: x and y must be numbers ({error}); fix the file") from error
+    points = np.empty((len(rows), 2))
+    for line, row in enumerate(rows, start=2):
+        try:
+            points[line - 2] = float(row["x"]), float(row["y"])
+        except (TypeError, ValueError):
+            raise ProfileError(
+                f"{path}, line {line}: x and y must be numbers, got {row.get('x')!r}, "
+                f"{row.get('y')!r}; fix the file"
+            ) from None
     if not np.isfinite(points).all():
         raise ProfileError(f"{path}: x and y must be finite numbers; fix the file")
     return points
@@ -89,7 +97,7 @@ def _read_points(path: Path) -> np.ndarray:
 
 def _check_truth(args: argparse.Namespace) -> dict:
     """The points, a simulated profile (no device opened) and the output."""
-    screen = _read_points(readable_file(args.points, "--points"))
+    screen = read_points(readable_file(args.points, "--points"))
     if parse_profile(args.bench, args.seed).ctx.sim is None:
         raise ProfileError(
             f"--bench {args.bench} is not a simulated bench: only the twin has a truth"
