@@ -213,8 +213,8 @@ def test_the_users_algorithm_is_scored_as_it_runs_and_from_its_results_file(
     for k in (4, 5):
         assert log[k]["algorithm"]["about_boresight_arcsec"] == pytest.approx(20.0, abs=1e-3)
         assert log[k]["algorithm"]["cross_boresight_arcsec"] == pytest.approx(0.0, abs=1e-3)
-    assert result.algorithm_attitude["frames"] == 6
-    assert result.algorithm_attitude["solved_pct"] == pytest.approx(100 * 2 / 6)
+    assert result.algorithm["frames"] == 6
+    assert result.algorithm["solved_pct"] == pytest.approx(100 * 2 / 6)
     assert result.attitude["solved_pct"] == 100.0  # the reference tracker, beside it
 
     # the reference tracker's attitudes written as a results file score as the campaign did
@@ -237,3 +237,40 @@ def test_the_users_algorithm_is_scored_as_it_runs_and_from_its_results_file(
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "line 2: the quaternion's norm is 2" in err
+
+
+def test_a_moon_algorithm_is_scored_on_the_limb_it_finds(bench, calibration, tmp_path, capsys):
+    import sys
+
+    from retina_gui.cli import main
+    from retina_gui.core.hil.campaign.algorithm import run_algorithm
+
+    moon = load_campaign_spec("resources/campaigns/moon.toml").to_dict() | {"frames": 2}
+    run_campaign(bench, calibration, campaign_spec_from_dict(moon), tmp_path, health_ratio=None)
+    log, _ = read_log(tmp_path)
+    truth = log[0]["limb_camera_ellipse"]
+    assert truth["radii_px"][0] > 100 and 20 < truth["arcsec_per_px"] < 40  # 25 mm camera
+    cx, cy = truth["centre_px"]
+    a, b = truth["radii_px"]
+    results = tmp_path / "limbs.csv"
+    rows = [f"0,{cx + 2.0},{cy},{a + 1.0},{b + 1.0},{truth['angle_deg']}", "1,,,,,"]
+    results.write_text("frame,centre_x,centre_y,major,minor,angle_deg\n" + "\n".join(rows))
+    argv = ["campaign", "score", "--out", str(tmp_path), "--results", str(results), "--json"]
+    assert main(argv) == 0
+    scored = json.loads(capsys.readouterr().out)
+    assert scored["limb"]["solved_pct"] == 50.0
+    frame = scored["per_frame"][0]
+    assert frame["centre_error_px"] == pytest.approx(2.0)
+    assert frame["centre_error_arcsec"] == pytest.approx(2.0 * truth["arcsec_per_px"])
+    assert frame["radius_error_px"] == pytest.approx(1.0)
+    # online: the command's ellipse is scored the same way
+    script = tmp_path / "limb.py"
+    script.write_text(
+        f"import json; print(json.dumps({{'ellipse': [{cx}, {cy + 3.0}, {a}, {b}, 0]}}))"
+    )
+    online = run_algorithm(f"{sys.executable} {script} {{frame}}", tmp_path / "x.tif", truth)
+    assert online["error"] is None and online["centre_error_px"] == pytest.approx(3.0)
+    quaternions = tmp_path / "wrong.csv"
+    quaternions.write_text("frame,q_x,q_y,q_z,q_w\n0,0,0,0,1\n")
+    assert main(argv[:-1][:4] + ["--results", str(quaternions)]) == 2
+    assert "is a moon campaign: give limb ellipses" in capsys.readouterr().err

@@ -1,11 +1,15 @@
-"""The user's attitude algorithm under test, scored against a sky campaign's truth (section 6.1).
+"""The user's algorithm under test, scored against a campaign's truth (section 6): attitudes on
+sky campaigns, the limb ellipse on Moon campaigns.
 
-Offline: a CSV the algorithm wrote, one line per frame, either `frame,q_x,q_y,q_z,q_w` (ICRS ->
-camera, scalar last, as scipy's Rotation.from_quat reads it) or `frame,solved` with solved = 0 for
-a frame it could not solve; frames it does not list count as unsolved. Online: a command run on
-each frame as it is acquired, `{frame}` replaced by the camera frame TIFF's path, printing one JSON
-line on stdout: {"q": [x, y, z, w]} or {"solved": false}. A command that fails, hangs past its
-timeout or prints something else is reported for that frame, and the campaign goes on.
+Offline: a CSV the algorithm wrote, one line per frame: `frame,q_x,q_y,q_z,q_w` (ICRS -> camera,
+scalar last, as scipy's Rotation.from_quat reads it) for sky campaigns,
+`frame,centre_x,centre_y,major,minor,angle_deg` (the limb ellipse in camera px: semi-axes, the
+major axis' angle from +x towards +y) for Moon ones; a frame not solved has its values left empty
+(or a `solved` column at 0), and frames it does not list count as unsolved. Online: a command run
+on each frame as it is acquired, `{frame}` replaced by the camera frame TIFF's path, printing one
+JSON line on stdout: {"q": [x, y, z, w]}, {"ellipse": [cx, cy, major, minor, angle_deg]} or
+{"solved": false}. A command that fails, hangs past its timeout or prints something else is
+reported for that frame, and the campaign goes on.
 """
 
 from __future__ import annotations
@@ -21,13 +25,16 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from retina_gui.core.calibration.statistics import summary
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.directory import parse_log
+from retina_gui.core.hil.scenes import Ellipse
 from retina_gui.core.hil.sky import FrameScore, attitude_summary, frame_score
 
 UNIT_TOLERANCE = 1e-3  # |q| may differ from 1 by this much (then it is normalised)
 ALGORITHM_TIMEOUT_S = 30.0
 QUATERNION = ("q_x", "q_y", "q_z", "q_w")
+ELLIPSE = ("centre_x", "centre_y", "major", "minor", "angle_deg")
 
 
 def quaternion(values: Any, where: str) -> Rotation:
@@ -46,8 +53,9 @@ def quaternion(values: Any, where: str) -> Rotation:
     return Rotation.from_quat(q / norm)
 
 
-def read_results(path: str | Path) -> dict[int, Rotation | None]:
-    """The attitude the algorithm found for each frame it lists (None: not solved)."""
+def read_results(path: str | Path) -> dict[int, Rotation | Ellipse | None]:
+    """What the algorithm found for each frame it lists: an attitude (sky) or a limb ellipse
+    (Moon), None when it did not solve the frame."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -55,18 +63,19 @@ def read_results(path: str | Path) -> dict[int, Rotation | None]:
         raise RetinaError(f"{path} cannot be read as a UTF-8 CSV file ({error})") from None
     rows = list(csv.reader(text.splitlines()))
     header = [cell.strip() for cell in rows[0]] if rows else []
-    has_q = set(QUATERNION) <= set(header)
+    values = next((names for names in (QUATERNION, ELLIPSE) if set(names) <= set(header)), ())
     if (
         header[:1] != ["frame"]
-        or not (has_q or "solved" in header)
+        or not (values or "solved" in header)
         or len(set(header)) < len(header)
     ):
         raise RetinaError(
-            f"{path}: the header must be 'frame,q_x,q_y,q_z,q_w' (an unsolved frame: its "
-            "quaternion left empty, or a 'solved' column at 0) or 'frame,solved'"
+            f"{path}: the header must be 'frame,q_x,q_y,q_z,q_w' (sky), "
+            "'frame,centre_x,centre_y,major,minor,angle_deg' (Moon) or 'frame,solved'; an "
+            "unsolved frame has its values empty, or a 'solved' column at 0"
         )
     column = {name: i for i, name in enumerate(header)}
-    results: dict[int, Rotation | None] = {}
+    results: dict[int, Rotation | Ellipse | None] = {}
     for line, row in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in row):
             continue
@@ -85,51 +94,124 @@ def read_results(path: str | Path) -> dict[int, Rotation | None]:
         solved = cells.get("solved", "1")
         if solved not in ("0", "1"):
             raise RetinaError(f"{where}: solved must be 0 or 1, got {solved!r}")
-        if solved == "0" or not has_q or not cells["q_x"]:
+        if solved == "0" or not values or not cells[values[0]]:
             results[frame] = None
             continue
-        values = [cells[key] for key in QUATERNION]
         try:
-            numbers = [float(value) for value in values]
+            numbers = [float(cells[key]) for key in values]
         except ValueError:
-            raise RetinaError(f"{where}: the quaternion must be numbers, got {values}") from None
-        results[frame] = quaternion(numbers, where)
+            found = [cells[key] for key in values]
+            raise RetinaError(
+                f"{where}: {', '.join(values)} must be numbers, got {found}"
+            ) from None
+        results[frame] = (quaternion if values == QUATERNION else ellipse)(numbers, where)
     return results
 
 
-def logged_truth(out: str | Path) -> dict[int, Rotation]:
-    """Each logged frame's true attitude (ICRS -> camera) of the sky campaign in `out`."""
+def ellipse(values: Any, where: str) -> Ellipse:
+    """A limb ellipse from [cx, cy, major, minor, angle_deg] (camera px, degrees)."""
+    try:
+        v = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        v = np.full(1, np.nan)
+    if v.shape != (5,) or not np.all(np.isfinite(v)) or not v[2] >= v[3] > 0:
+        raise RetinaError(
+            f"{where}: an ellipse is [centre_x, centre_y, major, minor, angle_deg], finite, with "
+            f"major >= minor > 0, got {values!r}"
+        )
+    return Ellipse(v[:2], v[2:4], float(v[4]))
+
+
+def limb_score(truth: dict, found: Ellipse | None) -> dict[str, Any]:
+    """One Moon frame's score: the found ellipse's centre error (camera px and arcsec) and its
+    mean radius error (px, signed: + too large) against the intended limb."""
+    if found is None:
+        return {"solved": False, "centre_error_px": None, "centre_error_arcsec": None}
+    centre = float(np.hypot(*(found.centre_px - np.asarray(truth["centre_px"]))))
+    radius = float(np.mean(found.radii_px) - np.mean(truth["radii_px"]))
+    return {
+        "solved": True,
+        "centre_error_px": centre,
+        "centre_error_arcsec": centre * truth["arcsec_per_px"],
+        "radius_error_px": radius,
+    }
+
+
+def limb_summary(scores: list[dict]) -> dict[str, Any]:
+    """A Moon campaign's `limb` summary of the algorithm: frames, solved_pct, and the centre and
+    absolute radius errors' p50, p95, p99 and max over the solved frames."""
+    solved = [score for score in scores if score["solved"]]
+
+    def spread(values: list[float]) -> dict[str, float] | None:
+        return summary(np.asarray(values)) if values else None
+
+    return {
+        "frames": len(scores),
+        "solved_pct": 100.0 * len(solved) / len(scores) if scores else 0.0,
+        "centre_error_arcsec": spread([s["centre_error_arcsec"] for s in solved]),
+        "abs_radius_error_px": spread([abs(s["radius_error_px"]) for s in solved]),
+    }
+
+
+def logged_truth(out: str | Path) -> tuple[str, dict[int, Any]]:
+    """The kind ("sky" or "moon") of the campaign in `out` and each logged frame's truth: the
+    attitude (ICRS -> camera) or the intended limb in the camera frame."""
     entries, _ = parse_log(Path(out))
-    truth = {}
-    for index, entry in entries.items():
-        if "attitude_icrs_to_camera_quat" not in entry:
-            raise RetinaError(f"{out} is not a sky campaign: frame {index} has no attitude truth")
-        truth[index] = quaternion(entry["attitude_icrs_to_camera_quat"], f"{out}, frame {index}")
-    if not truth:
+    if not entries:
         raise RetinaError(f"{out} holds no logged frame; run the campaign first")
-    return truth
+    truth: dict[int, Any] = {}
+    for index, entry in entries.items():
+        if "attitude_icrs_to_camera_quat" in entry:
+            where = f"{out}, frame {index}"
+            truth[index] = quaternion(entry["attitude_icrs_to_camera_quat"], where)
+        elif isinstance(entry.get("limb_camera_ellipse"), dict):
+            truth[index] = entry["limb_camera_ellipse"]
+        else:
+            raise RetinaError(
+                f"{out}: frame {index} records no attitude or limb truth; results are scored "
+                "against sky and Moon campaigns"
+            )
+    kinds = {isinstance(t, Rotation) for t in truth.values()}
+    if len(kinds) > 1:
+        raise RetinaError(f"{out}: its frames mix sky and Moon truths; it is not one campaign")
+    return ("sky" if kinds == {True} else "moon"), truth
 
 
 def score_results(out: str | Path, results: str | Path) -> dict[str, Any]:
     """The scores of the results file against the campaign's truth, frame by frame and summed up
-    as the campaign summary's `attitude`; frames the results do not list count as unsolved."""
-    truth, found = logged_truth(out), read_results(results)
+    (sky: as the summary's `attitude`; Moon: `limb`); frames the results do not list count as
+    unsolved."""
+    kind, truth = logged_truth(out)
+    found = read_results(results)
     unknown = sorted(set(found) - set(truth))
     if unknown:
         raise RetinaError(
             f"{results} lists frames the campaign in {out} did not log: {unknown[:5]}; score "
             "the results of this campaign"
         )
-    scores = {k: frame_score(truth[k], found.get(k)) for k in sorted(truth)}
+    wrong = [
+        k for k, v in found.items() if v is not None and isinstance(v, Rotation) != (kind == "sky")
+    ]
+    if wrong:
+        expected = "attitudes (q_x,...)" if kind == "sky" else "limb ellipses (centre_x,...)"
+        raise RetinaError(f"{results}: the campaign in {out} is a {kind} campaign: give {expected}")
+    if kind == "moon":
+        scores = {k: limb_score(truth[k], found.get(k)) for k in sorted(truth)}
+        return {
+            "limb": limb_summary(list(scores.values())),
+            "per_frame": [{"frame": k, **score} for k, score in scores.items()],
+            "unlisted_frames": sorted(set(truth) - set(found)),
+        }
+    frame_scores = {k: frame_score(truth[k], found.get(k)) for k in sorted(truth)}
     return {
-        "attitude": attitude_summary(list(scores.values())),
-        "per_frame": [{"frame": k, **score.as_dict()} for k, score in scores.items()],
+        "attitude": attitude_summary(list(frame_scores.values())),
+        "per_frame": [{"frame": k, **score.as_dict()} for k, score in frame_scores.items()],
         "unlisted_frames": sorted(set(truth) - set(found)),
     }
 
 
 def run_algorithm(
-    command: str, frame_path: Path, truth: Rotation, timeout_s: float = ALGORITHM_TIMEOUT_S
+    command: str, frame_path: Path, truth: Rotation | dict, timeout_s: float = ALGORITHM_TIMEOUT_S
 ) -> dict[str, Any]:
     """Run the user's command on one frame and score what it prints; a failure is the frame's
     `error`, never the campaign's."""
@@ -148,28 +230,42 @@ def run_algorithm(
         answer = json.loads(lines[-1]) if lines else None
         if not isinstance(answer, dict):
             raise ValueError
+        sky = isinstance(truth, Rotation)
         if answer.get("solved") is False:
-            return {"error": None} | FrameScore(False).as_dict()
-        estimate = quaternion(answer.get("q"), "the algorithm's answer")
+            unsolved = FrameScore(False).as_dict() if sky else limb_score(truth, None)
+            return {"error": None} | unsolved
+        if sky:
+            estimate = quaternion(answer.get("q"), "the algorithm's answer")
+            return {"error": None, "q": estimate.as_quat().tolist()} | frame_score(
+                truth, estimate
+            ).as_dict()
+        found = ellipse(answer.get("ellipse"), "the algorithm's answer")
+        return {"error": None, "ellipse": answer["ellipse"]} | limb_score(truth, found)
     except (ValueError, RetinaError) as error:
         reason = str(error) if isinstance(error, RetinaError) else "not one JSON object"
-        return _failed(f'printed no {{"q": [x, y, z, w]}} or {{"solved": false}} line ({reason})')
-    score = frame_score(truth, estimate)
-    return {"error": None, "q": estimate.as_quat().tolist()} | score.as_dict()
+        answers = '{"q": [...]}, {"ellipse": [...]} or {"solved": false}'
+        return _failed(f"printed no {answers} line ({reason})")
 
 
 def _failed(reason: str) -> dict[str, Any]:
     return {"error": reason} | FrameScore(False).as_dict()
 
 
-def logged_algorithm_scores(entries: list[dict]) -> list[FrameScore]:
-    """The algorithm's scores logged with the frames (a failed run: unsolved)."""
-    scores = []
-    for entry in entries:
-        result = entry.get("algorithm") or {}
-        if result.get("solved"):
-            errors = (result[k] for k in ("cross_boresight_arcsec", "about_boresight_arcsec"))
-            scores.append(FrameScore(True, *errors, result.get("ape_arcsec", math.nan)))
-        else:
-            scores.append(FrameScore(False))
-    return scores
+def algorithm_summary(kind: str, entries: list[dict]) -> dict[str, Any]:
+    """The algorithm's results logged with the frames, summed up as `attitude` (sky) or `limb`
+    (Moon) summaries are (a failed run: unsolved)."""
+    results = [entry.get("algorithm") or {"solved": False} for entry in entries]
+    if kind == "moon":
+        return limb_summary([r if r.get("solved") else {"solved": False} for r in results])
+    scores = [
+        FrameScore(
+            True,
+            r["cross_boresight_arcsec"],
+            r["about_boresight_arcsec"],
+            r.get("ape_arcsec", math.nan),
+        )
+        if r.get("solved")
+        else FrameScore(False)
+        for r in results
+    ]
+    return attitude_summary(scores)

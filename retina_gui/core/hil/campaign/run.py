@@ -25,7 +25,8 @@ from hardware.base import Bench, DeviceLostError, OperationCancelledError, Radio
 from retina_gui.core.calibration.acquisition import auto_expose, show_and_grab
 from retina_gui.core.calibration.bench_match import bench_seed, check_calibration_bench
 from retina_gui.core.calibration.calibration_file import Calibration
-from retina_gui.core.calibration.statistics import summary
+from retina_gui.core.calibration.projection import camera_los
+from retina_gui.core.calibration.statistics import angular_error_arcsec, summary
 from retina_gui.core.compensation.health import (
     HEALTH_RATIO,
     CalibrationHealthError,
@@ -35,7 +36,7 @@ from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.algorithm import (
     ALGORITHM_TIMEOUT_S,
-    logged_algorithm_scores,
+    algorithm_summary,
     run_algorithm,
 )
 from retina_gui.core.hil.campaign.directory import (
@@ -50,9 +51,9 @@ from retina_gui.core.hil.campaign.directory import (
 from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
 from retina_gui.core.hil.campaign.sky import SkyCampaign, SkyFrame
 from retina_gui.core.hil.campaign.spec import CampaignSpec
-from retina_gui.core.hil.limb import limb_errors
+from retina_gui.core.hil.limb import camera_limb, limb_errors
 from retina_gui.core.hil.preview import EXTENDED_TARGET_LEVEL
-from retina_gui.core.hil.scenes import StarField
+from retina_gui.core.hil.scenes import MoonScene, StarField
 from retina_gui.core.hil.sky import FrameScore, attitude_summary, write_attitude_figures
 from retina_gui.core.hil.sky_scene import SkyRadiometry, camera_zero_point, measure_pixel_response
 from retina_gui.core.hil.stars import star_errors
@@ -180,6 +181,8 @@ def _run_frame(
     }
     if sky is not None:
         entry |= sky.truth(scene.truth)
+    if isinstance(scene.truth, MoonScene):
+        entry["limb_camera_ellipse"] = limb_truth(calibration, scene.truth)
     measured = _measure(calibration, scene, frame.data, frame.bit_depth, sky)
     return entry | measured, frame.data
 
@@ -200,7 +203,7 @@ class CampaignSummary:
     warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
     health: dict | None = None  # the calibration health check run before the frames, if any
     attitude: dict | None = None  # sky campaigns: the reference tracker's score (scoring)
-    algorithm_attitude: dict | None = None  # the user's algorithm's score, when one ran
+    algorithm: dict | None = None  # the user's algorithm's score, when one ran (as attitude/limb)
     figures: list[str] = field(default_factory=list)  # sky campaigns: attitude error PNGs
 
     def to_dict(self) -> dict[str, Any]:
@@ -217,7 +220,7 @@ class CampaignSummary:
             "warnings": self.warnings,
             "health": self.health,
             "attitude": self.attitude,
-            "algorithm_attitude": self.algorithm_attitude,
+            "algorithm": self.algorithm,
             "figures": self.figures,
             "per_frame": self.per_frame,
         }
@@ -244,7 +247,7 @@ def summarise(
         unmatched,
         [e["frame"] for e in entries if "measurement_error" in e],
         attitude=attitude_summary(logged_scores(entries)) if spec.kind == "sky" else None,
-        algorithm_attitude=attitude_summary(logged_algorithm_scores(entries))
+        algorithm=algorithm_summary(spec.kind, entries)
         if any("algorithm" in e for e in entries)
         else None,
     )
@@ -286,8 +289,8 @@ def run_campaign(
     """Run (or resume) `spec` on `bench` with `calibration`, writing into `out_dir`;
     `on_frame(entry, pixels)` hears of each frame once it is logged, before `progress`;
     `on_warning` of each warning when it arises, before any frame (the summary lists them too).
-    `algorithm` (sky campaigns): the user's command run on each frame as it is logged (see
-    algorithm.py), scored beside the reference tracker.
+    `algorithm` (sky and Moon campaigns): the user's command run on each frame as it is logged
+    (see algorithm.py), scored against the truth (on the sky, beside the reference tracker).
 
     Before any frame: a calibration of another bench is refused unless `allow_other_bench`
     (OtherBenchError), and, while frames remain, the calibration health check runs (skipped with
@@ -354,7 +357,8 @@ def run_campaign(
                 try:
                     entry, pixels = _run_frame(bench, calibration, spec, out, scene, index, sky)
                     if algorithm is not None:
-                        frame_path, truth = out / entry["camera_frame"], scene.truth.attitude
+                        frame_path = out / entry["camera_frame"]
+                        truth = entry.get("limb_camera_ellipse") or scene.truth.attitude
                         entry["algorithm"] = run_algorithm(
                             algorithm, frame_path, truth, algorithm_timeout_s
                         )
@@ -387,6 +391,20 @@ def run_campaign(
             health=health.as_dict() if health else None,
             figures=figures,
         )
+
+
+def limb_truth(calibration: Calibration, moon: MoonScene) -> dict:
+    """The intended limb in the camera frame (camera px), as a Moon algorithm's ellipse is
+    scored against it, with the angle one camera pixel subtends at its centre."""
+    ellipse, _ = camera_limb(calibration, moon)
+    centre = ellipse.centre_px
+    los = camera_los(np.array([centre, centre + [1.0, 0.0]]), calibration.camera)
+    return {
+        "centre_px": centre.tolist(),
+        "radii_px": ellipse.radii_px.tolist(),
+        "angle_deg": ellipse.angle_deg,
+        "arcsec_per_px": float(angular_error_arcsec(los[:1], los[1:])[0]),
+    }
 
 
 def _scene(
