@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -25,7 +26,7 @@ from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import Spots, detect_spots
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 from retina_gui.core.storage.lock import directory_lock
-from retina_gui.core.storage.schema import check_array, read_npz
+from retina_gui.core.storage.schema import check_array, read_json, read_npz
 
 FORMAT_VERSION = 1
 MANIFEST = "session.json"
@@ -104,15 +105,33 @@ def session_exposure(bench: Bench, image: NDArray, session_dir: str | Path | Non
     session = Path(session_dir) if session_dir is not None else None
     manifest = session / MANIFEST if session is not None else None
     if manifest is not None and manifest.exists() and _has_captures(session):
-        try:
-            exposure = float(json.loads(manifest.read_text())["settings"]["exposure_us"])
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        settings = session_manifest(manifest).get("settings")
+        exposure = settings.get("exposure_us") if isinstance(settings, dict) else None
+        if not is_positive_number(exposure):
             raise RetinaError(
-                f"{manifest} is not a session manifest; choose a new session directory"
-            ) from None
-        bench.camera.set_exposure(exposure)
-        return exposure
+                f"{manifest} records no exposure (settings.exposure_us); choose a new session "
+                "directory"
+            )
+        bench.camera.set_exposure(float(exposure))
+        return float(exposure)
     return auto_expose(bench, image)
+
+
+def session_manifest(path: Path) -> dict:
+    """A session's manifest (bounded, UTF-8, a JSON object); RetinaError naming it otherwise."""
+    document = read_json(path, "calibration session manifest")
+    if not isinstance(document, dict):
+        raise RetinaError(f"{path} is not a session manifest; choose a new session directory")
+    return document
+
+
+def is_positive_number(value: object) -> bool:
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and value > 0
+    )
 
 
 def _save_spots(path: Path, capture: Capture) -> None:
@@ -191,8 +210,8 @@ def _check_manifest(session: Path, jobs: Sequence[DisplayJob], settings: dict) -
     path = session / MANIFEST
     if path.exists() and _has_captures(session):  # without captures, a session starts anew
         try:
-            existing = json.loads(path.read_text())
-        except json.JSONDecodeError:
+            existing = session_manifest(path)
+        except RetinaError:  # damaged: not this acquisition's, whatever it was
             existing = None
         if existing != manifest:
             raise RetinaError(
