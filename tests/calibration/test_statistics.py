@@ -59,3 +59,17 @@ def test_single_lens_screen_camera_is_upright_at_the_collimator_focal_length():
     assert np.isclose(screen.focal_px, 54.0 / 9.6e-3)
     with pytest.raises(RetinaError, match="pitch"):
         screen_camera(1920, 1200, 0.0, 54.0, None, inverted=False)
+
+
+def test_the_error_figures_are_written_with_and_without_the_error_field(tmp_path):
+    from retina_gui.core.calibration.report import write_error_figures
+
+    rng = np.random.default_rng(0)
+    error_px = rng.normal(0, 0.05, (200, 2))
+    error_arcsec = np.linalg.norm(error_px, axis=1) * 28.0
+    plain = write_error_figures(tmp_path, "a", error_arcsec, error_px, 28.0, 36.0)
+    assert [p.name for p in plain] == ["a_pdf_cdf.png", "a_2d_pdf.png"]
+    field = write_error_figures(
+        tmp_path, "b", error_arcsec, error_px, 28.0, 36.0, rng.uniform(0, 2000, (200, 2))
+    )
+    assert len(field) == 3 and all(p.stat().st_size > 1000 for p in field)

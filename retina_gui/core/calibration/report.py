@@ -90,7 +90,7 @@ def write_error_figures(
         figure.tight_layout()
         paths.append(out / f"{prefix}_error_field.png")
         save_figure(figure, paths[-1])
-        return paths
+    return paths
 
 
 def save_figure(figure: Figure, path: Path) -> None:
