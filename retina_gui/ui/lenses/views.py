@@ -4,9 +4,12 @@ schematic of screen, lenses and camera pupil with the extremal rays, and the spo
 from __future__ import annotations
 
 from typing import Any
+from weakref import WeakKeyDictionary
 
+import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
+from PySide6.QtGui import QPen
 
 from retina_gui.core.design.analysis import SpotDiagram
 from retina_gui.core.design.catalog import LensCatalog
@@ -70,43 +73,92 @@ def draw_schematic(
 ) -> None:
     """Screen, each lens from its first to its last vertex, the principal planes (dotted),
     the camera pupil and the extremal rays of the equivalent lenses."""
-    plot.clear()
+    sketch = _sketches.get(plot)
+    if sketch is None:
+        sketch = _sketches[plot] = Sketch(plot)
+    sketch.begin()
     half_screen = design.screen_height_mm / 2
     screen = report.stage_targets_mm["screen"]
-    plot.plot([screen, screen], [-half_screen, half_screen], pen=pg.mkPen("k", width=4))
-    _label(plot, "screen", screen, half_screen)
+    sketch.lines(
+        "screen", [([screen, screen], [-half_screen, half_screen])], pg.mkPen("k", width=4)
+    )
+    sketch.label("screen", "screen", screen, half_screen)
     systems = [("collimator", design.collimator, (40, 90, 200))]
     if design.has_relay:
         systems.insert(0, ("relay", design.relay, (40, 150, 60)))
     for name, system, colour in systems:
         vertices = system.vertices_mm(report.stage_targets_mm[name], catalog)
-        pen = pg.mkPen(colour, width=3)
-        for lens, (first, last) in zip(system.lenses, vertices, strict=True):
-            r = lens.radius_mm
-            plot.plot([first, last, last, first, first], [-r, -r, r, r, -r], pen=pen)
-        planes = pg.mkPen(colour, width=1, style=Qt.PenStyle.DotLine)
-        for plane in report.principal_planes_mm[name]:
-            plot.plot([plane, plane], [-system.radius_mm, system.radius_mm], pen=planes)
+        outlines = [
+            (
+                [first, last, last, first, first],
+                [-lens.radius_mm, -lens.radius_mm, lens.radius_mm, lens.radius_mm, -lens.radius_mm],
+            )
+            for lens, (first, last) in zip(system.lenses, vertices, strict=True)
+        ]
+        sketch.lines(f"{name} lenses", outlines, pg.mkPen(colour, width=3))
+        planes = [
+            ([plane, plane], [-system.radius_mm, system.radius_mm])
+            for plane in report.principal_planes_mm[name]
+        ]
+        dotted = pg.mkPen(colour, width=1, style=Qt.PenStyle.DotLine)
+        sketch.lines(f"{name} planes", planes, dotted)
         equivalent = report.relay if name == "relay" else report.collimator
         front = report.principal_planes_mm[name][0]
-        _label(plot, f"{name} f={float(equivalent.focal_mm):.2f}", front, system.radius_mm)
+        text = f"{name} f={float(equivalent.focal_mm):.2f}"
+        sketch.label(name, text, front, system.radius_mm)
     pupil = report.stage_targets_mm["camera"]
     half_pupil = design.camera.pupil_mm / 2
-    plot.plot([pupil, pupil], [half_pupil, half_pupil * 2.5], pen=pg.mkPen("k", width=3))
-    plot.plot([pupil, pupil], [-half_pupil, -half_pupil * 2.5], pen=pg.mkPen("k", width=3))
-    _label(plot, "camera pupil", pupil, half_pupil * 2.5)
-    for ray in extremal_rays_mm(design, report):
-        plot.plot(ray[:, 0], ray[:, 1], pen=RAY_PEN)
+    stops = [([pupil, pupil], [half_pupil, half_pupil * 2.5])]
+    stops.append(([pupil, pupil], [-half_pupil, -half_pupil * 2.5]))
+    sketch.lines("pupil", stops, pg.mkPen("k", width=3))
+    sketch.label("pupil", "camera pupil", pupil, half_pupil * 2.5)
+    rays = [(ray[:, 0], ray[:, 1]) for ray in extremal_rays_mm(design, report)]
+    sketch.lines("rays", rays, RAY_PEN)
+    sketch.end()
     plot.setXRange(screen - 30, pupil + 60, padding=0)
     top = max(lens.radius_mm for _, system, _ in systems for lens in system.lenses)
     plot.setYRange(-top - 3, top + 8, padding=0)
-    plot.addLine(y=0, pen=pg.mkPen((180, 180, 180), style=Qt.PenStyle.DotLine))
 
 
-def _label(plot: pg.PlotWidget, text: str, z: float, height: float) -> None:
-    item = pg.TextItem(text, color=(30, 30, 30), anchor=(0.5, 1.0))
-    item.setPos(z, height + 1)
-    plot.addItem(item)
+class Sketch:
+    """A plot's named items, made once and then updated in place: a redraw moves their data
+    instead of rebuilding the scene (which stalled the event loop for ~50 ms a redraw)."""
+
+    def __init__(self, plot: pg.PlotWidget) -> None:
+        self.plot = plot
+        self.items: dict[str, pg.GraphicsObject] = {}
+        self.drawn: set[str] = set()
+        plot.addLine(y=0, pen=pg.mkPen((180, 180, 180), style=Qt.PenStyle.DotLine))
+
+    def begin(self) -> None:
+        self.drawn = set()
+
+    def lines(self, key: str, lines: list[tuple], pen: QPen) -> None:
+        """Several polylines of one pen as one item (NaN-separated)."""
+        xs = np.concatenate([np.append(np.asarray(x, float), np.nan) for x, _ in lines])
+        ys = np.concatenate([np.append(np.asarray(y, float), np.nan) for _, y in lines])
+        item = self.items.get(f"lines {key}")
+        if item is None:
+            item = self.items[f"lines {key}"] = self.plot.plot(connect="finite")
+        item.setData(xs, ys, pen=pen, connect="finite")
+        self.drawn.add(f"lines {key}")
+
+    def label(self, key: str, text: str, z: float, height: float) -> None:
+        item = self.items.get(f"label {key}")
+        if item is None:
+            item = self.items[f"label {key}"] = pg.TextItem(color=(30, 30, 30), anchor=(0.5, 1.0))
+            self.plot.addItem(item)
+        item.setText(text)
+        item.setPos(z, height + 1)
+        self.drawn.add(f"label {key}")
+
+    def end(self) -> None:
+        """Hide what this drawing did not draw (a relay removed, say)."""
+        for key, item in self.items.items():
+            item.setVisible(key in self.drawn)
+
+
+_sketches: WeakKeyDictionary[pg.PlotWidget, Sketch] = WeakKeyDictionary()
 
 
 def draw_spots(plot: pg.PlotWidget, spots: SpotDiagram, rows: list[dict[str, Any]]) -> None:
