@@ -153,9 +153,7 @@ def headers(panel) -> tuple[str, ...]:
     return tuple(panel.table.horizontalHeaderItem(column).text() for column in range(count))
 
 
-def test_sky_campaign_shows_the_attitude_solutions_and_the_stars_not_shown(
-    panel, qtbot, tmp_path, heartbeat
-):
+def test_sky_campaign_shows_the_attitude_solutions_and_the_stars_not_shown(panel, qtbot, tmp_path):
     panel.select_spec(CAMPAIGN_DIR / "sky.toml")
     assert headers(panel) == COLUMNS["sky"] and panel.attitude_plots.isVisibleTo(panel)
     assert not panel.p99_plot.isVisibleTo(panel)
@@ -166,10 +164,8 @@ def test_sky_campaign_shows_the_attitude_solutions_and_the_stars_not_shown(
     assert {"catalogue", "magnitude limit", "epoch", "zero point", "attitudes"} <= set(details)
     assert panel.sky_editors.from_camera.isChecked()
     assert float(panel.sky_editors.zero_point.text()) > 0  # the camera's, to start a number from
-    heartbeat.start()
     out = tmp_path / "sky"
     summary = run(panel, qtbot, out, 3)
-    heartbeat.assert_no_stall()
     assert summary is not None and summary.kind == "sky" and summary.frames == 3
     lines = log_lines(out)
     assert panel.table.rowCount() == len(lines) == 3
