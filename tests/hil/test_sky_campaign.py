@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from hardware.base import RadiometricCurve
 from hardware.profile import load_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
-from retina_gui.core.calibration.projection import project_distorted
+from retina_gui.core.calibration.projection import camera_los, project_distorted
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign import campaign_spec_from_dict, load_campaign_spec, read_log
 from retina_gui.core.hil.campaign.run import run_campaign
@@ -65,6 +65,7 @@ def test_each_star_is_shown_or_says_why_not(calibration):
     camera = calibration.camera
     corner = project_distorted(np.array([[0.0, 0.0]]), camera)[0]
     centre = np.linalg.solve(camera.camera_matrix, [*corner + [200, 150], 1.0])
+    beyond_the_screen = np.append(camera_los(np.array([[1024.0, 12.0]]), camera)[0], 1.0)
     los = np.array(
         [
             centre,  # well inside: shown
@@ -72,13 +73,14 @@ def test_each_star_is_shown_or_says_why_not(calibration):
             np.linalg.solve(camera.camera_matrix, [-40.0, 500.0, 1.0]),  # off the sensor
             centre + [0.001, 0.0, 0.0],  # shown, but far too faint for one DN
             centre + [0.0, 0.002, 0.0],  # shown, brighter than the display: clipped
+            beyond_the_screen,  # on the sensor's top rows, which see past the screen's edge
         ]
     )
     los /= np.linalg.norm(los, axis=1, keepdims=True)
-    flux = np.array([0.5, 0.5, 0.5, 1e-9, 5.0])
+    flux = np.array([0.5, 0.5, 0.5, 1e-9, 5.0, 0.5])
     scene = sky_scene(calibration, los, flux, "subpixel", curve)
-    assert scene.state.tolist() == [SHOWN, OFF_SENSOR, OFF_SENSOR, TOO_FAINT, SHOWN]
-    assert scene.saturated.tolist() == [False, False, False, False, True]
+    assert scene.state.tolist() == [SHOWN, OFF_SENSOR, OFF_SENSOR, TOO_FAINT, SHOWN, OFF_SCREEN]
+    assert scene.saturated.tolist() == [False, False, False, False, True, False]
     assert scene.flux_ratio[0] == pytest.approx(1.0, abs=0.03)  # 8-bit DN of a 0.5 flux
     assert np.isnan(scene.flux_ratio[1]) and scene.flux_ratio[4] < 0.6
     # the shown star lights its three-pixel split, centred where D^-1 puts it
@@ -87,7 +89,9 @@ def test_each_star_is_shown_or_says_why_not(calibration):
     assert np.allclose(scene.intended_px[0], corner + [200, 150], atol=0.5)  # distorted K_f
     with pytest.raises(RetinaError, match="lines of sight"):
         sky_scene(calibration, los[:, :2], flux, "subpixel", curve)
-    assert OFF_SCREEN != OFF_SENSOR
+    # a frame with no star to show is an empty display frame, every star said why
+    nothing = sky_scene(calibration, los[[1, 5]], flux[[1, 5]], "subpixel", curve)
+    assert nothing.state.tolist() == [OFF_SENSOR, OFF_SCREEN] and nothing.display_dn.max() == 0
 
 
 def test_sky_specs_are_checked(tmp_path):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -26,7 +25,7 @@ from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import Spots, detect_spots
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 from retina_gui.core.storage.lock import directory_lock
-from retina_gui.core.storage.schema import check_array, read_json, read_npz
+from retina_gui.core.storage.schema import check_array, is_number, read_json, read_npz
 
 FORMAT_VERSION = 1
 MANIFEST = "session.json"
@@ -107,7 +106,7 @@ def session_exposure(bench: Bench, image: NDArray, session_dir: str | Path | Non
     if manifest is not None and manifest.exists() and _has_captures(session):
         settings = session_manifest(manifest).get("settings")
         exposure = settings.get("exposure_us") if isinstance(settings, dict) else None
-        if not is_positive_number(exposure):
+        if not is_number(exposure, positive=True):
             raise RetinaError(
                 f"{manifest} records no exposure (settings.exposure_us); choose a new session "
                 "directory"
@@ -123,15 +122,6 @@ def session_manifest(path: Path) -> dict:
     if not isinstance(document, dict):
         raise RetinaError(f"{path} is not a session manifest; choose a new session directory")
     return document
-
-
-def is_positive_number(value: object) -> bool:
-    return (
-        isinstance(value, (int, float))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and value > 0
-    )
 
 
 def _save_spots(path: Path, capture: Capture) -> None:

@@ -170,8 +170,9 @@ def sky_scene(
     state[on_sensor & ~np.all(inside, axis=1)] = OFF_SCREEN
     drawn = np.flatnonzero(state == SHOWN)
     split = _split(shown_px[drawn].reshape(-1, 2), np.repeat(flux[drawn] / steps, steps), mode)
-    pixels = split.pixels.reshape(len(drawn), -1, 2)
-    wanted = split.intensities.reshape(len(drawn), -1)
+    per_star = split.pixels.shape[1] * steps  # 3 (or 1) lit pixels per sub-step
+    pixels = split.pixels.reshape(len(drawn), per_star, 2)
+    wanted = split.intensities.reshape(len(drawn), per_star)
     image = np.zeros((screen.height, screen.width))
     np.add.at(image, (pixels[..., 1], pixels[..., 0]), wanted)
     dn = display_frame(image, curve)

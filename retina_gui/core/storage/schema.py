@@ -122,6 +122,17 @@ def read_json_lines(path: str | Path, what: str, max_bytes: int = MAX_LOG_BYTES)
     return values
 
 
+def is_number(value: Any, minimum: float = -math.inf, positive: bool = False) -> bool:
+    """Whether a parsed JSON value is a finite number (not a bool), >= minimum, > 0 if asked."""
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and value >= minimum
+        and (value > 0 or not positive)
+    )
+
+
 def check_array(
     path: str | Path,
     name: str,

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import shlex
 import subprocess
 from pathlib import Path
@@ -257,15 +256,4 @@ def algorithm_summary(kind: str, entries: list[dict]) -> dict[str, Any]:
     results = [entry.get("algorithm") or {"solved": False} for entry in entries]
     if kind == "moon":
         return limb_summary([r if r.get("solved") else {"solved": False} for r in results])
-    scores = [
-        FrameScore(
-            True,
-            r["cross_boresight_arcsec"],
-            r["about_boresight_arcsec"],
-            r.get("ape_arcsec", math.nan),
-        )
-        if r.get("solved")
-        else FrameScore(False)
-        for r in results
-    ]
-    return attitude_summary(scores)
+    return attitude_summary([FrameScore.from_dict(result) for result in results])

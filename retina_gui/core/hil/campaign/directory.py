@@ -19,7 +19,7 @@ from hardware.config import read_bytes
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.storage.atomic import write_text_atomic
-from retina_gui.core.storage.schema import parse_json, read_json
+from retina_gui.core.storage.schema import is_number, parse_json, read_json
 
 MANIFEST = "campaign.json"
 LOG = "frames.jsonl"
@@ -83,9 +83,9 @@ def read_manifest(out: Path) -> Manifest | None:
         raise RetinaError(f"{refused} (its spec is damaged)")
     if not isinstance(bench, dict):
         raise RetinaError(f"{refused} (its bench is damaged)")
-    if not (_number(exposure, 0.0) and exposure > 0):
+    if not is_number(exposure, positive=True):
         raise RetinaError(f"{refused} (its exposure_us is not a positive number)")
-    if response is not None and not (_number(response, 0.0) and response > 0):
+    if response is not None and not is_number(response, positive=True):
         raise RetinaError(f"{refused} (its pixel_response_e_per_us is not a positive number)")
     return Manifest(spec, bench, float(exposure), None if response is None else float(response))
 
@@ -128,15 +128,6 @@ def parse_log(out: Path) -> tuple[dict[int, dict], int]:
     return entries, len(lines) - len(entries)
 
 
-def _number(value: Any, low: float = -math.inf) -> bool:
-    return (
-        isinstance(value, (int, float))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and value >= low
-    )
-
-
 def entry_problem(entry: Any) -> str | None:
     """What makes a log line unusable by the runner and its summary (None: nothing)."""
     if not isinstance(entry, dict):
@@ -146,9 +137,9 @@ def entry_problem(entry: Any) -> str | None:
         return "no frame index"
     for key in ("errors_arcsec", "errors_px"):
         values = entry.get(key)
-        if not isinstance(values, list) or not all(_number(v, 0.0) for v in values):
+        if not isinstance(values, list) or not all(is_number(v, 0.0) for v in values):
             return f"{key} is not a list of non-negative numbers"
-    if not _number(entry.get("exposure_us"), 0.0) or entry["exposure_us"] == 0:
+    if not is_number(entry.get("exposure_us"), positive=True):
         return "no exposure"
     if not isinstance(entry.get("statistics", {}), (dict, type(None))):
         return "statistics is not an object"
@@ -159,11 +150,11 @@ def entry_problem(entry: Any) -> str | None:
         if not isinstance(solution, dict) or not isinstance(solution.get("solved"), bool):
             return "solution is not an object saying whether the frame was solved"
         errors = (solution.get(k) for k in SOLUTION_ERRORS)
-        if solution["solved"] and not all(_number(v, 0.0) for v in errors):
+        if solution["solved"] and not all(is_number(v, 0.0) for v in errors):
             return "a solved frame's errors are not non-negative numbers"
     if "attitude_icrs_to_camera_quat" in entry:
         q = entry["attitude_icrs_to_camera_quat"]
-        if not isinstance(q, list) or len(q) != 4 or not all(_number(v) for v in q):
+        if not isinstance(q, list) or len(q) != 4 or not all(is_number(v) for v in q):
             return "its attitude is not 4 numbers"
         if abs(math.hypot(*q) - 1.0) > 1e-6:
             return "its attitude is not a unit quaternion"

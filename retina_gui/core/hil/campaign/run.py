@@ -255,21 +255,7 @@ def summarise(
 
 def logged_scores(entries: list[dict]) -> list[FrameScore]:
     """The attitude scores logged with sky frames (a frame that could not be measured: unsolved)."""
-    scores = []
-    for entry in entries:
-        solution = entry.get("solution") or {}
-        if solution.get("solved"):
-            scores.append(
-                FrameScore(
-                    True,
-                    solution["cross_boresight_arcsec"],
-                    solution["about_boresight_arcsec"],
-                    solution["ape_arcsec"],
-                )
-            )
-        else:
-            scores.append(FrameScore(False))
-    return scores
+    return [FrameScore.from_dict(entry.get("solution")) for entry in entries]
 
 
 def run_campaign(
@@ -312,11 +298,11 @@ def run_campaign(
         exposure_us = response = None
         if manifest is not None and log:  # else exposed afresh, as a run that never stopped is
             exposure_us, response = manifest.exposure_us, manifest.pixel_response_e_per_us
-        needed_mb = (spec.frames - len(log)) * FRAME_MB
-        if free_mb(out) < needed_mb:
+        needed_mb, free = (spec.frames - len(log)) * FRAME_MB, free_mb(out)
+        if free < needed_mb:
             warnings = [
                 *warnings,
-                f"{out} has {free_mb(out):.0f} MB free and the {spec.frames - len(log)} frames "
+                f"{out} has {free:.0f} MB free and the {spec.frames - len(log)} frames "
                 f"left need about {needed_mb:.0f} MB: free some space, or the campaign will stop "
                 "when the disk is full (the frames done are kept and resume)",
             ]

@@ -120,8 +120,9 @@ class SkyCampaign:
         screen_xy = np.full((len(rows), 2), np.nan)
         ahead = mid[:, 2] > 1e-6
         screen_xy[ahead] = calibration.screen.pixels(mid[ahead, :2] / mid[ahead, 2:])
-        intended = np.nan_to_num(scene.intended_px, nan=-1e9)
-        double = close_doubles(intended, spec.sky.double_separation_px)
+        seen = np.all(np.isfinite(scene.intended_px), axis=1)
+        double = np.zeros(len(rows), bool)
+        double[seen] = close_doubles(scene.intended_px[seen], spec.sky.double_separation_px)
         return SkyFrame(truth, rows, self.catalogue.magnitudes[rows], double, scene, screen_xy)
 
     def truth(self, frame: SkyFrame) -> dict[str, Any]:

@@ -53,6 +53,18 @@ class FrameScore:
     about_boresight_arcsec: float = math.nan
     ape_arcsec: float = math.nan
 
+    @classmethod
+    def from_dict(cls, logged: dict | None) -> FrameScore:
+        """The score as_dict wrote (None or a frame without one: unsolved)."""
+        if not logged or not logged.get("solved"):
+            return cls(solved=False)
+        return cls(
+            True,
+            logged["cross_boresight_arcsec"],
+            logged["about_boresight_arcsec"],
+            logged.get("ape_arcsec", math.nan),
+        )
+
     def as_dict(self) -> dict[str, bool | float | None]:
         """JSON form: the errors None when unsolved."""
         errors = {
