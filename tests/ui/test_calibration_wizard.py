@@ -194,6 +194,16 @@ def test_session_keeps_the_inputs_and_the_calibration_file(panel, qtbot, sim_ben
     assert "does not exist" in panel.banner.label.text()
 
 
+def test_restored_pattern_inputs_without_a_bench_wait_for_one(qtbot):
+    bare = CalibrationPanel(Workbench(None, "sim", 1))
+    qtbot.addWidget(bare)
+    bare.restore_session({"step_px": 24.0, "split": 3, "copies": 2})
+    patterns = bare.page("patterns")
+    qtbot.wait(400)  # past the layout's debounce: nothing runs, nothing raises
+    assert patterns.step.value() == 24.0 and not patterns.refresh_later.isActive()
+    assert not bare.wizard.isEnabled() and "Connect" in bare.no_bench.text()
+
+
 def test_a_session_of_other_patterns_is_refused_with_the_fix(panel, qtbot, tmp_path):
     session = tmp_path / "other"
     session.mkdir()

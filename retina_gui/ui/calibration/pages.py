@@ -287,7 +287,7 @@ class PatternPage(WizardPage):
         layout.addWidget(self.preview, 1)
         self.refresh_later = debouncer(self, 150, self.refresh)
         for box in (self.step, self.split, self.copies):
-            box.valueChanged.connect(lambda *_: self.refresh_later.start())
+            box.valueChanged.connect(lambda *_: self.refresh_when_shown())
 
     def settings(self) -> PatternSettings:
         return dataclasses.replace(
@@ -300,7 +300,15 @@ class PatternPage(WizardPage):
     def initializePage(self) -> None:  # noqa: N802
         self.refresh()
 
+    def refresh_when_shown(self) -> None:
+        """Redraw after a change of the boxes, when this is the wizard's page."""
+        wizard = self.wizard()
+        if wizard is not None and wizard.currentPage() is self:
+            self.refresh_later.start()
+
     def refresh(self) -> None:
+        if self.panel.workbench.bench is None:
+            return  # a restored session sets the boxes with no bench connected
         bench, settings = self.panel.bench(), self.settings()
         intrinsics = self.state.intrinsics or bench.camera.intrinsics
         screen = screen_camera_for_bench(bench)
