@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from hardware.base import HardwareError
+from retina_gui import __version__
 from retina_gui.cli.arguments import ArgumentParser
 from retina_gui.core.errors import RetinaError
 
@@ -24,6 +25,7 @@ USER_ERRORS = (RetinaError, HardwareError, OSError)
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="retina", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"retina {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"retina_gui.cli.{name}").register(subparsers)
