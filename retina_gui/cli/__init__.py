@@ -19,7 +19,14 @@ from retina_gui.core.errors import RetinaError
 # `func` to a callable taking the parsed arguments and returning a JSON-serialisable dict, and
 # may set `check`: a callable validating the arguments and reading the input files before any
 # device opens or any computation starts, returning the keyword arguments `func` takes besides.
-COMMAND_MODULES: tuple[str, ...] = ("optics", "design", "bench", "calibration", "campaign")
+COMMAND_MODULES: tuple[str, ...] = (
+    "optics",
+    "design",
+    "bench",
+    "calibration",
+    "campaign",
+    "doctor",
+)
 USER_ERRORS = (RetinaError, HardwareError, OSError)
 
 
