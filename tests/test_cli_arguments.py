@@ -35,6 +35,7 @@ TRIPWIRES = {
         "write_text_atomic",
     ),
     "retina_gui.cli.campaign": ("load_bench", "run_campaign"),
+    "retina_gui.cli.doctor": ("run_doctor",),
     "retina_gui.cli.design": (
         "design_search",
         "spot_diagram",
@@ -47,7 +48,7 @@ TRIPWIRES = {
 }
 
 COMMANDS = {"paraxial", "feasibility", "envelope", "spot", "design-search", "calibrate"}
-COMMANDS |= {"validate", "drift", "compensate", "campaign", "bench", "sim"}
+COMMANDS |= {"validate", "drift", "compensate", "campaign", "bench", "sim", "doctor"}
 COMMANDS |= {"selftest", "check", "list", "truth"}  # and the actions of bench and sim
 CALIB = ["--calibration", "{calib}"]
 LENS = ["spot", "--lens", "AC254-100-A", "--epd", "12", "--fields", "0,2"]
@@ -214,6 +215,15 @@ CASES = [
     (["sim", "truth", "--seed", "1", "--points", "{nan_csv}", "--out", "{tmp}/t.csv"], "finite"),
     (["sim", "truth", "--seed", "1", "--points", "{missing}", "--out", "{tmp}/t.csv"], "no such"),
     (["sim", "truth", "--points", "{points}", "--out", "{tmp}/t.csv"], "required: --seed"),
+    # doctor
+    (["doctor", "--bench", "nope"], "no bench profile named 'nope'"),
+    (["doctor", "--bench", ""], "no bench profile named ''"),
+    (["doctor", "--bench", "{junk_toml}"], "TOML"),
+    (["doctor", "--bench", "{missing}.toml"], "no such file"),
+    (["doctor", "--bench", "{dir}"], "no such file"),
+    (["doctor", "--seed", "1"], "unrecognized arguments: --seed 1"),
+    (["doctor", "--json", "now"], "unrecognized arguments: now"),
+    (["doctor", "--bench"], "expected one argument"),
     # spot
     ([*LENS[:4], "nan", *LENS[5:]], "entrance pupil diameter"),
     ([*LENS[:4], "0", *LENS[5:]], "entrance pupil diameter"),
@@ -375,6 +385,7 @@ def test_a_bad_argument_exits_2_with_one_line_before_anything_starts(
         ([*COMPENSATE, "{float_tif}", "{tmp}/o.tif", "--bench", "sim"], "load_bench"),
         ([*CAMPAIGN, "--out", "{tmp}/new/run", "--health-ratio", "1.5"], "load_bench"),
         (["bench", "selftest", "--seed", str(2**63 - 1)], "run_selftest"),
+        (["doctor", "--bench", "lab-example", "--json"], "run_doctor"),
         ([*TRUTH, "--out", "{tmp}/t.csv"], "load_bench"),
     ],
     ids=case_id,

@@ -116,10 +116,12 @@ def apt_stage_check(role: str, serial_number: str, profile: str) -> Check:
 
 
 def serial_probe_check(port: str, profile: str) -> Check:
-    """The temperature probe's serial port: there, and open to this user."""
+    """The temperature probe's serial port: listed (a /dev/serial/by-id link counts as its
+    port), and open to this user."""
     node = Path(port)
-    if not node.exists():
-        seen = ", ".join(p.device for p in comports()) or "none"
+    ports = comports()
+    if os.path.realpath(node) not in {os.path.realpath(p.device) for p in ports}:
+        seen = ", ".join(p.device for p in ports) or "none"
         detail = f"no serial port {port} (ports seen: {seen})"
         fix = f"plug the probe in, or correct port in [probe] of {profile}"
         return Check("probe", "fail", detail, fix, True)
