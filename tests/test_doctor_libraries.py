@@ -5,6 +5,7 @@ of links, leaves out two xcb libraries, and searches that directory instead of t
 the check must name exactly what is missing there, with its Debian/Ubuntu packages.
 """
 
+import json
 import os
 import re
 import shutil
@@ -107,3 +108,45 @@ def test_ld_so_conf_includes_are_followed(tmp_path):
     dirs = [str(d) for d in system_dirs(tmp_path / "ld.so.conf")]
     assert dirs[:2] == ["/opt/a/lib", "/opt/b/lib"]
     assert dirs[2:] == ["/lib64", "/usr/lib64", "/lib", "/usr/lib"]
+
+
+ROOT_ONLY = "needs root, unshare and hard links into the system library directory"
+IN_NAMESPACE = """
+import ctypes, json, sys
+from retina_gui.doctor.qt import plugin_check
+try:
+    ctypes.CDLL(sys.argv[1])
+    loader = ""
+except OSError as error:
+    loader = str(error)
+print(json.dumps({"loader": loader, "check": plugin_check(True).as_dict()}))
+"""
+
+
+def test_without_them_on_the_system_the_loader_fails_and_the_check_names_them(plugin, tmp_path):
+    """The system's library directory replaced, in a private mount namespace, by a view
+    without the two libraries: the real loader cannot open the plugin, the check names both."""
+    found = resolve(plugin).found
+    if os.geteuid() != 0 or not shutil.which("unshare") or not set(found) >= HIDDEN:
+        pytest.skip(ROOT_ONLY)
+    libdir = Path(os.path.realpath(found["libxcb-icccm.so.4"])).parent
+    view = tmp_path / "view"
+    if subprocess.run(["cp", "-al", str(libdir), str(view)], capture_output=True).returncode:
+        pytest.skip(ROOT_ONLY)
+    for soname in HIDDEN:
+        for link in view.glob(soname + "*"):
+            link.unlink()
+    script = f'mount --bind "{view}" "{libdir}" && exec "$0" -c "$1" "$2"'
+    done = subprocess.run(
+        ["unshare", "-m", "sh", "-c", script, sys.executable, IN_NAMESPACE, str(plugin)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    if done.returncode and "mount" in done.stderr:
+        pytest.skip(ROOT_ONLY)
+    result = json.loads(done.stdout)
+    assert re.search(r"libxcb-(icccm\.so\.4|keysyms\.so\.1): cannot open", result["loader"])
+    check = result["check"]
+    assert check["status"] == "fail"
+    assert check["fix"].startswith("sudo apt-get install libxcb-icccm4 libxcb-keysyms1")
