@@ -27,7 +27,11 @@ GENTL_VARIABLE = "GENICAM_GENTL64_PATH" if sys.maxsize > 2**32 else "GENICAM_GEN
 
 def permission_fix() -> str:
     """How this user gets the bench's devices: the udev rules and groups of install-linux.sh."""
-    script = INSTALL_SCRIPT if INSTALL_SCRIPT.is_file() else "packaging/install-linux.sh"
+    script = (
+        INSTALL_SCRIPT
+        if INSTALL_SCRIPT.is_file()
+        else "the workbench source's packaging/install-linux.sh"
+    )
     return (
         f"run {script} (it installs the udev rules with sudo and adds you to the plugdev, "
         "dialout and video groups), then log out and in"
