@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 
 from hardware.base import Frame, HardwareError
 
 
 class FrameStream:
-    """Calls grab() in a loop on a daemon thread and hands each Frame to on_frame.
+    """Calls grab() in a loop on a daemon thread and hands each Frame to on_frame, grabs starting
+    at most one every `min_interval_s` (the time a grab takes counts towards it).
 
     A HardwareError (e.g. DeviceLostError) ends the stream; it is kept in `error` for the caller,
     who may reconnect and start again. No partial frame is ever delivered.
@@ -26,13 +28,14 @@ class FrameStream:
 
     def _run(self) -> None:
         while not self._stop.is_set():
+            started = time.monotonic()
             try:
                 frame = self._grab()
             except HardwareError as error:
                 self.error = error
                 return
             self._on_frame(frame)
-            self._stop.wait(self._interval)
+            self._stop.wait(self._interval - (time.monotonic() - started))
 
     @property
     def running(self) -> bool:

@@ -162,14 +162,15 @@ def render_sparse(
     # batches of similar spot size, each rendered in a window just large enough for its spots
     reach = width.max(axis=1) / 2.0 + SPARSE_REACH_SIGMA * sigma
     order = np.argsort(reach)
-    image = np.zeros(cam.height * cam.width)
+    image = np.zeros(cam.height * cam.width) if n == 0 else None
     for start in range(0, n, SPARSE_CHUNK):
         batch = order[start : start + SPARSE_CHUNK]
         flat, values = _footprints(
             (cam.width, cam.height), centre[batch], width[batch], sigma[batch], rate[batch],
             int(np.ceil(reach[batch].max())) + 1,
         )  # fmt: skip
-        image += np.bincount(flat, weights=values, minlength=image.size)
+        light = np.bincount(flat, weights=values, minlength=cam.height * cam.width)
+        image = light if image is None else np.add(image, light, out=image)  # 0 + x is x
     return image.reshape(cam.height, cam.width).astype(np.float32)
 
 

@@ -173,15 +173,15 @@ class SimTwin:
         rng = self.frame_rng(key)
         with self._lock:
             model = self.model()
-            lit = np.flatnonzero(frame)
             # the frame's LoS jitter (vibration, air in the enclosure): common to all spots
             shift = rng.normal(0.0, self._jitter_px, 2)
-            if len(lit) <= self.sparse_limit:
-                rows, cols = np.divmod(lit, frame.shape[1])
-                xy = np.column_stack([cols, rows]).astype(np.float64)
-                rate = self.radiance_rate(frame.ravel()[lit], bit_depth)
-                rate *= self._emission.ravel()[lit]
-                shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(lit), 2))
+            if cv2.countNonZero(frame) <= self.sparse_limit:
+                lit = cv2.findNonZero(frame)  # (x, y) row by row, as np.flatnonzero orders them
+                xy = np.zeros((0, 2)) if lit is None else lit.reshape(-1, 2).astype(np.float64)
+                cols, rows = xy.astype(np.int64).T
+                rate = self.radiance_rate(frame[rows, cols], bit_depth)
+                rate *= self._emission[rows, cols]
+                shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(xy), 2))
                 rate = render_sparse(model, xy, rate, shift)
             else:
                 if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
