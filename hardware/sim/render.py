@@ -215,6 +215,7 @@ class SensorModel:
     ) -> None:
         self.noise, self.bit_depth, self._pool_seed = noise, bit_depth, pool_seed
         self._pool: np.ndarray | None = None
+        self._noisy: np.ndarray | None = None  # reused from frame to frame (one at a time)
 
     def _normal(self, shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
         size = shape[0] * shape[1]
@@ -228,9 +229,11 @@ class SensorModel:
         self, electrons: np.ndarray, gain_db: float, rng: np.random.Generator
     ) -> np.ndarray:
         """DN image (uint16, or uint8 for 8-bit sensors) of a photo-electron image; this frame's
-        random draws come from rng."""
+        random draws come from rng. Not thread-safe: the caller renders one frame at a time."""
         noise = self.noise
-        noisy = cv2.add(electrons, noise.read_noise_e**2)
+        if self._noisy is None or self._noisy.shape != electrons.shape:
+            self._noisy = np.empty(electrons.shape, np.float32)
+        noisy = cv2.add(electrons, noise.read_noise_e**2, self._noisy)
         cv2.sqrt(noisy, noisy)
         cv2.multiply(noisy, self._normal(electrons.shape, rng), noisy)
         cv2.add(noisy, electrons, noisy)
@@ -239,4 +242,4 @@ class SensorModel:
         depth = cv2.CV_16U if self.bit_depth > 8 else cv2.CV_8U
         # rounds to the nearest DN and saturates at 0, as an ADC does
         dn = cv2.addWeighted(noisy, gain, noisy, 0.0, noise.dark_level_dn, dtype=depth)
-        return cv2.min(dn, (1 << self.bit_depth) - 1)
+        return cv2.min(dn, (1 << self.bit_depth) - 1, dn)

@@ -193,5 +193,5 @@ class SimTwin:
                 moving = any(stage.is_moving for stage in self.stages.values())
                 maps = self._moving_maps(model) if moving else self._dense_maps(model)
                 rate = render_dense(radiance, maps, tuple(shift))
-            electrons = rate * np.float32(exposure_us)
+            electrons = np.multiply(rate, np.float32(exposure_us), out=rate)
             return self._sensor.readout(electrons, gain_db, rng)
