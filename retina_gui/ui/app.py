@@ -21,6 +21,7 @@ from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import atomic_path
 from retina_gui.ui.common.error_reporting import install_excepthook, user_message
 from retina_gui.ui.common.garbage import GuiThreadCollector
+from retina_gui.ui.common.workers import share_the_gil_often
 from retina_gui.ui.main_window import MainWindow, app_data_dir
 from retina_gui.ui.panels import PANEL_MODULES
 
@@ -95,6 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     app.setOrganizationName("RETINA")
     app.setApplicationName("workbench")
     collector = GuiThreadCollector(app)
+    share_the_gil_often()
     try:
         return _run(args, app)
     finally:

@@ -21,6 +21,7 @@ from PySide6.QtCore import QEventLoop, QTimer
 from hardware.profile import load_bench
 from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.ui.common.garbage import GuiThreadCollector
+from retina_gui.ui.common.workers import share_the_gil_often
 
 _HOME = tempfile.mkdtemp(prefix="retina-ui-tests-")
 os.environ["XDG_CONFIG_HOME"] = os.path.join(_HOME, "config")
@@ -34,7 +35,9 @@ BASELINE_S = 1.5
 @pytest.fixture(scope="session", autouse=True)
 def gui_thread_garbage(qapp):
     """As in the application, cyclic garbage is collected on the GUI thread only: no test's Qt
-    garbage is destroyed on a worker thread (see retina_gui.ui.common.garbage)."""
+    garbage is destroyed on a worker thread (see retina_gui.ui.common.garbage); and workers hand
+    the GIL over as often (see share_the_gil_often)."""
+    share_the_gil_often()
     collector = GuiThreadCollector(qapp)
     yield collector
     collector.stop()

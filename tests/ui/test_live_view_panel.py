@@ -1,12 +1,24 @@
 """Live camera view on the simulated bench: streaming, overlays, readout, exposure, saving."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from hardware.base import Frame
 from retina_gui.core.imaging.display_patterns import dot_grid_px, render_pattern
 from retina_gui.core.storage.frames import load_frame_tiff
+from retina_gui.ui.live.display import (
+    DisplayPipeline,
+    FrameMailbox,
+    block_max,
+    block_shape,
+    display_levels,
+)
 from retina_gui.ui.live.panel import LiveViewPanel
 from retina_gui.ui.workbench import Workbench
+
+STREAM_STALL_LIMIT_S = 0.05  # the event loop's longest stall while streaming (above the baseline)
 
 
 @pytest.fixture
@@ -57,9 +69,12 @@ def test_saturated_pixels_are_highlighted(panel, qtbot):
     panel.exposure.setValue(200000)
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.frame is not None and panel.frame.exposure_us == 200000)
-    saturated = int(np.count_nonzero(panel.frame.data >= 0.98 * 4095))  # the full well clips
-    assert saturated > 0
-    assert int(np.count_nonzero(panel.saturated.image)) == saturated
+    clipped = panel.frame.data >= 0.98 * 4095  # the full well clips
+    assert clipped.any()
+    factor = panel.live.factor  # a displayed pixel is red when one of its camera pixels clipped
+    shown = block_max(clipped.view(np.uint8), factor, np.empty(panel.live.image.shape, np.uint8))
+    np.testing.assert_array_equal(panel.saturated.image.T, shown)
+    assert panel.saturated.isVisible()
 
 
 def test_auto_exposure_brings_the_bright_pixels_to_the_target(panel, qtbot):
@@ -89,14 +104,14 @@ def test_levels_follow_each_frame_until_locked(panel, qtbot):
     panel.exposure.setValue(3000)
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.frame.exposure_us == 3000, timeout=10000)
-    low, high = panel.view.getLevels()
+    low, high = panel.histogram.getLevels()
     assert high == panel.frame.data.max() > 10 * low  # a spot's peak is white, not clipped
     assert low == pytest.approx(np.percentile(panel.frame.data[::4, ::4], 1.0))
     panel.auto_levels.setChecked(False)  # locked: the next frame keeps them
     panel.exposure.setValue(1500)
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.frame.exposure_us == 1500, timeout=10000)
-    assert panel.view.getLevels() == (low, high)
+    assert panel.histogram.getLevels() == (low, high)
 
 
 def test_the_controls_show_what_others_did_to_the_devices(panel, qtbot):
@@ -133,3 +148,72 @@ def test_without_a_bench_the_controls_are_disabled(qtbot):
     qtbot.addWidget(panel)
     assert not panel.live_button.isEnabled() and panel.info.text() == "no bench connected"
     panel.shutdown()
+
+
+def resident_mb() -> float:
+    """This process's resident memory (Linux's /proc)."""
+    status = Path("/proc/self/status")
+    if not status.exists():
+        pytest.skip("resident memory is read from /proc")
+    line = next(line for line in status.read_text().splitlines() if line.startswith("VmRSS"))
+    return int(line.split()[1]) / 1024
+
+
+@pytest.mark.parametrize("factor", [1, 2, 3, 5])
+def test_block_maxima_keep_each_pixel_at_its_brightest(factor):
+    data = np.random.default_rng(factor).integers(0, 4096, (37, 53), dtype=np.uint16)
+    rows, cols = block_shape(data.shape, factor)
+    padded = np.zeros((rows * factor, cols * factor), np.uint16)  # edge blocks cut short
+    padded[:37, :53] = data
+    expected = padded.reshape(rows, factor, cols, factor).max(axis=(1, 3))
+    out = block_max(data, factor, np.empty((rows, cols), np.uint16))
+    np.testing.assert_array_equal(out, expected)
+
+
+def test_the_pipeline_hands_over_the_newest_frame_in_three_reused_buffers():
+    pipeline = DisplayPipeline(FrameMailbox(), factor=2)
+    frames = [Frame(np.full((30, 40), 100 + i, np.uint16), 0.0, 1.0, 0.0, i, 12) for i in range(8)]
+    pipeline.publish(frames[0])
+    shown = pipeline.take()
+    for frame in frames[1:5]:  # the GUI thread is busy: four frames arrive, none is queued
+        pipeline.publish(frame)
+    assert shown.frame.frame_id == 0 and np.all(shown.image == 100)  # the one on show untouched
+    newest = pipeline.take()
+    assert newest.frame.frame_id == 4 and pipeline.take() is None
+    assert newest.image.shape == (15, 20) and np.all(newest.image == 104)
+    assert newest.levels == display_levels(frames[4].data, 104, 12)
+    buffers = {id(shown.image), id(newest.image)}
+    for frame in frames[5:]:
+        pipeline.publish(frame)
+        buffers.add(id(pipeline.take().image))
+    assert len(buffers) == 3 and pipeline.prepared == 8
+
+
+def test_streaming_shows_the_newest_frames_without_stalls_or_memory_growth(
+    shown_panel, qtbot, heartbeat
+):
+    panel = shown_panel(LiveViewPanel)
+    show_dots(panel, qtbot)
+    panel.exposure.setValue(1500)  # no dot clipped
+    buffers = set()
+    panel.image.sigImageChanged.connect(lambda: buffers.add(id(panel.live.image)))
+    heartbeat.start()
+    panel.live_button.click()
+    qtbot.waitUntil(lambda: panel.spots is not None and panel.frames_shown >= 3, timeout=10000)
+    resident, shown, received = resident_mb(), panel.frames_shown, panel.mailbox.received
+    buffers.clear()  # the first frame was shown as it came, before the view's size was known
+    qtbot.wait(2000)
+    streamed = panel.mailbox.received - received
+    displayed = panel.frames_shown - shown
+    panel.live_button.click()
+    heartbeat.assert_no_stall(STREAM_STALL_LIMIT_S)
+    assert resident_mb() - resident < 100
+    assert streamed >= 5 and displayed >= 0.6 * streamed  # the view keeps up with the camera
+    assert panel.pipeline.factor == 2 and panel.live.image.shape == (768, 1024)
+    assert len(buffers) <= 3  # the display's buffers are reused, frame after frame
+    live = panel.live
+    np.testing.assert_array_equal(live.image, block_max(live.frame.data, 2, np.empty((768, 1024))))
+    assert live.image.max() == live.frame.data.max()  # no spot dimmed by the display
+    assert panel.histogram.getLevels() == live.levels
+    assert len(panel.spots) == 63 and not panel.saturated.isVisible()
+    qtbot.waitUntil(lambda: not panel.workbench.bench.camera.is_streaming, timeout=5000)

@@ -10,6 +10,7 @@ is cancelled and its result dropped).
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,6 +25,16 @@ from retina_gui.ui.common.error_reporting import user_message
 log = logging.getLogger(__name__)
 
 Progress = Callable[[float, str], None]
+
+# how long a thread may keep the GIL while another waits for it (Python's default is 5 ms)
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
+def share_the_gil_often() -> None:
+    """Busy worker threads (a camera stream, spot detection) hand the GIL over after 1 ms: the
+    GUI thread takes it back after each of the many Qt calls of one repaint, and at 5 ms a turn
+    a 5 ms repaint took 100 ms beside two busy workers."""
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
 
 
 class TaskCancelled(Exception):

@@ -1,21 +1,23 @@
 """Live camera view: the latest frame on a throttled timer, levels, exposure, overlays, saving.
 
-The camera streams on its own thread into a one-frame mailbox; a QTimer shows the newest frame at
-most `REFRESH_MS` apart (never one signal per camera frame). Spot detection for the centroid overlay
-runs in a worker on the newest frame whenever the previous detection is done.
+The camera streams on its own thread into a one-frame mailbox; a display thread makes the newest
+frame ready for the view (block maxima at the view's pixel size, levels, saturation mask: see
+`display`) in reused buffers, and a QTimer shows the newest ready one at most `REFRESH_MS` apart
+(never one signal per camera frame); frames the view cannot keep up with are dropped, never
+queued. Spot detection for the centroid overlay runs in a worker on the newest full-resolution
+frame whenever the previous detection is done.
 """
 
 from __future__ import annotations
 
-import threading
 import time
-from collections import deque
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF, QSignalBlocker, QTimer
+from PySide6.QtCore import QPointF, QRectF, QSignalBlocker, QTimer
+from PySide6.QtGui import QTransform
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -28,79 +30,47 @@ from PySide6.QtWidgets import (
 )
 
 from hardware.base import Frame
-from retina_gui.core.imaging.auto_exposure import auto_expose, saturation_dn
+from retina_gui.core.imaging.auto_exposure import auto_expose
 from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.core.imaging.display_patterns import PATTERNS, render_pattern
 from retina_gui.core.storage.frames import save_frame_tiff
 from retina_gui.ui.common.error_reporting import user_message
+from retina_gui.ui.live.display import DisplayPipeline, FrameMailbox, LiveImage, prepare
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
-REFRESH_MS = 100  # at most 10 displayed frames per second, whatever the camera's rate
-LEVELS_LOW_PERCENTILE = 1.0  # auto levels: black at this percentile of the frame
-RATE_WINDOW = 20  # frames over which the camera's frame rate is measured
+REFRESH_MS = 20  # at most 50 displayed frames per second, whatever the camera's rate
+HISTOGRAM_INTERVAL_S = 0.25  # the levels histogram is redrawn at most this often
+# centroid overlay: a detection starts at most this often, so it leaves the stream its CPU
+OVERLAY_INTERVAL_S = 0.1
 SATURATION_RGBA = (255, 0, 0, 200)
-
-
-class FrameMailbox:
-    """Holds only the newest frame (thread-safe) and the arrival times of recent frames."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._frame: Frame | None = None
-        self._fresh = False
-        self._arrivals: deque[float] = deque(maxlen=RATE_WINDOW)
-
-    def put(self, frame: Frame) -> None:
-        with self._lock:
-            self._frame, self._fresh = frame, True
-            self._arrivals.append(time.monotonic())
-
-    def take(self) -> Frame | None:
-        """The newest frame if it was not taken yet, else None."""
-        with self._lock:
-            if not self._fresh:
-                return None
-            self._fresh = False
-            return self._frame
-
-    def rate_hz(self) -> float:
-        with self._lock:
-            if len(self._arrivals) < 2:
-                return 0.0
-            span = self._arrivals[-1] - self._arrivals[0]
-            return (len(self._arrivals) - 1) / span if span > 0 else 0.0
-
-
 SATURATION_LUT = np.array([(0, 0, 0, 0), SATURATION_RGBA], dtype=np.ubyte)
-
-
-def display_levels(data: np.ndarray, bit_depth: int) -> tuple[float, float]:
-    """Black at the frame's background (its 1st percentile, on every 4th pixel: fast), white at
-    its brightest pixel, so a dim spot is a spot and a bright one is not a blob."""
-    low = float(np.percentile(data[::4, ::4], LEVELS_LOW_PERCENTILE))
-    high = float(data.max())
-    return low, max(high, low + min(16.0, float((1 << bit_depth) - 1) - low))
-
-
-def saturation_mask(data: np.ndarray, saturated_dn: float) -> np.ndarray:
-    """1 where a pixel is saturated, else 0 (uint8, drawn through a two-colour lookup table)."""
-    return (data >= saturated_dn).view(np.uint8)
 
 
 class LiveViewPanel(Panel):
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
         self.mailbox = FrameMailbox()
+        self.pipeline = DisplayPipeline(self.mailbox)
+        self.pipeline.start()
         self.frame: Frame | None = None
+        self.live: LiveImage | None = None  # the frame on show, ready for display
         self.frames_shown = 0
         self.spots = None
+        self.detected_at = -np.inf  # when the newest centroid detection started
         self.stream_started = False  # the camera's stream is up (not only asked for)
 
-        self.view = pg.ImageView()  # column-major like pyqtgraph's default: frames go in as .T
-        self.view.ui.roiBtn.hide()
-        self.view.ui.menuBtn.hide()
-        self.view_box = self.view.getView()
+        self.view = pg.GraphicsLayoutWidget()
+        self.view_box = self.view.addViewBox(lockAspect=True, invertY=True)
+        self.image = pg.ImageItem()  # column-major like pyqtgraph's default: images go in as .T
+        self.view_box.addItem(self.image)
+        self.image_factor = 1  # the shown image's block size in camera pixels
+        self.histogram = pg.HistogramLUTItem(self.image)
+        # redrawn on a clock, not with each frame: its np.histogram and repaint cost about what
+        # showing the frame does; its levels follow each frame (see _show)
+        self.image.sigImageChanged.disconnect(self.histogram.imageChanged)
+        self.histogram_drawn_at = -np.inf
+        self.view.addItem(self.histogram)
         self.saturated = pg.ImageItem()
         self.saturated.setZValue(10)
         self.view_box.addItem(self.saturated)
@@ -187,8 +157,8 @@ class LiveViewPanel(Panel):
         self.pattern.textActivated.connect(self.show_pattern)
         self.save_button.clicked.connect(self.choose_save_path)
         self.show_centroids.toggled.connect(lambda on: self.centroids.setVisible(on))
-        self.show_saturation.toggled.connect(lambda on: self.saturated.setVisible(on))
-        self.view.getImageItem().scene().sigMouseMoved.connect(self._on_mouse_moved)
+        self.show_saturation.toggled.connect(self._show_saturation)
+        self.image.scene().sigMouseMoved.connect(self._on_mouse_moved)
         workbench.bench_changed.connect(lambda _bench: self.attach_bench())
         self.attach_bench()
 
@@ -219,6 +189,8 @@ class LiveViewPanel(Panel):
             box.setRange(low, high)
             box.setValue(value)
             box.blockSignals(False)
+        # the camera's frame in view from the start: the first frame comes at the view's scale
+        self.view_box.setRange(QRectF(0, 0, camera.width, camera.height), padding=0)
         k = camera.intrinsics.camera_matrix
         self.cross_v.setPos(float(k[0, 2]))
         self.cross_h.setPos(float(k[1, 2]))
@@ -364,16 +336,22 @@ class LiveViewPanel(Panel):
     # -- showing frames --------------------------------------------------------------------------
 
     def refresh(self) -> None:
-        """Timer tick: show the newest streamed frame if one arrived since the last tick."""
-        frame = self.mailbox.take()
-        if frame is not None:
-            self.show_frame(frame)
+        """Timer tick: show the newest prepared frame if one arrived since the last tick."""
+        live = self.pipeline.take()
+        if live is not None:
+            self._show(live)
+        self.pipeline.factor = self.display_factor()
         self.follow_display()
         rate = self.mailbox.rate_hz()
         self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
         bench = self.workbench.bench
         if self.stream_started and bench is not None and not bench.camera.is_streaming:
             self._on_stream_lost(bench.camera.stream_error)
+
+    def display_factor(self) -> int:
+        """Camera pixels per side of a displayed pixel: about the view's own pixel size."""
+        width, height = self.view_box.viewPixelSize()
+        return max(1, int(min(width, height)))
 
     def _on_stream_lost(self, error: BaseException | None) -> None:
         """The camera's stream ended by itself (unplugged, powered off): stop and say what to do."""
@@ -387,24 +365,35 @@ class LiveViewPanel(Panel):
         self.workbench.record("live", streaming=False, lost=cause)
 
     def show_frame(self, frame: Frame) -> None:
+        """Show one frame (a grab, auto exposure's last): made ready here, on the GUI thread,
+        its spots detected whenever the overlay was last."""
+        self.detected_at = -np.inf
+        self._show(prepare(frame, self.display_factor()))
+
+    def _show(self, live: LiveImage) -> None:
         first = self.frame is None
+        self.live, frame = live, live.frame
         self.frame = frame
         self.frames_shown += 1
         self.follow_camera(frame.exposure_us, frame.gain_db)
-        saturated = saturation_dn(frame.bit_depth)
-        follow = self.auto_levels.isChecked() or first
-        levels = display_levels(frame.data, frame.bit_depth) if follow else None
-        self.view.setImage(  # the levels go in with the image: one render per frame, not two
-            frame.data.T,
-            autoRange=first,
-            autoLevels=False,
-            levels=levels,
-            autoHistogramRange=first,
-        )
-        self.saturated.setImage(
-            saturation_mask(frame.data, saturated).T, lut=SATURATION_LUT, levels=(0, 1)
-        )
-        if self.show_centroids.isChecked() and not self.tasks.is_busy():
+        if self.auto_levels.isChecked() or first:
+            self.histogram.setLevels(*live.levels)  # and so the image's: rendered once, at paint
+        self.image.setImage(live.image.T, autoLevels=False)
+        self._show_saturation()
+        now = time.monotonic()
+        if now - self.histogram_drawn_at >= HISTOGRAM_INTERVAL_S:
+            self.histogram.imageChanged()
+            self.histogram_drawn_at = now
+        if first or live.factor != self.image_factor:
+            scale = QTransform.fromScale(live.factor, live.factor)
+            self.image.setTransform(scale)
+            self.saturated.setTransform(scale)
+            self.image_factor = live.factor
+        if first:
+            self.view_box.autoRange()
+        due = now - self.detected_at >= OVERLAY_INTERVAL_S
+        if self.show_centroids.isChecked() and due and not self.tasks.is_busy():
+            self.detected_at = now
             data = frame.data
             self.tasks.submit(
                 "centroids",
@@ -412,6 +401,14 @@ class LiveViewPanel(Panel):
                 self._show_spots,
                 key="centroids",
             )
+
+    def _show_saturation(self) -> None:
+        """The shown frame's saturated pixels in red, when asked for and it has any."""
+        live = self.live
+        on = live is not None and live.clipped and self.show_saturation.isChecked()
+        if on:
+            self.saturated.setImage(live.saturated.T, lut=SATURATION_LUT, levels=(0, 1))
+        self.saturated.setVisible(on)
 
     def _show_spots(self, spots) -> None:
         self.spots = spots
@@ -482,6 +479,7 @@ class LiveViewPanel(Panel):
     def shutdown(self) -> None:
         self.set_live(False)
         super().shutdown()
+        self.pipeline.stop()
 
 
 register_panel("live", "Live camera", LiveViewPanel)
