@@ -28,13 +28,16 @@ from retina_gui.cli.arguments import (
 )
 from retina_gui.core.design.analysis import (
     FRAUNHOFER_NM,
+    RMS_DEFINITION,
     ObjectSpec,
     back_focal_mm,
     distortion_pct,
     effective_focal_mm,
     field_curvature,
     paraxial_image_z,
+    rms_definition,
     spot_diagram,
+    wavelength_weights,
 )
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
@@ -51,11 +54,21 @@ from retina_gui.core.design.facility import (
 )
 from retina_gui.core.design.prescription import Lens
 from retina_gui.core.design.search import SearchSpace, design_search
-from retina_gui.core.design.tracer import OpticalSystem, collimated_stack
+from retina_gui.core.design.tracer import (
+    GAUSS_ARMS,
+    GAUSS_RINGS,
+    OpticalSystem,
+    collimated_stack,
+    gauss_pupil,
+    hexapolar,
+    square_grid,
+)
 from retina_gui.core.errors import RetinaError
 
 CAMERA_DEFAULTS = ("vignetting", "sum")  # --camera and --criterion
-MAX_RINGS = 50  # hexapolar rings: 7651 rays per field and wavelength
+MAX_RINGS = 50  # pupil quadrature rings
+MAX_ARMS = 200  # and arms: 10 000 rays per field and wavelength
+DRAWN_PUPILS = {"hexapolar": lambda: hexapolar(12), "square": lambda: square_grid(25)}
 MAX_VALUES = 50  # in a comma-separated list of fields, gaps or objectives
 MAX_WAVELENGTHS = 20
 MAX_RAYS = 2_000_000  # traced at once: about 1 GB of ray state
@@ -94,11 +107,11 @@ def _check_stack(args: argparse.Namespace, catalog: LensCatalog) -> dict:
             f"--epd {args.epd:g} mm is wider than {lenses[0].part}'s clear aperture "
             f"({aperture:g} mm): give at most {aperture:g}"
         )
-    rays = (1 + 3 * args.rings * (args.rings + 1)) * len(args.fields) * len(args.wavelengths)
+    rays = args.rings * args.arms * len(args.fields) * len(args.wavelengths)
     if rays > MAX_RAYS:
         raise RetinaError(
             f"{rays} rays ({len(args.fields)} fields x {len(args.wavelengths)} wavelengths x "
-            f"--rings {args.rings}) do not fit in memory: at most {MAX_RAYS}"
+            f"--rings {args.rings} x --arms {args.arms}) do not fit in memory: at most {MAX_RAYS}"
         )
     return {"lenses": lenses, "system": collimated_stack(lenses, gaps, args.epd)}
 
@@ -122,6 +135,8 @@ def check_spot(args: argparse.Namespace) -> dict:
     """The lenses or the design, the beam and the outputs, before any ray is traced."""
     if (args.lens is None) == (args.design is None):
         raise RetinaError("give either --lens PART[,PART...] or --design FILE.toml")
+    if args.wavelength_weights is not None:
+        wavelength_weights(args.wavelength_weights, args.wavelengths)
     catalog = load_catalog(_lens_files(args))
     if args.lens is not None:
         inputs = _check_stack(args, catalog)
@@ -139,7 +154,10 @@ def _stack_spot(args: argparse.Namespace, lenses: list[Lens], system: OpticalSys
     obj = ObjectSpec(args.fields)
     paraxial_z = paraxial_image_z(system)
     focus = args.focus or "paraxial"
-    spots = spot_diagram(system, obj, paraxial_z, wavelengths, args.rings, focus=focus)
+    pupil = gauss_pupil(args.rings, args.arms)
+    spots = spot_diagram(
+        system, obj, paraxial_z, wavelengths, pupil, focus, args.wavelength_weights
+    )
     image_z = spots.image_z_mm
     tangential, sagittal = field_curvature(system, obj, image_z)
     return {
@@ -156,6 +174,7 @@ def _stack_spot(args: argparse.Namespace, lenses: list[Lens], system: OpticalSys
         "tangential_focus_mm": tangential.tolist(),
         "sagittal_focus_mm": sagittal.tolist(),
         "vignetted_fraction": spots.vignetted_fraction().tolist(),
+        "rms_definition": spots.rms_definition(),
     }
 
 
@@ -163,14 +182,17 @@ def _facility_spot(
     args: argparse.Namespace, catalog: LensCatalog, design: FacilityDesign, placed: FacilityModel
 ) -> dict:
     focus = args.focus or "best"
+    pupil, weights = gauss_pupil(args.rings, args.arms), args.wavelength_weights
     if focus == "best":
         model = focus_facility(
             design,
             args.objective,
             args.fnum,
             catalog,
+            pupil=pupil,
             camera=args.camera,
             criterion=args.criterion,
+            weights=weights,
         )
     else:
         model = placed
@@ -188,10 +210,13 @@ def _facility_spot(
         "collimator_z_mm": model.collimator_z_mm,
         "camera_z_mm": model.camera_z_mm,
         "camera_shift_mm": model.camera_shift_mm,
-        "rows": spot_table(model, rings=args.rings),
+        "rows": spot_table(model, pupil=pupil, weights=weights),
+        "rms_definition": rms_definition(
+            pupil.label, FRAUNHOFER_NM, wavelength_weights(weights, FRAUNHOFER_NM)
+        ),
     }
     if args.png:
-        spot_png(model, args.png, rings=args.rings)
+        spot_png(model, args.png, drawn=DRAWN_PUPILS[args.pattern](), weights=weights)
         result["png"] = str(args.png)
     return result
 
@@ -311,7 +336,11 @@ def run_search(
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    spot = subparsers.add_parser("spot", help="real-ray spot diagram of a lens stack or facility")
+    spot = subparsers.add_parser(
+        "spot",
+        help="real-ray spot diagram of a lens stack or facility",
+        description=f"Real-ray spot diagram of a lens stack or facility. {RMS_DEFINITION}.",
+    )
     spot.add_argument("--lens", metavar="PART[,PART...]", help="catalogue parts, ':R' reversed")
     spot.add_argument(
         "--gaps",
@@ -372,10 +401,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--png", type=pathname, metavar="FILE.png", help="write the facility spot diagram as PNG"
     )
     spot.add_argument(
+        "--wavelength-weights",
+        type=numbers(
+            "--wavelength-weights",
+            real("each wavelength weight", 0.0, math.inf, open_low=False, unit=""),
+            MAX_WAVELENGTHS,
+        ),
+        metavar="W,...",
+        help="weight of each wavelength in the polychromatic RMS (default equal)",
+    )
+    spot.add_argument(
         "--rings",
         type=integer("pupil rings", 1, MAX_RINGS, "more rays do not fit in memory"),
-        default=12,
-        help=f"hexapolar pupil rings, 1 to {MAX_RINGS} (default 12)",
+        default=GAUSS_RINGS,
+        help=f"pupil quadrature: Gauss-Legendre rings in rho^2, 1 to {MAX_RINGS} "
+        f"(default {GAUSS_RINGS})",
+    )
+    spot.add_argument(
+        "--arms",
+        type=integer("pupil arms", 1, MAX_ARMS, "more rays do not fit in memory"),
+        default=GAUSS_ARMS,
+        help=f"pupil quadrature: azimuths, 1 to {MAX_ARMS} (default {GAUSS_ARMS})",
+    )
+    spot.add_argument(
+        "--pattern",
+        choices=tuple(DRAWN_PUPILS),
+        default="hexapolar",
+        help="the rays drawn in --png (12 hexapolar rings or 25 across); the RMS is integrated",
     )
     spot.add_argument(
         "--lens-file",

@@ -29,12 +29,12 @@ def model():
 
 @pytest.fixture(scope="module")
 def starts(model):
-    rays, _ = aimed_rays(model.system, ObjectSpec(TABLE_SCREEN_MM, 0.0), hexapolar(RINGS))
+    rays, _ = aimed_rays(model.system, ObjectSpec(TABLE_SCREEN_MM, 0.0), hexapolar(RINGS).points)
     return rays
 
 
 def test_bench_spot_diagram_with_ray_aiming(benchmark, model):
-    spots = benchmark(facility_spots, model, TABLE_SCREEN_MM, RINGS)
+    spots = benchmark(facility_spots, model, TABLE_SCREEN_MM, hexapolar(RINGS))
     assert spots.xy_mm.shape == (4, 3, 1 + 3 * RINGS * (RINGS + 1), 2)
 
 

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from retina_gui.cli import main
@@ -18,6 +19,16 @@ def test_spot_lens_stack(capsys):
     assert out["efl_mm"] == pytest.approx(100.07, abs=0.01)
     assert len(out["rms_um"]) == 3 and len(out["rms_um"][0]) == 3
     assert out["distortion_pct"][0] == 0.0
+    assert "transmitted" in out["rms_definition"] and "4 rings x 32 arms" in out["rms_definition"]
+    # the d line alone: its own RMS, about its own centroid
+    weighted = run_json(
+        capsys,
+        ["spot", "--lens", "AC254-100-A", "--epd", "12", "--fields", "0,2,4"]
+        + ["--wavelength-weights", "0,1,0", "--rings", "6", "--arms", "24"],
+    )
+    d_line = [row[1] for row in weighted["rms_um"]]
+    assert weighted["polychromatic_rms_um"] == pytest.approx(d_line, rel=1e-9)
+    np.testing.assert_allclose(weighted["rms_um"], out["rms_um"], rtol=1e-3)  # converged
     best = run_json(
         capsys,
         [
@@ -50,18 +61,21 @@ def test_spot_facility_table(capsys, tmp_path):
             "--fnum",
             "2.8",
             "--rings",
-            "4",
+            "3",
+            "--arms",
+            "12",
             "--png",
             str(png),
         ],
     )
     assert [row["screen_mm"] for row in out["rows"]] == [0.0, 3.2, 6.4, 9.6]
     assert set(out["rows"][0]) >= {"screen_mm", "detector_mm", "field_deg", "rms_um"}
+    assert "3 rings x 12 arms" in out["rms_definition"]
     assert png.exists()
     # a facility table focuses the screen stage unless told otherwise
     assert out["focus"] == "best" and out["screen_shift_mm"] != 0.0
     base = ["spot", "--design", str(DESIGN_DIR / "first-design.toml"), "--objective", "25"]
-    paraxial = run_json(capsys, [*base, "--fnum", "2.8", "--rings", "4", "--focus", "paraxial"])
+    paraxial = run_json(capsys, [*base, "--fnum", "2.8", "--rings", "3", "--focus", "paraxial"])
     assert paraxial["focus"] == "paraxial" and paraxial["screen_shift_mm"] == 0.0
     assert max(r["rms_um"] for r in paraxial["rows"]) > max(r["rms_um"] for r in out["rows"])
 
@@ -71,6 +85,16 @@ def test_spot_errors_are_clear(capsys):
     assert "unknown lens 'AC254-999-A'" in capsys.readouterr().err
     assert main(["spot", "--design", "x.toml", "--lens", "AC254-100-A"]) == 2
     assert "either --lens" in capsys.readouterr().err
+    argv = ["spot", "--lens", "AC254-100-A", "--epd", "5", "--fields", "0"]
+    assert main([*argv, "--wavelength-weights", "1,1"]) == 2
+    assert "one finite weight >= 0 per wavelength (3)" in capsys.readouterr().err
+
+
+def test_spot_help_states_the_rms_definition(capsys):
+    main(["spot", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "over the transmitted (unvignetted) area of the stop" in text
+    assert "Gauss-Legendre in rho^2" in text
 
 
 def test_design_search_command(capsys, tmp_path):

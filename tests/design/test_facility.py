@@ -21,6 +21,7 @@ from retina_gui.core.design.facility import (
     spot_table,
 )
 from retina_gui.core.design.search import is_feasible
+from retina_gui.core.design.tracer import gauss_pupil, hexapolar
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.feasibility import DEFAULT_LIMITS
 from retina_gui.core.preliminary.paraxial import paraxial_layout
@@ -31,7 +32,7 @@ IDEAL = FacilityDesign("ideal", LensGroup(("IDEAL:82.8",)), LensGroup(("IDEAL:86
 
 @pytest.mark.parametrize(("objective", "edge_deg"), [(25.0, 10.07), (50.0, 5.05)])
 def test_ideal_facility_reproduces_the_table_geometry(objective, edge_deg):
-    rows = spot_table(build_facility(IDEAL, objective, 2.8), rings=6)
+    rows = spot_table(build_facility(IDEAL, objective, 2.8), pupil=gauss_pupil(2, 8))
     assert [r["screen_mm"] for r in rows] == [0.0, 3.2, 6.4, 9.6]
     # paper: 9.6 mm on the screen -> 4.41 mm on the detector for both objectives
     np.testing.assert_allclose([r["detector_mm"] for r in rows], [0, 1.47, 2.94, 4.41], atol=0.01)
@@ -46,7 +47,7 @@ def tables():
         design = load_design(DESIGN_DIR / f"{name}.toml")
         for objective in (25.0, 50.0):
             model = focus_facility(design, objective, 2.8)
-            out[name, objective] = spot_table(model, rings=8)
+            out[name, objective] = spot_table(model)
     return out
 
 
@@ -63,16 +64,15 @@ def test_searched_design_is_much_better_than_the_first(tables):
         first = max(r["rms_um"] for r in tables["first-design", objective])
         final = max(r["rms_um"] for r in tables["retina-final", objective])
         # paper: 5-18 um for its final design; with the camera at its least-vignetting distance
-        # the shipped design measures 18.2 (25 mm) and 17.6 um (50 mm) at the field edge (rings
-        # 12; these 8-ring tables read up to 18.9 um)
+        # the shipped design measures 17.4 (25 mm) and 17.2 um (50 mm) at the field edge
         assert final < 19.2 and final < first / 5, (objective, first, final)
 
 
-# measured at rings 12 with the placement fitted at rings 8: the paper's final design gets
-# 10.4, 7.7, 5.0, 17.3 (25 mm) and 12.0, 11.8, 12.6, 17.6 um (50 mm)
+# pupil integrals (the default quadrature): the paper's final design gets 10.4, 7.7, 5.0, 17.3
+# (25 mm) and 12.0, 11.8, 12.6, 17.6 um (50 mm)
 FITTED_CAMERA_RMS_UM = {
-    (25.0, "worst"): [11.4, 10.2, 8.6, 11.8],
-    (50.0, "sum"): [11.7, 10.6, 9.1, 13.2],
+    (25.0, "worst"): [11.0, 9.7, 8.0, 11.0],
+    (50.0, "sum"): [10.6, 9.6, 8.5, 13.0],
 }
 
 
@@ -149,7 +149,9 @@ def test_design_file_round_trip_and_errors(tmp_path):
 def test_spot_png(tmp_path):
     path = tmp_path / "spots.png"
     spot_png(
-        build_facility(load_design(DESIGN_DIR / "first-design.toml"), 25.0, 2.8), path, rings=4
+        build_facility(load_design(DESIGN_DIR / "first-design.toml"), 25.0, 2.8),
+        path,
+        drawn=hexapolar(4),
     )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -167,7 +169,7 @@ def test_focus_facility_reports_every_trace_and_stops_when_asked():
             raise Stop
 
     with pytest.raises(Stop):
-        focus_facility(design, 25.0, 2.8, rings=2, camera="best", on_trace=on_trace)
+        focus_facility(design, 25.0, 2.8, pupil=gauss_pupil(2, 8), camera="best", on_trace=on_trace)
     assert counts == [1, 2, 3, 4, 5]
 
 

@@ -27,6 +27,7 @@ from retina_gui.core.design.search import (
     spot_costs,
     with_clear_gaps,
 )
+from retina_gui.core.design.tracer import gauss_pupil
 from retina_gui.core.errors import RetinaError
 
 TINY = SearchSpace(
@@ -34,8 +35,8 @@ TINY = SearchSpace(
     relay_lenses=(2, 2),
     collimator_lenses=(2, 2),
     screen_mm=(0.0, 9.6),
-    rings=2,
-    refine_rings=3,
+    pupil=(2, 8),
+    refine_pupil=(2, 12),
     shortlist=2,
     refine=1,
     max_nfev=4,
@@ -125,7 +126,7 @@ def test_search_on_a_dask_cluster_matches_in_process(monkeypatch):
         relay_lenses=(2, 2),
         collimator_lenses=(2, 2),
         screen_mm=(0.0, 9.6),
-        rings=2,
+        pupil=(2, 8),
         shortlist=2,
         refine=0,
     )
@@ -161,7 +162,7 @@ def test_refinement_fits_the_camera_inside_the_vignetting_limit():
         TINY,
         best.camera_shifts_mm,
         best.screen_shifts_mm,
-        TINY.refine_rings,
+        TINY.refine_pupil,
     )
     assert best.worst_rms_um == pytest.approx(moved.max(), rel=1e-9)
     assert result.design().notes["camera_shifts_mm"] == [
@@ -182,7 +183,7 @@ def test_a_refined_cost_is_the_facility_spot_table():
             best.screen_shifts_mm[number],
             best.camera_shifts_mm[number],
         )
-        rows = spot_table(model, TINY.screen_mm, rings=TINY.refine_rings)
+        rows = spot_table(model, TINY.screen_mm, gauss_pupil(*TINY.refine_pupil))
         table = [row["rms_um"] for row in rows]
         costs = best.rms_um[number * len(TINY.screen_mm) : (number + 1) * len(TINY.screen_mm)]
         assert costs == pytest.approx(table, rel=1e-9)

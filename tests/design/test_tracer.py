@@ -22,6 +22,7 @@ from retina_gui.core.design.tracer import (
     OpticalSystem,
     Surface,
     collimated_stack,
+    gauss_pupil,
     hexapolar,
     launch,
     trace,
@@ -38,29 +39,33 @@ def test_matches_optiland(case):
     system = collimated_stack([catalog.get(p) for p in case["lenses"]], case["gaps"], case["epd"])
     assert effective_focal_mm(system) == pytest.approx(case["efl_mm"], rel=1e-9)
     assert back_focal_mm(system) == pytest.approx(case["bfl_mm"], rel=1e-9)
-    spots = spot_diagram(
-        system,
-        ObjectSpec(tuple(case["fields"])),
-        paraxial_image_z(system),
-        REFERENCE["wavelengths_nm"],
-        REFERENCE["rings"],
-    )
-    np.testing.assert_allclose(spots.rms_um(), case["rms_um"], atol=0.05)
-    assert not spots.vignetted_fraction().any()
+    # optiland's figure weighs the hexapolar rays alike: the same statistic of the same rays
+    wavelengths = REFERENCE["wavelengths_nm"]
+    pupil = hexapolar(REFERENCE["rings"]).points
+    rays, shape = trace_bundle(system, ObjectSpec(tuple(case["fields"])), pupil, wavelengths)
+    assert rays.valid.all()
+    xy = rays.at_z(paraxial_image_z(system)).reshape(*shape, 2)
+    spread = xy - xy.mean(axis=2, keepdims=True)
+    rms_um = 1000 * np.sqrt(np.mean(np.sum(spread**2, axis=-1), axis=2))
+    np.testing.assert_allclose(rms_um, case["rms_um"], atol=0.05)
 
 
 def test_hexapolar_sampling():
     pupil = hexapolar(6)
-    assert pupil.shape == (1 + 3 * 6 * 7, 2)
-    assert np.max(np.hypot(*pupil.T)) == pytest.approx(1.0)
-    assert np.allclose(pupil.mean(axis=0), 0.0)
+    assert pupil.points.shape == (1 + 3 * 6 * 7, 2)
+    assert np.max(np.hypot(*pupil.points.T)) == pytest.approx(1.0)
+    assert np.allclose(pupil.points.mean(axis=0), 0.0)
+    # area weights: the centre stands for the disc of radius 1/12, the rim ring for 5.5/6-1
+    assert pupil.weights.sum() == pytest.approx(1.0)
+    assert pupil.weights[0] == pytest.approx((0.5 / 6) ** 2)
+    assert pupil.weights[-36:].sum() == pytest.approx(1 - (5.5 / 6) ** 2)
 
 
 def test_ideal_lens_focuses_perfectly():
     stop = Surface(0.0, semi_diameter_mm=10.0)
     lens = Surface(5.0, semi_diameter_mm=20.0, focal_mm=50.0)
     system = OpticalSystem((stop, lens), stop=0)
-    spots = spot_diagram(system, ObjectSpec((0.0, 3.0, 8.0)), 55.0, rings=8)
+    spots = spot_diagram(system, ObjectSpec((0.0, 3.0, 8.0)), 55.0)
     assert np.max(spots.rms_um()) < 1e-9
     # an ideal lens images a field angle theta to f tan(theta)
     np.testing.assert_allclose(
@@ -75,12 +80,12 @@ def test_plano_convex_orientation_spherical_aberration():
     rms = {}
     for orientation in ("", ":R"):
         system = collimated_stack([catalog.get("LA1131-A" + orientation)], [], 12.0)
-        spots = spot_diagram(system, ObjectSpec((0.0,)), None, D_LINE, rings=10, focus="best")
+        spots = spot_diagram(system, ObjectSpec((0.0,)), None, D_LINE, focus="best")
         rms[orientation] = spots.rms_um()[0, 0]
     assert rms[""] < 0.5 * rms[":R"]
     # third-order spherical aberration: the blur radius grows as the aperture cubed
     small = collimated_stack([catalog.get("LA1131-A")], [], 6.0)
-    small_rms = spot_diagram(small, ObjectSpec((0.0,)), None, D_LINE, rings=10, focus="best")
+    small_rms = spot_diagram(small, ObjectSpec((0.0,)), None, D_LINE, focus="best")
     assert rms[""] / small_rms.rms_um()[0, 0] == pytest.approx(8.0, rel=0.1)
 
 
@@ -88,12 +93,14 @@ def test_best_focus_beats_paraxial_focus():
     catalog = load_catalog()
     system = collimated_stack([catalog.get("LA1131-A")], [], 12.0)
     obj = ObjectSpec((0.0, 2.0))
-    paraxial = spot_diagram(system, obj, paraxial_image_z(system), rings=8)
-    best = spot_diagram(system, obj, None, rings=8, focus="best")
+    paraxial = spot_diagram(system, obj, paraxial_image_z(system))
+    best = spot_diagram(system, obj, None, focus="best")
     assert best.image_z_mm < paraxial.image_z_mm  # marginal rays focus short (under-corrected)
     assert np.sum(best.polychromatic_rms_um() ** 2) < np.sum(paraxial.polychromatic_rms_um() ** 2)
-    rays, shape = trace_bundle(system, obj, hexapolar(8))
-    assert best_focus_z(rays, shape) == pytest.approx(best.image_z_mm)
+    pupil = gauss_pupil()
+    rays, shape = trace_bundle(system, obj, pupil.points)
+    assert best_focus_z(rays, shape, pupil.weights) == pytest.approx(best.image_z_mm)
+    assert best_focus_z(rays, shape) != pytest.approx(best.image_z_mm, abs=1e-3)  # rays alike
 
 
 def test_field_curvature_of_a_singlet_is_inward_and_tangential_stronger():
@@ -108,13 +115,20 @@ def test_field_curvature_of_a_singlet_is_inward_and_tangential_stronger():
     assert tangential[2] / tangential[1] == pytest.approx(4.0, rel=0.1)
 
 
-def test_clear_aperture_vignettes():
+def test_clear_aperture_vignettes_by_area():
     catalog = load_catalog()
     system = collimated_stack([catalog.get("AC254-100-A")], [], 30.0)  # beam wider than 25.4 mm
-    spots = spot_diagram(system, ObjectSpec((0.0,)), paraxial_image_z(system), rings=10)
-    kept = 1 - spots.vignetted_fraction()[0]
-    # rings at radius 1.5 i mm are kept up to the 12.7 mm clear radius: rings 0-8 of 0-10
-    assert kept == pytest.approx((1 + 3 * 8 * 9) / (1 + 3 * 10 * 11))
+    obj, z = ObjectSpec((0.0,)), paraxial_image_z(system)
+    lost = 1 - (12.7 / 15) ** 2  # the share of the 15 mm beam outside the 12.7 mm clear radius
+    drawn = spot_diagram(system, obj, z, pupil=hexapolar(10))
+    # rings at radius 1.5 i mm are kept up to the 12.7 mm clear radius: rings 0-8 of 0-10, whose
+    # annuli reach 8.5 / 10 of the pupil radius
+    assert drawn.vignetted_fraction()[0] == pytest.approx(1 - 0.85**2)
+    integrated = spot_diagram(system, obj, z)  # the quadrature laid over the kept disc
+    assert integrated.vignetted_fraction()[0] == pytest.approx(lost, rel=1e-4)
+    assert integrated.valid.all()
+    kept = collimated_stack([catalog.get("AC254-100-A")], [], 2 * 12.7)
+    np.testing.assert_allclose(integrated.rms_um(), spot_diagram(kept, obj, z).rms_um(), rtol=1e-3)
 
 
 def test_total_internal_reflection_flags_rays():

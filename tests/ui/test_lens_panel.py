@@ -16,9 +16,12 @@ from retina_gui.core.design.facility import (
     save_design,
     spot_table,
 )
+from retina_gui.core.design.tracer import gauss_pupil
 from retina_gui.core.preliminary.lens_systems import two_lens_focal_mm
 from retina_gui.ui.lenses.panel import LensPanel
 from retina_gui.ui.workbench import Workbench
+
+COARSE = gauss_pupil(1, 4)  # the fewest pupil rays the quadrature takes
 
 
 @pytest.fixture
@@ -177,7 +180,7 @@ def test_a_single_lens_bench_starts_without_a_relay(qtbot):
 
 
 def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
-    panel.focus_rings = panel.spot_rings = 1  # the fewest pupil rings the tracer takes
+    panel.pupil = panel.drawn_pupil = COARSE  # few rays: the test is of the panel
     panel.select_design_file("retina-final")
     qtbot.waitUntil(
         lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
@@ -192,7 +195,7 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
     worst_least = max(
         row["rms_um"]
         for row in spot_table(
-            focus_facility(traced, camera.focal_mm, camera.f_number, rings=1), rings=1
+            focus_facility(traced, camera.focal_mm, camera.f_number, pupil=COARSE), pupil=COARSE
         )
     )
     assert f"worst {worst_least:.1f} µm" in panel.spots_label.text()
@@ -201,9 +204,9 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
     panel.camera_placement.setCurrentText("best focus")
     qtbot.waitUntil(lambda: "camera pupil moved" in panel.spots_label.text(), timeout=60000)
     model = focus_facility(
-        traced, camera.focal_mm, camera.f_number, rings=1, camera="best", criterion="worst"
+        traced, camera.focal_mm, camera.f_number, pupil=COARSE, camera="best", criterion="worst"
     )
-    worst_best = max(row["rms_um"] for row in spot_table(model, rings=1))
+    worst_best = max(row["rms_um"] for row in spot_table(model, pupil=COARSE))
     print(
         f"worst spot {worst_least:.1f} -> {worst_best:.1f} um, "
         f"camera {model.camera_shift_mm:+.2f} mm"
@@ -268,7 +271,7 @@ def test_a_vendor_lens_file_joins_the_catalogue_and_the_session(panel, qtbot, tm
 
 
 def test_best_focus_shows_its_progress_and_cancels(panel, qtbot):
-    panel.focus_rings = panel.spot_rings = 2
+    panel.pupil = panel.drawn_pupil = gauss_pupil(2, 8)
     panel.select_design_file("retina-final")
     qtbot.waitUntil(
         lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000

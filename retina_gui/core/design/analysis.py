@@ -1,7 +1,11 @@
 """Spot diagrams, RMS spot radii, focus, field curvature and distortion (paper section 4.3).
 
 An object is either at infinity (fields are angles in degrees, along y) or at a finite plane
-(fields are heights in mm, along y). Rays are aimed at a hexapolar grid on the stop surface.
+(fields are heights in mm, along y). Rays are aimed at pupil samples on the stop surface.
+
+RMS spot radii and centroids are area integrals over the transmitted pupil (RMS_DEFINITION):
+each ray carries the share of the stop's area it samples (tracer.gauss_pupil by default), a
+vignetted ray weighs 0, and wavelengths are weighted (equally by default).
 """
 
 from __future__ import annotations
@@ -12,11 +16,26 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from retina_gui.core.design.tracer import OpticalSystem, Rays, aim_rays, hexapolar, launch, trace
+from retina_gui.core.design.tracer import (
+    OpticalSystem,
+    PupilSampling,
+    Rays,
+    aim_rays,
+    gauss_pupil,
+    launch,
+    trace,
+)
 from retina_gui.core.errors import RetinaError
 
 FRAUNHOFER_NM = (486.1, 587.6, 656.3)  # F, d, C lines: the paper's blue, green, red
 PRIMARY = 1  # index of the d line in FRAUNHOFER_NM
+RMS_DEFINITION = (
+    "RMS spot radius = sqrt(integral of |x - c|^2 w dA / integral of w dA) over the transmitted "
+    "(unvignetted) area of the stop, c the centroid (the same integral of x); per wavelength "
+    "about its own centroid, polychromatic about the common centroid with w the wavelength "
+    "weight; integrated by pupil quadrature (Forbes 1988: Gauss-Legendre in rho^2, uniform in "
+    "azimuth), vignetted rays weigh 0 and the vignetted fraction is the lost share of the area"
+)
 
 
 @dataclass(frozen=True)
@@ -59,9 +78,10 @@ def aimed_rays(
     wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
 ) -> tuple[Rays, tuple[int, int, int]]:
     """Launch state of the rays for every (field, wavelength, pupil sample), aimed at `pupil`
-    (unit-pupil coordinates times the stop's semi-diameter), and the (fields, wavelengths,
-    samples) shape they flatten."""
-    n_f, n_w, n_p = len(obj.fields), len(wavelengths_nm), len(pupil)
+    (unit-pupil coordinates times the stop's semi-diameter: (samples, 2), or (fields,
+    wavelengths, samples, 2) for samples of their own), and the (fields, wavelengths, samples)
+    shape they flatten."""
+    n_f, n_w, n_p = len(obj.fields), len(wavelengths_nm), pupil.shape[-2]
     if n_f == 0 or n_w == 0:
         raise RetinaError("a spot diagram needs at least one field and one wavelength")
     field = np.repeat(np.asarray(obj.fields, dtype=float), n_w * n_p)
@@ -71,7 +91,7 @@ def aimed_rays(
         raise RetinaError(
             "the aperture stop needs a finite semi-diameter (set the EPD or f-number)"
         )
-    targets = np.tile(pupil * stop_radius, (n_f * n_w, 1))
+    targets = np.broadcast_to(pupil, (n_f, n_w, n_p, 2)).reshape(-1, 2) * stop_radius
     make = _launcher(system, obj, field)
     if obj.at_infinity:
         guess = targets.copy()
@@ -94,27 +114,186 @@ def trace_bundle(
     return trace(system, rays, wavelengths_nm, clip=clip), shape
 
 
+MARGIN_DEGREE = 4  # polynomial in the pupil coordinates fitted to each aperture's margin
+REGION_GRID = 32  # points across the pupil where the transmitted region's centre is found
+REACH_SAMPLES = 65  # points along an arm from that centre where its edge is bracketed
+REACH_STEPS = 3  # regula falsi steps then refining each edge
+
+
+def _monomials(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """x^a y^b for a + b <= MARGIN_DEGREE, (..., terms)."""
+    x, y = points[..., 0], points[..., 1]
+    return np.stack(
+        [x**a * y**b for a in range(MARGIN_DEGREE + 1) for b in range(MARGIN_DEGREE + 1 - a)],
+        axis=-1,
+    )
+
+
+def transmitted_region(
+    points: NDArray[np.float64],
+    hits: NDArray[np.float64],
+    limits: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    centre: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The transmitted pupil as seen from inside it: its centre c (fields, wavelengths, 2) and
+    its reach r(theta_k) from c along each of `directions` (arms, 2) -> (fields, wavelengths,
+    arms), in unit-pupil coordinates. The rays traced unclipped from `points` ((samples, 2) or
+    (fields, wavelengths, samples, 2)) cross the clipping surfaces (semi-diameters `limits`) at
+    `hits` (fields, wavelengths, samples, surfaces, 2), which are fitted by polynomials in the
+    pupil coordinates; c (unless given) is the centroid of the grid points where every surface
+    and the stop (|p| <= 1) transmit, and r the first point along each arm where one stops
+    transmitting (the region, an intersection of near-circular apertures, is convex: every arm
+    from c leaves it once). A field and wavelength transmitting nowhere gets reach 0."""
+    n_f, n_w, n_p, n_s, _ = hits.shape
+    points = np.broadcast_to(points, (n_f, n_w, n_p, 2))
+    mean = points.mean(axis=2, keepdims=True)
+    spread = np.maximum(np.abs(points - mean).max(axis=(2, 3), keepdims=True), 1e-12)
+
+    def basis(at: NDArray) -> NDArray:  # monomials of coordinates local to the samples
+        local = (at.reshape(n_f, n_w, -1, 2) - mean) / spread
+        return _monomials(local).reshape(*at.shape[:-1], -1)
+
+    coefficients = np.linalg.pinv(basis(points)) @ hits.reshape(n_f, n_w, n_p, 2 * n_s)
+
+    def least(at: NDArray) -> NDArray:
+        """The least margin 1 - (h / R)^2, the stop's 1 - |p|^2 included, at pupil points
+        (fields, wavelengths, ..., 2)."""
+        fitted = (basis(at).reshape(n_f, n_w, -1, len(coefficients[0, 0])) @ coefficients).reshape(
+            *at.shape[:-1], 2 * n_s
+        )
+        height2 = np.sum(fitted.reshape(*fitted.shape[:-1], n_s, 2) ** 2, axis=-1)
+        return np.minimum((1 - height2 / limits**2).min(axis=-1), 1 - np.sum(at**2, axis=-1))
+
+    count = np.ones((n_f, n_w), dtype=int)
+    if centre is None:
+        line = np.linspace(-1.0, 1.0, REGION_GRID)
+        grid = np.stack(np.meshgrid(line, line), axis=-1).reshape(-1, 2)
+        grid = grid[np.sum(grid**2, axis=1) <= 1]
+        inside = least(np.broadcast_to(grid, (n_f, n_w, *grid.shape))) >= 0
+        count = inside.sum(axis=-1)
+        centre = np.einsum("fwg,gc->fwc", inside, grid) / np.maximum(count, 1)[..., None]
+    reach = np.linspace(0.0, 2.0, REACH_SAMPLES)
+    along = centre[:, :, None, None, :] + reach[:, None] * directions[:, None, :]  # (f,w,k,j,2)
+    edge = least(along)
+    out = np.argmax(edge < 0, axis=-1)  # the stop's margin is < 0 before reach 2
+    low, high = reach[np.maximum(out - 1, 0)], reach[out]
+    at_low = np.take_along_axis(edge, np.maximum(out - 1, 0)[..., None], -1)[..., 0]
+    at_high = np.take_along_axis(edge, out[..., None], -1)[..., 0]
+
+    def secant() -> NDArray:
+        return low + (high - low) * at_low / np.where(at_low == at_high, 1.0, at_low - at_high)
+
+    for _ in range(REACH_STEPS):  # regula falsi inside each bracket
+        middle = secant()
+        at_middle = least(centre[:, :, None, :] + middle[..., None] * directions)
+        below = at_middle < 0
+        high, at_high = np.where(below, middle, high), np.where(below, at_middle, at_high)
+        low, at_low = np.where(below, low, middle), np.where(below, at_low, at_middle)
+    return centre, np.where((count > 0)[..., None] & (out > 0), secant(), 0.0)
+
+
+def _hits(
+    system: OpticalSystem, rays: Rays, wavelengths_nm: Sequence[float], shape: tuple[int, ...]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where the rays traced unclipped cross every clipping surface but the stop (where the
+    pupil coordinate bounds them), (fields, wavelengths, samples, surfaces, 2), and those
+    surfaces' semi-diameters."""
+    limits = np.array([s.semi_diameter_mm for s in system.surfaces])
+    clipping = np.isfinite(limits) & (np.arange(len(limits)) != system.stop)
+    hits: list = []
+    if clipping.any():
+        trace(system, rays, wavelengths_nm, clip=False, hits=hits)
+    found = np.array(hits)[clipping] if hits else np.zeros((0, len(rays.valid), 2))
+    return found.transpose(1, 0, 2).reshape(*shape, -1, 2), limits[clipping]
+
+
+REGION_SLACK = 1.05  # the refitting pass reaches this far past the estimated edge
+
+
+def trace_pupil(
+    system: OpticalSystem,
+    obj: ObjectSpec,
+    pupil: PupilSampling,
+    wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
+) -> tuple[Rays, tuple[int, int, int], NDArray[np.float64]]:
+    """The rays of `pupil` traced through the system, their (fields, wavelengths, samples)
+    shape and the share of the stop's area each stands for, (fields, wavelengths, samples), 0
+    for a vignetted ray. Where the clear apertures cut the pupil of a quadrature, it is laid
+    over the transmitted region instead: Gauss nodes in u = (r / reach(theta))^2 along arms
+    from the region's centre (transmitted_region), weights scaled by reach^2, so the area
+    integral stays Gaussian over the transmitted pupil alone. The region is found from the
+    pupil's own rays, then refitted from rays laid just past its estimated edge."""
+    rays, shape = aimed_rays(system, obj, pupil.points, wavelengths_nm)
+    weights = np.broadcast_to(pupil.weights, shape)
+    hits, limits = _hits(system, rays, wavelengths_nm, shape)
+    inside = np.sum(hits**2, axis=-1) <= limits**2
+    if not pupil.rings or np.all(inside) or not np.all(np.isfinite(hits)):
+        traced = trace(system, rays, wavelengths_nm)  # unvignetted, or lost rays weigh 0
+        return traced, shape, np.where(traced.valid.reshape(shape), weights, 0.0)
+    directions = pupil.points[: pupil.arms] / np.hypot(*pupil.points[: pupil.arms].T)[:, None]
+    radius = np.hypot(*pupil.points[:: pupil.arms].T)  # Gauss nodes sqrt(u_i) on each arm
+
+    def laid(centre: NDArray, reach: NDArray) -> NDArray:
+        offsets = reach[:, :, None, :, None] * radius[:, None, None] * directions  # (f,w,i,k,2)
+        return (centre[:, :, None, None, :] + offsets).reshape(*shape, 2)
+
+    centre, reach = transmitted_region(pupil.points, hits, limits, directions)
+    points = laid(centre, REGION_SLACK * reach)
+    probe, _ = aimed_rays(system, obj, points, wavelengths_nm)
+    hits, _ = _hits(system, probe, wavelengths_nm, shape)
+    if np.all(np.isfinite(hits)):
+        _, reach = transmitted_region(points, hits, limits, directions, centre)
+    traced, _ = trace_bundle(system, obj, laid(centre, reach), wavelengths_nm)
+    scaled = weights.reshape(*shape[:2], pupil.rings, pupil.arms) * reach[:, :, None, :] ** 2
+    return traced, shape, np.where(traced.valid.reshape(shape), scaled.reshape(shape), 0.0)
+
+
+def wavelength_weights(
+    weights: Sequence[float] | None, wavelengths_nm: Sequence[float]
+) -> NDArray[np.float64]:
+    """The wavelength weights normalised to sum 1 (equal when `weights` is None)."""
+    found = np.ones(len(wavelengths_nm)) if weights is None else np.asarray(weights, dtype=float)
+    if found.shape != (len(wavelengths_nm),) or not np.all(np.isfinite(found) & (found >= 0)):
+        raise RetinaError(
+            f"give one finite weight >= 0 per wavelength ({len(wavelengths_nm)}), got {weights}"
+        )
+    if not found.sum() > 0:
+        raise RetinaError("at least one wavelength weight must be > 0")
+    return found / found.sum()
+
+
 @dataclass(frozen=True)
 class SpotDiagram:
-    """Ray hits on an image plane: xy_mm (fields, wavelengths, samples, 2) and validity."""
+    """Ray hits on an image plane: xy_mm (fields, wavelengths, samples, 2), validity, the share
+    of the stop's area each ray stands for (fields, wavelengths, samples; 0 where vignetted)
+    and the wavelength weights (wavelengths,), summing to 1."""
 
     fields: tuple[float, ...]
     wavelengths_nm: tuple[float, ...]
     xy_mm: NDArray[np.float64]
     valid: NDArray[np.bool_]
     image_z_mm: float
+    pupil_weights: NDArray[np.float64]
+    wavelength_weights: NDArray[np.float64]
+    pupil_label: str
+
+    def _weights(self) -> NDArray[np.float64]:
+        """w[field, wavelength, sample]: wavelength weight x pupil area, 0 where vignetted."""
+        return self.pupil_weights * self.wavelength_weights[:, None]
 
     def _stats(self, axes: tuple[int, ...]) -> tuple[NDArray, NDArray]:
-        w = self.valid.astype(float)
-        count = w.sum(axis=axes, keepdims=True)
+        """RMS radius and centroid over `axes`; across wavelengths (axis 1) they are weighted."""
+        w = self._weights() if 1 in axes else self.pupil_weights
+        total = w.sum(axis=axes, keepdims=True)
         xy = np.where(self.valid[..., None], self.xy_mm, 0.0)
-        centroid = xy.sum(axis=axes, keepdims=True) / count[..., None]
-        r2 = np.sum((self.xy_mm - centroid) ** 2, axis=-1)
-        ms = np.where(self.valid, r2, 0.0).sum(axis=axes, keepdims=True) / count
-        return np.sqrt(ms), centroid
+        with np.errstate(invalid="ignore", divide="ignore"):  # a field lost whole is NaN
+            centroid = (w[..., None] * xy).sum(axis=axes, keepdims=True) / total[..., None]
+            r2 = np.sum((xy - centroid) ** 2, axis=-1)
+            return np.sqrt((w * r2).sum(axis=axes, keepdims=True) / total), centroid
 
     def rms_um(self) -> NDArray[np.float64]:
-        """RMS radius about the centroid, per field and wavelength (fields, wavelengths), um."""
+        """RMS radius about each wavelength's centroid, (fields, wavelengths), um."""
         return 1000 * self._stats((2,))[0][..., 0]
 
     def polychromatic_rms_um(self) -> NDArray[np.float64]:
@@ -126,7 +305,24 @@ class SpotDiagram:
         return self._stats((1, 2))[1][:, 0, 0, :]
 
     def vignetted_fraction(self) -> NDArray[np.float64]:
-        return 1 - self.valid.mean(axis=(1, 2))
+        """Share of the pupil's area (wavelength-weighted) whose rays are lost, per field (0 below
+        the weights' rounding error)."""
+        lost = 1 - self._weights().sum(axis=(1, 2))
+        return np.where(lost < 1e-12, 0.0, lost)
+
+    def rms_definition(self) -> str:
+        """What the RMS figures are, with this diagram's pupil sampling and wavelength weights."""
+        return rms_definition(self.pupil_label, self.wavelengths_nm, self.wavelength_weights)
+
+
+def rms_definition(
+    pupil_label: str, wavelengths_nm: Sequence[float], weights: Sequence[float]
+) -> str:
+    """RMS_DEFINITION with the pupil sampling and the (normalised) wavelength weights used."""
+    spectrum = ", ".join(
+        f"{nm:g} nm {w:.3g}" for nm, w in zip(wavelengths_nm, weights, strict=True)
+    )
+    return f"{RMS_DEFINITION}; pupil: {pupil_label}; wavelength weights: {spectrum}"
 
 
 def spot_diagram(
@@ -134,14 +330,18 @@ def spot_diagram(
     obj: ObjectSpec,
     image_z_mm: float | None = None,
     wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
-    rings: int = 12,
+    pupil: PupilSampling | None = None,
     focus: str = "given",
+    weights: Sequence[float] | None = None,
 ) -> SpotDiagram:
     """Spot diagram on the plane `image_z_mm` or, with `focus` "best", on the plane minimising
-    the summed polychromatic RMS spot (`image_z_mm` then only seeds nothing and may be None)."""
-    rays, shape = trace_bundle(system, obj, hexapolar(rings), wavelengths_nm)
+    the summed polychromatic RMS spot; `pupil` samples the stop (default gauss_pupil()) and
+    `weights` weigh the wavelengths (default equal)."""
+    pupil = gauss_pupil() if pupil is None else pupil
+    spectrum = wavelength_weights(weights, wavelengths_nm)
+    rays, shape, area = trace_pupil(system, obj, pupil, wavelengths_nm)
     if focus == "best":
-        image_z_mm = best_focus_z(rays, shape)
+        image_z_mm = best_focus_z(rays, shape, area * spectrum[:, None])
     elif image_z_mm is None:
         raise RetinaError("give the image plane position or use focus='best'")
     xy = rays.at_z(image_z_mm).reshape(*shape, 2)
@@ -151,23 +351,36 @@ def spot_diagram(
             "every ray of a field is vignetted: reduce the field or the aperture, or check the "
             "lens clear apertures and spacings"
         )
-    return SpotDiagram(tuple(obj.fields), tuple(wavelengths_nm), xy, valid, float(image_z_mm))
+    return SpotDiagram(
+        tuple(obj.fields),
+        tuple(wavelengths_nm),
+        xy,
+        valid,
+        float(image_z_mm),
+        area,
+        spectrum,
+        pupil.label,
+    )
 
 
-def best_focus_z(rays: Rays, shape: tuple[int, int, int]) -> float:
-    """The plane z minimising the sum over fields of the polychromatic RMS radius squared:
+def best_focus_z(
+    rays: Rays, shape: tuple[int, int, int], weights: NDArray[np.float64] | None = None
+) -> float:
+    """The plane z minimising the sum over fields of the polychromatic RMS radius squared, each
+    ray weighted by `weights` (broadcast to `shape`; default equal) when it is not vignetted:
     each ray's height is h0 + dz t (t its slope), so the summed variance is quadratic in dz."""
     z0 = float(np.nanmedian(rays.position[:, 2]))
     ok = rays.valid[:, None]
     h0 = np.where(ok, rays.at_z(z0), 0.0).reshape(shape[0], -1, 2)
     slope = np.where(ok, rays.direction[:, :2] / rays.direction[:, 2:3], 0.0)
     slope = slope.reshape(shape[0], -1, 2)
-    w = rays.valid.reshape(shape[0], -1, 1).astype(float)
-    count = np.maximum(w.sum(axis=1, keepdims=True), 1.0)
-    h0c = h0 - (h0 * w).sum(axis=1, keepdims=True) / count
-    tc = slope - (slope * w).sum(axis=1, keepdims=True) / count
-    num = np.nansum(w * h0c * tc)
-    den = np.nansum(w * tc * tc)
+    weights = 1.0 if weights is None else weights
+    w = (rays.valid.reshape(shape) * weights).reshape(shape[0], -1, 1)
+    total = np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+    h0c = h0 - (h0 * w).sum(axis=1, keepdims=True) / total
+    tc = slope - (slope * w).sum(axis=1, keepdims=True) / total
+    num = np.nansum(w * h0c * tc / total)
+    den = np.nansum(w * tc * tc / total)
     if den <= 0:
         raise RetinaError("the rays are parallel: an afocal system has no best focus")
     return z0 - num / den

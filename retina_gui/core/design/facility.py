@@ -22,7 +22,13 @@ from scipy.optimize import minimize, minimize_scalar
 from hardware.config import read_toml
 from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, SpotDiagram, spot_diagram
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
-from retina_gui.core.design.tracer import OpticalSystem, Surface, stack
+from retina_gui.core.design.tracer import (
+    OpticalSystem,
+    PupilSampling,
+    Surface,
+    hexapolar,
+    stack,
+)
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.lens_systems import (
     EquivalentLens,
@@ -368,12 +374,16 @@ def camera_range_mm(
 def facility_spots(
     model: FacilityModel,
     screen_mm: Sequence[float] = TABLE_SCREEN_MM,
-    rings: int = 12,
+    pupil: PupilSampling | None = None,
     wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
+    weights: Sequence[float] | None = None,
 ) -> SpotDiagram:
-    """Spot diagram on the camera's detector for points `screen_mm` high on the screen."""
+    """Spot diagram on the camera's detector for points `screen_mm` high on the screen, the
+    camera stop sampled by `pupil` (default the pupil quadrature), wavelengths weighted by
+    `weights` (default equal)."""
+    obj = ObjectSpec(tuple(screen_mm), 0.0)
     return spot_diagram(
-        model.system, ObjectSpec(tuple(screen_mm), 0.0), model.detector_z_mm, wavelengths_nm, rings
+        model.system, obj, model.detector_z_mm, wavelengths_nm, pupil, weights=weights
     )
 
 
@@ -399,19 +409,21 @@ def focus_facility(
     fnum: float,
     catalog: LensCatalog | None = None,
     screen_mm: Sequence[float] = TABLE_SCREEN_MM,
-    rings: int = 8,
+    pupil: PupilSampling | None = None,
     range_mm: float = 20.0,
     camera: str = "vignetting",
     criterion: str = "sum",
     on_trace: Callable[[int], None] | None = None,
+    weights: Sequence[float] | None = None,
 ) -> FacilityModel:
     """The placement whose screen distance minimises the summed squared polychromatic RMS spot
     over `screen_mm` (focusing the screen stage, as an operator does on the bench). With `camera`
     "best" the camera pupil distance is fitted too, inside camera_range_mm and with no traced ray
     vignetted ("vignetting" keeps the least-vignetting distance); with `criterion` "worst" the
     summed fit is then refined to the smallest worst-field spot (minimax). A placement the design
-    search recorded for this camera seeds the fits too; the better result is kept.
-    `on_trace(n)` hears of every placement traced (n so far); an exception from it ends the fit."""
+    search recorded for this camera seeds the fits too; the better result is kept. `pupil` and
+    `weights` are facility_spots'. `on_trace(n)` hears of every placement traced (n so far); an
+    exception from it ends the fit."""
     if camera not in CAMERA_PLACEMENTS:
         raise RetinaError(f"camera placement must be one of {CAMERA_PLACEMENTS}, got {camera!r}")
     if criterion not in FOCUS_CRITERIA:
@@ -425,7 +437,7 @@ def focus_facility(
         if on_trace is not None:
             on_trace(count[0])
         model = build_facility(design, objective_mm, fnum, catalog, shift, camera_shift)
-        return facility_spots(model, screen_mm, rings)
+        return facility_spots(model, screen_mm, pupil, weights=weights)
 
     least_lost = spots(0.0).vignetted_fraction()
 
@@ -491,10 +503,14 @@ def focus_facility(
 
 
 def spot_table(
-    model: FacilityModel, screen_mm: Sequence[float] = TABLE_SCREEN_MM, rings: int = 12
+    model: FacilityModel,
+    screen_mm: Sequence[float] = TABLE_SCREEN_MM,
+    pupil: PupilSampling | None = None,
+    weights: Sequence[float] | None = None,
 ) -> list[dict]:
-    """The paper's table rows: screen height, detector height, field angle and RMS radius."""
-    spots = facility_spots(model, screen_mm, rings)
+    """The paper's table rows: screen height, detector height, field angle, RMS radius and the
+    vignetted share of the pupil (facility_spots' `pupil` and `weights`)."""
+    spots = facility_spots(model, screen_mm, pupil, weights=weights)
     detector = np.abs(spots.centroid_mm()[:, 1])
     rms = spots.polychromatic_rms_um()
     per_wavelength = spots.rms_um()
@@ -517,18 +533,22 @@ def spot_png(
     model: FacilityModel,
     path: str | Path,
     screen_mm: Sequence[float] = TABLE_SCREEN_MM,
-    rings: int = 12,
+    drawn: PupilSampling | None = None,
+    weights: Sequence[float] | None = None,
 ) -> None:
-    """A spot diagram figure (one panel per screen height, colours per wavelength) as PNG."""
+    """A spot diagram figure (one panel per screen height, colours per wavelength) as PNG: the
+    rays of `drawn` (default hexapolar(12)) about the centroid, titled with the integrated RMS
+    (facility_spots' default pupil and `weights`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
-    spots = facility_spots(model, screen_mm, rings)
+    integrated = facility_spots(model, screen_mm, weights=weights)
+    spots = facility_spots(model, screen_mm, drawn or hexapolar(12), weights=weights)
     colours = {486.1: "tab:blue", 587.6: "tab:green", 656.3: "tab:red"}
-    centroid = spots.centroid_mm()
-    rms = spots.polychromatic_rms_um()
+    centroid = integrated.centroid_mm()
+    rms = integrated.polychromatic_rms_um()
     figure, axes = plt.subplots(1, len(screen_mm), figsize=(3.2 * len(screen_mm), 3.9))
     axes = np.atleast_1d(axes)
     half = 1000 * max(

@@ -13,13 +13,13 @@ each lens either way round. The search runs in three stages:
    scipy.optimize.least_squares on the RMS spots of every field and objective; the winner is the
    lowest worst-case RMS, preferring longer focal lengths among designs within `prefer_within`.
 
-Spot costs are polychromatic RMS radii (the spot table's). Screening and pairing refocus the
-detector in closed form (analysis.best_focus_z), a cheap stand-in for focusing the screen stage;
-the refinement focuses the screen with the detector at the camera's focus, as the spot table
-does, so a refined candidate's cost is its table. A vignetted ray costs its share of
-FAILED_RMS_UM, so a fitted camera stays inside the vignetting limit. Work items are independent,
-so they run in-process (with a progress callback and a cancel flag) or on a Dask distributed
-cluster given its scheduler address.
+Spot costs are polychromatic RMS radii, the spot table's pupil integrals. Screening and pairing
+refocus the detector in closed form (analysis.best_focus_z), a cheap stand-in for focusing the
+screen stage; the refinement focuses the screen with the detector at the camera's focus, as the
+spot table does, so a refined candidate's cost is its table. A vignetted share of the pupil
+costs that share of FAILED_RMS_UM, so a fitted camera stays inside the vignetting limit. Work
+items are independent, so they run in-process (with a progress callback and a cancel flag) or
+on a Dask distributed cluster given its scheduler address.
 """
 
 from __future__ import annotations
@@ -35,7 +35,14 @@ import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
 from hardware.base import OperationCancelledError
-from retina_gui.core.design.analysis import ObjectSpec, best_focus_z, trace_bundle
+from retina_gui.core.design.analysis import (
+    FRAUNHOFER_NM,
+    ObjectSpec,
+    SpotDiagram,
+    best_focus_z,
+    trace_pupil,
+    wavelength_weights,
+)
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
     TABLE_SCREEN_MM,
@@ -47,7 +54,7 @@ from retina_gui.core.design.facility import (
     group_surfaces,
     minimum_gaps_mm,
 )
-from retina_gui.core.design.tracer import hexapolar
+from retina_gui.core.design.tracer import GAUSS_ARMS, GAUSS_RINGS, gauss_pupil
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.feasibility import (
     DEFAULT_LIMITS,
@@ -82,8 +89,8 @@ class SearchSpace:
     objectives_mm: tuple[float, ...] = (25.0, 50.0)
     fnum: float = 2.8
     screen_mm: tuple[float, ...] = TABLE_SCREEN_MM
-    rings: int = 3  # hexapolar pupil rings while screening and pairing
-    refine_rings: int = 8  # and while refining (closer to the spot table's 12)
+    pupil: tuple[int, int] = (3, 12)  # quadrature rings x arms while screening and pairing
+    refine_pupil: tuple[int, int] = (GAUSS_RINGS, GAUSS_ARMS)  # refining: the spot table's
     nominal_relay_mm: float = 82.8
     nominal_collimator_mm: float = 86.8
     shortlist: int = 8
@@ -172,14 +179,17 @@ def spot_costs(
     space: SearchSpace,
     camera_shifts_mm: Sequence[float] | None = None,
     screen_shifts_mm: Sequence[float] | None = None,
-    rings: int | None = None,
+    pupil: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """Polychromatic RMS spot radii (um), (objectives x fields), with each objective's camera
-    moved `camera_shifts_mm` from its least-vignetting distance: on the detector at the camera's
-    focus with the screen focused by `screen_shifts_mm` (the spot table), or without them on the
-    detector refocused in closed form. `rings` (default `space.rings`) samples the pupil."""
+    """Polychromatic RMS spot radii (um, the pupil integrals of analysis.SpotDiagram),
+    (objectives x fields), with each objective's camera moved `camera_shifts_mm` from its
+    least-vignetting distance: on the detector at the camera's focus with the screen focused by
+    `screen_shifts_mm` (the spot table), or without them on the detector refocused in closed
+    form. `pupil` (rings, arms; default `space.pupil`) is the pupil quadrature."""
     design = FacilityDesign("candidate", relay, collimator)
-    pupil = hexapolar(space.rings if rings is None else rings)
+    sampling = gauss_pupil(*(space.pupil if pupil is None else pupil))
+    wavelengths = FRAUNHOFER_NM
+    spectrum = wavelength_weights(None, wavelengths)
     count = len(space.objectives_mm)
     cameras = camera_shifts_mm if camera_shifts_mm is not None else [0.0] * count
     screens = screen_shifts_mm if screen_shifts_mm is not None else [None] * count
@@ -187,17 +197,16 @@ def spot_costs(
     for objective, camera, screen in zip(space.objectives_mm, cameras, screens, strict=True):
         try:
             model = build_facility(design, objective, space.fnum, catalog, screen or 0.0, camera)
-            rays, shape = trace_bundle(model.system, ObjectSpec(space.screen_mm, 0.0), pupil)
-            z = best_focus_z(rays, shape) if screen is None else model.detector_z_mm
-            xy = rays.at_z(z).reshape(shape[0], -1, 2)
-            valid = rays.valid.reshape(shape[0], -1)
-            count = np.maximum(valid.sum(axis=1), 1)
-            xy = np.where(valid[..., None], xy, 0.0)
-            centroid = xy.sum(axis=1) / count[:, None]
-            r2 = np.where(valid, np.sum((xy - centroid[:, None]) ** 2, axis=-1), 0)
-            rms = 1000 * np.sqrt(r2.sum(axis=1) / count)
-            lost = 1 - valid.mean(axis=1)
-            failed = (lost > 0.5) | ~np.isfinite(rms)  # a field that loses half its rays fails
+            obj = ObjectSpec(space.screen_mm, 0.0)
+            rays, shape, area = trace_pupil(model.system, obj, sampling, wavelengths)
+            z = best_focus_z(rays, shape, area) if screen is None else model.detector_z_mm
+            xy = rays.at_z(z).reshape(*shape, 2)
+            valid = rays.valid.reshape(shape)
+            spots = SpotDiagram(
+                obj.fields, wavelengths, xy, valid, z, area, spectrum, sampling.label
+            )
+            rms, lost = spots.polychromatic_rms_um(), spots.vignetted_fraction()
+            failed = (lost > 0.5) | ~np.isfinite(rms)  # a field that loses half its pupil fails
             costs.append(np.where(failed, FAILED_RMS_UM, rms + FAILED_RMS_UM * lost))
         except RetinaError:
             costs.append(np.full(len(space.screen_mm), FAILED_RMS_UM))
@@ -208,13 +217,13 @@ def _evaluate(task: tuple, cancel: threading.Event | None = None) -> Candidate:
     """One work item: trace a pair as it is ('pair') or fit its placement ('refine'); a set
     `cancel` stops a refinement between two spot traces (OperationCancelledError)."""
     kind, relay, collimator, catalog, space = task
-    cameras, screens, rings = (0.0,) * len(space.objectives_mm), None, space.rings
+    cameras, screens, pupil = (0.0,) * len(space.objectives_mm), None, space.pupil
     if kind == "refine":
         relay, collimator, screens, cameras = refine_placement(
             relay, collimator, catalog, space, cancel
         )
-        rings = space.refine_rings
-    costs = spot_costs(relay, collimator, catalog, space, cameras, screens, rings).ravel()
+        pupil = space.refine_pupil
+    costs = spot_costs(relay, collimator, catalog, space, cameras, screens, pupil).ravel()
     f_r = float(group_equivalent(relay, catalog).focal_mm)
     f_c = float(group_equivalent(collimator, catalog).focal_mm)
     return Candidate(
@@ -295,7 +304,7 @@ def refine_placement(
     def costs(x: np.ndarray) -> np.ndarray:
         check()
         r, c, screens, cameras = split(x)
-        found = spot_costs(r, c, catalog, space, cameras, screens, space.refine_rings).ravel()
+        found = spot_costs(r, c, catalog, space, cameras, screens, space.refine_pupil).ravel()
         if not is_feasible(r, c, catalog, space.limits):
             found = found + FAILED_RMS_UM / 10
         return found / RMS_SCALE_UM
@@ -309,7 +318,7 @@ def refine_placement(
 
             def summed(shift: float, alone: SearchSpace = alone) -> float:
                 check()
-                found = spot_costs(r, c, catalog, alone, [0.0], [shift], space.refine_rings)
+                found = spot_costs(r, c, catalog, alone, [0.0], [shift], space.refine_pupil)
                 return float(np.sum(found**2))
 
             x[n_gap + k] = minimize_scalar(

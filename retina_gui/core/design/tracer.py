@@ -137,9 +137,10 @@ def trace(
     wavelengths_nm: Sequence[float],
     last: int | None = None,
     clip: bool = True,
-    heights: list | None = None,
+    hits: list | None = None,
 ) -> Rays:
-    """Trace `rays` through the surfaces up to index `last` (inclusive, default all)."""
+    """Trace `rays` through the surfaces up to index `last` (inclusive, default all); `hits`, if
+    given, receives each surface's (N, 2) transverse ray positions, in surface order."""
     n_all = system.indices(wavelengths_nm)
     p, k, valid = rays.position.copy(), rays.direction.copy(), rays.valid.copy()
     stop = len(system.surfaces) if last is None else last + 1
@@ -155,8 +156,8 @@ def trace(
             valid &= disc >= 0
             p = p + t[:, None] * k
             r2 = p[:, 0] ** 2 + p[:, 1] ** 2
-            if heights is not None:
-                heights.append(np.sqrt(r2))
+            if hits is not None:
+                hits.append(p[:, :2])
             if clip:
                 valid &= r2 <= (s.semi_diameter_mm * (1 + 1e-9)) ** 2
             if s.focal_mm is not None:  # ideal lens: tangents change by -height/f
@@ -177,8 +178,47 @@ def trace(
     return Rays(p, k, rays.wavelength, valid)
 
 
-def hexapolar(rings: int) -> NDArray[np.float64]:
-    """(1 + 3 rings (rings + 1), 2) unit-pupil samples: the centre and rings of 6 i points."""
+@dataclass(frozen=True)
+class PupilSampling:
+    """Points on the unit pupil (N, 2) and the share of the pupil's area each stands for (N,),
+    summing to 1, so that a weighted sum over the points is the pupil's area mean. A quadrature
+    (`rings` > 0) orders its points ring-major: point i arms + k is node i on arm k."""
+
+    points: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    label: str
+    rings: int = 0
+    arms: int = 0
+
+
+# The default pupil quadrature, 4 rings x 32 arms = 128 rays per field and wavelength: within
+# 0.1 % of the converged RMS for the bundled designs, vignetted or not (the arms are for the
+# corners of a vignetted pupil; 4 rings are exact up to rho^14).
+GAUSS_RINGS, GAUSS_ARMS = 4, 32
+
+
+def gauss_pupil(rings: int = GAUSS_RINGS, arms: int = GAUSS_ARMS) -> PupilSampling:
+    """Forbes' pupil quadrature (JOSA A 5, 1988): Gauss-Legendre nodes u_i, weights w_i on
+    [0, 1] in u = rho^2 (the area coordinate, so rho d rho d theta = du d theta / 2) times
+    `arms` equally spaced azimuths theta_k = (k + 1/2) 2 pi / arms. It is exact for integrands
+    polynomial in rho^2 of degree < 2 rings and trigonometric in theta of order < arms; the
+    azimuths are symmetric about both pupil axes for an even number of arms."""
+    if rings < 1 or arms < 1:
+        raise RetinaError(f"pupil quadrature needs rings and arms >= 1, got {rings} x {arms}")
+    nodes, weights = np.polynomial.legendre.leggauss(rings)
+    rho = np.sqrt((nodes + 1) / 2)
+    theta = 2 * np.pi * (np.arange(arms) + 0.5) / arms
+    points = np.column_stack(
+        [np.outer(rho, np.cos(theta)).ravel(), np.outer(rho, np.sin(theta)).ravel()]
+    )
+    label = f"Gauss-Legendre in rho^2, {rings} rings x {arms} arms"
+    return PupilSampling(points, np.repeat(weights / 2 / arms, arms), label, rings, arms)
+
+
+def hexapolar(rings: int) -> PupilSampling:
+    """1 + 3 rings (rings + 1) unit-pupil samples, the centre and rings of 6 i points, each
+    weighted by the area of its annulus (rings i +- 1/2, clipped to the pupil) over its count:
+    for drawing spot diagrams (its RMS converges as 1 / rings^2)."""
     if rings < 1:
         raise RetinaError(f"pupil sampling needs at least one ring, got {rings}")
     counts = 6 * np.arange(1, rings + 1)
@@ -186,9 +226,25 @@ def hexapolar(rings: int) -> NDArray[np.float64]:
     start = np.repeat(np.cumsum(counts) - counts, counts)
     theta = 2 * np.pi * (np.arange(len(ring)) - start) / np.repeat(counts, counts)
     radius = ring / rings
-    return np.vstack(
+    points = np.vstack(
         [[0.0, 0.0], np.column_stack([radius * np.cos(theta), radius * np.sin(theta)])]
     )
+    outer = np.minimum(np.r_[0, ring] + 0.5, rings)
+    inner = np.maximum(np.r_[0, ring] - 0.5, 0)
+    weights = (outer**2 - inner**2) / rings**2 / np.r_[1, np.repeat(counts, counts)]
+    return PupilSampling(points, weights, f"hexapolar, {rings} rings")
+
+
+def square_grid(across: int) -> PupilSampling:
+    """The points of an `across` x `across` square grid inside the unit pupil, equally weighted
+    (each stands for one grid cell): for drawing spot diagrams."""
+    if across < 2:
+        raise RetinaError(f"a square pupil grid needs at least 2 points across, got {across}")
+    line = np.linspace(-1.0, 1.0, across)
+    x, y = (v.ravel() for v in np.meshgrid(line, line))
+    inside = x**2 + y**2 <= 1 + 1e-12
+    points = np.column_stack([x[inside], y[inside]])
+    return PupilSampling(points, np.full(len(points), 1 / len(points)), f"square, {across} across")
 
 
 def aim_rays(

@@ -58,6 +58,7 @@ from retina_gui.core.design.facility import (
     load_design,
     spot_table,
 )
+from retina_gui.core.design.tracer import gauss_pupil, hexapolar
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.envelope import camera_envelope, sensor_diagonals_mm
 from retina_gui.core.preliminary.feasibility import INCH_MM
@@ -197,8 +198,8 @@ class LensPanel(Panel):
         self.design: FacilityConfig | None = None
         self.report: DesignReport | None = None
         self.base_report: DesignReport | None = None  # camera at the least-vignetting distance
-        self.focus_rings = 8  # pupil rings of the focus fit (the spots are traced at spot_rings)
-        self.spot_rings = 12
+        self.pupil = gauss_pupil()  # the pupil quadrature of the focus fit and the RMS table
+        self.drawn_pupil = hexapolar(12)  # the rays the spot diagrams draw
         self.catalog = None
         self.extra_lenses = LensCatalog({}, {})  # lenses from vendor files the user added
         self.lens_files: list[str] = []
@@ -685,7 +686,7 @@ class LensPanel(Panel):
         camera = design.camera
         catalog = self.catalog
         placement, criterion = CAMERA_PLACEMENTS[self.camera_placement.currentText()]
-        focus_rings, spot_rings = self.focus_rings, self.spot_rings
+        pupil, drawn = self.pupil, self.drawn_pupil
 
         def trace(progress):
             task = "focusing the screen" if placement == "vignetting" else "fitting the camera"
@@ -699,14 +700,14 @@ class LensPanel(Panel):
                 camera.focal_mm,
                 camera.f_number,
                 catalog,
-                rings=focus_rings,
+                pupil=pupil,
                 camera=placement,
                 criterion=criterion,
                 on_trace=placements,
             )
             progress(0.7, "spot diagrams")
-            spots = facility_spots(model, rings=spot_rings)
-            rows = spot_table(model, rings=spot_rings)
+            spots = facility_spots(model, pupil=drawn)
+            rows = spot_table(model, pupil=pupil)
             return spots, rows, model.screen_shift_mm, model.camera_shift_mm
 
         self.spots_label.setText("ray tracing…")
