@@ -197,9 +197,15 @@ class Display(Protocol):
     pixel_pitch_mm: float
     bit_depth: int
     frame_counter: int
+    brightness: float  # the panel's luminance setting, relative to its full setting
+    brightness_control: bool  # whether set_brightness can change it
 
     def show(self, frame: np.ndarray) -> None:
         """Show an exact-size (height, width) uint8/uint16 frame; FrameFormatError otherwise."""
+
+    def set_brightness(self, level: float) -> None:
+        """Set the luminance (0 < level <= 1 of full) that every DN's radiance scales with;
+        HardwareError when the panel has no such control or the level is outside."""
 
     def current_frame(self) -> np.ndarray: ...
 

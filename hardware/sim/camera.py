@@ -74,8 +74,9 @@ class SimCamera(CameraBase):
             exposure, gain = self._exposure_us, self._gain_db
             clock = self._twin.clock
             key = self._keys.next(self._display)
+            display = self._display
             data = self._twin.render(
-                self._display.current_frame(), self._display.bit_depth, exposure, gain, key
+                display.current_frame(), display.bit_depth, exposure, gain, key, display.brightness
             )
             timestamp = clock.now()
             # simulated time moves on by one frame period (or the exposure, when longer)

@@ -168,8 +168,10 @@ class SimTwin:
         exposure_us: float,
         gain_db: float,
         key: tuple[int, ...],
+        brightness: float = 1.0,
     ) -> np.ndarray:
-        """The camera's DN image of a display frame; key names the grab (see frame_rng)."""
+        """The camera's DN image of a display frame at a luminance setting (`brightness` of full);
+        key names the grab (see frame_rng)."""
         rng = self.frame_rng(key)
         with self._lock:
             model = self.model()
@@ -193,5 +195,5 @@ class SimTwin:
                 moving = any(stage.is_moving for stage in self.stages.values())
                 maps = self._moving_maps(model) if moving else self._dense_maps(model)
                 rate = render_dense(radiance, maps, tuple(shift))
-            electrons = np.multiply(rate, np.float32(exposure_us), out=rate)
+            electrons = np.multiply(rate, np.float32(exposure_us * brightness), out=rate)
             return self._sensor.readout(electrons, gain_db, rng)

@@ -12,8 +12,8 @@ import pytest
 from hardware.profile import load_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.hil.campaign import load_campaign_spec
-from retina_gui.core.hil.campaign.run import _run_frame, _scene, sky_radiometry
-from retina_gui.core.hil.campaign.sky import SkyCampaign
+from retina_gui.core.hil.campaign.run import _run_frame, _scene
+from retina_gui.core.hil.campaign.sky import SkyCampaign, sky_radiometry
 
 
 @pytest.fixture(scope="module")

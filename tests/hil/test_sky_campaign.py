@@ -72,7 +72,7 @@ def test_each_star_is_shown_or_says_why_not(calibration):
             centre * [1, 1, -1],  # behind the camera
             np.linalg.solve(camera.camera_matrix, [-40.0, 500.0, 1.0]),  # off the sensor
             centre + [0.001, 0.0, 0.0],  # shown, but far too faint for one DN
-            centre + [0.0, 0.002, 0.0],  # shown, brighter than the display: clipped
+            centre + [0.0, 0.002, 0.0],  # shown, brighter than the display: dimmed
             beyond_the_screen,  # on the sensor's top rows, which see past the screen's edge
         ]
     )
@@ -83,6 +83,13 @@ def test_each_star_is_shown_or_says_why_not(calibration):
     assert scene.saturated.tolist() == [False, False, False, False, True, False]
     assert scene.flux_ratio[0] == pytest.approx(1.0, abs=0.03)  # 8-bit DN of a 0.5 flux
     assert np.isnan(scene.flux_ratio[1]) and scene.flux_ratio[4] < 0.6
+    # a star beyond full scale is dimmed as a whole: shown where the split puts it, not clipped
+    # pixel by pixel (which would pull it towards its dimmer pixels)
+    bright, within = (sky_scene(calibration, los[[4]], [f], "subpixel", curve) for f in (5.0, 0.9))
+    assert bright.saturated[0] and not within.saturated[0] and bright.display_dn.max() == 255
+    assert np.allclose(
+        barycentre(bright.display_dn, curve), barycentre(within.display_dn, curve), atol=0.02
+    )
     # the shown star lights its three-pixel split, centred where D^-1 puts it
     lit = np.argwhere(scene.display_dn > 0)
     assert 4 <= len(lit) <= 6
@@ -92,6 +99,13 @@ def test_each_star_is_shown_or_says_why_not(calibration):
     # a frame with no star to show is an empty display frame, every star said why
     nothing = sky_scene(calibration, los[[1, 5]], flux[[1, 5]], "subpixel", curve)
     assert nothing.state.tolist() == [OFF_SENSOR, OFF_SCREEN] and nothing.display_dn.max() == 0
+
+
+def barycentre(display_dn, curve):
+    """The radiance-weighted centre (x, y) of a display frame's lit pixels."""
+    y, x = np.nonzero(display_dn)
+    weight = curve.radiance(display_dn[y, x])
+    return np.array([x @ weight, y @ weight]) / weight.sum()
 
 
 def test_sky_specs_are_checked(tmp_path):
@@ -150,8 +164,17 @@ def test_a_sky_campaign_is_solved_scored_and_its_truth_is_the_catalogue(
         # the tracker's identities are the shown stars' catalogue ids
         shown = {s["id"] for s in entry["stars"] if s["state"] == SHOWN}
         assert {i for i in solution["matched_ids"] if i >= 0} <= shown
+    # the display dimmed so that the brightest catalogue star takes one pixel's full scale, its
+    # response measured there, and its brightness put back after the campaign
     manifest = json.loads((tmp_path / "campaign.json").read_text())
-    assert manifest["pixel_response_e_per_us"] == pytest.approx(PEAK_RATE_E_PER_US, rel=0.02)
+    brightness = manifest["display_brightness"]
+    zero_point = 8.85e5 * np.pi * (25.0 / 2.8 / 20) ** 2 * 0.6  # e-/s of magnitude 0, f/2.8
+    brightest = zero_point * 10 ** (0.4 * -catalogue.magnitudes.min()) * 1e-6 / PEAK_RATE_E_PER_US
+    assert brightest <= brightness < brightest + 0.01
+    assert manifest["pixel_response_e_per_us"] == pytest.approx(
+        PEAK_RATE_E_PER_US * brightness, rel=0.02
+    )
+    assert bench.display.brightness == 1.0
 
 
 def test_a_calibration_of_another_bench_gives_thousands_of_arcsec(calibration, tmp_path):

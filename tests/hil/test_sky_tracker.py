@@ -109,6 +109,29 @@ def test_brightness_orders_the_centroids_and_ids_follow_them(setup):
     assert np.array_equal(solution.matched_ids[single], stars.ids[reverse][single])
 
 
+def test_centroid_noise_weighs_the_solution():
+    """Faint stars' centroids are noisier: weighted by each one's noise (the frame's floor
+    estimated from the residuals), the roll is found better than with every star alike."""
+    intrinsics = load_camera_preset("cam-25mm").intrinsics
+    catalogue = hipparcos(6.5)
+    tracker = StarTracker(catalogue, intrinsics)
+    rng = np.random.default_rng(11)
+    alike, weighted = [], []
+    for k in range(80):
+        truth = random_attitude(11, k)
+        stars = field_stars(catalogue, truth, intrinsics, double_separation_px=2.0)
+        noise = 0.02 * 10 ** (0.3 * (stars.magnitudes - 3.0))  # 0.02 px at magnitude 3
+        total = np.hypot(noise, 0.03)  # and a floor the noise does not say
+        xy = stars.xy_px + rng.normal(0.0, 1.0, stars.xy_px.shape) * total[:, None]
+        brightness = 10 ** (-0.4 * stars.magnitudes)
+        for sigma, scores in ((None, alike), (noise, weighted)):
+            solution = tracker.solve(xy, brightness, sigma)
+            scores.append(frame_score(truth, solution.attitude).about_boresight_arcsec)
+    rms_alike, rms_weighted = (np.sqrt(np.nanmean(np.square(s))) for s in (alike, weighted))
+    assert np.isfinite(weighted).all()
+    assert rms_weighted < 0.85 * rms_alike, (rms_weighted, rms_alike)
+
+
 def test_wahba_recovers_a_rotation_and_batches():
     rng = np.random.default_rng(0)
     truth = Rotation.random(4, random_state=1)
@@ -130,3 +153,5 @@ def test_tracker_arguments_are_checked():
         tracker.solve(np.ones((6, 2)), np.ones(5))
     with pytest.raises(RetinaError, match="centroids must be an"):
         tracker.solve(np.ones((6, 3)))
+    with pytest.raises(RetinaError, match="4 centroid sigmas for 6 centroids"):
+        tracker.solve(np.ones((6, 2)), sigma_px=np.ones(4))

@@ -63,6 +63,33 @@ class SkyRadiometry:
         return self.electrons_per_s(magnitude) * 1e-6 / self.pixel_response_e_per_us
 
 
+def display_range_warning(
+    radiometry: SkyRadiometry, curve: RadiometricCurve, magnitudes: ArrayLike
+) -> str | None:
+    """Advice when the sky uses little of the display's range: its brightest star needs under
+    half of one pixel's full scale, so its faintest light their pixels at a few DN, where one DN
+    is a coarse flux step that moves a three-pixel split's barycentre. The neutral-density filter
+    that puts the brightest star at full scale is named, with the faintest one's DN before and
+    after (its brightest pixel holds at least a third of its flux)."""
+    values = np.asarray(magnitudes, dtype=float)
+    if not values.size:
+        return None
+    brightest, faintest = radiometry.display_flux([values.min(), values.max()])
+    if brightest >= 0.5:
+        return None
+    density = np.floor(10 * np.log10(1 / brightest)) / 10  # stays at or below full scale
+    gain = 10.0**density
+    now, then = curve.dn_for(np.array([faintest / 3, faintest / 3 * gain]))
+    return (
+        f"the display is {1 / brightest:.0f}x brighter than this sky needs: its brightest star "
+        f"(magnitude {values.min():.2f}) takes {100 * brightest:.0f} % of one pixel's full scale "
+        f"and its faintest (magnitude {values.max():.2f}) lights its pixels at {int(now)} DN, "
+        f"where one DN step moves its position; a neutral-density filter of OD {density:.1f} in "
+        f"front of the screen (or a dimmer display setting) puts the brightest at full scale and "
+        f"the faintest at {int(then)} DN"
+    )
+
+
 def measure_pixel_response(bench: Bench, calibration: Calibration) -> float:
     """e-/us at the camera (0 dB) from one display pixel at full scale, measured: a grid of single
     full-scale pixels in the region the camera sees, auto-exposed (the camera's exposure is put
@@ -102,11 +129,12 @@ def measure_pixel_response(bench: Bench, calibration: Calibration) -> float:
 @dataclass(frozen=True)
 class SkyScene:
     """A compensated star scene: the display DN frame and, per star, whether it is shown, and
-    whether the display could give it its flux (a saturated star is shown, clipped)."""
+    whether the display could give it its flux (a saturated star is shown dimmed to full scale,
+    at its position)."""
 
     display_dn: NDArray
     state: NDArray[np.str_]  # (N,), one of STAR_STATES
-    saturated: NDArray[np.bool_]  # (N,): a pixel of the star needs more than full scale
+    saturated: NDArray[np.bool_]  # (N,): a pixel of the star needed more than full scale
     intended_px: NDArray[np.float64]  # (N, 2): where the camera should see each star (K_f)
     flux_ratio: NDArray[np.float64]  # (N,): shown flux / wanted flux (NaN when not shown)
 
@@ -173,6 +201,10 @@ def sky_scene(
     per_star = split.pixels.shape[1] * steps  # 3 (or 1) lit pixels per sub-step
     pixels = split.pixels.reshape(len(drawn), per_star, 2)
     wanted = split.intensities.reshape(len(drawn), per_star)
+    # a star brighter than its pixels can show is dimmed as a whole, not clipped pixel by pixel:
+    # it loses flux but keeps its barycentre, the position the split put it at
+    peak = wanted.max(axis=1, initial=0.0)
+    wanted = wanted / np.maximum(peak, 1.0)[:, None]
     image = np.zeros((screen.height, screen.width))
     np.add.at(image, (pixels[..., 1], pixels[..., 0]), wanted)
     dn = display_frame(image, curve)
@@ -184,7 +216,7 @@ def sky_scene(
     ratio = np.full(n, np.nan)
     ratio[drawn] = rendered / np.where(flux[drawn] > 0, flux[drawn], np.inf)
     saturated = np.zeros(n, bool)
-    saturated[drawn] = np.any(total > 1.0, axis=1)
+    saturated[drawn] = (peak > 1.0) | np.any(total > 1.0, axis=1)
     state[drawn[rendered <= 0]] = TOO_FAINT
     return SkyScene(dn, state.astype(str), saturated, intended, ratio)
 

@@ -37,6 +37,7 @@ class Manifest:
     bench: dict
     exposure_us: float
     pixel_response_e_per_us: float | None = None  # a sky campaign's measured display response
+    display_brightness: float = 1.0  # the display's luminance setting it was measured at
 
 
 def spec_refusal(recorded: Any, spec: CampaignSpec, out: Path) -> str | None:
@@ -87,7 +88,16 @@ def read_manifest(out: Path) -> Manifest | None:
         raise RetinaError(f"{refused} (its exposure_us is not a positive number)")
     if response is not None and not is_number(response, positive=True):
         raise RetinaError(f"{refused} (its pixel_response_e_per_us is not a positive number)")
-    return Manifest(spec, bench, float(exposure), None if response is None else float(response))
+    brightness = document.get("display_brightness", 1.0)
+    if not (is_number(brightness, positive=True) and brightness <= 1.0):
+        raise RetinaError(f"{refused} (its display_brightness is not in (0, 1])")
+    return Manifest(
+        spec,
+        bench,
+        float(exposure),
+        None if response is None else float(response),
+        float(brightness),
+    )
 
 
 def write_manifest(
@@ -96,6 +106,7 @@ def write_manifest(
     bench_info: dict,
     exposure_us: float,
     pixel_response_e_per_us: float | None = None,
+    display_brightness: float = 1.0,
 ) -> None:
     manifest = {
         "kind": MANIFEST_KIND,
@@ -106,6 +117,7 @@ def write_manifest(
     }
     if pixel_response_e_per_us is not None:
         manifest["pixel_response_e_per_us"] = pixel_response_e_per_us
+        manifest["display_brightness"] = display_brightness
     write_text_atomic(out / MANIFEST, json.dumps(manifest, indent=1))
 
 

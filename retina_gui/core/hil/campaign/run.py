@@ -49,13 +49,23 @@ from retina_gui.core.hil.campaign.directory import (
     write_manifest,
 )
 from retina_gui.core.hil.campaign.scene import CampaignScene, build_scene
-from retina_gui.core.hil.campaign.sky import SkyCampaign, SkyFrame
+from retina_gui.core.hil.campaign.sky import (
+    SkyCampaign,
+    SkyDisplay,
+    SkyFrame,
+    brightness_kept,
+    sky_catalogue,
+    sky_display,
+    sky_radiometry,
+)
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.hil.limb import camera_limb, limb_errors
 from retina_gui.core.hil.preview import EXTENDED_TARGET_LEVEL
 from retina_gui.core.hil.scenes import MoonScene, StarField
 from retina_gui.core.hil.sky import FrameScore, attitude_summary, write_attitude_figures
-from retina_gui.core.hil.sky_scene import SkyRadiometry, camera_zero_point, measure_pixel_response
+from retina_gui.core.hil.sky_scene import (
+    display_range_warning,
+)
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import detect_spots
@@ -101,9 +111,19 @@ def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> Manifest 
         )
     if manifest.spec["frames"] != spec.frames:  # extended: the manifest says so from now on
         write_manifest(
-            out, spec, bench_info, manifest.exposure_us, manifest.pixel_response_e_per_us
+            out,
+            spec,
+            bench_info,
+            manifest.exposure_us,
+            manifest.pixel_response_e_per_us,
+            manifest.display_brightness,
         )
     return manifest
+
+
+def _display_fields(setting: SkyDisplay | None) -> tuple[float | None, float]:
+    """The manifest's pixel response and display brightness of a sky campaign's setting."""
+    return (None, 1.0) if setting is None else (setting.pixel_response_e_per_us, setting.brightness)
 
 
 def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
@@ -290,14 +310,17 @@ def run_campaign(
         )
     warnings = check_calibration_bench(calibration, bench, allow_other_bench)
     out = Path(out_dir)
-    with directory_lock(out, f"a {spec.kind} campaign"):  # one writer per directory
+    # one writer per directory; the display's brightness as it was after
+    with directory_lock(out, f"a {spec.kind} campaign"), brightness_kept(bench.display):
         bench_info = bench_identity(bench, calibration)
         manifest = _open_manifest(out, spec, bench_info)
         log, redone = read_log(out)
         warnings = [*warnings, *redone]
-        exposure_us = response = None
+        exposure_us = setting = None
         if manifest is not None and log:  # else exposed afresh, as a run that never stopped is
-            exposure_us, response = manifest.exposure_us, manifest.pixel_response_e_per_us
+            exposure_us = manifest.exposure_us
+            if manifest.pixel_response_e_per_us is not None:
+                setting = SkyDisplay(manifest.display_brightness, manifest.pixel_response_e_per_us)
         needed_mb, free = (spec.frames - len(log)) * FRAME_MB, free_mb(out)
         if free < needed_mb:
             warnings = [
@@ -321,9 +344,15 @@ def run_campaign(
         curve = bench.display.radiometry
         sky = None
         if spec.kind == "sky" and len(log) < spec.frames:
-            if response is None:
-                response = measure_pixel_response(bench, calibration)
-            sky = SkyCampaign(calibration, spec, sky_radiometry(bench, spec, response), curve)
+            catalogue = sky_catalogue(spec)
+            setting = sky_display(bench, calibration, spec, catalogue, setting)
+            radiometry = sky_radiometry(bench, spec, setting.pixel_response_e_per_us)
+            sky = SkyCampaign(calibration, spec, radiometry, curve, catalogue)
+            advice = display_range_warning(sky.radiometry, curve, sky.catalogue.magnitudes)
+            if advice is not None:
+                warnings = [*warnings, advice]
+                if on_warning is not None:
+                    on_warning(advice)
         if exposure_us is not None:
             bench.camera.set_exposure(exposure_us)
         with open(out / LOG, "a") as stream:
@@ -338,7 +367,7 @@ def run_campaign(
                 scene = _scene(calibration, spec, index, curve, compensator, sky, exposure_us)
                 if exposure_us is None:
                     exposure_us = _expose(bench, spec, scene)
-                    write_manifest(out, spec, bench_info, exposure_us, response)
+                    write_manifest(out, spec, bench_info, exposure_us, *_display_fields(setting))
                     scene = _scene(calibration, spec, index, curve, compensator, sky, exposure_us)
                 try:
                     entry, pixels = _run_frame(bench, calibration, spec, out, scene, index, sky)
@@ -413,12 +442,3 @@ def _scene(
 def spec_exposure(spec: CampaignSpec) -> float:
     """The exposure a spec asks for, or a nominal one for 'auto' (only a slew's smear uses it)."""
     return spec.exposure_us if spec.exposure_us is not None else 10_000.0
-
-
-def sky_radiometry(bench: Bench, spec: CampaignSpec, response: float) -> SkyRadiometry:
-    """The spec's zero point (or the camera's, from its pupil) and the display's response."""
-    zero_point = spec.sky.zero_point_e_per_s
-    if zero_point is None:
-        preset = bench.camera.preset
-        zero_point = camera_zero_point(preset.focal_length_mm, preset.f_number, spec.sky.qe)
-    return SkyRadiometry(zero_point, response)

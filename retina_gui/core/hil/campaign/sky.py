@@ -5,6 +5,8 @@ reference star tracker, scored against the attitude truth.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -12,7 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from hardware.base import RadiometricCurve
+from hardware.base import Bench, Display, RadiometricCurve
+from hardware.display_base import MIN_BRIGHTNESS
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.spec import CampaignSpec
@@ -34,10 +37,13 @@ from retina_gui.core.hil.sky_scene import (
     TOO_FAINT,
     SkyRadiometry,
     SkyScene,
+    camera_zero_point,
+    measure_pixel_response,
     sky_scene,
 )
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging.centroids import Spots
+from retina_gui.core.imaging.windowed import windowed_centroids
 
 FIELD_GROW_PX = 40.0  # stars this far off the sensor are drawn too (a track may enter it)
 
@@ -60,6 +66,68 @@ class SkyFrame:
         return StarField(self.screen_xy_px[keep], self.magnitude[keep], np.ones(int(keep.sum())))
 
 
+def sky_catalogue(spec: CampaignSpec) -> StarCatalogue:
+    """The campaign's catalogue at its epoch, down to its magnitude limit."""
+    sky = spec.sky
+    if sky.catalogue == "hipparcos":
+        return load_hipparcos(sky.magnitude_limit, sky.epoch)
+    return load_user_catalogue(sky.catalogue, sky.epoch, sky.magnitude_limit)
+
+
+def sky_radiometry(bench: Bench, spec: CampaignSpec, response: float) -> SkyRadiometry:
+    """The spec's zero point (or the camera's, from its pupil) and the display's response."""
+    zero_point = spec.sky.zero_point_e_per_s
+    if zero_point is None:
+        preset = bench.camera.preset
+        zero_point = camera_zero_point(preset.focal_length_mm, preset.f_number, spec.sky.qe)
+    return SkyRadiometry(zero_point, response)
+
+
+@dataclass(frozen=True)
+class SkyDisplay:
+    """The display's luminance setting for a sky campaign, and its pixel response there."""
+
+    brightness: float  # of full
+    pixel_response_e_per_us: float
+
+
+def sky_display(
+    bench: Bench,
+    calibration: Calibration,
+    spec: CampaignSpec,
+    catalogue: StarCatalogue,
+    recorded: SkyDisplay | None = None,
+) -> SkyDisplay:
+    """Set the display for the campaign's sky and measure its response there: the recorded
+    setting on resume; else the spec's brightness, or ("auto") on a display with a brightness
+    control the level at which the sky's brightest star takes one pixel's full scale, so its
+    faintest stars get as many DN levels as the display has (section 6.1's fluxes, rendered)."""
+    display = bench.display
+    if recorded is not None:
+        display.set_brightness(recorded.brightness)
+        return recorded
+    level = spec.sky.display_brightness
+    if level is None and display.brightness_control and len(catalogue):
+        display.set_brightness(1.0)
+        full = sky_radiometry(bench, spec, measure_pixel_response(bench, calibration))
+        brightest = float(full.display_flux([catalogue.magnitudes.min()])[0])
+        level = float(np.clip(np.ceil(100 * brightest) / 100, MIN_BRIGHTNESS, 1.0))
+    display.set_brightness(display.brightness if level is None else level)
+    return SkyDisplay(display.brightness, measure_pixel_response(bench, calibration))
+
+
+@contextmanager
+def brightness_kept(display: Display) -> Iterator[None]:
+    """The display's brightness put back after the block: a campaign leaves the bench as it
+    found it (a calibration after it sees the same panel)."""
+    before = display.brightness
+    try:
+        yield
+    finally:
+        if display.brightness != before:
+            display.set_brightness(before)
+
+
 class SkyCampaign:
     """What a sky campaign's frames share: the catalogue, the attitudes, the radiometry and the
     reference tracker, built once."""
@@ -70,19 +138,16 @@ class SkyCampaign:
         spec: CampaignSpec,
         radiometry: SkyRadiometry,
         curve: RadiometricCurve,
+        catalogue: StarCatalogue | None = None,
     ) -> None:
-        sky, attitudes = spec.sky, spec.attitudes
+        attitudes = spec.attitudes
         self.calibration, self.spec, self.radiometry, self.curve = (
             calibration,
             spec,
             radiometry,
             curve,
         )
-        self.catalogue: StarCatalogue = (
-            load_hipparcos(sky.magnitude_limit, sky.epoch)
-            if sky.catalogue == "hipparcos"
-            else load_user_catalogue(sky.catalogue, sky.epoch, sky.magnitude_limit)
-        )
+        self.catalogue: StarCatalogue = catalogue or sky_catalogue(spec)
         self._file = (
             load_attitude_file(attitudes.file, spec.frames) if attitudes.source == "file" else None
         )
@@ -150,9 +215,15 @@ class SkyCampaign:
     def measure(self, frame: SkyFrame, data: NDArray, bits: int, spots: Spots) -> dict[str, Any]:
         """The reference tracker's solution of the frame and its score against the truth, then
         the star centroid errors (shown stars, doubles left out); a frame whose stars cannot be
-        associated keeps its solution and says why in `measurement_error`."""
+        associated keeps its solution and says why in `measurement_error`. The spots' positions
+        are refined to windowed centroids first (a faint star's box centroid carries the noise of
+        its whole box), whose noise weighs the tracker's solution."""
+        windowed = windowed_centroids(data, spots)
+        spots = windowed.spots
         order = np.argsort(-spots.flux_dn, kind="stable")
-        solution = self.tracker.solve(spots.xy_px[order], spots.flux_dn[order])
+        solution = self.tracker.solve(
+            spots.xy_px[order], spots.flux_dn[order], windowed.sigma_px[order]
+        )
         score = frame_score(frame.attitude, solution.attitude if solution.solved else None)
         matched = np.full(len(spots), -1, np.int64)
         matched[order] = solution.matched_ids

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from hardware.config import parse_toml
+from hardware.display_base import MIN_BRIGHTNESS
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.scenes import SHADINGS
 from retina_gui.core.hil.stars import POINT_MODES
@@ -74,6 +75,9 @@ class SkySettings:
     zero_point_e_per_s: float | None = None
     qe: float = 0.6
     double_separation_px: float = 2.0  # closer pairs are one spot: reported, not scored
+    # the display's luminance setting (of full); None: the level putting the brightest star at
+    # one pixel's full scale, where the display has a brightness control
+    display_brightness: float | None = None
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,8 @@ class CampaignSpec:
                 data.pop(table)
         if self.kind == "sky" and self.sky.zero_point_e_per_s is None:
             data["sky"]["zero_point_e_per_s"] = "camera"
+        if self.kind == "sky" and self.sky.display_brightness is None:
+            data["sky"]["display_brightness"] = "auto"
         return {"format_version": FORMAT_VERSION, **_lists(data)}
 
 
@@ -226,6 +232,7 @@ def _sky(table: _Table, base: Path) -> SkySettings:
     if catalogue != "hipparcos":
         catalogue = _file(table, "catalogue", default.catalogue, base)
     zero_point = table.get("zero_point_e_per_s", "camera")
+    brightness = table.get("display_brightness", "auto")
     settings = SkySettings(
         catalogue=catalogue,
         magnitude_limit=table.number("magnitude_limit", default.magnitude_limit, -2.0, 12.0),
@@ -237,6 +244,9 @@ def _sky(table: _Table, base: Path) -> SkySettings:
         double_separation_px=table.number(
             "double_separation_px", default.double_separation_px, 0.0, 100.0
         ),
+        display_brightness=None
+        if brightness == "auto"
+        else table.number("display_brightness", brightness, MIN_BRIGHTNESS, 1.0),
     )
     table.done()
     return settings

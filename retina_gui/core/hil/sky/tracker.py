@@ -7,6 +7,9 @@ side looked up in the catalogue's inter-star angle table (sorted, searched by bi
 k-vector's lookup) -> star triples consistent on all three sides and in handedness -> each
 candidate's 3-star attitude voted for by the centroids it brings onto catalogue stars (the
 consensus of RANSAC) -> Wahba's problem (by SVD) over every match, matched again, refined.
+Given each centroid's noise, the last solution weighs the stars by their inverse variance: that
+noise plus a floor common to the frame (what no centroid's noise explains: the facility's own
+error), estimated from the fit's residuals as a variance component.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from retina_gui.core.hil.sky.geometry import angle_between, chord
 PAIR_SIGMAS = 4.0  # an inter-star angle matches the table within this many of its sigmas
 FIRST_MATCH_FACTOR = 3.0  # a 3-star attitude matches within this many match radii
 REFINEMENTS = 3
+VARIANCE_ROUNDS = 2  # weighted solutions, each re-estimating the frame's error floor
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,7 @@ class StarTracker:
         self.min_matches = min_matches
         self.max_candidates = max_candidates
         k = np.asarray(intrinsics.camera_matrix, dtype=float)
-        ifov_rad = 1 / min(k[0, 0], k[1, 1])
+        self.ifov_rad = ifov_rad = 1 / min(k[0, 0], k[1, 1])
         self.pair_tolerance_rad = PAIR_SIGMAS * np.sqrt(2) * centroid_sigma_px * ifov_rad
         self.match_radius_rad = max(1.0, 4 * centroid_sigma_px) * ifov_rad
         widest = sensor_diagonal_rad(intrinsics) if fov_deg is None else np.radians(fov_deg)
@@ -87,13 +91,25 @@ class StarTracker:
         self.pairs = pairs[order].astype(np.int64)
 
     def solve(
-        self, centroids_px: ArrayLike, brightness: ArrayLike | None = None
+        self,
+        centroids_px: ArrayLike,
+        brightness: ArrayLike | None = None,
+        sigma_px: ArrayLike | None = None,
     ) -> TrackerSolution:
         """Identify the centroids (camera pixels, distorted) and solve the attitude; `brightness`
-        orders them (None: brightest first as given)."""
+        orders them (None: brightest first as given); `sigma_px`, each centroid's noise (1 sigma
+        per axis, NaN unknown), weighs the final solution (None: all alike)."""
         xy = np.asarray(centroids_px, dtype=float)
         xy = as_points(xy, "centroids") if xy.size else np.zeros((0, 2))
         unsolved = TrackerSolution(False, None, np.full(len(xy), -1, np.int64), 0, float("nan"))
+        noise = None
+        if sigma_px is not None:
+            noise = np.asarray(sigma_px, dtype=float).ravel()
+            if noise.shape != (len(xy),) or np.any(noise[np.isfinite(noise)] < 0):
+                raise RetinaError(
+                    f"{noise.size} centroid sigmas for {len(xy)} centroids: give one >= 0 each "
+                    "(NaN where unknown)"
+                )
         if len(xy) < self.min_matches:
             return unsolved
         los = np.column_stack([camera_los(xy, self.intrinsics), np.ones(len(xy))])
@@ -118,7 +134,7 @@ class StarTracker:
             best = int(np.argmax(votes))
             if votes[best] < self.min_matches:
                 continue
-            found = self._refine(attitudes[best], cam)
+            found = self._refine(attitudes[best], cam, noise)
             if found is not None:
                 return found
         return unsolved
@@ -194,7 +210,10 @@ class StarTracker:
         return keep, row[keep]
 
     def _refine(
-        self, attitude: NDArray[np.float64], cam: NDArray[np.float64]
+        self,
+        attitude: NDArray[np.float64],
+        cam: NDArray[np.float64],
+        noise_px: NDArray[np.float64] | None,
     ) -> TrackerSolution | None:
         """Refine a voted attitude by Wahba over its matches, matched again; None when fewer than
         min_matches stars agree."""
@@ -206,8 +225,11 @@ class StarTracker:
             centroids, rows = self._match(attitude, cam, self.match_radius_rad)
         if len(centroids) < self.min_matches:
             return None
-        attitude = wahba(cam[centroids], self.catalogue.vectors[rows])
-        residual = angle_between(cam[centroids], self.catalogue.vectors[rows] @ attitude.T)
+        c, v = cam[centroids], self.catalogue.vectors[rows]
+        attitude = wahba(c, v)
+        if noise_px is not None:
+            attitude = self._weighted(attitude, c, v, noise_px[centroids])
+        residual = angle_between(c, v @ attitude.T)
         ids = np.full(len(cam), -1, np.int64)
         ids[centroids] = self.catalogue.ids[rows]
         return TrackerSolution(
@@ -217,6 +239,25 @@ class StarTracker:
             n_matched=len(centroids),
             residual_arcsec=float(np.sqrt(np.mean(residual**2)) * ARCSEC_PER_RAD),
         )
+
+    def _weighted(
+        self,
+        attitude: NDArray[np.float64],
+        c: NDArray[np.float64],
+        v: NDArray[np.float64],
+        noise_px: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Wahba weighted by 1 / (noise^2 + floor^2), the floor re-estimated from each solution's
+        residuals (per axis, px): floor^2 = mean(residual^2 - noise^2), at least 0."""
+        known = np.isfinite(noise_px)
+        if not known.any():
+            return attitude
+        noise2 = np.where(known, noise_px, np.median(noise_px[known])) ** 2
+        for _ in range(VARIANCE_ROUNDS):
+            residual2 = (angle_between(c, v @ attitude.T) / self.ifov_rad) ** 2 / 2
+            floor2 = max(float(np.mean(residual2 - noise2)), 0.0)
+            attitude = wahba(c, v, 1 / np.maximum(noise2 + floor2, 1e-12))
+        return attitude
 
 
 def triple_product(
@@ -230,9 +271,15 @@ def triple_product(
     )
 
 
-def wahba(camera: NDArray[np.float64], catalogue: NDArray[np.float64]) -> NDArray[np.float64]:
-    """[BN] minimising sum |c_i - [BN] v_i|^2 (Wahba's problem, by SVD), batched over leading
-    axes: camera (..., n, 3) against catalogue (..., n, 3)."""
+def wahba(
+    camera: NDArray[np.float64],
+    catalogue: NDArray[np.float64],
+    weights: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """[BN] minimising sum w_i |c_i - [BN] v_i|^2 (Wahba's problem, by SVD), batched over leading
+    axes: camera (..., n, 3) against catalogue (..., n, 3), weights (n,) (None: all 1)."""
+    if weights is not None:
+        camera = camera * weights[:, None]
     b = np.einsum("...ni,...nj->...ij", camera, catalogue)
     u, _, vt = np.linalg.svd(b)
     d = np.ones(b.shape[:-1])
