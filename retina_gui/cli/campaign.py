@@ -40,12 +40,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     campaign.add_argument(
         "--results",
         type=pathname,
-        help="score: the algorithm's CSV, frame,q_x,q_y,q_z,q_w or frame,solved",
+        help="score: the algorithm's CSV, frame,q_x,q_y,q_z,q_w (sky), "
+        "frame,centre_x,centre_y,major,minor,angle_deg or frame,x,y (Moon), or frame,solved",
     )
     campaign.add_argument(
         "--algorithm",
-        help='sky: a command run on each frame as it is acquired, "{frame}" its TIFF path, '
-        'printing one JSON line {"q": [x, y, z, w]} or {"solved": false}',
+        help='a command run on each frame as it is acquired, "{frame}" its TIFF path, '
+        'printing one JSON line: sky {"q": [x, y, z, w]}, Moon {"ellipse": [cx, cy, major, '
+        'minor, angle_deg]} or {"limb_points": [[x, y], ...]}, or {"solved": false}',
     )
     campaign.add_argument(
         "--algorithm-timeout-s",

@@ -14,6 +14,7 @@ from retina_gui.core.calibration.projection import camera_los, project_distorted
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign import campaign_spec_from_dict, load_campaign_spec, read_log
 from retina_gui.core.hil.campaign.run import run_campaign
+from retina_gui.core.hil.scenes import Ellipse
 from retina_gui.core.hil.sky import load_hipparcos
 from retina_gui.core.hil.sky_scene import (
     EDGE_PX,
@@ -297,6 +298,24 @@ def test_a_moon_algorithm_is_scored_on_the_limb_it_finds(bench, calibration, tmp
     )
     online = run_algorithm(f"{sys.executable} {script} {{frame}}", tmp_path / "x.tif", truth)
     assert online["error"] is None and online["centre_error_px"] == pytest.approx(3.0)
+    # or the limb points it found: scored by their ellipse and their distances to the limb
+    limb = Ellipse(np.array([cx, cy + 3.0]), np.array([a, b]), truth["angle_deg"])
+    script.write_text(
+        f"import json; print(json.dumps({{'limb_points': {limb.points(40).tolist()}}}))"
+    )
+    online = run_algorithm(f"{sys.executable} {script} {{frame}}", tmp_path / "x.tif", truth)
+    assert online["error"] is None and online["limb_points"] == 40
+    assert online["centre_error_px"] == pytest.approx(3.0, abs=0.01)
+    assert 1.0 < online["point_rms_px"] < 3.0
+    # run with the campaign, frame 0 again (the same scene): its limb points scored as it runs
+    one = campaign_spec_from_dict(moon | {"frames": 1})
+    command = f"{sys.executable} {script} {{frame}}"
+    result = run_campaign(bench, calibration, one, tmp_path / "online", algorithm=command)
+    assert result.algorithm["solved_pct"] == 100.0
+    assert result.algorithm["centre_error_arcsec"]["max"] == pytest.approx(
+        3.0 * truth["arcsec_per_px"], rel=0.01
+    )
+    assert result.algorithm["point_rms_px"]["max"] == pytest.approx(online["point_rms_px"])
     quaternions = tmp_path / "wrong.csv"
     quaternions.write_text("frame,q_x,q_y,q_z,q_w\n0,0,0,0,1\n")
     assert main(argv[:-1][:4] + ["--results", str(quaternions)]) == 2

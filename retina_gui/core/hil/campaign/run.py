@@ -304,9 +304,9 @@ def run_campaign(
     OperationCancelledError when `cancel` is set between frames; a device lost twice in a row
     (show_and_grab retries once) ends the run with DeviceLostError; both keep the frames done.
     """
-    if algorithm is not None and spec.kind != "sky":
+    if algorithm is not None and spec.kind not in ("sky", "moon"):
         raise RetinaError(
-            f"an algorithm under test is scored on sky campaigns; this is {spec.kind}"
+            f"an algorithm under test is scored on sky and Moon campaigns; this is {spec.kind}"
         )
     warnings = check_calibration_bench(calibration, bench, allow_other_bench)
     out = Path(out_dir)
