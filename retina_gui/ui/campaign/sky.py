@@ -52,6 +52,12 @@ def sky_details(spec: CampaignSpec) -> list[tuple[str, str]]:
         ("epoch", f"J{sky.epoch:g}"),
         ("zero point", zero_point),
         ("doubles", f"closer than {sky.double_separation_px:g} px: one spot, not scored"),
+        (
+            "display brightness",
+            "auto: the brightest star at one pixel's full scale"
+            if sky.display_brightness is None
+            else f"{sky.display_brightness:g} of full",
+        ),
         ("attitudes", attitude_text(spec)),
         ("smear", f"{att.substeps} positions along each track over the exposure"),
     ]
