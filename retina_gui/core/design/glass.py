@@ -276,18 +276,38 @@ def load_glass_catalog(path: Path = GLASS_FILE) -> dict[str, dict[str, Glass]]:
     return catalog
 
 
+@cache
+def _names() -> dict[str, dict[str, Glass]]:
+    """vendor -> upper-case name -> Glass of the bundled catalogue (names are case-insensitive)."""
+    return {
+        vendor: {name.upper(): glass for name, glass in glasses.items()}
+        for vendor, glasses in load_glass_catalog().items()
+    }
+
+
+def _twin(name: str) -> str:
+    """The name of a glass's lead-free twin (SF5 -> N-SF5) or lead original (N-SF5 -> SF5)."""
+    return name[2:] if name.startswith("N-") else f"N-{name}"
+
+
 def find_glass(name: str, vendors: Sequence[str] = ()) -> Glass:
-    """The glass called `name` ("VENDOR:NAME" to pick a vendor); searches `vendors` first."""
-    catalog = load_glass_catalog()
+    """The glass called `name` ("VENDOR:NAME" to pick a vendor); searches `vendors` first.
+
+    Names match whole and case-insensitively: a lead glass never resolves to its lead-free
+    N- twin (SF5 is not N-SF5) nor the other way round.
+    """
+    catalog = _names()
     vendor, _, bare = name.upper().rpartition(":")
     order = [vendor] if vendor else [*vendors, *VENDOR_ORDER, *catalog]
     for candidate in dict.fromkeys(v.upper() for v in order):
         glass = catalog.get(candidate, {}).get(bare)
         if glass is not None:
             return glass
+    twins = [f"{g.vendor}:{g.name}" for g in (v.get(_twin(bare)) for v in catalog.values()) if g]
+    hint = f"; {', '.join(twins)} is another glass, not a spelling of it" if twins else ""
     raise RetinaError(
         f"unknown glass {name!r}: it is in none of the bundled catalogues "
-        f"({', '.join(catalog)}); check the spelling or add the vendor's AGF file"
+        f"({', '.join(catalog)}){hint}; check the spelling or add the vendor's AGF file"
     )
 
 
