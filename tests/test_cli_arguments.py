@@ -32,7 +32,7 @@ TRIPWIRES = {
         "calibrate_bench",
         "validate_bench",
         "monitor_drift",
-        "write_text_atomic",
+        "write_drift",
     ),
     "retina_gui.cli.campaign": ("load_bench", "run_campaign"),
     "retina_gui.cli.doctor": ("run_doctor",),

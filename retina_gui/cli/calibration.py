@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
-import time
-from collections.abc import Callable
 from contextlib import closing, nullcontext
 from pathlib import Path
 
 import numpy as np
 
-from hardware.base import Bench, CameraIntrinsics, HardwareError
+from hardware.base import CameraIntrinsics
 from hardware.profile import load_bench, parse_profile
-from hardware.sim import sim_clock
 from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
 from retina_gui.cli.arguments import (
     integer,
@@ -33,10 +28,20 @@ from retina_gui.core.calibration.intrinsics import load_opencv_intrinsics
 from retina_gui.core.calibration.pipeline import calibrate_bench
 from retina_gui.core.calibration.projection import project_ideal
 from retina_gui.core.calibration.report import write_error_figures
-from retina_gui.core.compensation.thermal import DriftSample, fit_drift, monitor_drift
-from retina_gui.core.compensation.validation import MIN_POINTS, MODES, validate_bench
+from retina_gui.core.compensation.drift_file import (
+    DRIFT_MODES,
+    MAX_INTERVAL_S,
+    MAX_SAMPLES,
+    MIN_SAMPLES,
+    DriftSettings,
+    calibration_temperature,
+    drift_document,
+    write_drift,
+)
+from retina_gui.core.compensation.thermal import DriftSample, bench_wait, fit_drift, monitor_drift
+from retina_gui.core.compensation.validation import MAX_POINTS, MIN_POINTS, MODES, validate_bench
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
+from retina_gui.core.storage.atomic import atomic_path
 from retina_gui.core.storage.lock import file_lock
 from retina_gui.core.storage.paths import new_session_dir
 
@@ -44,11 +49,6 @@ TIFF_SUFFIXES = (".tif", ".tiff")
 OUT_SUFFIXES = (".png", *TIFF_SUFFIXES)  # lossless: a compensated image is exact to the pixel
 REMAP_DTYPES = ("uint8", "uint16", "int16", "float32", "float64")  # what cv2.remap takes
 PNG_DTYPES = ("uint8", "uint16")
-MAX_POINTS = 100_000  # validation targets: about 60 display patterns
-MAX_SAMPLES = 10_000
-MAX_INTERVAL_S = 7 * 86400.0
-DRIFT_KIND = "retina-drift"
-DRIFT_FORMAT_VERSION = 1
 
 
 def _add_bench(
@@ -109,10 +109,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     drift.add_argument(
         "--samples",
         type=integer(
-            "the number of samples", 3, MAX_SAMPLES, "a drift fit needs at least 3 samples"
+            "the number of samples",
+            MIN_SAMPLES,
+            MAX_SAMPLES,
+            f"a drift fit needs at least {MIN_SAMPLES} samples",
         ),
         required=True,
-        help=f"validations, 3 to {MAX_SAMPLES}",
+        help=f"validations, {MIN_SAMPLES} to {MAX_SAMPLES}",
     )
     drift.add_argument(
         "--interval-s",
@@ -120,7 +123,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         required=True,
         help=f"seconds between them (at most {MAX_INTERVAL_S:g}, a week)",
     )
-    drift.add_argument("--mode", choices=("subpixel", "pixelic"), default="subpixel")
+    drift.add_argument("--mode", choices=DRIFT_MODES, default="subpixel")
     drift.add_argument("--points", type=TARGETS, default=300, help="targets per validation")
     drift.add_argument(
         "--out", type=pathname, metavar="FILE.json", help="JSON file for the samples and the fit"
@@ -249,46 +252,18 @@ def _validate(args: argparse.Namespace, calibration: Calibration) -> dict:
     return result
 
 
-def _bench_wait(bench: Bench) -> Callable[[float], None]:
-    """A simulated bench lets its simulated time pass; real hardware waits in real time."""
-    try:
-        return sim_clock(bench).advance
-    except HardwareError:
-        return time.sleep
-
-
 def _check_drift(args: argparse.Namespace) -> dict:
     calibration = _calibration(args)
-    temperature_c = calibration.metadata.get("temperature_c")
-    if not isinstance(temperature_c, int | float) or not math.isfinite(temperature_c):
-        raise RetinaError(
-            f"{args.calibration} records no temperature_c: recalibrate with `retina calibrate`"
-        )
+    temperature_c = calibration_temperature(calibration, args.calibration)
     parse_profile(args.bench, args.seed)
     if args.out:
         writable_file(args.out, "--out", (".json",))
-    return {"calibration": calibration, "temperature_c": float(temperature_c)}
-
-
-def _drift_samples(samples: list[DriftSample]) -> list[dict]:
-    return [
-        {
-            "time_s": s.time_s - samples[0].time_s,
-            "temperature_c": s.temperature_c,
-            "mean_arcsec": s.mean_arcsec.tolist(),
-            "std_arcsec": s.std_arcsec.tolist(),
-        }
-        for s in samples
-    ]
-
-
-def _write_drift(path: Path, result: dict) -> None:
-    document = {"kind": DRIFT_KIND, "format_version": DRIFT_FORMAT_VERSION, **result}
-    write_text_atomic(path, json.dumps(document, indent=1))
+    return {"calibration": calibration, "temperature_c": temperature_c}
 
 
 def _drift(args: argparse.Namespace, calibration: Calibration, temperature_c: float) -> dict:
     # --out is rewritten after every sample (complete: false until the fit), held by this run
+    settings = DriftSettings(args.samples, args.interval_s, args.mode, args.points)
     held = file_lock(args.out, "a drift run") if args.out else nullcontext()
     with held, closing(load_bench(args.bench, seed=args.seed)) as bench:
         warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
@@ -296,31 +271,23 @@ def _drift(args: argparse.Namespace, calibration: Calibration, temperature_c: fl
 
         def keep(samples: list[DriftSample]) -> None:
             if args.out:
-                so_far = {"complete": False, "samples": _drift_samples(samples)}
-                _write_drift(args.out, so_far | {"warnings": warnings})
+                write_drift(args.out, drift_document(settings, calibration, samples, warnings))
 
         samples = monitor_drift(
             bench,
             calibration,
             args.samples,
             args.interval_s,
-            wait=_bench_wait(bench),
+            wait=bench_wait(bench),
             mode=args.mode,
             n_points=args.points,
             allow_other_bench=args.allow_other_bench,
             on_sample=keep,
         )
         fit = fit_drift(samples, temperature_c)
-        result = {
-            "complete": True,
-            "samples": _drift_samples(samples),
-            "slope_arcsec_per_c": fit.slope_arcsec_per_c.tolist(),
-            "offset_at_calibration_arcsec": fit.offset_at_calibration_arcsec.tolist(),
-            "derivative_correlation": fit.derivative_correlation,
-            "warnings": warnings,
-        }
+        result = drift_document(settings, calibration, samples, warnings, fit)
         if args.out:
-            _write_drift(args.out, result)
+            write_drift(args.out, result)
             result["out"] = str(args.out)
     return result
 

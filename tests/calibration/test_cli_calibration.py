@@ -209,15 +209,24 @@ def test_drift_refuses_too_few_samples(tmp_path, capsys):
 
 
 def test_drift_waits_in_real_time_on_hardware_and_in_simulated_time_on_the_twin():
+    import threading
     import time
     from types import SimpleNamespace
 
-    from retina_gui.cli.calibration import _bench_wait
+    from hardware.base import OperationCancelledError
+    from retina_gui.core.compensation.thermal import bench_wait
 
-    assert _bench_wait(SimpleNamespace(name="lab", camera=object())) is time.sleep
+    hardware = SimpleNamespace(name="lab", camera=object())
+    assert bench_wait(hardware) is time.sleep
+    cancel = threading.Event()
+    started = time.monotonic()
+    threading.Timer(0.05, cancel.set).start()
+    with pytest.raises(OperationCancelledError):  # a Stop ends the wait, not the next sample
+        bench_wait(hardware, cancel)(3600.0)
+    assert time.monotonic() - started < 5.0
     bench = load_bench("sim", seed=1)
     try:
-        wait = _bench_wait(bench)
+        wait = bench_wait(bench)
         before = bench.probe.read().timestamp
         wait(3600.0)
         assert bench.probe.read().timestamp - before == pytest.approx(3600.0, abs=1.0)

@@ -54,6 +54,7 @@ from retina_gui.core.imaging.radiometry import nominal_curve
 
 MODES = ("pixelic", "subpixel", "downstream", "none")
 MIN_POINTS = 50
+MAX_POINTS = 100_000  # validation targets: about 60 display patterns
 
 
 @dataclass(frozen=True)
