@@ -1,4 +1,8 @@
-"""Calibration and compensation speed, each beside the bare OpenCV/numpy call it builds on."""
+"""Calibration and compensation speed, each beside the bare OpenCV/numpy call it builds on.
+
+Each measured path also times its baseline in the same test (interleaved, min of N) and records
+the ratio in extra_info["ratio_to_baseline"] (see conftest.py): the README's Performance table.
+"""
 
 import cv2
 import numpy as np
@@ -10,7 +14,7 @@ from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.compensation.pixelic import PixelicCompensator, upstream_maps
 from retina_gui.core.compensation.subpixel import render_point_sources
-from retina_gui.core.imaging.centroids import background_map, detect_spots, noise_sigma
+from retina_gui.core.imaging.centroids import detect_spots
 
 SCREEN = ScreenCamera(1920, 1200, -5661.0)
 CURVE = RadiometricCurve(2.2, 8)
@@ -47,10 +51,16 @@ def spot_frame():
 
 
 @pytest.mark.benchmark(group="upstream remap 1920x1200")
-def test_pixelic_compensator_apply(benchmark, calibration, scene):
+def test_pixelic_compensator_apply(benchmark, ratio_to_baseline, calibration, scene):
     compensator = PixelicCompensator(calibration)
     out = benchmark(compensator.apply, scene)
     assert out.shape == scene.shape and out.dtype == np.uint8
+
+    def bare():
+        return cv2.remap(scene, compensator.map_xy, compensator.map_frac, cv2.INTER_LINEAR)
+
+    assert np.array_equal(out, bare())
+    ratio_to_baseline(lambda: compensator.apply(scene), bare, "cv2.remap, same maps", rounds=40)
 
 
 @pytest.mark.benchmark(group="upstream remap 1920x1200")
@@ -72,32 +82,64 @@ def stars(n: int = 10_000):
     return rng.uniform([2, 2], [1917, 1197], (n, 2)), rng.uniform(0.01, 0.3, n)
 
 
-@pytest.mark.benchmark(group="sub-pixel 10,000 stars")
-def test_subpixel_render_10000_stars(benchmark):
-    targets, flux = stars()
-    frame, drawn = benchmark(render_point_sources, targets, flux, 1920, 1200, CURVE)
-    assert drawn.all() and frame.shape == (1200, 1920)
-
-
-@pytest.mark.benchmark(group="sub-pixel 10,000 stars")
-def test_bare_bincount_of_30000_pixels(benchmark):
+def bare_bincount():
+    """The one accumulation the split ends in: np.bincount of 30,000 pixels into the frame."""
     targets, flux = stars()
     pixels = np.rint(np.repeat(targets, 3, axis=0)).astype(np.int64)
     flat = pixels[:, 1] * 1920 + pixels[:, 0]
     weights = np.repeat(flux / 3, 3)
-    image = benchmark(np.bincount, flat, weights, 1920 * 1200)
-    assert np.isclose(image.sum(), flux.sum())
+    return lambda: np.bincount(flat, weights, 1920 * 1200)
+
+
+@pytest.mark.benchmark(group="sub-pixel 10,000 stars")
+def test_subpixel_render_10000_stars(benchmark, ratio_to_baseline):
+    targets, flux = stars()
+    frame, drawn = benchmark(render_point_sources, targets, flux, 1920, 1200, CURVE)
+    assert drawn.all() and frame.shape == (1200, 1920)
+    ratio_to_baseline(
+        lambda: render_point_sources(targets, flux, 1920, 1200, CURVE),
+        bare_bincount(),
+        "np.bincount of 30,000 pixels",
+        rounds=60,
+    )
+
+
+@pytest.mark.benchmark(group="sub-pixel 10,000 stars")
+def test_bare_bincount_of_30000_pixels(benchmark):
+    image = benchmark(bare_bincount())
+    assert np.isclose(image.sum(), stars()[1].sum())
+
+
+def bare_threshold_and_components(frame: np.ndarray, threshold: float):
+    """The bare pass: one threshold of the frame and OpenCV's default connected components."""
+    return cv2.connectedComponentsWithStats((frame > threshold).view(np.uint8), connectivity=8)
+
+
+@pytest.fixture(scope="module")
+def spot_threshold(spot_frame):
+    spots = detect_spots(spot_frame, saturation_dn=4095)
+    return spots.background_dn + 6 * spots.noise_dn
 
 
 @pytest.mark.benchmark(group="centroiding 2048x1536, 500 spots")
-def test_detect_spots_500(benchmark, spot_frame):
+def test_detect_spots_500(benchmark, ratio_to_baseline, spot_frame, spot_threshold):
     spots = benchmark(detect_spots, spot_frame, saturation_dn=4095)
     assert len(spots) == 500
+    mask = (spot_frame > spot_threshold).view(np.uint8)
+    ratio_to_baseline(
+        lambda: detect_spots(spot_frame, saturation_dn=4095),
+        lambda: bare_threshold_and_components(spot_frame, spot_threshold),
+        "threshold + cv2.connectedComponentsWithStats",
+        # for the record: the labelling detect_spots uses, alone on the same mask
+        others={
+            "Grana labelling alone": lambda: cv2.connectedComponentsWithStatsWithAlgorithm(
+                mask, 8, cv2.CV_32S, cv2.CCL_GRANA
+            )
+        },
+    )
 
 
 @pytest.mark.benchmark(group="centroiding 2048x1536, 500 spots")
-def test_bare_connected_components_500(benchmark, spot_frame):
-    residual = spot_frame.astype(np.float32) - background_map(spot_frame)
-    mask = (residual > 6 * noise_sigma(residual)).astype(np.uint8)
-    count, *_ = benchmark(cv2.connectedComponentsWithStats, mask, connectivity=8)
+def test_bare_threshold_and_connected_components_500(benchmark, spot_frame, spot_threshold):
+    count, *_ = benchmark(bare_threshold_and_components, spot_frame, spot_threshold)
     assert count == 501

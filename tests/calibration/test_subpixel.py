@@ -5,6 +5,7 @@ from hypothesis import strategies as st
 
 from hardware.base import RadiometricCurve
 from retina_gui.core.compensation.subpixel import (
+    PixelSplit,
     accumulate,
     render_point_sources,
     three_pixel_split,
@@ -76,3 +77,70 @@ def test_too_bright_sources_are_refused_with_the_fix():
     with pytest.raises(RetinaError, match="lower the source fluxes"):
         intensity_to_dn(np.array([[1.5]]), RadiometricCurve(2.2, 8))
     assert intensity_to_dn(np.array([[1.5]]), RadiometricCurve(2.2, 8), clip=True)[0, 0] == 255
+
+
+def reference_render(targets, flux, width, height, curve):
+    """The split star by star in Python (section 5.3's rule), summed pixel by pixel in order."""
+    image = np.zeros((height, width))
+    drawn = []
+    for (x, y), f in zip(targets, flux, strict=True):
+        nx, ny = int(np.rint(x)), int(np.rint(y))
+        ox, oy = x - nx, y - ny
+        sx, sy = (1 if ox >= 0 else -1), (1 if oy >= 0 else -1)
+        major, minor = max(abs(ox), abs(oy)), min(abs(ox), abs(oy))
+        second = (nx + sx, ny) if abs(ox) >= abs(oy) else (nx, ny + sy)
+        pixels = [(nx, ny), second, (nx + sx, ny + sy)]
+        weights = [(1 - major) * f, (major - minor) * f, minor * f]
+        drawn.append(all(0 <= px < width and 0 <= py < height for px, py in pixels))
+        if drawn[-1]:
+            for (px, py), w in zip(pixels, weights, strict=True):
+                image[py, px] += w
+    frame = np.zeros((height, width), np.uint8)
+    for py, px in zip(*np.nonzero(image), strict=True):
+        frame[py, px] = curve.dn_for(image[py, px])
+    return image, frame, np.array(drawn)
+
+
+def test_render_and_accumulate_equal_the_star_by_star_reference_bit_for_bit():
+    rng = np.random.default_rng(4)
+    width, height = 320, 200
+    targets = np.vstack(
+        [
+            rng.uniform([-2, -2], [width + 1, height + 1], (1500, 2)),  # edges, off-screen ones
+            rng.uniform([100, 100], [104, 103], (300, 2)),  # heavily overlapping stars
+            np.array([[10.5, 10.5], [20.0, 20.0], [30.5, 30.0], [40.0, 40.5], [0.0, 0.0]]),
+            np.rint(rng.uniform(5, 150, (20, 2))) + 0.5,  # exact half-pixel offsets
+        ]
+    )
+    flux = rng.uniform(0.0, 0.003, len(targets))
+    flux[::50] = 0.0  # dark sources light nothing
+    curve = RadiometricCurve(gamma=2.2, bit_depth=8)
+    image, frame, drawn = reference_render(targets, flux, width, height, curve)
+    got_image, got_drawn = accumulate(three_pixel_split(targets, flux), width, height)
+    got_frame, got_drawn_too = render_point_sources(targets, flux, width, height, curve)
+    assert np.array_equal(got_drawn, drawn) and np.array_equal(got_drawn_too, drawn)
+    assert not drawn.all() and drawn.any()
+    assert np.array_equal(got_image, image)  # the same additions in the same order
+    assert np.array_equal(got_frame, frame)
+    assert np.array_equal(got_frame, intensity_to_dn(got_image, curve))
+
+
+def test_render_refuses_what_intensity_to_dn_refuses():
+    curve = RadiometricCurve(gamma=2.2, bit_depth=8)
+    with pytest.raises(RetinaError, match="lower the source fluxes"):
+        render_point_sources([[10.2, 10.0], [10.3, 10.1]], 0.9, 32, 32, curve)
+    with pytest.raises(RetinaError, match="finite and non-negative"):
+        intensity_to_dn(np.array([[0.0, -0.1]]), curve)
+    with pytest.raises(RetinaError, match="finite and non-negative"):
+        intensity_to_dn(np.array([[np.nan, 0.0]]), curve)
+    assert intensity_to_dn(np.zeros((3, 4)), curve).tolist() == np.zeros((3, 4)).tolist()
+
+
+def test_accumulate_takes_splits_of_any_number_of_pixels_a_source():
+    one = PixelSplit(np.array([[[3, 4]], [[40, 4]], [[5, 6]]]), np.array([[0.5], [0.7], [0.25]]))
+    image, drawn = accumulate(one, 32, 16)
+    assert drawn.tolist() == [True, False, True]
+    assert image[4, 3] == 0.5 and image[6, 5] == 0.25 and image.sum() == 0.75
+    many = PixelSplit(np.array([[[1, 1], [2, 1], [1, 2], [2, 2], [3, 3]]]), np.full((1, 5), 0.1))
+    image, drawn = accumulate(many, 8, 8)
+    assert drawn.all() and np.isclose(image.sum(), 0.5) and image[3, 3] == 0.1

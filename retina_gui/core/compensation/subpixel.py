@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from hardware.base import RadiometricCurve
 from retina_gui.core.calibration.projection import as_points
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.imaging.radiometry import intensity_to_dn
+from retina_gui.core.imaging.radiometry import lit_intensity_to_dn
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ def three_pixel_split(targets_px: ArrayLike, flux: ArrayLike) -> PixelSplit:
     step = np.where(offset >= 0, 1, -1).astype(np.int64)
     ax, ay = np.abs(offset[:, 0]), np.abs(offset[:, 1])
     along_x = ax >= ay  # P0 is nearer the horizontal neighbour's side of the diagonal
-    side = np.where(along_x[:, None], step * [1, 0], step * [0, 1])
+    side = step * np.column_stack([along_x, ~along_x])  # (step_x, 0) or (0, step_y)
     diagonal = nearest + step
     pixels = np.stack([nearest, nearest + side, diagonal], axis=1)
     major, minor = np.maximum(ax, ay), np.minimum(ax, ay)
@@ -47,16 +47,25 @@ def three_pixel_split(targets_px: ArrayLike, flux: ArrayLike) -> PixelSplit:
     return PixelSplit(pixels=pixels, intensities=weights * flux[:, None])
 
 
+def _accumulate_flat(split: PixelSplit, width: int, height: int) -> tuple[NDArray, ...]:
+    """The flat relative-intensity image (one np.bincount), the flat indices (y * width + x) of
+    the pixels it was summed from, and the mask of the sources drawn (all their pixels on
+    screen; a split may light any number of pixels a source)."""
+    x, y = split.pixels[..., 0], split.pixels[..., 1]
+    drawn = ((x >= 0) & (x < width) & (y >= 0) & (y < height)).all(axis=1)
+    flat, weights = y * width + x, split.intensities
+    if not drawn.all():
+        flat, weights = flat[drawn], weights[drawn]
+    flat = flat.ravel()
+    return np.bincount(flat, weights=weights.ravel(), minlength=width * height), flat, drawn
+
+
 def accumulate(split: PixelSplit, width: int, height: int) -> tuple[NDArray[np.float64], NDArray]:
     """Relative-intensity image of the split sources; sources with a pixel off-screen are left out.
 
     Returns the image and a mask of the sources that were drawn.
     """
-    xy = split.pixels
-    drawn = np.all((xy[..., 0] >= 0) & (xy[..., 0] < width), axis=1)
-    drawn &= np.all((xy[..., 1] >= 0) & (xy[..., 1] < height), axis=1)
-    flat = (xy[drawn, :, 1] * width + xy[drawn, :, 0]).ravel()
-    image = np.bincount(flat, weights=split.intensities[drawn].ravel(), minlength=width * height)
+    image, _, drawn = _accumulate_flat(split, width, height)
     return image.reshape(height, width), drawn
 
 
@@ -68,5 +77,6 @@ def render_point_sources(
     curve: RadiometricCurve,
 ) -> tuple[NDArray[np.integer], NDArray[np.bool_]]:
     """Display frame (DN) of point sources at sub-pixel screen positions; and the drawn mask."""
-    image, drawn = accumulate(three_pixel_split(targets_px, flux), width, height)
-    return intensity_to_dn(image, curve), drawn
+    image, lit, drawn = _accumulate_flat(three_pixel_split(targets_px, flux), width, height)
+    # the lit pixels are the split's: read their sums there rather than scan the whole frame
+    return lit_intensity_to_dn(lit, image[lit], (height, width), curve), drawn

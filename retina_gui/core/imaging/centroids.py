@@ -8,6 +8,7 @@ and edge-clipped spots are rejected with their reason, never silently dropped.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -18,6 +19,28 @@ from retina_gui.core.errors import RetinaError
 
 MAD_TO_SIGMA = 1.4826
 REJECT_REASONS = ("saturated", "merged", "edge", "small")
+NOISE_STRIDE = 3  # the noise is estimated on every third pixel of every third row
+
+
+class _FrameBuffers(threading.local):
+    """The calling thread's full-frame scratch arrays (9 bytes a pixel: background, mask and
+    labels), kept while frames keep their size: a stream of frames then allocates nothing large
+    per frame (fresh arrays of a few MB are page-faulted in again and again once the allocator
+    gives them back to the system, which took a third of the time). Frames over KEEP_MAX_PX
+    get fresh arrays."""
+
+    KEEP_MAX_PX = 1 << 24
+
+    def get(self, name: str, shape: tuple[int, ...], dtype) -> NDArray:
+        if np.prod(shape) > self.KEEP_MAX_PX:
+            return np.empty(shape, dtype)
+        array = self.__dict__.get(name)
+        if array is None or array.shape != shape or array.dtype != np.dtype(dtype):
+            array = self.__dict__[name] = np.empty(shape, dtype)
+        return array
+
+
+_BUFFERS = _FrameBuffers()
 
 
 @dataclass(frozen=True)
@@ -38,37 +61,101 @@ class Spots:
         return len(self.xy_px)
 
 
-def background_map(image: NDArray, cell_px: int = 64) -> NDArray[np.float32]:
+def fast_median(values: NDArray, overwrite_input: bool = False) -> NDArray:
+    """np.median along the last axis, the same values, in a fraction of its time.
+
+    np.median selects several ranks at once (the two middle ones and, for floats, the last one
+    to find NaNs), which numpy does by a slow generic selection; one rank at a time takes its
+    vectorised (SIMD) selection, for 32- and 64-bit values. The lower middle of an even count is
+    then the largest value below the upper one, and a NaN anywhere gives NaN, as in np.median.
+    `overwrite_input` lets the selection reorder `values` in place instead of copying them.
+    """
+    values = np.asarray(values)
+    if values.dtype.kind in "bu" or (values.dtype.kind == "i" and values.itemsize < 4):
+        values, overwrite_input = values.astype(np.int32), True  # a copy of our own
+    n = values.shape[-1]
+    half = n // 2
+    if overwrite_input:
+        values.partition(half, axis=-1)
+        part = values
+    else:
+        part = np.partition(values, half, axis=-1)
+    upper = part[..., half : half + 1]
+    middle = (
+        upper if n % 2 else np.concatenate([part[..., :half].max(-1, keepdims=True), upper], -1)
+    )
+    result = np.mean(middle, axis=-1)  # np.median's own mean of the middle value(s)
+    if values.dtype.kind == "f":  # NaNs select as the largest values
+        result = np.where(np.isnan(part[..., half:].max(axis=-1)), np.nan, result)
+    return result[()]
+
+
+def background_map(
+    image: NDArray, cell_px: int = 64, out: NDArray[np.float32] | None = None
+) -> NDArray[np.float32]:
     """Smooth background: the median of each cell_px square (every other pixel of it),
-    bilinearly interpolated."""
+    bilinearly interpolated (into `out` if given)."""
     height, width = image.shape
     ny, nx = max(height // cell_px, 1), max(width // cell_px, 1)
     cropped = image[: ny * (height // ny), : nx * (width // nx)]
     cells = cropped.reshape(ny, height // ny, nx, width // nx)[:, ::2, :, ::2]
-    medians = np.median(cells, axis=(1, 3)).astype(np.float32)
-    return cv2.resize(medians, (width, height), interpolation=cv2.INTER_LINEAR)
+    cells = np.array(cells.transpose(0, 2, 1, 3)).reshape(ny, nx, -1)  # our copy, a row a cell
+    medians = fast_median(cells, overwrite_input=True).astype(np.float32)
+    return cv2.resize(medians, (width, height), dst=out, interpolation=cv2.INTER_LINEAR)
 
 
-def noise_sigma(residual: NDArray[np.float32], stride: int = 3) -> float:
+def noise_sigma(residual: NDArray[np.float32], stride: int = NOISE_STRIDE) -> float:
     """Robust noise sigma of a background-subtracted image (MAD on a strided subsample)."""
-    sample = residual[::stride, ::stride].ravel()
-    return float(MAD_TO_SIGMA * np.median(np.abs(sample - np.median(sample))))
+    return _mad_sigma(residual[::stride, ::stride].flatten())
 
 
-def _windows(image: NDArray[np.float32], centres: NDArray[np.int64], radius: int) -> NDArray:
+def _mad_sigma(sample: NDArray[np.float32]) -> float:
+    """MAD_TO_SIGMA x the median absolute deviation of a 1-D sample (reordered and overwritten)."""
+    centre = fast_median(sample, overwrite_input=True)
+    np.abs(np.subtract(sample, centre, out=sample), out=sample)
+    return float(MAD_TO_SIGMA * fast_median(sample, overwrite_input=True))
+
+
+def _residual(image: NDArray, background: NDArray[np.float32]) -> NDArray[np.float32]:
+    """image - background in float32 (the image cast to float32 first), of any slice of both."""
+    return np.subtract(image, background, dtype=np.float32)
+
+
+def _above(
+    image: NDArray, background: NDArray[np.float32], threshold: float, band_rows: int = 64
+) -> NDArray[np.bool_]:
+    """The mask residual > threshold, a band of rows at a time: no full-frame float copy."""
+    height, width = image.shape
+    mask = _BUFFERS.get("mask", (height, width), np.bool_)
+    scratch = np.empty((min(band_rows, height), width), np.float32)
+    for top in range(0, height, band_rows):
+        rows = slice(top, top + band_rows)
+        band = scratch[: min(band_rows, height - top)]
+        np.subtract(image[rows], background[rows], out=band, dtype=np.float32)
+        np.greater(band, threshold, out=mask[rows])
+    return mask
+
+
+def _windows(image: NDArray, centres: NDArray[np.int64], radius: int) -> NDArray:
     """(N, 2r+1, 2r+1) windows of `image` centred on integer (x, y) centres (all inside)."""
-    offsets = np.arange(-radius, radius + 1)
-    rows = centres[:, 1, None, None] + offsets[None, :, None]
-    cols = centres[:, 0, None, None] + offsets[None, None, :]
-    return image[rows, cols]
+    side = 2 * radius + 1
+    if len(centres) == 0:  # the frame may be smaller than one window
+        return np.zeros((0, side, side), image.dtype)
+    every_window = np.lib.stride_tricks.sliding_window_view(image, (side, side))  # no copy
+    return every_window[centres[:, 1] - radius, centres[:, 0] - radius]
 
 
-def _moments(patch: NDArray, offsets: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """Flux, centroid offsets (dx, dy) and the second-moment elongation of each window."""
+def _centroid(patch: NDArray, offsets: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """Flux and intensity-weighted centroid offsets (dx, dy) of each window."""
     flux = patch.sum(axis=(1, 2))
     safe = np.where(flux > 0, flux, 1.0)
     dx = (patch * offsets[None, None, :]).sum(axis=(1, 2)) / safe
     dy = (patch * offsets[None, :, None]).sum(axis=(1, 2)) / safe
+    return flux, dx, dy
+
+
+def _elongation(patch: NDArray, dx: NDArray, dy: NDArray, offsets: NDArray) -> NDArray:
+    """Axis ratio of each window's second moments (of its positive pixels) about (dx, dy)."""
     positive = np.clip(patch, 0, None)
     total = np.maximum(positive.sum(axis=(1, 2)), 1e-12)
     ox = offsets[None, None, :] - dx[:, None, None]
@@ -78,8 +165,7 @@ def _moments(patch: NDArray, offsets: NDArray) -> tuple[NDArray, NDArray, NDArra
     mxy = (positive * ox * oy).sum(axis=(1, 2)) / total
     half_trace, det = (mxx + myy) / 2, mxx * myy - mxy**2
     root = np.sqrt(np.maximum(half_trace**2 - det, 0))
-    elongation = np.sqrt((half_trace + root) / np.maximum(half_trace - root, 1e-12))
-    return flux, dx, dy, elongation
+    return np.sqrt((half_trace + root) / np.maximum(half_trace - root, 1e-12))
 
 
 def detect_spots(
@@ -102,13 +188,18 @@ def detect_spots(
         raise RetinaError(f"spot detection needs a 2-D grey frame, got shape {image.shape}")
     if k_sigma <= 0:
         raise RetinaError(f"k_sigma must be positive, got {k_sigma}")
-    background = background_map(image, background_cell_px)
-    residual = image.astype(np.float32) - background
-    sigma = max(noise_sigma(residual), 1e-6)
-    mask = (residual > k_sigma * sigma).astype(np.uint8)
+    background = background_map(
+        image, background_cell_px, _BUFFERS.get("background", image.shape, np.float32)
+    )
+    # The residual (image - background, in float32) is never held whole: the noise comes from a
+    # strided sample of it, the threshold is applied a band of rows at a time and the windows
+    # are cut from the image and the background. The same float32 values, less memory traffic.
+    strided = np.s_[::NOISE_STRIDE, ::NOISE_STRIDE]
+    sigma = max(_mad_sigma(_residual(image[strided], background[strided]).ravel()), 1e-6)
+    mask = _above(image, background, k_sigma * sigma).view(np.uint8)
     # Grana's block-based labelling: the same components, a third of the default's time here
     _, _, stats, seeds = cv2.connectedComponentsWithStatsWithAlgorithm(
-        mask, 8, cv2.CV_32S, cv2.CCL_GRANA
+        mask, 8, cv2.CV_32S, cv2.CCL_GRANA, labels=_BUFFERS.get("labels", mask.shape, np.int32)
     )
     stats, seeds = stats[1:], seeds[1:]  # label 0 is the background
     area = stats[:, cv2.CC_STAT_AREA].astype(np.int64)
@@ -137,9 +228,13 @@ def detect_spots(
     xy = seeds.astype(np.float64).copy()
     flux = np.zeros(len(area))
     elongation = np.ones(len(area))
-    for _ in range(2):  # centroid, re-centre the window on it, centroid again
-        patch = _windows(residual, centres[live], radius)
-        flux[live], dx, dy, elongation[live] = _moments(patch, offsets)
+    for final in (False, True):  # centroid, re-centre the window on it, centroid again
+        patch = _residual(
+            _windows(image, centres[live], radius), _windows(background, centres[live], radius)
+        )
+        flux[live], dx, dy = _centroid(patch, offsets)
+        if final:  # the shape of the re-centred window decides
+            elongation[live] = _elongation(patch, dx, dy, offsets)
         xy[live] = centres[live] + np.column_stack([dx, dy])
         new_centres = np.rint(xy[live]).astype(np.int64)
         still_inside = np.all(
@@ -151,8 +246,8 @@ def detect_spots(
     reasons[live[elongation[live] > max_elongation]] = "merged"
     reasons[live[flux[live] <= 0]] = "small"
     live = np.flatnonzero(reasons == "")
-    raw = image.astype(np.float32)
-    peak = _windows(raw, centres[live], radius).max(axis=(1, 2)) if len(live) else np.zeros(0)
+    # the brightest raw pixel (as float32: the max commutes with the monotone cast)
+    peak = _windows(image, centres[live], radius).max(axis=(1, 2)).astype(np.float32)
     if saturation_dn is not None:
         reasons[live[peak >= saturation_dn]] = "saturated"
     keep = reasons[live] == ""
@@ -164,7 +259,7 @@ def detect_spots(
         peak_dn=peak[keep].astype(np.float64),
         area_px=area[accepted],
         snr=flux[accepted] / (sigma * (2 * radius + 1)),
-        background_dn=float(np.median(background)),
+        background_dn=float(fast_median(background.ravel(), overwrite_input=True)),  # last use
         noise_dn=sigma,
         rejected_xy_px=xy[rejected],
         rejected_reason=reasons[rejected],

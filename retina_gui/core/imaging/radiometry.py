@@ -28,6 +28,20 @@ def intensity_to_dn(
     Intensities above 1 cannot be shown: RetinaError unless `clip` is asked for.
     """
     intensity = np.asarray(intensity, dtype=np.float64)
+    lit = np.flatnonzero(intensity)  # point-source frames are sparse: one scan, then lit pixels
+    return lit_intensity_to_dn(lit, intensity.flat[lit], intensity.shape, curve, clip)
+
+
+def lit_intensity_to_dn(
+    index: NDArray[np.integer],
+    intensity: NDArray[np.floating],
+    shape: tuple[int, ...],
+    curve: RadiometricCurve,
+    clip: bool = False,
+) -> NDArray[np.integer]:
+    """intensity_to_dn of a frame of `shape` that is dark but at the flat `index`es, which hold
+    `intensity` (an index may repeat, with its one value): the same frame, the same errors."""
+    intensity = np.asarray(intensity, dtype=np.float64)
     if np.any(intensity < 0) or not np.all(np.isfinite(intensity)):
         raise RetinaError("intensities must be finite and non-negative")
     brightest = float(intensity.max(initial=0.0))
@@ -36,9 +50,9 @@ def intensity_to_dn(
             f"the brightest pixel needs {brightest:.3g} x the display's maximum radiance; lower "
             "the source fluxes (or the camera exposure) or allow clipping"
         )
-    frame = np.zeros(intensity.shape, dtype=curve.dn_for(0.0).dtype)
-    lit = np.flatnonzero(intensity)  # point-source frames are sparse: map lit pixels only
-    frame.flat[lit] = curve.dn_for(intensity.flat[lit])
+    frame = np.zeros(shape, dtype=curve.dn_for(0.0).dtype)
+    lit = intensity != 0
+    frame.ravel()[index[lit]] = curve.dn_for(intensity[lit])  # ravel: a view of the new frame
     return frame
 
 
