@@ -31,6 +31,7 @@ PANEL_MODULES: dict[str, str] = {
     "calibration": "retina_gui.ui.calibration.wizard",
     "compensation": "retina_gui.ui.compensation.panel",
     "campaign": "retina_gui.ui.campaign.panel",
+    "stability": "retina_gui.ui.stability.panel",
 }
 
 

@@ -1,0 +1,1 @@
+"""The stability panel: the thermal drift study on the bench."""
