@@ -18,6 +18,7 @@ def _plot(title: str, bottom: str, left: str, legend: bool = True) -> pg.PlotWid
     plot.setLabel("bottom", bottom)
     plot.setLabel("left", left)
     plot.showGrid(x=True, y=True, alpha=0.2)
+    plot.getAxis("left").enableAutoSIPrefix(False)  # arcsec, never milli-arcsec
     if legend:
         plot.addLegend(offset=(8, 8))
     return plot
@@ -76,6 +77,8 @@ class DriftPlots(QWidget):
             self.spread_curves[axis].setData(hours, std[:, axis])
             self.versus_points[axis].setData(celsius, mean[:, axis])
         self.temperature_curve.setData(hours, celsius)
+        if len(samples):  # from zero: a constant spread looks constant
+            self.spread.setYRange(0.0, 1.2 * float(std.max()) or 1.0)
 
     def show_fit(self, fit: DriftFit | None, calibration_temperature_c: float) -> None:
         """The fitted offset lines over the temperatures sampled (none before the fit)."""
