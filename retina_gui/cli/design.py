@@ -10,7 +10,6 @@ import socket
 import sys
 import threading
 import time
-from pathlib import Path
 
 from retina_gui.cli import add_json_flag
 from retina_gui.cli.arguments import (
@@ -42,9 +41,11 @@ from retina_gui.core.design.analysis import (
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
     CAMERA_PLACEMENTS,
+    CLEAR_APERTURES,
     FOCUS_CRITERIA,
     FacilityDesign,
     FacilityModel,
+    at_aperture,
     build_facility,
     focus_facility,
     load_design,
@@ -101,7 +102,7 @@ def _check_stack(args: argparse.Namespace, catalog: LensCatalog) -> dict:
         raise RetinaError(
             f"--gaps gives {len(gaps)} air gaps for {len(lenses)} lenses: give {len(lenses) - 1}"
         )
-    aperture = 2 * lenses[0].surfaces[0].semi_diameter_mm
+    aperture = 2 * lenses[0].clear_semi_diameters_mm()[0]
     if args.epd > aperture:
         raise RetinaError(
             f"--epd {args.epd:g} mm is wider than {lenses[0].part}'s clear aperture "
@@ -124,11 +125,13 @@ def _check_facility(args: argparse.Namespace, catalog: LensCatalog) -> dict:
         raise RetinaError("--epd, --fields and --gaps are for a lens-stack spot, not --design")
     if (args.focus or "best") != "best" and (args.camera, args.criterion) != CAMERA_DEFAULTS:
         raise RetinaError("--camera best and --criterion worst fit the placement: add --focus best")
-    design = load_design(readable_file(args.design, "--design"))
+    design, catalog = at_aperture(
+        load_design(readable_file(args.design, "--design")), catalog, args.clear_aperture
+    )
     placed = build_facility(design, args.objective, args.fnum, catalog)
     if args.png:
         writable_file(args.png, "--png", (".png",))
-    return {"design": design, "placed": placed}
+    return {"catalog": catalog, "design": design, "placed": placed}
 
 
 def check_spot(args: argparse.Namespace) -> dict:
@@ -137,16 +140,16 @@ def check_spot(args: argparse.Namespace) -> dict:
         raise RetinaError("give either --lens PART[,PART...] or --design FILE.toml")
     if args.wavelength_weights is not None:
         wavelength_weights(args.wavelength_weights, args.wavelengths)
-    catalog = load_catalog(_lens_files(args))
+    catalog = _catalog(args)
     if args.lens is not None:
-        inputs = _check_stack(args, catalog)
-    else:
-        inputs = _check_facility(args, catalog)
-    return {"catalog": catalog, **inputs}
+        return {"catalog": catalog, **_check_stack(args, catalog)}
+    return _check_facility(args, catalog)
 
 
-def _lens_files(args: argparse.Namespace) -> list[Path]:
-    return [readable_file(file, "--lens-file") for file in args.lens_file or ()]
+def _catalog(args: argparse.Namespace) -> LensCatalog:
+    """The bundled lenses and --lens-file's, at --clear-aperture."""
+    catalog = load_catalog([readable_file(f, "--lens-file") for f in args.lens_file or ()])
+    return catalog.full_apertures() if args.clear_aperture == "full" else catalog
 
 
 def _stack_spot(args: argparse.Namespace, lenses: list[Lens], system: OpticalSystem) -> dict:
@@ -174,6 +177,7 @@ def _stack_spot(args: argparse.Namespace, lenses: list[Lens], system: OpticalSys
         "tangential_focus_mm": tangential.tolist(),
         "sagittal_focus_mm": sagittal.tolist(),
         "vignetted_fraction": spots.vignetted_fraction().tolist(),
+        "clear_aperture": args.clear_aperture,
         "rms_definition": spots.rms_definition(),
     }
 
@@ -211,6 +215,7 @@ def _facility_spot(
         "camera_z_mm": model.camera_z_mm,
         "camera_shift_mm": model.camera_shift_mm,
         "rows": spot_table(model, pupil=pupil, weights=weights),
+        "clear_aperture": args.clear_aperture,
         "rms_definition": rms_definition(
             pupil.label, FRAUNHOFER_NM, wavelength_weights(weights, FRAUNHOFER_NM)
         ),
@@ -264,7 +269,7 @@ def _scheduler(address: str) -> str:
 
 def check_search(args: argparse.Namespace) -> dict:
     """The catalogue, the parts, the cluster and the output, before any group is screened."""
-    catalog = load_catalog(_lens_files(args))
+    catalog = _catalog(args)
     parts = tuple(p.strip() for p in args.parts.split(",") if p.strip())
     for part in parts:
         catalog.get(part)
@@ -312,6 +317,7 @@ def run_search(
         design_name, f"found by retina design-search over {', '.join(space.parts)}"
     )
     design.notes["runtime_s"] = round(runtime, 1)
+    design.notes["clear_aperture"] = args.clear_aperture
     if not result.complete:
         design.notes["cancelled"] = True
         print(
@@ -333,6 +339,16 @@ def run_search(
         "evaluated": result.evaluated,
         "runtime_s": runtime,
     }
+
+
+def _add_clear_aperture(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--clear-aperture",
+        choices=CLEAR_APERTURES,
+        default=CLEAR_APERTURES[0],
+        help="clear: rays pass inside each lens's clear aperture (the vendor's, else 90 %% of its "
+        "diameter) and the design's mounts; full: to the lenses' mechanical edges, no mounts",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -436,6 +452,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="extra vendor .zmx/.zmf or catalogue .json (repeatable)",
     )
+    _add_clear_aperture(spot)
     add_json_flag(spot)
     spot.set_defaults(func=run_spot, check=check_spot)
 
@@ -494,6 +511,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--name", type=name, help="the design's name (default: the --out file's stem)"
     )
     search.add_argument("--lens-file", action="append", type=pathname, metavar="FILE")
+    _add_clear_aperture(search)
     search.add_argument(
         "--out", type=pathname, required=True, metavar="FILE.toml", help="the design file written"
     )

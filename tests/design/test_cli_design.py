@@ -113,6 +113,8 @@ def test_design_search_command(capsys, tmp_path):
         "0",
         "--prefer-within",
         "0",
+        "--clear-aperture",  # AC508-150-A pairs vignette over 4-22 deg at their clear apertures
+        "full",
         "--out",
         str(out_file),
         "--json",
@@ -126,4 +128,33 @@ def test_design_search_command(capsys, tmp_path):
     lines = captured.err.splitlines()
     assert lines[-1].startswith("design-search: 100 % (pairing 9/9")
     notes = load_design(out_file).notes
+    assert notes["clear_aperture"] == "full"
     assert out["evaluated"] == notes["groups_screened"] + notes["pairs_traced"] == 6 + 9
+
+
+# retina spot --lens AC254-100-A --epd 24 --fields 0,2 --json before clear apertures
+BEFORE_CLEAR_APERTURES = {
+    "efl_mm": 100.06984064409458,
+    "rms_um": [
+        [8.194976375545604, 11.381479045981562, 7.179177421771167],
+        [22.303816125617743, 25.290253653902166, 20.777826625326572],
+    ],
+    "polychromatic_rms_um": [9.096451533851663, 22.874280393285463],
+    "vignetted_fraction": [0.0, 0.0],
+}
+
+
+def test_full_clear_aperture_reproduces_the_figures_before_clear_apertures(capsys):
+    argv = ["spot", "--lens", "AC254-100-A", "--epd", "24", "--fields", "0,2"]
+    full = run_json(capsys, [*argv, "--clear-aperture", "full"])
+    assert {key: full[key] for key in BEFORE_CLEAR_APERTURES} == BEFORE_CLEAR_APERTURES
+    assert full["clear_aperture"] == "full"
+    assert main(argv) == 2  # wider than the 22.86 mm clear aperture
+    assert "clear aperture (22.86 mm)" in capsys.readouterr().err
+    base = ["spot", "--design", str(DESIGN_DIR / "first-design.toml"), "--objective", "25"]
+    base += ["--fnum", "2.8", "--focus", "paraxial"]
+    clear = run_json(capsys, base)
+    lost = [row["vignetted_fraction"] for row in clear["rows"]]
+    np.testing.assert_allclose(lost, [0, 0, 0, 0.1623], atol=1e-3)  # per field, area share
+    full = run_json(capsys, [*base, "--clear-aperture", "full"])
+    assert [row["vignetted_fraction"] for row in full["rows"]][3] == 0.05991910197388384

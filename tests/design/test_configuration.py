@@ -116,7 +116,7 @@ LA1050 = (51.5, np.inf, 9.69)  # Thorlabs LA1050-A: R1, R2, centre thickness (mm
 def test_a_catalogue_lens_enters_as_its_prescription_and_a_typed_one_as_a_thin_lens():
     singlet = catalog_element("LA1050-A")
     assert singlet.focal_mm == pytest.approx(LA1050[0] / (N_BK7_D - 1), abs=0.01)
-    assert singlet.radius_mm == 25.4
+    assert singlet.radius_mm == pytest.approx(0.9 * 25.4)  # the clear radius, not the edge
     system = LensSystem((singlet, LensElement(150.0, 25.4)), (10.0,))
     expected = equivalent_lens(
         compose(thick_lens(*LA1050, N_BK7_D), free_space(10.0), thin_lens(150.0)), 19.69

@@ -10,6 +10,7 @@ from retina_gui.core.design.facility import (
     DESIGN_DIR,
     FacilityDesign,
     LensGroup,
+    at_aperture,
     build_facility,
     camera_range_mm,
     design_to_toml,
@@ -78,9 +79,10 @@ FITTED_CAMERA_RMS_UM = {
 
 @pytest.mark.parametrize(("objective", "criterion"), list(FITTED_CAMERA_RMS_UM))
 def test_fitting_the_camera_distance_flattens_the_field(objective, criterion):
-    design = load_design(DESIGN_DIR / "retina-final.toml")
-    model = focus_facility(design, objective, 2.8, camera="best", criterion=criterion)
-    low, high = camera_range_mm(design, objective, 2.8)
+    # the lenses to their full diameters, as retina-final was searched (--clear-aperture full)
+    design, catalog = load_design(DESIGN_DIR / "retina-final.toml"), load_catalog().full_apertures()
+    model = focus_facility(design, objective, 2.8, catalog, camera="best", criterion=criterion)
+    low, high = camera_range_mm(design, objective, 2.8, catalog)
     assert low < model.camera_shift_mm < high and abs(model.camera_shift_mm) > 5
     rows = spot_table(model)
     assert max(r["vignetted_fraction"] for r in rows) == 0.0
@@ -106,9 +108,9 @@ def test_camera_range_is_the_vignetting_limit():
             model.fov_deg,
             objective / 2.8,
             collimator.focal_mm,
-            25.4,
+            22.86,  # the 2-inch achromats' clear radius, 90 % of 25.4 mm
             s_ri.relay_to_image_mm,
-            25.4,
+            22.86,
             np.array([s_cam + low, s_cam, s_cam + high, s_cam + high + 1]),
         ).lens_usage_pct
         assert low < 0 < high
@@ -122,7 +124,9 @@ def test_searched_design_is_feasible_with_the_papers_lens_counts():
     design = load_design(DESIGN_DIR / "retina-final.toml")
     catalog = load_catalog()
     assert len(design.relay.parts) == 3 and len(design.collimator.parts) == 2  # as the paper's
-    assert is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS)
+    assert is_feasible(design.relay, design.collimator, catalog.full_apertures(), DEFAULT_LIMITS)
+    # at the clear apertures its extremal rays leave the lenses above 18.8 deg FoV
+    assert not is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS)
     for objective in (25.0, 50.0):
         model = build_facility(design, objective, 2.8, catalog)
         # longer focal lengths than the paper's 82.8/86.8 mm, as section 4.3 prefers
@@ -187,3 +191,25 @@ def test_a_smaller_screen_moves_the_stages_and_the_design_file_keeps_it(tmp_path
     path.write_text(path.read_text().replace("screen_height_mm = 11.52", 'screen_height_mm = "x"'))
     with pytest.raises(RetinaError, match="'screen_height_mm': must be float, got str 'x'"):
         load_design(path)
+
+
+def test_clear_apertures_and_mounts_vignette_the_edge_field(tmp_path):
+    design = load_design(DESIGN_DIR / "first-design.toml")
+    tube = replace(design, collimator=replace(design.collimator, mount_diameter_mm=36.0))
+    save_design(tube, tmp_path / "tube.toml")
+    assert load_design(tmp_path / "tube.toml").collimator.mount_diameter_mm == 36.0
+    catalog = load_catalog()
+    lost = {}
+    for name, placed in (
+        ("clear", design),
+        ("tube", tube),
+        ("full", at_aperture(tube, catalog, "full")[0]),
+    ):
+        used = catalog.full_apertures() if name == "full" else catalog
+        rows = spot_table(build_facility(placed, 25.0, 2.8, used))
+        lost[name] = [row["vignetted_fraction"] for row in rows]
+    np.testing.assert_allclose(lost["clear"], [0, 0, 0, 0.1623], atol=1e-3)
+    np.testing.assert_allclose(lost["tube"], [0, 0, 0, 0.2965], atol=1e-3)
+    np.testing.assert_allclose(lost["full"], [0, 0, 0, 0.0599], atol=1e-3)  # to the lens edges
+    with pytest.raises(RetinaError, match="mount's inner diameter"):
+        replace(design.relay, mount_diameter_mm=0.0)

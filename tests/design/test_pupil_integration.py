@@ -56,11 +56,12 @@ def _lens_case(parts, epd, fields):
 
 
 def _facility_case(objective, beyond_mm):
-    """retina-final at 9.6 mm on the screen, the camera `beyond_mm` past its vignetting limit
-    (None: at its least-vignetting distance)."""
-    catalog = load_catalog()
+    """retina-final at 9.6 mm on the screen, lenses to their full diameters, the camera
+    `beyond_mm` past its vignetting limit (None: at its least-vignetting distance)."""
+    catalog = load_catalog().full_apertures()
     design = load_design(DESIGN_DIR / "retina-final.toml")
-    shift = 0.0 if beyond_mm is None else camera_range_mm(design, objective, 2.8)[1] + beyond_mm
+    limit = camera_range_mm(design, objective, 2.8, catalog)[1]
+    shift = 0.0 if beyond_mm is None else limit + beyond_mm
     model = build_facility(design, objective, 2.8, catalog, 0.0, shift)
     return lambda pupil: facility_spots(model, (9.6,), pupil)
 

@@ -30,6 +30,9 @@ from retina_gui.core.design.search import (
 from retina_gui.core.design.tracer import gauss_pupil
 from retina_gui.core.errors import RetinaError
 
+# the search's mechanics on the lenses to their full diameters: no pair of AC508-150-A and
+# AC508-200-A doublets stays unvignetted over the 4-22 deg FoV range at their clear apertures
+FULL = load_catalog().full_apertures()
 TINY = SearchSpace(
     parts=("AC508-150-A", "AC508-200-A"),
     relay_lenses=(2, 2),
@@ -52,7 +55,9 @@ def test_group_options_counts():
 
 def test_tiny_search_improves_on_what_it_traced():
     calls = []
-    result = design_search(TINY, progress=lambda fraction, text: calls.append((fraction, text)))
+    result = design_search(
+        TINY, FULL, progress=lambda fraction, text: calls.append((fraction, text))
+    )
     fractions = [fraction for fraction, _ in calls]
     assert fractions[-1] == pytest.approx(1.0) and result.complete
     assert calls[-1][1].startswith("refinement 1/1")
@@ -69,7 +74,7 @@ def test_search_cancel():
     cancel = threading.Event()
     cancel.set()
     with pytest.raises(OperationCancelledError, match="while screening"):
-        design_search(TINY, cancel=cancel)
+        design_search(TINY, FULL, cancel=cancel)
 
 
 def test_a_cancelled_refinement_stops_within_a_trace_and_keeps_the_ranked_pairs():
@@ -84,7 +89,7 @@ def test_a_cancelled_refinement_stops_within_a_trace_and_keeps_the_ranked_pairs(
         if text.startswith("pairing 4/4"):  # every pair traced: cancel once refining
             threading.Timer(0.5, cancel_now).start()
 
-    result = design_search(space, progress=progress, cancel=cancel)
+    result = design_search(space, FULL, progress=progress, cancel=cancel)
     assert cancelled_at and time.monotonic() - cancelled_at[0] < 1.0
     assert not result.complete and result.evaluated == 20 + 4  # screened, paired, none refined
     assert result.ranked and all(not c.screen_shifts_mm for c in result.ranked)  # pairs only
@@ -130,10 +135,10 @@ def test_search_on_a_dask_cluster_matches_in_process(monkeypatch):
         shortlist=2,
         refine=0,
     )
-    local = design_search(space)
+    local = design_search(space, FULL)
     cluster = distributed.LocalCluster(processes=False, n_workers=1, dashboard_address=None)
     with cluster, distributed.Client(cluster.scheduler_address) as client:
-        remote = design_search(space, scheduler=client)
+        remote = design_search(space, FULL, scheduler=client)
     assert remote.best.worst_rms_um == pytest.approx(local.best.worst_rms_um, rel=1e-9)
 
 
@@ -147,12 +152,12 @@ def test_spot_costs_penalise_impossible_placements():
 
 
 def test_refinement_fits_the_camera_inside_the_vignetting_limit():
-    result = design_search(TINY)
+    result = design_search(TINY, FULL)
     refined = [c for c in result.ranked if c.camera_shifts_mm and any(c.camera_shifts_mm)]
     assert refined, "the refinement moved no camera"
     best = refined[0]
-    catalog = load_catalog()
-    low_high = [camera_range_mm(best_design(best), f, TINY.fnum) for f in TINY.objectives_mm]
+    catalog = FULL
+    low_high = [camera_range_mm(best_design(best), f, TINY.fnum, FULL) for f in TINY.objectives_mm]
     for shift, (low, high) in zip(best.camera_shifts_mm, low_high, strict=True):
         assert low - 1e-9 <= shift <= high + 1e-9
     moved = spot_costs(
@@ -171,7 +176,7 @@ def test_refinement_fits_the_camera_inside_the_vignetting_limit():
 
 
 def test_a_refined_cost_is_the_facility_spot_table():
-    result = design_search(TINY)
+    result = design_search(TINY, FULL)
     best = result.best
     assert len(best.screen_shifts_mm) == len(TINY.objectives_mm)
     for number, objective in enumerate(TINY.objectives_mm):
@@ -179,7 +184,7 @@ def test_a_refined_cost_is_the_facility_spot_table():
             best_design(best),
             objective,
             TINY.fnum,
-            None,
+            FULL,
             best.screen_shifts_mm[number],
             best.camera_shifts_mm[number],
         )
@@ -197,7 +202,7 @@ def test_search_keeps_lens_rims_apart():
     assert with_clear_gaps(concave_after_convex, 2.0, catalog).gaps_mm[0] == pytest.approx(
         least + RIM_CLEARANCE_MM
     )
-    with pytest.raises(RetinaError, match="would touch inside their clear aperture"):
+    with pytest.raises(RetinaError, match="would touch inside their diameter"):
         group_surfaces(LensGroup(("AC508-100-A", "LC1093-A"), (least / 2,)), catalog)
     convex_pair = LensGroup(("AC508-100-A:R", "AC508-100-A"), (0.0,))
     assert minimum_gaps_mm(convex_pair, catalog, 0.0) == (0.0,)
@@ -208,7 +213,7 @@ def best_design(candidate) -> FacilityDesign:
 
 
 def test_without_a_preference_margin_the_smallest_worst_spot_wins():
-    result = design_search(replace(TINY, prefer_within=0.0, refine=2))
+    result = design_search(replace(TINY, prefer_within=0.0, refine=2), FULL)
     refined = [c.worst_rms_um for c in result.ranked if c.screen_shifts_mm]
     assert len(refined) == 2
     assert result.best.worst_rms_um == min(refined)

@@ -117,18 +117,28 @@ def test_field_curvature_of_a_singlet_is_inward_and_tangential_stronger():
 
 def test_clear_aperture_vignettes_by_area():
     catalog = load_catalog()
-    system = collimated_stack([catalog.get("AC254-100-A")], [], 30.0)  # beam wider than 25.4 mm
+    lens = catalog.get("AC254-100-A")  # 25.4 mm across, clear aperture 90 % of that
+    assert lens.clear_semi_diameters_mm() == pytest.approx((11.43,) * 3)
+    system = collimated_stack([lens], [], 30.0)  # a beam wider than the lens
     obj, z = ObjectSpec((0.0,)), paraxial_image_z(system)
-    lost = 1 - (12.7 / 15) ** 2  # the share of the 15 mm beam outside the 12.7 mm clear radius
+    lost = 1 - (11.43 / 15) ** 2  # the share of the 15 mm beam outside the 11.43 mm clear radius
     drawn = spot_diagram(system, obj, z, pupil=hexapolar(10))
-    # rings at radius 1.5 i mm are kept up to the 12.7 mm clear radius: rings 0-8 of 0-10, whose
-    # annuli reach 8.5 / 10 of the pupil radius
-    assert drawn.vignetted_fraction()[0] == pytest.approx(1 - 0.85**2)
+    # rings at radius 1.5 i mm are kept up to the 11.43 mm clear radius: rings 0-7 of 0-10, whose
+    # annuli reach 7.5 / 10 of the pupil radius
+    assert drawn.vignetted_fraction()[0] == pytest.approx(1 - 0.75**2)
     integrated = spot_diagram(system, obj, z)  # the quadrature laid over the kept disc
     assert integrated.vignetted_fraction()[0] == pytest.approx(lost, rel=1e-4)
     assert integrated.valid.all()
-    kept = collimated_stack([catalog.get("AC254-100-A")], [], 2 * 12.7)
+    kept = collimated_stack([lens], [], 2 * 11.43)
     np.testing.assert_allclose(integrated.rms_um(), spot_diagram(kept, obj, z).rms_um(), rtol=1e-3)
+    # to the mechanical edge, as before clear apertures: 12.7 mm kept, rings 0-8
+    full = collimated_stack([lens.full_aperture()], [], 30.0)
+    assert spot_diagram(full, obj, z).vignetted_fraction()[0] == pytest.approx(
+        1 - (12.7 / 15) ** 2, rel=1e-4
+    )
+    assert spot_diagram(full, obj, z, pupil=hexapolar(10)).vignetted_fraction()[0] == (
+        pytest.approx(1 - 0.85**2)
+    )
 
 
 def test_total_internal_reflection_flags_rays():

@@ -1,5 +1,6 @@
 """Zemax .zmx and .zmf readers and the bundled lens catalogue."""
 
+import json
 import math
 import struct
 from pathlib import Path
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from retina_gui.core.design.analysis import effective_focal_mm
-from retina_gui.core.design.catalog import load_catalog, read_lens_files
+from retina_gui.core.design.catalog import lens_to_entry, load_catalog, read_lens_files
 from retina_gui.core.design.tracer import collimated_stack
 from retina_gui.core.design.zemax import ZMF_HEADER, parse_zmx, read_zmf, read_zmx, zmf_key
 from retina_gui.core.errors import RetinaError
@@ -110,3 +111,18 @@ def test_catalogue_parts_sort_their_numbers_numerically():
     parts = load_catalog().parts("AC508")
     assert parts.index("AC508-500-A") < parts.index("AC508-750-A") < parts.index("AC508-1000-A")
     assert parts[0] == "AC508-075-A"
+
+
+def test_a_catalogue_entry_may_give_the_vendors_clear_aperture(tmp_path):
+    entry = lens_to_entry(load_catalog().get("AC254-100-A"), 100.0)
+    assert "clear_aperture_mm" not in entry  # Thorlabs' data: 90 % of the diameter
+    path = tmp_path / "mine.json"
+    for clear, found in ((21.0, 21.0), (None, 0.9 * 25.4)):
+        given = {**entry, "clear_aperture_mm": clear} if clear else entry
+        path.write_text(json.dumps({"format_version": 1, "lenses": {"MINE": given}}))
+        assert read_lens_files([path]).get("MINE").clear_diameter_mm == pytest.approx(found)
+    path.write_text(
+        json.dumps({"format_version": 1, "lenses": {"MINE": {**entry, "clear_aperture_mm": 30.0}}})
+    )
+    with pytest.raises(RetinaError, match="at most the diameter 25.4 mm"):
+        read_lens_files([path])

@@ -300,3 +300,21 @@ def test_a_design_file_from_anywhere_fills_the_lists(panel, tmp_path):
     panel.open_design_file(path)
     assert "mine.toml: 'collimator' is missing" in panel.banner.text
     assert panel.kept_design.name == "mine"  # the lists stay as they were
+
+
+def test_a_camera_clipped_at_the_clear_apertures_is_named(panel, qtbot, tmp_path):
+    # first-design at its clear apertures loses 16 % of the edge field's pupil, 30 % in a
+    # 36 mm lens tube on the collimator
+    design = load_design(DESIGN_DIR / "first-design.toml")
+    path = tmp_path / "tube.toml"
+    save_design(
+        replace(design, collimator=replace(design.collimator, mount_diameter_mm=36.0)), path
+    )
+    panel.open_design_file(path)
+    qtbot.waitUntil(
+        lambda: "RMS radius by screen height" in panel.spots_label.text(), timeout=30000
+    )
+    text = panel.spots_label.text()
+    assert "rays are clipped at the lenses' clear apertures or mounts" in text
+    lost = float(text.split("% of the pupil lost at 9.6 mm")[0].split()[-1])
+    assert 20 < lost < 40 and "lost at 0 mm" not in text

@@ -1,8 +1,11 @@
 """The commercial lens catalogue: bundled vendor prescriptions plus any .zmx/.zmf a user adds.
 
 resources/lenses/*.json hold {"format_version": 1, "lenses": {part: entry}} where an entry gives
-the vendor's nominal EFL, its description, provenance, glass catalogue order and surfaces as
-[radius_mm (null: flat), thickness_mm, material ("" air), semi_diameter_mm] rows.
+the vendor's nominal EFL, its description, provenance, glass catalogue order, surfaces as
+[radius_mm (null: flat), thickness_mm, material ("" air), semi_diameter_mm] rows (the mechanical
+semi-diameter) and, where the vendor publishes one, "clear_aperture_mm" (a diameter). A part
+without it transmits inside prescription.DEFAULT_CLEAR_FRACTION of its diameter; none of the
+bundled Thorlabs data (whose Zemax files give only mechanical diameters) has one.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ LENS_DIR = RESOURCES / "lenses"
 
 def lens_to_entry(lens: Lens, efl_mm: float) -> dict:
     """The JSON entry of `lens` (radii rounded to the vendor's 1e-6 mm)."""
+    clear = {} if lens.clear_aperture_mm is None else {"clear_aperture_mm": lens.clear_aperture_mm}
     return {
         "efl_mm": round(efl_mm, 6),
         "description": lens.description,
@@ -41,6 +45,7 @@ def lens_to_entry(lens: Lens, efl_mm: float) -> dict:
             ]
             for s in lens.surfaces
         ],
+        **clear,
     }
 
 
@@ -67,6 +72,7 @@ def lens_from_entry(part: str, entry: Fields) -> tuple[Lens, float]:
             description=entry.get("description", str, ""),
             provenance=entry.get("provenance", str),
             glass_vendors=glass_vendors,
+            clear_aperture_mm=entry.get("clear_aperture_mm", float, None),
         )
     except RetinaError as error:
         raise entry.bad_value("surfaces", str(error)) from None
@@ -107,6 +113,11 @@ class LensCatalog:
         """Part numbers starting with `prefix`, numbers in them in numeric order (AC508-500-A
         before AC508-1000-A)."""
         return sorted((p for p in self.lenses if p.startswith(prefix)), key=_natural_key)
+
+    def full_apertures(self) -> LensCatalog:
+        """The same lenses transmitting to their mechanical edges (no clear aperture)."""
+        lenses = {part: lens.full_aperture() for part, lens in self.lenses.items()}
+        return LensCatalog(lenses, self.nominal_efl_mm)
 
     def merged(self, other: LensCatalog) -> LensCatalog:
         return LensCatalog(

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -49,16 +49,21 @@ SENSOR_HEIGHT_MM = SCREEN_HEIGHT_MM * 4.41 / 9.6
 CAMERA_CLEARANCE_MM = 2.0  # the camera pupil sits at least this far behind the collimator
 CAMERA_PLACEMENTS = ("vignetting", "best")  # least-vignetting pupil distance, or spot-fitted
 FOCUS_CRITERIA = ("sum", "worst")  # summed squared field spots, or the worst field's (minimax)
+CLEAR_APERTURES = ("clear", "full")  # lenses cut to clear apertures and mounts, or to their edges
 VIGNETTING_PENALTY_UM2 = 1e6  # focus cost of losing every ray of one field
 MAX_LENGTH_MM = 10_000.0  # no facility length (a gap, a sensor or screen height) is 10 m
 
 
 @dataclass(frozen=True)
 class LensGroup:
-    """A lens system: catalogue parts in light order (':R' reversed) and the air gaps between."""
+    """A lens system: catalogue parts in light order (':R' reversed), the air gaps between and
+    optionally the inner diameter of the lens tube holding them, which clips every face of the
+    group further than the lenses' clear apertures (a straight ray is farthest from the axis at
+    a face, so the tube wall between the faces clips nothing more)."""
 
     parts: tuple[str, ...]
     gaps_mm: tuple[float, ...] = ()
+    mount_diameter_mm: float | None = None
 
     def __post_init__(self) -> None:
         if not self.parts or len(self.gaps_mm) != len(self.parts) - 1:
@@ -68,6 +73,11 @@ class LensGroup:
             )
         if any(not g >= 0 for g in self.gaps_mm):
             raise RetinaError(f"air gaps must be >= 0 mm, got {list(self.gaps_mm)}")
+        if self.mount_diameter_mm is not None and not 0 < self.mount_diameter_mm <= MAX_LENGTH_MM:
+            raise RetinaError(
+                f"a mount's inner diameter must be in (0, {MAX_LENGTH_MM:g}] mm, got "
+                f"{self.mount_diameter_mm}"
+            )
 
 
 @dataclass(frozen=True)
@@ -109,6 +119,7 @@ def _group(root: Fields, key: str) -> LensGroup:
     group = LensGroup(
         tuple(parts.get(i, str, check=_part_problem) for i in parts.names()),
         tuple(gaps),
+        table.get("mount_diameter_mm", float, None, _length),
     )
     table.done()
     return group
@@ -169,6 +180,8 @@ def design_to_toml(design: FacilityDesign) -> str:
             f"lenses = {_toml_value(list(group.parts))}",
             f"gaps_mm = {_toml_value([float(g) for g in group.gaps_mm])}",
         ]
+        if group.mount_diameter_mm is not None:
+            lines.append(f"mount_diameter_mm = {_toml_value(float(group.mount_diameter_mm))}")
     if design.notes:
         lines += ["", "[search]"] + [f"{k} = {_toml_value(v)}" for k, v in design.notes.items()]
     return "\n".join(lines) + "\n"
@@ -212,29 +225,55 @@ def minimum_gaps_mm(
 
 @lru_cache(maxsize=4096)
 def _rim_intrusion_mm(last: Surface, first: Surface) -> float:
-    """How far `last` reaches past `first`'s vertex plane inside their common aperture, relative
-    to the vertices (0 when they only meet on axis)."""
-    r = np.linspace(0.0, min(last.semi_diameter_mm, first.semi_diameter_mm), 65)
+    """How far `last` reaches past `first`'s vertex plane out to the smaller glass's edge,
+    relative to the vertices (0 when they only meet on axis)."""
+    r = np.linspace(0.0, min(last.rim_mm, first.rim_mm), 65)
     return float(np.max(_sag_mm(last, r) - _sag_mm(first, r)))
 
 
 def group_surfaces(group: LensGroup, catalog: LensCatalog, z_mm: float = 0.0) -> list[Surface]:
-    """Surfaces of a lens group whose first vertex sits at `z_mm` (ideal parts included); lenses
-    whose faces would cut into each other at these gaps are an error."""
+    """Surfaces of a lens group whose first vertex sits at `z_mm` (ideal parts included), each
+    transmitting inside its lens's clear aperture and the group's mount; lenses whose faces would
+    cut into each other at these gaps are an error."""
     for number, (gap, least) in enumerate(
         zip(group.gaps_mm, minimum_gaps_mm(group, catalog), strict=True)
     ):
         if gap < least - 1e-9:
             raise RetinaError(
                 f"lenses {group.parts[number]} and {group.parts[number + 1]} would touch inside "
-                f"their clear aperture at a {gap:g} mm gap: make it at least {least:.3f} mm"
+                f"their diameter at a {gap:g} mm gap: make it at least {least:.3f} mm"
             )
     surfaces, z = [], z_mm
     for number, part in enumerate(group.parts):
         found = _part_surfaces(part, catalog, z)
         surfaces += found
         z = found[-1].z_mm + (group.gaps_mm[number] if number < len(group.gaps_mm) else 0.0)
-    return surfaces
+    if group.mount_diameter_mm is None:
+        return surfaces
+    bore = group.mount_diameter_mm / 2
+    return [
+        replace(
+            s, semi_diameter_mm=min(s.semi_diameter_mm, bore), mechanical_semi_diameter_mm=s.rim_mm
+        )
+        for s in surfaces
+    ]
+
+
+def at_aperture(
+    design: FacilityDesign, catalog: LensCatalog, aperture: str
+) -> tuple[FacilityDesign, LensCatalog]:
+    """The design and catalogue as traced with `aperture` (CLEAR_APERTURES): "clear", each lens
+    cut to its clear aperture and the design's mounts; "full", every lens transmitting to its
+    mechanical edge and no mount (as the workbench traced before clear apertures)."""
+    if aperture not in CLEAR_APERTURES:
+        raise RetinaError(f"aperture must be one of {CLEAR_APERTURES}, got {aperture!r}")
+    if aperture == "clear":
+        return design, catalog
+    groups = {
+        key: replace(getattr(design, key), mount_diameter_mm=None)
+        for key in ("relay", "collimator")
+    }
+    return replace(design, **groups), catalog.full_apertures()
 
 
 def group_equivalent(

@@ -1,4 +1,5 @@
-"""Lens prescriptions: spherical surfaces, centre thicknesses, glasses and clear apertures (mm)."""
+"""Lens prescriptions: spherical surfaces, centre thicknesses, glasses, mechanical diameters and
+the clear aperture (mm)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from retina_gui.core.errors import RetinaError
 @dataclass(frozen=True)
 class LensSurface:
     """One refracting surface: signed radius (inf: flat; > 0: centre after the vertex), the axial
-    distance to the next surface, the material after it ("" is air) and the clear semi-diameter."""
+    distance to the next surface, the material after it ("" is air) and the mechanical
+    semi-diameter (the glass's edge, as the vendor's prescription gives it)."""
 
     radius_mm: float
     thickness_mm: float
@@ -20,6 +22,11 @@ class LensSurface:
 
 
 MAX_LENS_MM = 10_000.0  # no catalogue lens is 10 m across or thick
+# The clear aperture of a part whose data give none, as a fraction of its diameter: Thorlabs
+# specifies "clear aperture > 90 % of diameter" for its mounted achromats (AC254, AC508) and its
+# spherical singlets, and its Zemax files set the entrance pupil of every positive part to 90 %
+# of the diameter (ENPD 45.72 mm for a 2-inch achromat).
+DEFAULT_CLEAR_FRACTION = 0.9
 
 
 def _surface_problem(surface: LensSurface, inner: bool) -> str | None:
@@ -48,6 +55,7 @@ class Lens:
     description: str = ""
     provenance: str = ""
     glass_vendors: tuple[str, ...] = ()  # the prescription's glass catalogues (Zemax GCAT)
+    clear_aperture_mm: float | None = None  # the vendor's; None: DEFAULT_CLEAR_FRACTION x diameter
 
     def __post_init__(self) -> None:
         if len(self.surfaces) < 2:
@@ -58,10 +66,33 @@ class Lens:
             problem = _surface_problem(surface, inner=number < len(self.surfaces) - 1)
             if problem:
                 raise RetinaError(f"lens {self.part}, surface {number}: {problem}")
+        if self.clear_aperture_mm is not None and not (
+            0 < self.clear_aperture_mm <= self.diameter_mm
+        ):
+            raise RetinaError(
+                f"lens {self.part}: clear aperture must be > 0 and at most the diameter "
+                f"{self.diameter_mm:g} mm, got {self.clear_aperture_mm}"
+            )
 
     @property
     def diameter_mm(self) -> float:
         return 2 * max(s.semi_diameter_mm for s in self.surfaces)
+
+    @property
+    def clear_diameter_mm(self) -> float:
+        """The clear aperture: the vendor's, else DEFAULT_CLEAR_FRACTION of the diameter."""
+        if self.clear_aperture_mm is None:
+            return DEFAULT_CLEAR_FRACTION * self.diameter_mm
+        return self.clear_aperture_mm
+
+    def clear_semi_diameters_mm(self) -> tuple[float, ...]:
+        """Each surface's transmitting semi-diameter: its own, cut to the clear aperture."""
+        half = self.clear_diameter_mm / 2
+        return tuple(min(s.semi_diameter_mm, half) for s in self.surfaces)
+
+    def full_aperture(self) -> Lens:
+        """The lens transmitting to its mechanical edge (clear aperture = diameter)."""
+        return replace(self, clear_aperture_mm=self.diameter_mm)
 
     @property
     def length_mm(self) -> float:

@@ -23,7 +23,9 @@ from retina_gui.core.preliminary.lens_systems import compose, free_space, refrac
 @dataclass(frozen=True)
 class Surface:
     """A surface at axial position `z_mm`: a sphere of `curvature` (1/mm, 0 flat) or, with
-    `focal_mm` set, an ideal lens; `material` fills the space after it ("" is air)."""
+    `focal_mm` set, an ideal lens; `material` fills the space after it ("" is air). Rays pass
+    inside `semi_diameter_mm` (the clear aperture); the glass reaches to
+    `mechanical_semi_diameter_mm` (None: the same), where neighbouring lenses may touch."""
 
     z_mm: float
     curvature: float = 0.0
@@ -32,6 +34,14 @@ class Surface:
     focal_mm: float | None = None
     glass_vendors: tuple[str, ...] = ()
     label: str = ""
+    mechanical_semi_diameter_mm: float | None = None
+
+    @property
+    def rim_mm(self) -> float:
+        """The semi-diameter of the glass (mechanical, else clear)."""
+        if self.mechanical_semi_diameter_mm is None:
+            return self.semi_diameter_mm
+        return self.mechanical_semi_diameter_mm
 
 
 @dataclass(frozen=True)
@@ -76,19 +86,21 @@ class OpticalSystem:
 
 
 def lens_surfaces(lens: Lens, z_mm: float, label: str = "") -> list[Surface]:
-    """The surfaces of a catalogue lens whose first vertex sits at `z_mm`."""
+    """The surfaces of a catalogue lens whose first vertex sits at `z_mm`, transmitting inside
+    its clear aperture."""
     surfaces, z = [], z_mm
-    for s in lens.surfaces:
+    for s, clear in zip(lens.surfaces, lens.clear_semi_diameters_mm(), strict=True):
         curvature = 0.0 if math.isinf(s.radius_mm) else 1 / s.radius_mm
         surfaces.append(
             Surface(
                 z,
                 curvature,
-                s.semi_diameter_mm,
+                clear,
                 s.material,
                 None,
                 lens.glass_vendors,
                 label or lens.part,
+                s.semi_diameter_mm,
             )
         )
         z += s.thickness_mm

@@ -681,8 +681,9 @@ class LensPanel(Panel):
             self.spots_label.setText("ray tracing needs a catalogue part for every lens")
             return
         traced = design.traced_design()
-        if self.kept_design is not None and same_groups(self.kept_design, traced):
-            traced = replace(traced, notes=self.kept_design.notes)  # the search's placement seed
+        kept = self.kept_design
+        if kept is not None and same_groups(kept, traced):  # its mounts and the search's seed
+            traced = replace(traced, relay=kept.relay, collimator=kept.collimator, notes=kept.notes)
         camera = design.camera
         catalog = self.catalog
         placement, criterion = CAMERA_PLACEMENTS[self.camera_placement.currentText()]
@@ -724,10 +725,24 @@ class LensPanel(Panel):
         )
         draw_spots(self.spots_plot, spots, rows)
         worst = max(row["rms_um"] for row in rows)
+        clipped = [row for row in rows if row["vignetted_fraction"] > 0]
+        warning = (
+            "<br><b style='color:#b00'>the camera's rays are clipped at the lenses' clear "
+            "apertures or mounts: "
+            + ", ".join(
+                f"{100 * row['vignetted_fraction']:.1f} % of the pupil lost at "
+                f"{row['screen_mm']:g} mm"
+                for row in clipped
+            )
+            + "</b>"
+            if clipped
+            else ""
+        )
         self.spots_label.setText(
             "RMS radius by screen height: "
             + ", ".join(f"{row['screen_mm']:g} mm {row['rms_um']:.1f} µm" for row in rows)
             + f" (worst {worst:.1f} µm; screen focused by {focus_shift_mm:+.2f} mm{note})"
+            + warning
         )
 
     def show_envelope(self, envelope, camera: CameraSpec) -> None:
