@@ -4,6 +4,7 @@ devices names each one with its fix and exits 1, and each check reads what it fi
 import json
 import os
 from collections import namedtuple
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -91,10 +92,16 @@ def test_an_apt_controller_is_found_by_its_serial_number(monkeypatch):
 def test_a_device_this_user_may_not_open_points_to_the_install_script(monkeypatch):
     monkeypatch.setattr(devices, "comports", lambda: [apt_port("27000001")])
     monkeypatch.setattr(devices, "may_open", lambda node: False)
+    script = Path(__file__).resolve().parents[1] / "packaging" / "install-linux.sh"
+    assert script.is_file() and os.access(script, os.X_OK)
+    monkeypatch.setattr(devices, "INSTALL_SCRIPT", script)  # run from the source tree
     check = devices.apt_stage_check("relay", "27000001", "lab.toml")
     assert check.status == "fail" and check.detail.endswith("no permission")
-    assert check.fix.startswith(f"run {devices.INSTALL_SCRIPT} ")
-    assert devices.INSTALL_SCRIPT.is_file() and os.access(devices.INSTALL_SCRIPT, os.X_OK)
+    assert check.fix.startswith(f"run {script} ")
+    # an installed workbench has no packaging/ beside it: the fix names the source's script
+    monkeypatch.setattr(devices, "INSTALL_SCRIPT", Path("/nonexistent/install-linux.sh"))
+    fix = devices.apt_stage_check("relay", "27000001", "lab.toml").fix
+    assert fix.startswith("run the workbench source's packaging/install-linux.sh ")
     ports = devices.serial_check(True)
     assert ports.status == "fail" and "(no permission)" in ports.detail
 
