@@ -81,7 +81,12 @@ FITTED_CAMERA_RMS_UM = {
 def test_fitting_the_camera_distance_flattens_the_field(objective, criterion):
     # the lenses to their full diameters, as retina-final was searched (--clear-aperture full)
     design, catalog = load_design(DESIGN_DIR / "retina-final.toml"), load_catalog().full_apertures()
-    model = focus_facility(design, objective, 2.8, catalog, camera="best", criterion=criterion)
+    # a coarser quadrature for the fit (it lands within 1 um of the camera the default's fit
+    # finds, at half the time); the spots below are the default's
+    fit_pupil = gauss_pupil(2, 12)
+    model = focus_facility(
+        design, objective, 2.8, catalog, pupil=fit_pupil, camera="best", criterion=criterion
+    )
     low, high = camera_range_mm(design, objective, 2.8, catalog)
     assert low < model.camera_shift_mm < high and abs(model.camera_shift_mm) > 5
     rows = spot_table(model)

@@ -24,7 +24,9 @@ SEARCH_TIMEOUT_MS = 60000
 
 @pytest.fixture(scope="module")
 def catalog():
-    return bundled_catalog()
+    # the lenses to their full diameters: at their clear apertures no pair of the two tiny
+    # parts is feasible, and these tests are of the dialog, not of the parts
+    return bundled_catalog().full_apertures()
 
 
 def check_only(dialog: DesignSearchDialog, parts) -> None:

@@ -219,7 +219,7 @@ class StabilityPanel(Panel):
             words = "Choose a drift file to write."
         elif path.suffix.lower() != ".json":
             words = f"{path.name}: the name must end in .json (the file is written as given)."
-        elif not path.exists():
+        elif not _exists(path):
             words, self.file_ok = "A new drift file.", True
         else:
             try:
@@ -448,6 +448,15 @@ class StabilityPanel(Panel):
             self.start()
             return
         calibrate_then(self, "fitted for the drift study", self.start)
+
+
+def _exists(path: Path) -> bool:
+    """Whether something is at `path`; a name the system cannot look up (too long, say) is
+    something: reading it then says why."""
+    try:
+        return path.exists()
+    except OSError:
+        return True
 
 
 register_panel("stability", "Stability", StabilityPanel)
