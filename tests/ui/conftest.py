@@ -117,12 +117,19 @@ class Heartbeat:
         """Measure the same-run baseline, collect earlier tests' garbage, then start beating."""
         self.baseline_s = baseline_gap_s()
         gc.collect()  # earlier tests' garbage is not this panel's stall
+        # nor is traversing their live objects: late in a long test session a full collection
+        # walks every object earlier tests left, a pause of 100s of ms no single window has
+        gc.freeze()
         self.beats.clear()
         self.timer.start()
 
+    def stop(self) -> None:
+        self.timer.stop()
+        gc.unfreeze()
+
     def assert_no_stall(self, limit_s: float = STALL_LIMIT_S) -> None:
         """Stop and check the longest gap against `limit_s` above the baseline."""
-        self.timer.stop()
+        self.stop()
         assert len(self.beats) > 50, f"only {len(self.beats)} heartbeats: too short to judge"
         longest = self.longest_gap_s()
         assert longest < limit_s + self.baseline_s, (
@@ -158,4 +165,4 @@ def heartbeat(qtbot):
     """A heartbeat to `start()` before the actions under test and `assert_no_stall()` after."""
     beat = Heartbeat()
     yield beat
-    beat.timer.stop()
+    beat.stop()
