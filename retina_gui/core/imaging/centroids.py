@@ -136,7 +136,7 @@ def _above(
     return mask
 
 
-def _windows(image: NDArray, centres: NDArray[np.int64], radius: int) -> NDArray:
+def windows(image: NDArray, centres: NDArray[np.int64], radius: int) -> NDArray:
     """(N, 2r+1, 2r+1) windows of `image` centred on integer (x, y) centres (all inside)."""
     side = 2 * radius + 1
     if len(centres) == 0:  # the frame may be smaller than one window
@@ -230,7 +230,7 @@ def detect_spots(
     elongation = np.ones(len(area))
     for final in (False, True):  # centroid, re-centre the window on it, centroid again
         patch = _residual(
-            _windows(image, centres[live], radius), _windows(background, centres[live], radius)
+            windows(image, centres[live], radius), windows(background, centres[live], radius)
         )
         flux[live], dx, dy = _centroid(patch, offsets)
         if final:  # the shape of the re-centred window decides
@@ -247,7 +247,7 @@ def detect_spots(
     reasons[live[flux[live] <= 0]] = "small"
     live = np.flatnonzero(reasons == "")
     # the brightest raw pixel (as float32: the max commutes with the monotone cast)
-    peak = _windows(image, centres[live], radius).max(axis=(1, 2)).astype(np.float32)
+    peak = windows(image, centres[live], radius).max(axis=(1, 2)).astype(np.float32)
     if saturation_dn is not None:
         reasons[live[peak >= saturation_dn]] = "saturated"
     keep = reasons[live] == ""

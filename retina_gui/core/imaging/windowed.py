@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from retina_gui.core.imaging.centroids import Spots, background_map
+from retina_gui.core.imaging.centroids import Spots, background_map, windows
 
 PSF_SNR = 30.0  # spots this bright measure the PSF's width
 DEFAULT_SIGMA_PX = 1.5  # the window's sigma when the frame has too few such spots
@@ -32,14 +32,6 @@ class WindowedSpots:
     spots: Spots
     sigma_px: NDArray[np.float64]
     psf_sigma_px: float
-
-
-def _windows(image: NDArray, centres: NDArray[np.int64], radius: int) -> NDArray:
-    """(N, 2r+1, 2r+1) windows of `image` centred on integer (x, y) centres (all inside)."""
-    side = 2 * radius + 1
-    return np.lib.stride_tricks.sliding_window_view(image, (side, side))[
-        centres[:, 1] - radius, centres[:, 0] - radius
-    ]
 
 
 def _inside(xy: NDArray[np.float64], radius: int, shape: tuple[int, ...]) -> NDArray[np.bool_]:
@@ -68,7 +60,7 @@ def psf_sigma_px(residual: NDArray[np.float32], spots: Spots, radius: int = 6) -
     if len(xy) < 3:
         return None
     centres, dx, dy = _offsets(xy, radius)
-    patch = _windows(residual, centres, radius)
+    patch = windows(residual, centres, radius)
     r2 = dx**2 + dy**2
     sigma = np.full(len(xy), 2.0)
     for _ in range(ITERATIONS):
@@ -96,7 +88,7 @@ def windowed_centroids(
     for _ in range(ITERATIONS):
         centres, dx, dy = _offsets(xy[live], radius)
         window = np.exp(-(dx**2 + dy**2) / (2 * sigma**2))
-        weight = window * _windows(residual, centres, radius)
+        weight = window * windows(residual, centres, radius)
         total = weight.sum(axis=(1, 2))
         # SExtractor's step: twice the weighted first moment (exact in one step for a Gaussian)
         moment = np.column_stack([(weight * dx).sum(axis=(1, 2)), (weight * dy).sum(axis=(1, 2))])

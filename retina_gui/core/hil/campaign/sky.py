@@ -112,7 +112,8 @@ def sky_display(
         full = sky_radiometry(bench, spec, measure_pixel_response(bench, calibration))
         brightest = float(full.display_flux([catalogue.magnitudes.min()])[0])
         level = float(np.clip(np.ceil(100 * brightest) / 100, MIN_BRIGHTNESS, 1.0))
-    display.set_brightness(display.brightness if level is None else level)
+    if level is not None:
+        display.set_brightness(level)
     return SkyDisplay(display.brightness, measure_pixel_response(bench, calibration))
 
 
@@ -147,7 +148,7 @@ class SkyCampaign:
             radiometry,
             curve,
         )
-        self.catalogue: StarCatalogue = catalogue or sky_catalogue(spec)
+        self.catalogue = catalogue if catalogue is not None else sky_catalogue(spec)
         self._file = (
             load_attitude_file(attitudes.file, spec.frames) if attitudes.source == "file" else None
         )
