@@ -10,7 +10,12 @@ from typing import Any
 
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import write_text_atomic
-from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
+from retina_gui.core.storage.documents import (
+    OTHER_VERSION_ADVICE,
+    check_document,
+    document_header,
+    read_header,
+)
 from retina_gui.core.storage.schema import Fields, read_json
 
 FORMAT_VERSION = 1
@@ -27,8 +32,7 @@ class Session:
 
 def save_session(path: Path, session: Session) -> None:
     document = {
-        "format_version": FORMAT_VERSION,
-        "kind": KIND,
+        **document_header(KIND, FORMAT_VERSION),
         "bench": {"profile": session.profile, "seed": session.seed},
         "current_panel": session.current_panel,
         "panels": session.panels,
@@ -42,8 +46,7 @@ def load_session(path: Path) -> Session:
     document = read_json(path, "session file")
     check_document(document, KIND, FORMAT_VERSION, path, "session file", OTHER_VERSION_ADVICE)
     root = Fields(path, "", document, "save the session again")
-    root.get("kind", str)
-    root.get("format_version", int)
+    read_header(root)
     bench = root.table("bench", {})
     profile = bench.get("profile", str, "sim", check=lambda p: None if p else "must not be empty")
     seed = bench.get("seed", (int, type(None)), None, check=_seed_problem)

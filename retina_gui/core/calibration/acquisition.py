@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.base import Bench, DeviceLostError, Frame, OperationCancelledError
+from retina_gui import __version__
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import Spots, detect_spots
@@ -130,6 +131,7 @@ def _save_spots(path: Path, capture: Capture) -> None:
         np.savez(  # a capture file is complete or absent, never half-written
             stream,
             format_version=FORMAT_VERSION,
+            workbench_version=__version__,
             background_dn=capture.spots.background_dn,
             noise_dn=capture.spots.noise_dn,
             exposure_us=capture.exposure_us,
@@ -203,13 +205,16 @@ def _check_manifest(session: Path, jobs: Sequence[DisplayJob], settings: dict) -
             existing = session_manifest(path)
         except RetinaError:  # damaged: not this acquisition's, whatever it was
             existing = None
+        if existing is not None:
+            existing.pop("workbench_version", None)  # a newer workbench may resume it
         if existing != manifest:
             raise RetinaError(
                 f"{session} holds a different acquisition (other patterns, bench or settings); "
                 "choose a new session directory or empty this one"
             )
     else:
-        write_text_atomic(path, json.dumps(manifest, indent=1))
+        written = {**manifest, "workbench_version": __version__}
+        write_text_atomic(path, json.dumps(written, indent=1))
 
 
 def acquire(
@@ -275,6 +280,7 @@ def _acquire(
                         np.savez_compressed(
                             stream,
                             format_version=FORMAT_VERSION,
+                            workbench_version=__version__,
                             data=frame.data,
                             frame_id=frame.frame_id,
                             bit_depth=frame.bit_depth,

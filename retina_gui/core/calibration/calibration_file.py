@@ -19,7 +19,7 @@ from retina_gui.core.calibration.intrinsics import check_intrinsics
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import write_text_atomic
-from retina_gui.core.storage.documents import check_document
+from retina_gui.core.storage.documents import check_document, document_header, read_header
 from retina_gui.core.storage.schema import Fields, read_json
 
 FORMAT_VERSION = 1
@@ -57,8 +57,10 @@ class Calibration:
         }
 
     def save(self, path: str | Path) -> Path:
-        """Write the file whole or not at all (a crash leaves the previous one intact)."""
-        return write_text_atomic(path, json.dumps(self.to_dict(), indent=1))
+        """Write the file whole or not at all (a crash leaves the previous one intact), with the
+        version of the workbench that wrote it."""
+        document = {**document_header(KIND, FORMAT_VERSION), **self.to_dict()}
+        return write_text_atomic(path, json.dumps(document, indent=1))
 
 
 MAX_SIDE_PX = 100_000
@@ -80,8 +82,7 @@ def calibration_from_dict(data: Any, path: Path | str = "<calibration>") -> Cali
     path = Path(path)
     check_document(data, KIND, FORMAT_VERSION, path, "RETINA calibration file", ADVICE)
     root = Fields(path, "", data, "recalibrate")
-    root.get("kind", str)
-    root.get("format_version", int)
+    read_header(root)
     screen_fields = root.table("screen")
     screen = ScreenCamera(
         screen_fields.get("width", int, check=_side),

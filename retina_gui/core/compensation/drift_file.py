@@ -22,7 +22,7 @@ from retina_gui.core.compensation.thermal import DriftFit, DriftSample
 from retina_gui.core.compensation.validation import MAX_POINTS, MIN_POINTS
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import write_text_atomic
-from retina_gui.core.storage.documents import check_document
+from retina_gui.core.storage.documents import check_document, document_header, read_header
 from retina_gui.core.storage.paths import data_dir
 from retina_gui.core.storage.schema import Fields, read_json
 
@@ -136,7 +136,7 @@ def drift_document(
 
 def write_drift(path: str | Path, document: dict) -> Path:
     """Write `document` (from drift_document) as the drift file `path`, whole or not at all."""
-    header = {"kind": DRIFT_KIND, "format_version": DRIFT_FORMAT_VERSION}
+    header = document_header(DRIFT_KIND, DRIFT_FORMAT_VERSION)
     return write_text_atomic(path, json.dumps(header | document, indent=1))
 
 
@@ -151,8 +151,7 @@ def load_drift(path: str | Path) -> DriftRecord:
             f"{path} records no run settings (written before runs could be resumed): {ADVICE}"
         )
     root = Fields(path, "", document, ADVICE)
-    root.get("kind", str)
-    root.get("format_version", int)
+    read_header(root)
     table = root.table("settings")
     settings = DriftSettings(
         table.get("samples", int),

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from hardware.config import read_toml
+from retina_gui import __version__
 from retina_gui.core.design.analysis import FRAUNHOFER_NM, ObjectSpec, SpotDiagram, spot_diagram
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.tracer import (
@@ -144,6 +145,7 @@ def load_design(path: str | Path) -> FacilityDesign:
             screen_height_mm=root.get("screen_height_mm", float, SCREEN_HEIGHT_MM, _length),
             notes=root.table("search", {}).data,
         )
+        root.get("workbench_version", str, "")  # the workbench that wrote it, when one did
     except RetinaError as error:
         if str(path) in str(error):
             raise
@@ -168,6 +170,7 @@ def design_to_toml(design: FacilityDesign) -> str:
     """The design file text; `design.notes` goes into a [search] table."""
     lines = [
         f"format_version = {DESIGN_FORMAT_VERSION}",
+        f"workbench_version = {_toml_value(__version__)}",
         f"name = {_toml_value(design.name)}",
         f"description = {_toml_value(design.description)}",
         f"sensor_height_mm = {_toml_value(float(design.sensor_height_mm))}",

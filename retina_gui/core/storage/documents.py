@@ -5,7 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from retina_gui import __version__
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.schema import Fields
 
 OTHER_VERSION_ADVICE = "open it with a matching workbench version"
 
@@ -23,3 +25,17 @@ def check_document(
             f"{path} has {what} format_version {found!r}; this workbench reads {version}: {advice}"
         )
     return document
+
+
+def document_header(kind: str, version: int) -> dict[str, Any]:
+    """The keys every document the workbench writes opens with: its kind, its format version and
+    the version of the workbench that wrote it."""
+    return {"kind": kind, "format_version": version, "workbench_version": __version__}
+
+
+def read_header(fields: Fields) -> str:
+    """Take the header keys of a checked document; the workbench version that wrote it ("" in
+    files older than the key)."""
+    fields.get("kind", str)
+    fields.get("format_version", int)
+    return fields.get("workbench_version", str, "")

@@ -20,7 +20,12 @@ from hardware.base import Frame
 from hardware.config import non_negative, positive, read_bytes
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.storage.atomic import atomic_path
-from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
+from retina_gui.core.storage.documents import (
+    OTHER_VERSION_ADVICE,
+    check_document,
+    document_header,
+    read_header,
+)
 from retina_gui.core.storage.schema import Fields, parse_json
 
 FORMAT_VERSION = 1
@@ -34,8 +39,7 @@ def save_frame_tiff(path: str | Path, frame: Frame, **extra: Any) -> Path:
     TIFF reader opens); `extra` goes into the metadata."""
     path = Path(path)
     metadata = {
-        "format_version": FORMAT_VERSION,
-        "kind": KIND,
+        **document_header(KIND, FORMAT_VERSION),
         "timestamp": frame.timestamp,
         "exposure_us": frame.exposure_us,
         "gain_db": frame.gain_db,
@@ -105,8 +109,7 @@ def _metadata(path: Path, description: str) -> dict[str, Any]:
     metadata = parse_json(description or "", f"{path}: its description", "workbench frame")
     check_document(metadata, KIND, FORMAT_VERSION, path, "workbench frame", OTHER_VERSION_ADVICE)
     fields = Fields(path, "metadata", metadata, "the frame's metadata is corrupt")
-    fields.get("kind", str)
-    fields.get("format_version", int)
+    read_header(fields)
     fields.get("timestamp", float, check=non_negative)
     fields.get("exposure_us", float, check=positive)
     fields.get("gain_db", float)

@@ -12,7 +12,11 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from retina_gui.core.storage.documents import OTHER_VERSION_ADVICE, check_document
+from retina_gui.core.storage.documents import (
+    OTHER_VERSION_ADVICE,
+    check_document,
+    document_header,
+)
 from retina_gui.core.storage.schema import Fields, read_json_lines
 
 FORMAT_VERSION = 1
@@ -39,7 +43,7 @@ class SessionLog:
             suffix += 1
             path = directory / f"session-{stamp}-{suffix}.jsonl"
         log = cls(path, path.open("w", encoding="utf-8"))
-        log._write({"format_version": FORMAT_VERSION, "kind": KIND, "started": now, **header})
+        log._write({**document_header(KIND, FORMAT_VERSION), "started": now, **header})
         return log
 
     def record(self, event: str, **fields: Any) -> None:

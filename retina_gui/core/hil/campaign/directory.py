@@ -19,6 +19,7 @@ from hardware.config import read_bytes
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.storage.atomic import write_text_atomic
+from retina_gui.core.storage.documents import document_header
 from retina_gui.core.storage.schema import is_number, parse_json, read_json
 
 MANIFEST = "campaign.json"
@@ -109,8 +110,7 @@ def write_manifest(
     display_brightness: float = 1.0,
 ) -> None:
     manifest = {
-        "kind": MANIFEST_KIND,
-        "format_version": 1,
+        **document_header(MANIFEST_KIND, 1),
         "spec": spec.to_dict(),
         "bench": bench_info,
         "exposure_us": exposure_us,
