@@ -1,8 +1,10 @@
-"""Device protocols shared by every driver: display, stage, camera, temperature probe, bench.
+"""Device protocols shared by every driver: display, stage, camera, temperature probe,
+radiometer, bench.
 
 Callers (the core, the CLI, the GUI) depend on these protocols only, never on a driver class, so
 the simulated bench and the real facility are interchangeable. Units: millimetres, microseconds
-for exposure, decibels for gain, degrees Celsius, pixels in OpenCV's convention.
+for exposure, decibels for gain, degrees Celsius, watts and nanometres for radiometry, pixels in
+OpenCV's convention.
 """
 
 from __future__ import annotations
@@ -190,6 +192,24 @@ class RadiometricCurve:
 
 
 @runtime_checkable
+class DisplayCurve(Protocol):
+    """What callers need of a DN -> relative radiance curve: the nominal RadiometricCurve or a
+    measured one (the core's radiometry.DisplayResponse)."""
+
+    @property
+    def bit_depth(self) -> int: ...
+
+    @property
+    def dn_max(self) -> int: ...
+
+    def radiance(self, dn: np.ndarray | float) -> np.ndarray:
+        """Relative radiance (1 at DN max) of these DN."""
+
+    def dn_for(self, intensity: np.ndarray | float) -> np.ndarray:
+        """The nearest DN (uint8/uint16) of each relative intensity, clipped to [0, 1]."""
+
+
+@runtime_checkable
 class Display(Protocol):
     name: str
     width: int
@@ -288,6 +308,46 @@ class TemperatureProbe(Protocol):
     def close(self) -> None: ...
 
 
+@dataclass(frozen=True)
+class RadiometerReading:
+    """Optical power through a radiometer's aperture (at the camera pupil on a bench)."""
+
+    watts: float
+    aperture_mm: float  # diameter of the aperture the power is collected through
+    wavelength_nm: float  # the wavelength the sensor's responsivity is corrected for
+    timestamp: float
+
+    @property
+    def irradiance_w_m2(self) -> float:
+        """Mean irradiance over the aperture, W/m^2."""
+        return self.watts / (np.pi * (self.aperture_mm * 0.5e-3) ** 2)
+
+
+@runtime_checkable
+class Radiometer(Protocol):
+    """A power meter whose sensor sits at the camera pupil, behind an aperture of the pupil's
+    size (the camera taken off, or the light split off before it)."""
+
+    name: str
+    aperture_mm: float
+
+    @property
+    def wavelength_nm(self) -> float: ...
+
+    def set_wavelength(self, wavelength_nm: float) -> None:
+        """Correct the sensor's responsivity for this wavelength; SettingError outside the
+        sensor's range."""
+
+    def read(self) -> RadiometerReading:
+        """One (averaged) reading; DeviceLostError / DeviceTimeoutError when the meter went away
+        or did not answer."""
+
+    def zero(self) -> None:
+        """Take what the sensor sees now as zero (dark zero: block the light first)."""
+
+    def close(self) -> None: ...
+
+
 STAGE_ROLES = ("screen", "relay", "collimator", "camera")
 
 
@@ -303,6 +363,7 @@ class Bench:
     optics: FacilityOptics
     profile_path: str = ""
     settings: dict = field(default_factory=dict)
+    radiometer: Radiometer | None = None  # the profile's optional [radiometer]
 
     def close(self) -> None:
         """Close every device, stages included when their driver holds a connection."""
@@ -312,3 +373,5 @@ class Bench:
                 close()
         for device in (self.display, self.camera, self.probe):
             device.close()
+        if self.radiometer is not None:
+            self.radiometer.close()

@@ -15,7 +15,7 @@ PACKAGES = ("retina_gui", "hardware")
 CORE = "retina_gui.core"
 
 # What each part of the core may import from the rest of the core (retina_gui/core/__init__.py
-# writes the same order down): calibration -> compensation -> HIL, never the reverse.
+# writes the same order down): calibration -> radiometry -> compensation -> HIL, never the reverse.
 CORE_ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "storage": {"errors"},
@@ -23,9 +23,18 @@ CORE_ALLOWED: dict[str, set[str]] = {
     "design": {"errors", "storage", "preliminary"},
     "imaging": {"errors", "storage"},
     "calibration": {"errors", "storage", "preliminary", "imaging"},
-    "compensation": {"errors", "storage", "preliminary", "imaging", "calibration"},
+    "radiometry": {"errors", "storage", "preliminary", "imaging", "calibration"},
+    "compensation": {"errors", "storage", "preliminary", "imaging", "calibration", "radiometry"},
     "alignment": {"errors", "preliminary", "imaging", "calibration"},
-    "hil": {"errors", "storage", "preliminary", "imaging", "calibration", "compensation"},
+    "hil": {
+        "errors",
+        "storage",
+        "preliminary",
+        "imaging",
+        "calibration",
+        "radiometry",
+        "compensation",
+    },
 }
 # Sub-packages below the rest of their part: they import nothing else of it, the rest may use
 # them. `hil.sky` (catalogue, attitudes, tracker, scoring) is what HIL's campaigns build on.

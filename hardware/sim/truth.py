@@ -62,6 +62,15 @@ def emission(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
     return _twin(bench).emission(_points(xy_screen_px, "xy_screen_px"))
 
 
+def display_response(bench: Bench, dn: np.ndarray | float) -> np.ndarray:
+    """The panel's true relative radiance at these DN (1 at DN max), brightness aside."""
+    twin = _twin(bench)
+    level = np.asarray(dn, dtype=np.float64) / ((1 << bench.display.bit_depth) - 1)
+    if not np.all(np.isfinite(level)) or np.any(level < 0) or np.any(level > 1):
+        raise HardwareError("dn must be finite display levels in 0..DN max")
+    return level**twin._true_gamma
+
+
 def hidden_errors(bench: Bench) -> dict:
     """The drawn facility errors, in JSON-friendly form (degrees, mm, arcsec per deg C)."""
     e = _twin(bench)._errors

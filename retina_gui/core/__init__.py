@@ -8,13 +8,15 @@
 | `design` | 4.3 | the real-ray design: glasses, lenses, tracer, the traced facility, the search |
 | `imaging` | 5.2 | the bench's display and camera at work: patterns, radiometry, exposure, spots |
 | `calibration` | 5.1-5.2 | projection model, patterns, association, error model, the file |
+| `radiometry` | 5.2 | the display's DN response, the panel's emission map, the camera's linearity |
 | `compensation` | 5.3-5.4 | upstream and downstream compensation, validation, thermal drift |
 | `alignment` | 4, 5.2 | stage targets against the design and alignment measured from a dot grid |
 | `hil` | 6 | scenes, their measurement on camera frames, HIL campaigns, the real sky (`hil.sky`) |
 
 Imports run down this order only, never up (tests/test_import_graph.py checks the graph):
 design uses the preliminary design; calibration uses imaging and the paraxial model;
-compensation uses calibration; HIL uses calibration and compensation, never the reverse; inside
-HIL, `hil.sky` (catalogue, attitudes, reference star tracker, scoring) uses nothing else of HIL.
+radiometry measures through a calibration; compensation uses calibration and radiometry; HIL
+uses calibration, radiometry and compensation, never the reverse; inside HIL, `hil.sky`
+(catalogue, attitudes, reference star tracker, scoring) uses nothing else of HIL.
 Below the core sits `hardware` (its protocols, `hardware.base`); above it the `cli` and the `ui`.
 """

@@ -1,11 +1,12 @@
-"""Relative intensity -> display DN through the display's nominal radiometric curve."""
+"""Relative intensity -> display DN through a display curve: the nominal one the driver carries,
+or a measured one (radiometry.DisplayResponse)."""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.base import Display, RadiometricCurve
+from hardware.base import Display, DisplayCurve, RadiometricCurve
 from retina_gui.core.errors import RetinaError
 
 
@@ -21,7 +22,7 @@ def nominal_curve(display: Display) -> RadiometricCurve:
 
 
 def intensity_to_dn(
-    intensity: NDArray[np.floating], curve: RadiometricCurve, clip: bool = False
+    intensity: NDArray[np.floating], curve: DisplayCurve, clip: bool = False
 ) -> NDArray[np.integer]:
     """A display frame (DN) showing relative intensities in [0, 1] (1 = radiance at DN max).
 
@@ -36,7 +37,7 @@ def lit_intensity_to_dn(
     index: NDArray[np.integer],
     intensity: NDArray[np.floating],
     shape: tuple[int, ...],
-    curve: RadiometricCurve,
+    curve: DisplayCurve,
     clip: bool = False,
 ) -> NDArray[np.integer]:
     """intensity_to_dn of a frame of `shape` that is dark but at the flat `index`es, which hold
@@ -56,6 +57,6 @@ def lit_intensity_to_dn(
     return frame
 
 
-def display_frame(image: NDArray, curve: RadiometricCurve) -> NDArray:
+def display_frame(image: NDArray, curve: DisplayCurve) -> NDArray:
     """Display DN of a relative-intensity image (brighter than the display can show: clipped)."""
     return intensity_to_dn(np.clip(image, 0.0, None), curve, clip=True)

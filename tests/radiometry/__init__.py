@@ -1,0 +1,1 @@
+"""Tests of the bench radiometry: display response, emission map, radiometric file."""
