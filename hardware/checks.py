@@ -42,6 +42,16 @@ def check_setting(device: str, setting: str, value: float, limits: tuple[float, 
     return value
 
 
+def check_count(device: str, setting: str, value: int, limits: tuple[int, int]) -> int:
+    """A whole number inside [low, high] (samples to average, ...); SettingError otherwise."""
+    low, high = limits
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise SettingError(
+            f"{device}: {setting} must be a whole number in {low}..{high}, got {value!r}"
+        )
+    return value
+
+
 def check_stage_target(name: str, target_mm: float, limits_mm: tuple[float, float]) -> float:
     """The target as a float when inside the soft limits; SoftLimitError (nothing moved) else."""
     try:

@@ -285,3 +285,8 @@ def non_negative(value: float) -> str | None:
 def one_of(choices: Iterable[str]) -> Callable[[str], str | None]:
     options = tuple(choices)
     return lambda value: None if value in options else f"must be one of {', '.join(options)}"
+
+
+def within(limits: tuple[float, float]) -> Callable[[float], str | None]:
+    low, high = limits
+    return lambda value: None if low <= value <= high else f"must be in {low:g}..{high:g}"

@@ -1,14 +1,15 @@
 """Bench profiles (resources/benches/*.toml) -> a Bench of live devices.
 
 A profile names each device's driver and its settings: [display], [camera], [stages.<role>] for the
-roles screen, relay, collimator, camera, and [probe], plus [optics] (the nominal design) and, for
-simulated devices, [sim]. The whole file is read and checked before any device opens: unknown
-keys, missing devices and bad values raise ProfileError naming the file, the key and the fix. Real
-drivers import their libraries only when a profile uses them; an absent device raises
-DeviceNotFoundError.
+roles screen, relay, collimator, camera, and [probe], plus [optics] (the nominal design), an
+optional [radiometer] (a power meter at the camera pupil; `radiometer = "pm100"` is short for a
+table with only its driver) and, for simulated devices, [sim]. The whole file is read and checked
+before any device opens: unknown keys, missing devices and bad values raise ProfileError naming
+the file, the key and the fix. Real drivers import their libraries only when a profile uses them;
+an absent device raises DeviceNotFoundError.
 
 Drivers: display sim | qt; camera sim | opencv | genicam; stage sim | apt | manual;
-probe sim | serial.
+probe sim | serial; radiometer sim | pm100.
 """
 
 from __future__ import annotations
@@ -27,7 +28,15 @@ from hardware.base import (
     OperatorPrompt,
     ProfileError,
 )
-from hardware.config import Section, non_negative, one_of, positive, read_toml, resource_file
+from hardware.config import (
+    Section,
+    non_negative,
+    one_of,
+    positive,
+    read_toml,
+    resource_file,
+    within,
+)
 from hardware.presets import CameraPreset, load_camera_preset
 from hardware.profile_context import ProfileContext, display_settings
 
@@ -144,6 +153,28 @@ def _serial_probe(section: Section, ctx: ProfileContext, role: str) -> Opener:
     return open_probe
 
 
+def _pm100_radiometer(section: Section, ctx: ProfileContext, role: str) -> Opener:
+    from hardware.drivers.pm100 import MAX_AVERAGES
+
+    settings = {
+        "name": section.get("name", str, "power meter"),
+        "serial_number": section.get("serial_number", str, None),
+        # the iris at the camera pupil the sensor sits behind: the pupil unless told
+        "aperture_mm": section.get("aperture_mm", float, ctx.preset.pupil_mm, check=positive),
+        # Thorlabs' sensors span 185 nm (UV photodiodes) to 25 um (thermal heads)
+        "wavelength_nm": section.get("wavelength_nm", float, 550.0, check=within((185, 25000))),
+        "averages": section.get("averages", int, 100, check=within((1, MAX_AVERAGES))),
+        "timeout_s": section.get("timeout_s", float, 3.0, check=positive),
+    }
+
+    def open_radiometer() -> Any:
+        from hardware.drivers.pm100 import open_pm100
+
+        return open_pm100(**settings)
+
+    return open_radiometer
+
+
 def _limits(section: Section) -> tuple[float, float]:
     limits = section.floats("limits_mm", 2)
     if not limits[0] < limits[1]:
@@ -158,6 +189,7 @@ DRIVERS: dict[str, dict[str, Parser]] = {
     "camera": {"sim": _sim("camera"), "opencv": _opencv_camera, "genicam": _genicam_camera},
     "stage": {"sim": _sim("stage"), "apt": _apt_stage, "manual": _manual_stage},
     "probe": {"sim": _sim("probe"), "serial": _serial_probe},
+    "radiometer": {"sim": _sim("radiometer"), "pm100": _pm100_radiometer},
 }
 
 
@@ -205,7 +237,8 @@ class ParsedProfile:
 
     name: str
     ctx: ProfileContext
-    openers: dict[str, Opener]  # "display", "stage.<role>", "probe", "camera" in opening order
+    # "display", "stage.<role>", "probe", "camera" and "radiometer" (when given) in opening order
+    openers: dict[str, Opener]
 
     def summary(self) -> dict[str, Any]:
         return {"name": self.name, "path": str(self.ctx.path), "drivers": dict(self.ctx.drivers)}
@@ -237,6 +270,10 @@ def parse_profile(
     stages.done()
     openers["probe"] = _parse("probe", root.table("probe"), ctx, "probe")
     openers["camera"] = _parse("camera", root.table("camera"), ctx, "camera")
+    if root.has("radiometer"):  # after the camera: the simulated one reads the camera's twin
+        if isinstance(root.data["radiometer"], str):
+            root.data["radiometer"] = {"driver": root.data["radiometer"]}
+        openers["radiometer"] = _parse("radiometer", root.table("radiometer"), ctx, "radiometer")
     if ctx.sim is not None:
         ctx.sim.check(root)
     elif root.has("sim"):
@@ -278,4 +315,5 @@ def load_bench(
         parsed.ctx.optics,
         str(parsed.ctx.path),
         settings,
+        opened.get("radiometer"),
     )

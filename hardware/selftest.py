@@ -79,7 +79,22 @@ def _probe(probe: Any) -> dict:
     return {"name": probe.name, "celsius": reading.celsius}
 
 
-TESTS = {"display": _display, "camera": _camera, "probe": _probe}
+def _radiometer(radiometer: Any) -> dict:
+    reading = radiometer.read()
+    if not np.isfinite(reading.watts) or abs(reading.watts) > 10.0:
+        raise HardwareError(
+            f"power meter '{radiometer.name}' reads an implausible {reading.watts!r} W; "
+            "check its sensor head and zero it in the dark"
+        )
+    return {
+        "name": radiometer.name,
+        "watts": reading.watts,
+        "wavelength_nm": reading.wavelength_nm,
+        "aperture_mm": reading.aperture_mm,
+    }
+
+
+TESTS = {"display": _display, "camera": _camera, "probe": _probe, "radiometer": _radiometer}
 
 
 def run_selftest(

@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from hardware.base import ProfileError, SettingError, Stage, TemperatureProbe
+from hardware.base import HardwareError, ProfileError, SettingError, Stage, TemperatureProbe
 from hardware.checks import check_setting
-from hardware.config import Section, non_negative, one_of, positive
+from hardware.config import Section, non_negative, one_of, positive, within
 from hardware.profile_context import ProfileContext, display_settings
 from hardware.sim import optics
 from hardware.sim.camera import SimCamera
@@ -17,6 +17,12 @@ from hardware.sim.clock import SimClock
 from hardware.sim.display import SimDisplay
 from hardware.sim.facility import DisplayGeometry, ErrorScales, FacilityErrors
 from hardware.sim.probe import SimProbe
+from hardware.sim.radiometer import (
+    MAX_AVERAGES,
+    PANEL_WAVELENGTH_NM,
+    WAVELENGTH_RANGE_NM,
+    SimRadiometer,
+)
 from hardware.sim.stage import SimStage
 from hardware.sim.twin import SimTwin
 
@@ -38,7 +44,8 @@ class SimBuilder:
         self.sparse_limit = self.section.get("sparse_limit", int, 20000, check=non_negative)
         profile_seed = self.section.get("seed", int, DEFAULT_SEED, check=non_negative)
         self.seed = profile_seed if ctx.seed is None else ctx.seed
-        errors_seq, noise_seq, panel_seq, frame_seq = np.random.SeedSequence(self.seed).spawn(4)
+        seeds = np.random.SeedSequence(self.seed).spawn(5)
+        errors_seq, noise_seq, panel_seq, frame_seq, self.radiometer_seq = seeds
         rng = np.random.default_rng(errors_seq)
         self.errors = FacilityErrors.draw(rng, ErrorScales.scaled(scale))
         self.noise_seq = noise_seq  # the sensor's pool of normal samples
@@ -158,6 +165,29 @@ class SimBuilder:
             return SimCamera(display=d, twin=self.twin, **settings)
 
         return open_camera
+
+    def radiometer(self, section: Section, role: str) -> Callable[[], SimRadiometer]:
+        """The power meter at the camera pupil (it reads the twin, so it opens after the camera)."""
+        settings = {
+            "name": section.get("name", str, "simulated power meter"),
+            "wavelength_nm": section.get(
+                "wavelength_nm", float, PANEL_WAVELENGTH_NM, check=within(WAVELENGTH_RANGE_NM)
+            ),
+            "averages": section.get("averages", int, 100, check=within((1, MAX_AVERAGES))),
+        }
+
+        def open_radiometer() -> SimRadiometer:
+            if self.twin is None:
+                raise HardwareError(
+                    "the simulated power meter reads the twin the simulated camera opens; "
+                    "open the camera first (it failed or is not simulated)"
+                )
+            rng = np.random.default_rng(self.radiometer_seq)
+            return SimRadiometer(
+                twin=self.twin, display=self.display_device, clock=self.clock, rng=rng, **settings
+            )
+
+        return open_radiometer
 
     def check(self, root: Section) -> None:
         """Checks once every table was read."""

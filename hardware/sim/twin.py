@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 import cv2
 import numpy as np
+from scipy.interpolate import RectBivariateSpline
 
 from hardware.base import FacilityOptics, Stage
 from hardware.presets import CameraPreset
@@ -23,6 +24,7 @@ from hardware.sim.render import (
 from hardware.sim.stage import SimStage
 
 DEFAULT_CELSIUS = 20.0  # the room, when the probe is not simulated
+TRANSMISSION_STEP_PX = 8  # screen spacing of the exact vignetting samples of the pupil map
 
 
 class SimTwin:
@@ -62,6 +64,7 @@ class SimTwin:
         self._building: FacilityState | None = None  # exact maps being built in the background
         self._maps_ready = threading.Condition()
         self._lock = threading.RLock()
+        self._pupil_map: tuple[FacilityState, np.ndarray] | None = None
 
     def attach(
         self, stages: dict[str, Stage], true_celsius: Callable[[float], float] | None
@@ -152,6 +155,36 @@ class SimTwin:
         """Photo-electrons per microsecond at 0 dB from a nominal pixel at these DN (true curve)."""
         level = dn.astype(np.float32) / np.float32((1 << bit_depth) - 1)
         return np.float32(self._peak_rate) * level ** np.float32(self._true_gamma)
+
+    def _transmission_map(self, model: FacilityModel) -> np.ndarray:
+        """Every screen pixel's share of the camera pupil (vignetting) in the model's state:
+        exact on a coarse grid, bilinear in between."""
+        if self._pupil_map is None or self._pupil_map[0] != model.state:
+            d, step = self.display, TRANSMISSION_STEP_PX
+            cols = np.arange(0, d.width + step - 1, step, dtype=np.float64)
+            rows = np.arange(0, d.height + step - 1, step, dtype=np.float64)
+            grid = np.stack(np.meshgrid(cols, rows), axis=-1).reshape(-1, 2)
+            coarse = model.transmission(grid).reshape(len(rows), len(cols))
+            spline = RectBivariateSpline(rows, cols, coarse, kx=1, ky=1)
+            full = spline(np.arange(d.height), np.arange(d.width)).astype(np.float32)
+            self._pupil_map = (model.state, full)
+        return self._pupil_map[1]
+
+    def pupil_rate(self, frame: np.ndarray, bit_depth: int, brightness: float = 1.0) -> float:
+        """The light a display frame sends into the camera pupil, in the camera's photo-electrons
+        per microsecond at 0 dB as if its sensor caught every ray there (field stop aside):
+        true radiance x emission x vignetting, summed over the screen (what a power meter at
+        the pupil reads, up to its scale)."""
+        with self._lock:
+            transmission = self._transmission_map(self.model())
+        if bit_depth <= 8:
+            lut = self.radiance_rate(np.arange(256), bit_depth)
+            radiance = cv2.LUT(frame, lut.reshape(1, 256))
+        else:
+            radiance = self.radiance_rate(frame, bit_depth)
+        cv2.multiply(radiance, self._emission, radiance)
+        total = np.dot(radiance.ravel().astype(np.float64), transmission.ravel())
+        return float(brightness) * float(total)
 
     def frame_rng(self, key: tuple[int, ...]) -> np.random.Generator:
         """The generator of one camera frame's random draws (noise, jitter): a function of the seed

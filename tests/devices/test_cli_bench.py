@@ -29,10 +29,13 @@ def test_selftest_on_the_simulated_bench(capsys):
         "stage.relay",
         "stage.collimator",
         "stage.camera",
+        "radiometer",
     }
     assert report["devices"]["camera"]["resolution"] == [2048, 1536]
     assert report["devices"]["camera"]["streamed_frames"] >= 2
     assert report["devices"]["probe"]["celsius"] == 22.0
+    meter = report["devices"]["radiometer"]  # the display is dark: the meter's dark offset
+    assert meter["ok"] and 1e-9 <= meter["watts"] <= 5e-9 and meter["wavelength_nm"] == 550.0
 
 
 def test_selftest_reports_each_absent_device(capsys, qapp):
