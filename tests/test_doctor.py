@@ -175,3 +175,45 @@ def test_gentl_producers_are_the_cti_files_on_the_path(monkeypatch, tmp_path):
     assert devices.gentl_check().detail == f"1 producer(s): {tmp_path / 'a' / 'vendor.cti'}"
     monkeypatch.setenv(devices.GENTL_VARIABLE, str(tmp_path))
     assert devices.gentl_check().status == "warn"
+
+
+def usb_meter(serial, product=0x8078):
+    return SimpleNamespace(
+        idVendor=0x1313, idProduct=product, bDeviceClass=0, iSerialNumber=3,
+        serial_number=serial, bus=1, address=7,
+    )  # fmt: skip
+
+
+def test_a_pm100_is_found_by_its_serial_number(monkeypatch):
+    meters = [usb_meter("P0000001"), usb_meter("P0000002", 0x8072)]
+    monkeypatch.setattr(devices, "_find_usb", lambda: (meters, None))
+    monkeypatch.setattr(devices, "may_open", lambda node: True)
+    found = devices.pm100_check("P0000002", "lab.toml")
+    assert found.status == "ok" and found.detail.startswith("Thorlabs PM100USB (serial P0000002)")
+    assert found.detail.endswith("/bus/usb/001/007")
+    absent = devices.pm100_check("P0000003", "lab.toml")
+    assert absent.status == "fail" and "seen: Thorlabs PM100D (serial P0000001)" in absent.detail
+    assert "[radiometer] of lab.toml" in absent.fix
+    assert "give serial_number" in devices.pm100_check(None, "lab.toml").fix
+    monkeypatch.setattr(devices, "may_open", lambda node: False)
+    closed = devices.pm100_check("P0000001", "lab.toml")
+    assert closed.status == "fail" and closed.fix == devices.permission_fix()
+
+
+def test_a_profile_with_a_pm100_has_its_doctor_check(headless, capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(devices, "_find_usb", lambda: ([], None))
+    sim = Path(__file__).resolve().parents[1] / "resources" / "benches" / "sim.toml"
+    text = sim.read_text().replace("[radiometer]\n", '[radiometer]\nserial_number = "P1"\n')
+    profile = tmp_path / "bench.toml"
+    profile.write_text(
+        text.replace('driver = "sim"\nwavelength_nm', 'driver = "pm100"\nwavelength_nm')
+    )
+    code, result = doctor(capsys, "--bench", str(profile))
+    checks = {c["name"]: c for c in result["checks"]}
+    assert (
+        code == 1 and checks["radiometer"]["status"] == "fail" and checks["usb_devices"]["needed"]
+    )
+    assert (
+        "no Thorlabs PM100-series power meter with serial number P1"
+        in checks["radiometer"]["detail"]
+    )

@@ -13,7 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from hardware.drivers.usb_discovery import FTDI_VENDOR, KNOWN_VENDORS, THORLABS_APT_PRODUCT
+from hardware.drivers.usb_discovery import (
+    FTDI_VENDOR,
+    KNOWN_VENDORS,
+    PM100_PRODUCTS,
+    THORLABS_APT_PRODUCT,
+    THORLABS_VENDOR,
+)
 from retina_gui import __version__
 
 if sys.version_info >= (3, 11):
@@ -61,6 +67,14 @@ def test_udev_rules_cover_every_vendor_the_drivers_know():
         (r.get("ATTR{idProduct}") or r.get("ATTRS{idProduct}"))[1] == f"{THORLABS_APT_PRODUCT:04x}"
         for r in apt
     )
+
+
+def test_udev_rules_open_every_pm100_to_the_group():
+    thorlabs = [r for r in rules() if r.get("ATTRS{idVendor}") == ("==", f"{THORLABS_VENDOR:04x}")]
+    usbtmc = {r["ATTRS{idProduct}"][1] for r in thorlabs if r["KERNEL"] == ("==", "usbtmc*")}
+    assert usbtmc == {f"{product:04x}" for product in PM100_PRODUCTS}
+    device = [r for r in rules() if r.get("ATTR{idVendor}") == ("==", f"{THORLABS_VENDOR:04x}")]
+    assert [r["SUBSYSTEM"][1] for r in device] == ["usb"] and "ATTR{idProduct}" not in device[0]
 
 
 def test_the_appstream_metadata_agrees_with_the_package():

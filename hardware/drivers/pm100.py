@@ -23,17 +23,11 @@ from hardware.base import (
     RadiometerReading,
 )
 from hardware.checks import check_count, check_setting
+from hardware.drivers.usb_discovery import PM100_PRODUCTS as PRODUCTS
+from hardware.drivers.usb_discovery import THORLABS_VENDOR as VENDOR_ID
+from hardware.drivers.usb_discovery import serial_number as read_serial
 from hardware.drivers.usbtmc import UsbTmcLink, open_link
 
-VENDOR_ID = 0x1313  # Thorlabs
-PRODUCTS = {
-    0x8072: "PM100USB",
-    0x8075: "PM400",
-    0x8078: "PM100D",
-    0x8079: "PM100A",
-    0x807B: "PM16 series",
-    0x807C: "PM16 series",
-}
 OVER_RANGE = 9.9e37  # SCPI's NaN (9.91E+37): no sensor, or the light beyond the range
 MAX_AVERAGES = 10000
 MAX_ERRORS = 16  # entries read from the error queue at most
@@ -155,13 +149,6 @@ class PM100:
         self._link.close()
 
 
-def _serial(device: Any) -> str | None:
-    try:
-        return device.serial_number
-    except (ValueError, NotImplementedError, OSError):  # no permission, no string descriptor
-        return None
-
-
 def _find_meters() -> Iterable[Any]:
     import usb.core
 
@@ -187,7 +174,7 @@ def open_pm100(
     `find` lists the USB devices (pyusb's, of the Thorlabs vendor id, by default)."""
     found = (find or _find_meters)()
     meters = [d for d in found if d.idVendor == VENDOR_ID and d.idProduct in PRODUCTS]
-    serials = [_serial(d) for d in meters]
+    serials = [read_serial(d) for d in meters]
     seen = (
         ", ".join(
             f"{PRODUCTS[d.idProduct]} (serial {s or 'unreadable'})"

@@ -8,10 +8,20 @@ from typing import Any
 
 FTDI_VENDOR = 0x0403
 THORLABS_APT_PRODUCT = 0xFAF0  # FTDI chip programmed by Thorlabs for APT controllers
+THORLABS_VENDOR = 0x1313
+# Thorlabs' USBTMC power meter consoles (hardware.drivers.pm100)
+PM100_PRODUCTS = {
+    0x8072: "PM100USB",
+    0x8075: "PM400",
+    0x8078: "PM100D",
+    0x8079: "PM100A",
+    0x807B: "PM16 series",
+    0x807C: "PM16 series",
+}
 
 # vendor id -> (vendor, kind of device a profile would use it as)
 KNOWN_VENDORS: dict[int, tuple[str, str]] = {
-    0x1313: ("Thorlabs", "camera"),
+    THORLABS_VENDOR: ("Thorlabs", "camera"),
     0x1E10: ("Teledyne FLIR (Point Grey)", "camera"),
     0x2676: ("Basler", "camera"),
     0x1409: ("IDS Imaging", "camera"),
@@ -27,7 +37,7 @@ class UsbDevice:
     vendor_id: int
     product_id: int
     vendor: str
-    kind: str  # "stage-controller", "serial", "camera"
+    kind: str  # "stage-controller", "serial", "camera", "radiometer"
     serial_number: str | None
     bus: int | None
     address: int | None
@@ -44,6 +54,8 @@ def classify(vendor_id: int, product_id: int, device_class: int) -> tuple[str, s
         if product_id == THORLABS_APT_PRODUCT:
             return "Thorlabs APT (FTDI)", "stage-controller"
         return "FTDI", "serial"
+    if vendor_id == THORLABS_VENDOR and product_id in PM100_PRODUCTS:
+        return f"Thorlabs {PM100_PRODUCTS[product_id]}", "radiometer"
     if vendor_id in KNOWN_VENDORS:
         return KNOWN_VENDORS[vendor_id]
     if device_class == USB_CLASS_VIDEO:
@@ -51,11 +63,10 @@ def classify(vendor_id: int, product_id: int, device_class: int) -> tuple[str, s
     return None
 
 
-def _serial(device: Any) -> str | None:
+def serial_number(device: Any) -> str | None:
+    """A pyusb device's serial number string; None when it has none or it cannot be read."""
     try:
-        import usb.util
-
-        return usb.util.get_string(device, device.iSerialNumber) if device.iSerialNumber else None
+        return device.serial_number if device.iSerialNumber else None
     except (ValueError, NotImplementedError, OSError):  # access denied, no string descriptor
         return None
 
@@ -70,7 +81,8 @@ def _find_all() -> Iterable[Any]:
 
 
 def list_usb_devices(find: Callable[[], Iterable[Any]] = _find_all) -> list[UsbDevice]:
-    """Known stage controllers, serial adapters and cameras on USB; [] when there are none."""
+    """Known stage controllers, serial adapters, cameras and power meters on USB; [] when there
+    are none."""
     found = []
     for device in find():
         match = classify(device.idVendor, device.idProduct, getattr(device, "bDeviceClass", 0))
@@ -83,7 +95,7 @@ def list_usb_devices(find: Callable[[], Iterable[Any]] = _find_all) -> list[UsbD
                 device.idProduct,
                 vendor,
                 kind,
-                _serial(device),
+                serial_number(device),
                 getattr(device, "bus", None),
                 getattr(device, "address", None),
             )

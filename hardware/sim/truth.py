@@ -10,6 +10,7 @@ import numpy as np
 
 from hardware.base import Bench, HardwareError
 from hardware.sim.camera import SimCamera
+from hardware.sim.radiometer import watts_per_rate
 from hardware.sim.twin import SimTwin
 
 
@@ -69,6 +70,18 @@ def display_response(bench: Bench, dn: np.ndarray | float) -> np.ndarray:
     if not np.all(np.isfinite(level)) or np.any(level < 0) or np.any(level > 1):
         raise HardwareError("dn must be finite display levels in 0..DN max")
     return level**twin._true_gamma
+
+
+def pupil_power_w(bench: Bench, frame: np.ndarray, brightness: float = 1.0) -> float:
+    """The optical power (W) a display frame sends into the camera pupil: every lit pixel's true
+    radiance, emission and exact vignetting (no dark offset, no noise: what the twin's power
+    meter reads once zeroed, on average)."""
+    twin = _twin(bench)
+    rows, cols = np.nonzero(frame)
+    xy = np.column_stack([cols, rows]).astype(np.float64)
+    rate = twin.radiance_rate(frame[rows, cols], bench.display.bit_depth).astype(np.float64)
+    rate *= twin._emission[rows, cols] * twin.model().transmission(xy)
+    return float(brightness * rate.sum() * watts_per_rate())
 
 
 def hidden_errors(bench: Bench) -> dict:

@@ -35,6 +35,8 @@ def device_checks(parsed: ParsedProfile) -> list[Check]:
         checks.append(devices.genicam_camera_check(data["camera"]["cti"], profile))
     if drivers["probe"] == "serial":
         checks.append(devices.serial_probe_check(data["probe"]["port"], profile))
+    if drivers.get("radiometer") == "pm100":
+        checks.append(devices.pm100_check(data["radiometer"].get("serial_number"), profile))
     return checks
 
 
@@ -48,7 +50,7 @@ def run_doctor(parsed: ParsedProfile) -> dict[str, Any]:
         Check("workbench", "ok", f"{about} on {platform.platform()}"),
         qt.plugin_check(is_qt),
         qt.screens_check(_display(parsed, is_qt), is_qt, str(parsed.ctx.path)),
-        devices.usb_check(drivers["camera"] == "genicam"),
+        devices.usb_check(drivers["camera"] == "genicam" or drivers.get("radiometer") == "pm100"),
         devices.serial_check(serial_used),
         *device_checks(parsed),
         devices.gentl_check(),

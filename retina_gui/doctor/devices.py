@@ -60,7 +60,8 @@ def _find_usb() -> tuple[list[Any], str | None]:
 
 
 def usb_check(needed: bool) -> Check:
-    """The known stage controllers and cameras on USB, each with whether this user may open it."""
+    """The known stage controllers, cameras and power meters on USB, each with whether this user
+    may open it."""
     raw, why_not = _find_usb()
     if why_not is not None:
         fix = "install libusb (Debian/Ubuntu: sudo apt-get install libusb-1.0-0)"
@@ -117,6 +118,31 @@ def apt_stage_check(role: str, serial_number: str, profile: str) -> Check:
     if not may_open(Path(port.device)):
         return Check(name, "fail", f"{_port_text(port)}: no permission", permission_fix(), True)
     return Check(name, "ok", f"APT controller at {_port_text(port)}", "", True)
+
+
+def pm100_check(serial_number: str | None, profile: str) -> Check:
+    """The power meter of [radiometer]: a Thorlabs PM100-series console on USB (the one with
+    this serial number, or the only one), open to this user."""
+    raw, why_not = _find_usb()
+    if why_not is not None:
+        fix = "install libusb (Debian/Ubuntu: sudo apt-get install libusb-1.0-0)"
+        return Check("radiometer", "fail", why_not, fix, True)
+    meters = [d for d in list_usb_devices(lambda: raw) if d.kind == "radiometer"]
+    seen = ", ".join(f"{d.vendor} (serial {d.serial_number})" for d in meters) or "none"
+    match = [d for d in meters if serial_number in (None, d.serial_number)]
+    if len(match) != 1:
+        wanted = f" with serial number {serial_number}" if serial_number else ""
+        if match:
+            detail, fix = f"several power meters: {seen}", "give serial_number in [radiometer]"
+        else:
+            detail = f"no Thorlabs PM100-series power meter{wanted} (seen: {seen})"
+            fix = f"plug in and switch on the console, or correct [radiometer] of {profile}"
+        return Check("radiometer", "fail", detail, fix, True)
+    meter, node = match[0], usb_node(match[0])
+    where = f"{meter.vendor} (serial {meter.serial_number}) at {node}"
+    if node is not None and not may_open(node):
+        return Check("radiometer", "fail", f"{where}: no permission", permission_fix(), True)
+    return Check("radiometer", "ok", where, "", True)
 
 
 def serial_probe_check(port: str, profile: str) -> Check:

@@ -229,7 +229,7 @@ class FakePM100:
 
     def __init__(self, serial_number: str = "P0012345", product_id: int = 0x8078) -> None:
         self.idVendor, self.idProduct = 0x1313, product_id  # noqa: N815
-        self.serial_number = serial_number
+        self.serial_number, self.iSerialNumber = serial_number, 3  # noqa: N815
         self.interfaces = [
             FakeInterface(0, 0xFE, 0x01),  # DFU-like interface without bulk endpoints
             FakeInterface(

@@ -17,6 +17,8 @@ def test_known_controllers_and_cameras_are_listed():
         lambda: [
             device(0x0403, 0xFAF0),
             device(0x2676, 0xBA02),
+            device(0x1313, 0x8078),  # a PM100D power meter
+            device(0x1313, 0x8089),  # a Thorlabs camera
             device(0x046D, 0xC52B),
             device(0x1234, 0x5678, 0x0E),
         ]  # fmt: skip
@@ -24,6 +26,8 @@ def test_known_controllers_and_cameras_are_listed():
     assert [(d.vendor, d.kind) for d in found] == [
         ("Thorlabs APT (FTDI)", "stage-controller"),
         ("Basler", "camera"),
+        ("Thorlabs PM100D", "radiometer"),
+        ("Thorlabs", "camera"),
         ("UVC", "camera"),
     ]
     assert found[0].as_dict()["vendor_id"] == "0403"
