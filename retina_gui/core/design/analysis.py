@@ -23,7 +23,9 @@ from retina_gui.core.design.tracer import (
     aim_rays,
     gauss_pupil,
     launch,
+    monomials,
     trace,
+    within_apertures,
 )
 from retina_gui.core.errors import RetinaError
 
@@ -71,6 +73,104 @@ def _launcher(system: OpticalSystem, obj: ObjectSpec, field: NDArray):
     return make
 
 
+def _paraxial_aim(
+    system: OpticalSystem, obj: ObjectSpec, targets: NDArray, wavelengths_nm: Sequence[float]
+) -> NDArray[np.float64]:
+    """Launch parameters of rays reaching `targets` (fields, wavelengths, samples, 2) on the stop
+    by the paraxial matrix to it; where it cannot tell (the stop conjugate to the object, or to
+    infinity), straight lines to the stop."""
+    a, b = np.moveaxis(system.paraxial_matrix(wavelengths_nm, 0, system.stop)[:, 0], -1, 0)
+    fields = np.asarray(obj.fields, dtype=float)[:, None, None]
+    a, b = a[:, None], b[:, None]
+    if obj.at_infinity:  # launched 1 mm before the first vertex: y = q + u there, u = tan(field)
+        slope = np.tan(np.radians(fields))
+        gain, offset, straight = a, (a + b) * slope, targets
+    else:  # from (0, field) at the object: y = field + distance u at the first vertex
+        distance = system.surfaces[0].z_mm - obj.z_mm
+        gain, offset = a * distance + b, a * fields
+        straight = (targets - np.stack([0.0 * fields, fields], axis=-1)) / (
+            system.surfaces[system.stop].z_mm - obj.z_mm
+        )
+    offset = np.stack([0.0 * offset, offset], axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        found = (targets - offset) / gain[..., None]
+    return np.where(np.isfinite(found) & (np.abs(gain[..., None]) > 1e-12), found, straight)
+
+
+AIM_HELPERS = np.array([[1e-3, 0.0], [0.0, 1e-3]])  # beside a lone pupil point, to aim it
+
+
+def _mirror_half(points: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """For pupil points (samples, 2): the samples to trace and, per sample, which traced one it
+    is or mirrors (as index + 1, negative for a mirror in x). The system is symmetric about the
+    y-z plane (fields lie along y), so a ray through (-x, y) is the mirror image of the ray
+    through (x, y): where every point's mirror is among the points (to 1e-9 of the pupil), only
+    those with x >= 0 are traced."""
+    every = np.arange(len(points))
+    keys = np.round(points * 1e9).astype(np.int64)
+    by_x = np.lexsort((keys[:, 0], keys[:, 1]))
+    by_minus_x = np.lexsort((-keys[:, 0], keys[:, 1]))
+    if not np.array_equal(keys[by_x] * [-1, 1], keys[by_minus_x]):
+        return every, every + 1
+    mirror = np.empty_like(every)
+    mirror[by_x] = by_minus_x
+    traced = np.flatnonzero(keys[:, 0] >= 0)
+    slot = np.zeros_like(every)
+    slot[traced] = np.arange(1, len(traced) + 1)
+    return traced, np.where(keys[:, 0] >= 0, slot, -slot[mirror])
+
+
+def _mirrored(rays: Rays, rows: NDArray[np.intp], sign: NDArray[np.float64]) -> Rays:
+    """Rays `rows` of the traced ones, mirrored in x where `sign` is -1."""
+    position, direction = rays.position[rows], rays.direction[rows]
+    position[:, 0] *= sign
+    direction[:, 0] *= sign
+    return Rays(position, direction, rays.wavelength[rows], rays.valid[rows])
+
+
+def _aim(
+    system: OpticalSystem, obj: ObjectSpec, pupil: NDArray, wavelengths_nm: Sequence[float]
+) -> tuple[Rays, Rays, list, tuple[int, int, int]]:
+    """The aimed rays (see aimed_rays): their launch state, as they leave the stop (traced
+    unclipped), each surface's hits up to it, and their (fields, wavelengths, samples) shape.
+    A field and wavelength's samples are aimed together (aim_rays' groups): a pupil pattern
+    symmetric in x is traced on its x >= 0 half and mirrored (_mirror_half), and fewer than
+    three samples get helper points beside them, traced while aiming and dropped after."""
+    n_f, n_w, n_p = len(obj.fields), len(wavelengths_nm), pupil.shape[-2]
+    if n_f == 0 or n_w == 0:
+        raise RetinaError("a spot diagram needs at least one field and one wavelength")
+    stop_radius = system.surfaces[system.stop].semi_diameter_mm
+    if not np.isfinite(stop_radius):
+        raise RetinaError(
+            "the aperture stop needs a finite semi-diameter (set the EPD or f-number)"
+        )
+    if pupil.ndim == 2:
+        traced, source = _mirror_half(pupil)
+        points = np.broadcast_to(pupil[traced], (n_f, n_w, len(traced), 2))
+    else:
+        source = np.arange(1, n_p + 1)
+        points = pupil
+    helpers = max(3 - points.shape[2], 0)
+    if helpers:
+        points = np.concatenate([points, points[..., :1, :] + AIM_HELPERS[:helpers]], axis=2)
+    members = points.shape[2]
+    field = np.repeat(np.asarray(obj.fields, dtype=float), n_w * members)
+    wavelength = np.tile(np.repeat(np.arange(n_w), members), n_f)
+    targets = points * stop_radius
+    guess = _paraxial_aim(system, obj, targets, wavelengths_nm).reshape(-1, 2)
+    make = _launcher(system, obj, field)
+    q, at_stop, hits = aim_rays(
+        system, make, targets.reshape(-1, 2), wavelength, wavelengths_nm, guess, n_f * n_w
+    )
+    launched = launch(*make(q), wavelength)
+    if members != n_p or np.any(source != np.arange(1, n_p + 1)):  # every sample, from those
+        rows = (np.arange(n_f * n_w)[:, None] * members + np.abs(source) - 1).ravel()
+        sign = np.tile(np.where(source < 0, -1.0, 1.0), n_f * n_w)
+        launched, at_stop = (_mirrored(r, rows, sign) for r in (launched, at_stop))
+        hits = [(x[rows] * sign, y[rows]) for x, y in hits]
+    return launched, at_stop, hits, (n_f, n_w, n_p)
+
+
 def aimed_rays(
     system: OpticalSystem,
     obj: ObjectSpec,
@@ -81,25 +181,8 @@ def aimed_rays(
     (unit-pupil coordinates times the stop's semi-diameter: (samples, 2), or (fields,
     wavelengths, samples, 2) for samples of their own), and the (fields, wavelengths, samples)
     shape they flatten."""
-    n_f, n_w, n_p = len(obj.fields), len(wavelengths_nm), pupil.shape[-2]
-    if n_f == 0 or n_w == 0:
-        raise RetinaError("a spot diagram needs at least one field and one wavelength")
-    field = np.repeat(np.asarray(obj.fields, dtype=float), n_w * n_p)
-    wavelength = np.tile(np.repeat(np.arange(n_w), n_p), n_f)
-    stop_radius = system.surfaces[system.stop].semi_diameter_mm
-    if not np.isfinite(stop_radius):
-        raise RetinaError(
-            "the aperture stop needs a finite semi-diameter (set the EPD or f-number)"
-        )
-    targets = np.broadcast_to(pupil, (n_f, n_w, n_p, 2)).reshape(-1, 2) * stop_radius
-    make = _launcher(system, obj, field)
-    if obj.at_infinity:
-        guess = targets.copy()
-    else:  # paraxial guess: tangent from the object point to the stop point
-        distance = system.surfaces[system.stop].z_mm - obj.z_mm
-        guess = (targets - np.column_stack([np.zeros_like(field), field])) / distance
-    q = aim_rays(system, make, targets, wavelength, wavelengths_nm, guess)
-    return launch(*make(q), wavelength), (n_f, n_w, n_p)
+    launched, _, _, shape = _aim(system, obj, pupil, wavelengths_nm)
+    return launched, shape
 
 
 def trace_bundle(
@@ -108,25 +191,23 @@ def trace_bundle(
     pupil: NDArray[np.float64],
     wavelengths_nm: Sequence[float] = FRAUNHOFER_NM,
     clip: bool = True,
+    hits: list | None = None,
 ) -> tuple[Rays, tuple[int, int, int]]:
-    """The aimed rays (see aimed_rays) traced through the whole system, and their shape."""
-    rays, shape = aimed_rays(system, obj, pupil, wavelengths_nm)
-    return trace(system, rays, wavelengths_nm, clip=clip), shape
+    """The aimed rays (see aimed_rays) traced through the whole system, and their shape: the
+    aiming's last pass carried on past the stop; `hits` as trace's."""
+    _, at_stop, found, shape = _aim(system, obj, pupil, wavelengths_nm)
+    rays = trace(system, at_stop, wavelengths_nm, clip=False, hits=found, first=system.stop + 1)
+    if clip:
+        rays.valid &= within_apertures(system, found)
+    if hits is not None:
+        hits += found
+    return rays, shape
 
 
 MARGIN_DEGREE = 4  # polynomial in the pupil coordinates fitted to each aperture's margin
 REGION_GRID = 32  # points across the pupil where the transmitted region's centre is found
 REACH_SAMPLES = 65  # points along an arm from that centre where its edge is bracketed
 REACH_STEPS = 3  # regula falsi steps then refining each edge
-
-
-def _monomials(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """x^a y^b for a + b <= MARGIN_DEGREE, (..., terms)."""
-    x, y = points[..., 0], points[..., 1]
-    return np.stack(
-        [x**a * y**b for a in range(MARGIN_DEGREE + 1) for b in range(MARGIN_DEGREE + 1 - a)],
-        axis=-1,
-    )
 
 
 def transmitted_region(
@@ -152,7 +233,7 @@ def transmitted_region(
 
     def basis(at: NDArray) -> NDArray:  # monomials of coordinates local to the samples
         local = (at.reshape(n_f, n_w, -1, 2) - mean) / spread
-        return _monomials(local).reshape(*at.shape[:-1], -1)
+        return monomials(local, MARGIN_DEGREE).reshape(*at.shape[:-1], -1)
 
     coefficients = np.linalg.pinv(basis(points)) @ hits.reshape(n_f, n_w, n_p, 2 * n_s)
 
@@ -193,19 +274,16 @@ def transmitted_region(
     return centre, np.where((count > 0)[..., None] & (out > 0), secant(), 0.0)
 
 
-def _hits(
-    system: OpticalSystem, rays: Rays, wavelengths_nm: Sequence[float], shape: tuple[int, ...]
+def _clipping_hits(
+    system: OpticalSystem, hits: list, shape: tuple[int, ...]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Where the rays traced unclipped cross every clipping surface but the stop (where the
-    pupil coordinate bounds them), (fields, wavelengths, samples, surfaces, 2), and those
+    """Where the rays cross every clipping surface but the stop (where the pupil coordinate
+    bounds them), (fields, wavelengths, samples, surfaces, 2), from trace's `hits`, and those
     surfaces' semi-diameters."""
     limits = np.array([s.semi_diameter_mm for s in system.surfaces])
-    clipping = np.isfinite(limits) & (np.arange(len(limits)) != system.stop)
-    hits: list = []
-    if clipping.any():
-        trace(system, rays, wavelengths_nm, clip=False, hits=hits)
-    found = np.array(hits)[clipping] if hits else np.zeros((0, len(rays.valid), 2))
-    return found.transpose(1, 0, 2).reshape(*shape, -1, 2), limits[clipping]
+    clipping = np.flatnonzero(np.isfinite(limits) & (np.arange(len(limits)) != system.stop))
+    found = np.array([hits[i] for i in clipping]).reshape(len(clipping), 2, len(hits[0][0]))
+    return found.transpose(2, 0, 1).reshape(*shape, -1, 2), limits[clipping]
 
 
 REGION_SLACK = 1.05  # the refitting pass reaches this far past the estimated edge
@@ -224,13 +302,14 @@ def trace_pupil(
     from the region's centre (transmitted_region), weights scaled by reach^2, so the area
     integral stays Gaussian over the transmitted pupil alone. The region is found from the
     pupil's own rays, then refitted from rays laid just past its estimated edge."""
-    rays, shape = aimed_rays(system, obj, pupil.points, wavelengths_nm)
+    found: list = []
+    rays, shape = trace_bundle(system, obj, pupil.points, wavelengths_nm, clip=False, hits=found)
     weights = np.broadcast_to(pupil.weights, shape)
-    hits, limits = _hits(system, rays, wavelengths_nm, shape)
+    rays.valid &= within_apertures(system, found)
+    hits, limits = _clipping_hits(system, found, shape)
     inside = np.sum(hits**2, axis=-1) <= limits**2
     if not pupil.rings or np.all(inside) or not np.all(np.isfinite(hits)):
-        traced = trace(system, rays, wavelengths_nm)  # unvignetted, or lost rays weigh 0
-        return traced, shape, np.where(traced.valid.reshape(shape), weights, 0.0)
+        return rays, shape, np.where(rays.valid.reshape(shape), weights, 0.0)  # lost rays weigh 0
     directions = pupil.points[: pupil.arms] / np.hypot(*pupil.points[: pupil.arms].T)[:, None]
     radius = np.hypot(*pupil.points[:: pupil.arms].T)  # Gauss nodes sqrt(u_i) on each arm
 
@@ -240,8 +319,9 @@ def trace_pupil(
 
     centre, reach = transmitted_region(pupil.points, hits, limits, directions)
     points = laid(centre, REGION_SLACK * reach)
-    probe, _ = aimed_rays(system, obj, points, wavelengths_nm)
-    hits, _ = _hits(system, probe, wavelengths_nm, shape)
+    found = []
+    trace_bundle(system, obj, points, wavelengths_nm, clip=False, hits=found)
+    hits, _ = _clipping_hits(system, found, shape)
     if np.all(np.isfinite(hits)):
         _, reach = transmitted_region(points, hits, limits, directions, centre)
     traced, _ = trace_bundle(system, obj, laid(centre, reach), wavelengths_nm)

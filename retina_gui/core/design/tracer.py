@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -17,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from retina_gui.core.design.glass import refractive_index
 from retina_gui.core.design.prescription import Lens
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.preliminary.lens_systems import compose, free_space, refraction, thin_lens
+from retina_gui.core.preliminary.lens_systems import free_space, refraction, thin_lens
 
 
 @dataclass(frozen=True)
@@ -69,20 +70,26 @@ class OpticalSystem:
             self._index_cache[key] = np.array(rows)
         return self._index_cache[key]
 
-    def paraxial_matrix(self, wavelength_nm: float, first: int = 0, last: int | None = None):
-        """ABCD matrix (y, n u) from surface `first` to surface `last` (inclusive)."""
+    def paraxial_matrix(
+        self, wavelength_nm: float | Sequence[float], first: int = 0, last: int | None = None
+    ) -> NDArray[np.float64]:
+        """ABCD matrix (y, n u) from surface `first` to surface `last` (inclusive): (2, 2) for
+        one wavelength, (wavelengths, 2, 2) for a sequence of them."""
         last = len(self.surfaces) - 1 if last is None else last
-        n = self.indices([wavelength_nm])[:, 0]
-        elements = []
-        for i in range(first, last + 1):
-            s = self.surfaces[i]
-            if i > first:
-                elements.append(free_space(s.z_mm - self.surfaces[i - 1].z_mm, n[i]))
+        several = not np.isscalar(wavelength_nm)
+        n = self.indices(np.atleast_1d(wavelength_nm))[first : last + 2]  # (surfaces + 1, w)
+        chosen = self.surfaces[first : last + 1]
+        gaps = np.diff([s.z_mm for s in chosen])[:, None]
+        radius = np.array([math.inf if s.curvature == 0 else 1 / s.curvature for s in chosen])
+        elements = refraction(radius[:, None], n[:-1], n[1:])  # (surfaces, w, 2, 2)
+        for i, s in enumerate(chosen):
             if s.focal_mm is not None:
-                elements.append(thin_lens(s.focal_mm))
-            elif s.curvature != 0:
-                elements.append(refraction(1 / s.curvature, n[i], n[i + 1]))
-        return compose(*elements) if elements else np.eye(2)
+                elements[i] = thin_lens(s.focal_mm)
+        transfers = free_space(gaps, n[1:-1])
+        system = elements[0]
+        for transfer, element in zip(transfers, elements[1:], strict=True):
+            system = element @ (transfer @ system)
+        return system if several else system[0]
 
 
 def lens_surfaces(lens: Lens, z_mm: float, label: str = "") -> list[Surface]:
@@ -150,44 +157,69 @@ def trace(
     last: int | None = None,
     clip: bool = True,
     hits: list | None = None,
+    first: int = 0,
 ) -> Rays:
-    """Trace `rays` through the surfaces up to index `last` (inclusive, default all); `hits`, if
-    given, receives each surface's (N, 2) transverse ray positions, in surface order."""
-    n_all = system.indices(wavelengths_nm)
-    p, k, valid = rays.position.copy(), rays.direction.copy(), rays.valid.copy()
+    """Trace `rays` through surfaces `first` (rays that already left the surfaces before it) to
+    `last` (inclusive, default all), every ray at once, one numpy pass per surface; `hits`, if
+    given, receives each surface's transverse ray positions (x, y), in surface order. A ray that
+    misses a surface or totally reflects is left non-finite, hence invalid."""
     stop = len(system.surfaces) if last is None else last + 1
+    n = system.indices(wavelengths_nm)[first : stop + 1]
+    mu = (n[:-1] / n[1:])[:, rays.wavelength]  # (surfaces, rays): n before over n after
+    mu2 = mu * mu
+    keep = 1 - mu2
+    bends = (n[:-1] != n[1:]).any(axis=1)
+    x, y, dz = rays.position.T
+    kx, ky, kz = rays.direction.T
+    valid, vertex = rays.valid.copy(), 0.0  # z = vertex + dz
     with np.errstate(invalid="ignore", divide="ignore"):
-        for i, s in enumerate(system.surfaces[:stop]):
-            rel = p - np.array([0.0, 0.0, s.z_mm])
+        for i, s in enumerate(system.surfaces[first:stop]):
+            # to the vertex plane, then to the sphere c (x^2 + y^2 + z^2) - 2 z = 0 (z from the
+            # vertex) along the ray, the root nearest the vertex; the root of the discriminant
+            # is the cosine of incidence (Welford, Aberrations of Optical Systems, 4.4)
+            t = (s.z_mm - vertex - dz) / kz
+            x, y, dz, vertex = x + t * kx, y + t * ky, 0.0, s.z_mm
             c = s.curvature if s.focal_mm is None else 0.0
-            # intersection with c |q|^2 - 2 q_z = 0 along q = rel + t k (root nearest the vertex)
-            big_c = c * np.einsum("ij,ij->i", rel, rel) - 2 * rel[:, 2]
-            b = c * np.einsum("ij,ij->i", rel, k) - k[:, 2]
-            disc = b * b - c * big_c
-            t = -big_c / (b - np.sqrt(disc))
-            valid &= disc >= 0
-            p = p + t[:, None] * k
-            r2 = p[:, 0] ** 2 + p[:, 1] ** 2
+            if c != 0:
+                f = c * (x * x + y * y)
+                g = kz - c * (x * kx + y * ky)
+                disc = g * g - c * f
+                cos_i = np.sqrt(disc)
+                t = f / (g + cos_i)
+                x, y, dz = x + t * kx, y + t * ky, t * kz
+            else:
+                disc, cos_i = kz * kz, kz
             if hits is not None:
-                hits.append(p[:, :2])
-            if clip:
-                valid &= r2 <= (s.semi_diameter_mm * (1 + 1e-9)) ** 2
+                hits.append((x, y))
+            if clip and math.isfinite(s.semi_diameter_mm):
+                valid &= _inside(s, x, y)
             if s.focal_mm is not None:  # ideal lens: tangents change by -height/f
-                slope = k[:, :2] / k[:, 2:3] - p[:, :2] / s.focal_mm
-                k = np.column_stack([slope, np.ones(len(p))])
-                k /= np.linalg.norm(k, axis=1, keepdims=True)
-                continue
-            n1, n2 = n_all[i, rays.wavelength], n_all[i + 1, rays.wavelength]
-            if c == 0 and np.array_equal(n1, n2):
-                continue
-            normal = np.column_stack([-c * p[:, 0], -c * p[:, 1], 1 - c * (p[:, 2] - s.z_mm)])
-            mu = n1 / n2
-            cos_i = np.einsum("ij,ij->i", k, normal)
-            root = 1 - mu**2 * (1 - cos_i**2)
-            valid &= root >= 0
-            k = mu[:, None] * k + (np.sqrt(root) - mu * cos_i)[:, None] * normal
-    valid &= np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(k), axis=1)
-    return Rays(p, k, rays.wavelength, valid)
+                tx, ty = kx / kz - x / s.focal_mm, ky / kz - y / s.focal_mm
+                kz = 1 / np.sqrt(1 + tx * tx + ty * ty)
+                kx, ky = tx * kz, ty * kz
+            elif c != 0 or bends[i]:  # Snell: k' = mu k + gamma m, m = (-c x, -c y, 1 - c dz)
+                gamma = np.sqrt(keep[i] + mu2[i] * disc) - mu[i] * cos_i
+                bent = gamma * c
+                kx, ky = mu[i] * kx - bent * x, mu[i] * ky - bent * y
+                kz = mu[i] * kz + gamma - bent * dz
+    z = vertex + dz if np.ndim(dz) else np.full_like(x, vertex + dz)
+    position, direction = np.column_stack([x, y, z]), np.column_stack([kx, ky, kz])
+    valid &= np.isfinite(position).all(axis=1) & np.isfinite(direction).all(axis=1)
+    return Rays(position, direction, rays.wavelength, valid)
+
+
+def _inside(surface: Surface, x: NDArray, y: NDArray) -> NDArray[np.bool_]:
+    return x * x + y * y <= (surface.semi_diameter_mm * (1 + 1e-9)) ** 2
+
+
+def within_apertures(system: OpticalSystem, hits: list) -> NDArray[np.bool_]:
+    """Whether each ray passed inside the clear aperture of every surface it was traced
+    through, from trace's `hits` (traced unclipped)."""
+    inside = np.ones(len(hits[0][0]), dtype=bool) if hits else np.ones(0, dtype=bool)
+    for s, (x, y) in zip(system.surfaces, hits, strict=False):
+        if math.isfinite(s.semi_diameter_mm):
+            inside &= _inside(s, x, y)
+    return inside
 
 
 @dataclass(frozen=True)
@@ -209,6 +241,7 @@ class PupilSampling:
 GAUSS_RINGS, GAUSS_ARMS = 4, 32
 
 
+@lru_cache(maxsize=32)
 def gauss_pupil(rings: int = GAUSS_RINGS, arms: int = GAUSS_ARMS) -> PupilSampling:
     """Forbes' pupil quadrature (JOSA A 5, 1988): Gauss-Legendre nodes u_i, weights w_i on
     [0, 1] in u = rho^2 (the area coordinate, so rho d rho d theta = du d theta / 2) times
@@ -224,7 +257,10 @@ def gauss_pupil(rings: int = GAUSS_RINGS, arms: int = GAUSS_ARMS) -> PupilSampli
         [np.outer(rho, np.cos(theta)).ravel(), np.outer(rho, np.sin(theta)).ravel()]
     )
     label = f"Gauss-Legendre in rho^2, {rings} rings x {arms} arms"
-    return PupilSampling(points, np.repeat(weights / 2 / arms, arms), label, rings, arms)
+    weights = np.repeat(weights / 2 / arms, arms)
+    for shared in (points, weights):  # one sampling serves every caller (cached)
+        shared.flags.writeable = False
+    return PupilSampling(points, weights, label, rings, arms)
 
 
 def hexapolar(rings: int) -> PupilSampling:
@@ -259,6 +295,41 @@ def square_grid(across: int) -> PupilSampling:
     return PupilSampling(points, np.full(len(points), 1 / len(points)), f"square, {across} across")
 
 
+def monomials(points: NDArray[np.float64], degree: int) -> NDArray[np.float64]:
+    """x^a y^b for a + b <= `degree` of points (..., 2), as (..., terms)."""
+    x, y = [np.ones(points.shape[:-1])], [np.ones(points.shape[:-1])]
+    for _ in range(degree):
+        x.append(x[-1] * points[..., 0])
+        y.append(y[-1] * points[..., 1])
+    return np.stack([x[a] * y[b] for a in range(degree + 1) for b in range(degree + 1 - a)], -1)
+
+
+AIM_DEGREE = 5  # degree of the polynomial map (stop point -> launch parameters) aiming fits
+
+
+def _aim_step(
+    hit: NDArray, q: NDArray, target: NDArray, centre: NDArray, spread: NDArray, degree: int
+) -> NDArray:
+    """Launch parameters moved by one aiming step, arrays (groups, members, 2): q + P(target) -
+    P(hit), P the least-squares polynomial q = P(hit) over each group's finite rays (in
+    coordinates (hit - centre) / spread, `target` already in them); a ray lost on the way gets
+    P(target), a group lost whole keeps q."""
+    ok = np.isfinite(hit).all(axis=-1, keepdims=True)
+    whole = bool(ok.all())
+    local = (hit - centre) / spread if whole else np.where(ok, (hit - centre) / spread, 0.0)
+    basis = monomials(local, degree) if whole else monomials(local, degree) * ok
+    transposed = np.swapaxes(basis, 1, 2)
+    gram = transposed @ basis
+    ridge = 1e-13 * np.trace(gram, axis1=1, axis2=2)[:, None, None] + 1e-300
+    gram += ridge * np.eye(gram.shape[-1])
+    coefficients = np.linalg.solve(gram, transposed @ (q if whole else np.where(ok, q, 0.0)))
+    moved = q + (target - basis) @ coefficients
+    if whole:
+        return moved
+    moved = np.where(ok, moved, target @ coefficients)
+    return np.where(ok.any(axis=1, keepdims=True), moved, q)
+
+
 def aim_rays(
     system: OpticalSystem,
     make: Callable[[NDArray], tuple[NDArray, NDArray]],
@@ -266,30 +337,34 @@ def aim_rays(
     wavelength: NDArray[np.intp],
     wavelengths_nm: Sequence[float],
     guess: NDArray[np.float64] | None = None,
+    groups: int = 1,
     iterations: int = 12,
     tolerance_mm: float = 1e-9,
-) -> NDArray[np.float64]:
+) -> tuple[NDArray[np.float64], Rays, list]:
     """Ray aiming: launch parameters q (N, 2) with `make(q)` -> (origins, directions) whose rays
-    cross the stop surface at `targets` (N, 2), by Newton steps with a finite-difference Jacobian
-    (clear apertures ignored while aiming, as optical design codes do)."""
-    q = np.zeros_like(targets) if guess is None else guess.copy()
-    step = 1e-6
-
-    def stop_xy(params: NDArray) -> NDArray:
-        rays = launch(*make(params), wavelength)
-        return trace(system, rays, wavelengths_nm, last=system.stop, clip=False).position[:, :2]
-
-    for _ in range(iterations):
-        f0 = stop_xy(q) - targets
-        if np.nanmax(np.abs(f0), initial=0.0) < tolerance_mm:
+    cross the stop surface at `targets` (N, 2) within `tolerance_mm` (clear apertures ignored
+    while aiming, as optical design codes do). The rays come in `groups` equal runs, each (a
+    field at one wavelength) a smooth map from q to the stop. A pass traces every ray once and
+    moves it by a Newton step whose derivatives are those of a polynomial fitted to its group's
+    (stop point, q) pairs of that pass, q += P(target) - P(stop point): no rays are traced for
+    derivatives, and the fit's own error shrinks with the step. Returns q, the rays leaving the
+    stop as last traced and each surface's hits up to it (trace's `hits`)."""
+    q = (np.zeros_like(targets) if guess is None else guess).reshape(groups, -1, 2)
+    members = q.shape[1]
+    degree = max(d for d in range(AIM_DEGREE + 1) if (d + 1) * (d + 2) // 2 <= max(members, 1))
+    goal = targets.reshape(q.shape)
+    centre = goal.mean(axis=1, keepdims=True)
+    spread = np.maximum(np.abs(goal - centre).max(axis=(1, 2), keepdims=True), 1e-12)
+    basis = monomials((goal - centre) / spread, degree)
+    for step in range(iterations):
+        hits: list = []
+        rays = launch(*make(q.reshape(-1, 2)), wavelength)
+        rays = trace(system, rays, wavelengths_nm, last=system.stop, clip=False, hits=hits)
+        at = rays.position[:, :2].reshape(q.shape)
+        if step == iterations - 1 or np.nanmax(np.abs(at - goal), initial=0.0) < tolerance_mm:
             break
-        jx = (stop_xy(q + [step, 0.0]) - targets - f0) / step
-        jy = (stop_xy(q + [0.0, step]) - targets - f0) / step
-        det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
-        dq0 = -(jy[:, 1] * f0[:, 0] - jy[:, 0] * f0[:, 1]) / det
-        dq1 = -(-jx[:, 1] * f0[:, 0] + jx[:, 0] * f0[:, 1]) / det
-        q = q + np.nan_to_num(np.column_stack([dq0, dq1]))
-    return q
+        q = _aim_step(at, q, basis, centre, spread, degree)
+    return q.reshape(-1, 2), rays, hits
 
 
 def collimated_stack(
