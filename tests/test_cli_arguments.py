@@ -49,7 +49,7 @@ TRIPWIRES = {
 
 COMMANDS = {"paraxial", "feasibility", "envelope", "spot", "design-search", "calibrate"}
 COMMANDS |= {"validate", "drift", "compensate", "campaign", "bench", "sim", "doctor"}
-COMMANDS |= {"selftest", "check", "list", "truth"}  # and the actions of bench and sim
+COMMANDS |= {"selftest", "check", "list", "truth", "radiometer"}  # the actions of bench and sim
 CALIB = ["--calibration", "{calib}"]
 LENS = ["spot", "--lens", "AC254-100-A", "--epd", "12", "--fields", "0,2"]
 FACILITY = ["spot", "--design", "{design}", "--objective", "25", "--fnum", "2.8"]
@@ -66,6 +66,8 @@ CAMPAIGN = ["campaign", *CALIB, "--spec", "{spec}"]
 CASES = [
     # --seed -1 on every command that takes a seed
     (["bench", "selftest", "--seed", "-1"], "non-negative integer"),
+    (["bench", "radiometer", "--wavelength", "-5"], "--wavelength"),
+    (["bench", "radiometer", "--bench", "lab-example"], "has no power meter"),
     (["sim", "truth", "--seed", "-1", "--points", "{points}", "--out", "{tmp}/t.csv"], "seed"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", "-1"], "non-negative integer"),
     (["validate", *CALIB, "--seed", "-1"], "non-negative integer"),

@@ -1,4 +1,5 @@
-"""`retina bench` (profiles, USB devices, self-test) and `retina sim` (the twin's truth)."""
+"""`retina bench` (profiles, USB devices, self-test, power meter) and `retina sim` (the twin's
+truth)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from hardware.config import read_text, shipped_names
 from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
 from retina_gui.cli import add_json_flag
-from retina_gui.cli.arguments import pathname, readable_file, seed, writable_file
+from retina_gui.cli.arguments import pathname, readable_file, real, seed, writable_file
 from retina_gui.core.storage.atomic import atomic_path
 
 
@@ -33,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     listing = actions.add_parser("list", help="shipped profiles, camera presets, USB devices")
     add_json_flag(listing)
     listing.set_defaults(func=_list)
+    _register_radiometer(actions)
 
     sim = subparsers.add_parser("sim", help="the simulated bench's truth (for grading)")
     sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -51,6 +53,58 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_json_flag(truth)
     truth.set_defaults(func=_truth, check=_check_truth)
+
+
+def _register_radiometer(actions: argparse._SubParsersAction) -> None:
+    radiometer = actions.add_parser(
+        "radiometer", help="a display pixel's irradiance at the camera pupil (power meter)"
+    )
+    radiometer.add_argument("--bench", default="sim", help="profile name or .toml path")
+    radiometer.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    radiometer.add_argument(
+        "--wavelength",
+        type=real("--wavelength", 185.0, 25000.0, open_low=False, unit=" nm"),
+        default=None,
+        metavar="NM",
+        help="the wavelength the meter corrects its sensor for (default: the profile's)",
+    )
+    add_json_flag(radiometer)
+    radiometer.set_defaults(func=_radiometer, check=_check_radiometer)
+
+
+def _check_radiometer(args: argparse.Namespace) -> dict:
+    """A profile with a [radiometer] (no device opened)."""
+    if "radiometer" not in parse_profile(args.bench, args.seed).ctx.drivers:
+        raise ProfileError(
+            f"--bench {args.bench} has no power meter: add a [radiometer] table to the profile "
+            '(driver = "pm100" for a Thorlabs PM100 at the camera pupil)'
+        )
+    return {}
+
+
+def _radiometer(args: argparse.Namespace) -> dict:
+    """Dark screen and a flat full-scale patch read by the profile's power meter."""
+    from retina_gui.core.hil.pupil_irradiance import V0_W_M2, measure_pupil_irradiance
+
+    bench = load_bench(args.bench, seed=args.seed)
+    try:
+        meter = bench.radiometer
+        if args.wavelength is not None:
+            meter.set_wavelength(args.wavelength)
+        pupil = measure_pupil_irradiance(bench)
+    finally:
+        bench.close()
+    return {
+        "bench": bench.name,
+        "radiometer": meter.name,
+        "wavelength_nm": pupil.wavelength_nm,
+        "aperture_mm": pupil.aperture_mm,
+        "patch": {"side_px": pupil.patch_px, "dn": pupil.dn, "brightness": pupil.brightness},
+        "w_m2_per_pixel": pupil.w_m2_per_pixel,
+        "relative_spread": pupil.relative_spread,
+        # the flux a V = 0 star needs on the display (1: one pixel at full scale)
+        "v0_display_flux": float(pupil.display_flux(V0_W_M2)),
+    }
 
 
 def _profile_summary(args: argparse.Namespace) -> dict:

@@ -38,6 +38,18 @@ def test_selftest_on_the_simulated_bench(capsys):
     assert meter["ok"] and 1e-9 <= meter["watts"] <= 5e-9 and meter["wavelength_nm"] == 550.0
 
 
+def test_bench_radiometer_reads_a_pixel_at_the_pupil(capsys):
+    argv = ["bench", "radiometer", "--bench", "sim", "--seed", "1", "--wavelength", "550"]
+    code, out, _ = run(capsys, *argv, "--json")
+    report = json.loads(out)
+    assert code == 0 and report["radiometer"] == "simulated power meter"
+    assert report["patch"] == {"side_px": 200, "dn": 255, "brightness": 1.0}
+    assert report["aperture_mm"] == pytest.approx(25.0 / 2.8)
+    # the twin: 14 e-/us a pixel at 550 nm, QE 0.6, through the 8.93 mm pupil: 1.35e-7 W/m^2
+    assert report["w_m2_per_pixel"] == pytest.approx(1.346e-7, rel=0.01)
+    assert report["v0_display_flux"] == pytest.approx(3.19e-9 / 1.346e-7, rel=0.01)
+
+
 def test_selftest_reports_each_absent_device(capsys, qapp):
     code, out, _ = run(capsys, "bench", "selftest", "--bench", "lab-example", "--json")
     report = json.loads(out)

@@ -19,6 +19,7 @@ from hardware.display_base import MIN_BRIGHTNESS
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.campaign.spec import CampaignSpec
+from retina_gui.core.hil.pupil_irradiance import measure_pupil_irradiance
 from retina_gui.core.hil.scenes import StarField
 from retina_gui.core.hil.sky import (
     StarCatalogue,
@@ -75,9 +76,15 @@ def sky_catalogue(spec: CampaignSpec) -> StarCatalogue:
 
 
 def sky_radiometry(bench: Bench, spec: CampaignSpec, response: float) -> SkyRadiometry:
-    """The spec's zero point (or the camera's, from its pupil) and the display's response."""
+    """The spec's zero point (or the camera's, from its pupil) and the display's response. A zero
+    point in W/m^2 at the pupil is carried to the camera by the bench's power meter: a pixel's
+    `response` e-/us there against its irradiance at the pupil (both at the display's present
+    brightness), so no quantum efficiency is assumed."""
     zero_point = spec.sky.zero_point_e_per_s
-    if zero_point is None:
+    if spec.sky.zero_point_w_m2 is not None:
+        pupil = measure_pupil_irradiance(bench)
+        zero_point = spec.sky.zero_point_w_m2 * response * 1e6 / pupil.w_m2_per_pixel
+    elif zero_point is None:
         preset = bench.camera.preset
         zero_point = camera_zero_point(preset.focal_length_mm, preset.f_number, spec.sky.qe)
     return SkyRadiometry(zero_point, response)
