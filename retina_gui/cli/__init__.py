@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "design",
     "bench",
     "calibration",
+    "radiometry",
     "campaign",
     "doctor",
 )

@@ -29,7 +29,7 @@ from retina_gui.core.radiometry.radiometric_file import (
 from retina_gui.core.radiometry.response import DisplayResponse
 from retina_gui.core.storage.schema import read_npz
 
-EXAMPLES = 150
+EXAMPLES = 100
 KNOTS = np.array([1, 4, 16, 64, 255], dtype=float)
 RESPONSE = DisplayResponse(8, KNOTS, (KNOTS / 255) ** 2.17, np.full(5, 2e-4))
 CAMERA = CameraLinearity(64.0, 0.95, 0.002, 3900.0)

@@ -43,19 +43,6 @@ def gui_thread_garbage(qapp):
     collector.stop()
 
 
-@pytest.fixture(scope="session")
-def seed1_calibration():
-    """One calibration of the seed-1 sim bench, shared by the panels' tests (each test still gets
-    a fresh seed-1 bench)."""
-    from retina_gui.core.calibration.pipeline import calibrate_bench
-
-    bench = load_bench("sim", seed=1)
-    try:
-        return calibrate_bench(bench, "sim").calibration
-    finally:
-        bench.close()
-
-
 @pytest.fixture
 def sim_bench():
     """A fresh simulated bench (seed 1) per test, closed afterwards."""

@@ -1,0 +1,83 @@
+"""The bench radiometry measured on the simulated bench, graded against the twin's truth: the
+display curve within 0.5 % of the true one over DN 10-255 (the nominal gamma is 15 % off at
+DN 10), the emission map within 1 % RMS per pixel of the panel's fixed pattern (3 % RMS)."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from hardware.base import OperationCancelledError, RadiometricCurve
+from hardware.profile import load_bench
+from hardware.sim import truth
+from retina_gui.cli import main
+from retina_gui.core.calibration.patterns import ScreenRegion
+from retina_gui.core.radiometry.measure_emission import EmissionSettings, measure_emission
+from retina_gui.core.radiometry.measure_response import ResponseSettings, measure_response
+
+SEED = 1
+FAST = ResponseSettings(knots_dn=(1, 3, 10, 30, 90, 255), repeats=1, dark_frames=1)
+REGION = ScreenRegion(900.0, 500.0, 947.0, 547.0)  # 48 x 48 px: every pattern, few pixels
+
+
+@pytest.fixture(scope="module")
+def calibrated(seed1_calibration):
+    """The seed-1 bench and the suite's calibration of it."""
+    bench = load_bench("sim", seed=SEED)
+    yield bench, seed1_calibration
+    bench.close()
+
+
+def test_the_measured_curve_is_the_true_one_within_half_a_percent(calibrated):
+    bench, calibration = calibrated
+    exposure = bench.camera.exposure_us
+    measured = measure_response(bench, calibration, FAST)
+    dn = np.arange(10, 256, dtype=float)
+    true = truth.display_response(bench, dn)
+    error = np.max(np.abs(measured.response.radiance(dn) / true - 1))
+    nominal = np.max(np.abs(RadiometricCurve(2.2, 8).radiance(dn) / true - 1))
+    print(f"seed {SEED}: response error {100 * error:.3f} %, nominal gamma's {100 * nominal:.1f} %")
+    assert error <= 0.005 < nominal
+    camera = measured.camera
+    assert abs(camera.black_level_dn - 64.0) < 0.1  # the preset's dark level
+    assert 0.8 < camera.noise_dn < 1.1  # read noise 2.4 e- at 0.38 DN/e-
+    assert camera.max_deviation < 0.002 and camera.linear_limit_dn > 3000
+    assert measured.exposures_us[1] > 100 * measured.exposures_us[255]  # bracketed
+    assert bench.camera.exposure_us == exposure  # put back
+
+
+def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibrated):
+    bench, calibration = calibrated
+    measured = measure_emission(bench, calibration, EmissionSettings(region=REGION))
+    emission = measured.emission
+    assert (emission.x0, emission.y0, emission.shape) == (900, 500, (48, 48))
+    y, x = np.mgrid[500:548, 900:948]
+    xy = np.column_stack([x.ravel(), y.ravel()]).astype(float)
+    true = truth.emission(bench, xy)
+    error = np.sqrt(np.mean((emission.at(xy) - true) ** 2))
+    stats = measured.statistics
+    print(f"seed {SEED}: emission error {100 * error:.2f} % RMS, truth {100 * true.std():.2f} %")
+    assert error <= 0.01 and error < 0.3 * true.std()
+    assert abs(stats["emission_rms"] - true.std()) < 0.005
+    assert stats["patterns"] == stats["pitch_px"] ** 2 and stats["unmeasured_pixels"] == 0
+    assert np.all(emission.sigma < 0.01)
+
+
+def test_a_cancel_stops_the_measurements(calibrated):
+    bench, calibration = calibrated
+    cancel = threading.Event()
+    cancel.set()
+    with pytest.raises(OperationCancelledError, match="cancelled"):
+        measure_response(bench, calibration, FAST, cancel=cancel)
+    with pytest.raises(OperationCancelledError, match="cancelled"):
+        measure_emission(bench, calibration, EmissionSettings(region=REGION), cancel=cancel)
+
+
+def test_the_command_refuses_bad_input_before_opening_the_bench(tmp_path, capsys):
+    missing = tmp_path / "none.json"
+    assert main(["radiometry", "--calibration", str(missing), "-o", str(tmp_path / "r.json")]) == 2
+    assert "--calibration" in capsys.readouterr().err
+    calibration = tmp_path / "cal.json"
+    calibration.write_text("{}")
+    assert main(["radiometry", "--calibration", str(calibration), "-o", "r.txt"]) == 2
+    assert "not a RETINA calibration file" in capsys.readouterr().err
