@@ -9,6 +9,8 @@ OpenCV's convention.
 
 from __future__ import annotations
 
+import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
@@ -348,6 +350,30 @@ class Radiometer(Protocol):
     def close(self) -> None: ...
 
 
+@runtime_checkable
+class BenchClock(Protocol):
+    """A bench's time in seconds: real hardware's wall clock, or the twin's simulated one."""
+
+    def now(self) -> float: ...
+
+    def wait(self, seconds: float, cancel: threading.Event | None = None) -> None:
+        """Let time pass (sleep on hardware, jump ahead on the twin); OperationCancelledError
+        when `cancel` is set meanwhile."""
+
+
+class WallClock:
+    """Real hardware's clock: Unix seconds, the time frames and probe readings are stamped in."""
+
+    def now(self) -> float:
+        return time.time()
+
+    def wait(self, seconds: float, cancel: threading.Event | None = None) -> None:
+        if cancel is None:
+            time.sleep(max(0.0, seconds))
+        elif cancel.wait(max(0.0, seconds)):
+            raise OperationCancelledError("cancelled while waiting on the bench")
+
+
 STAGE_ROLES = ("screen", "relay", "collimator", "camera")
 
 
@@ -364,6 +390,28 @@ class Bench:
     profile_path: str = ""
     settings: dict = field(default_factory=dict)
     radiometer: Radiometer | None = None  # the profile's optional [radiometer]
+    clock: BenchClock = field(default_factory=WallClock)
+    # [display] settle_ms of the profile in seconds; None ("auto"): measured (hardware.latency)
+    settle_s: float | None = None
+
+    def wait(self, seconds: float, cancel: threading.Event | None = None) -> None:
+        """Let `seconds` pass on the bench's clock (the twin's time jumps ahead)."""
+        self.clock.wait(seconds, cancel)
+
+    def settle_time(self) -> float:
+        """Seconds from a display's show() until a grab holds only the new frame: the profile's
+        [display] settle_ms, else this bench's measured settle time (hardware.latency)."""
+        if self.settle_s is not None:
+            return self.settle_s
+        from hardware.latency import measured_settle_s
+
+        return measured_settle_s(self)
+
+    def show(self, frame: np.ndarray, cancel: threading.Event | None = None) -> None:
+        """Show a display frame and wait the settle time, so the next grab holds it alone."""
+        settle_s = self.settle_time()
+        self.display.show(frame)
+        self.wait(settle_s, cancel)
 
     def close(self) -> None:
         """Close every device, stages included when their driver holds a connection."""

@@ -27,6 +27,7 @@ from hardware.base import (
     LensSystemSpec,
     OperatorPrompt,
     ProfileError,
+    WallClock,
 )
 from hardware.config import (
     Section,
@@ -41,6 +42,7 @@ from hardware.presets import CameraPreset, load_camera_preset
 from hardware.profile_context import ProfileContext, display_settings
 
 Opener = Callable[[], Any]
+MAX_SETTLE_MS = 60000
 
 
 # A parser reads its table (every key) and returns the opener that creates the device.
@@ -193,6 +195,19 @@ DRIVERS: dict[str, dict[str, Parser]] = {
 }
 
 
+def _settle_check(value: Any) -> str | None:
+    if value == "auto" or not isinstance(value, str) and 0 <= value <= MAX_SETTLE_MS:
+        return None
+    return f'must be "auto" (measured) or milliseconds in 0..{MAX_SETTLE_MS}'
+
+
+def _settle_s(section: Section) -> float | None:
+    """[display] settle_ms, in seconds: from show() until a grab holds only the new frame; None
+    for "auto", the bench's measured settle time (hardware.latency)."""
+    value = section.get("settle_ms", (int, float, str), "auto", check=_settle_check)
+    return None if value == "auto" else float(value) * 1e-3
+
+
 def _parse(kind: str, section: Section, ctx: ProfileContext, role: str) -> Opener:
     driver = section.get("driver", str, check=one_of(DRIVERS[kind]))
     opener = DRIVERS[kind][driver](section, ctx, role)
@@ -239,6 +254,7 @@ class ParsedProfile:
     ctx: ProfileContext
     # "display", "stage.<role>", "probe", "camera" and "radiometer" (when given) in opening order
     openers: dict[str, Opener]
+    settle_s: float | None = None  # [display] settle_ms in seconds; None: "auto" (measured)
 
     def summary(self) -> dict[str, Any]:
         return {"name": self.name, "path": str(self.ctx.path), "drivers": dict(self.ctx.drivers)}
@@ -254,7 +270,9 @@ def parse_profile(
     root.get("description", str, "")
     optics, preset = _optics(root)
     ctx = ProfileContext(path, root, optics, preset, seed, operator)
-    openers = {"display": _parse("display", root.table("display"), ctx, "display")}
+    display = root.table("display")
+    settle_s = _settle_s(display)
+    openers = {"display": _parse("display", display, ctx, "display")}
     stages = root.table("stages")
     missing = [role for role in STAGE_ROLES if not stages.has(role)]
     if optics.relay is None and "relay" in missing:
@@ -279,7 +297,7 @@ def parse_profile(
     elif root.has("sim"):
         raise ProfileError(f"{path}: [sim] is given but no device is simulated; remove it")
     root.done()
-    return ParsedProfile(name, ctx, openers)
+    return ParsedProfile(name, ctx, openers, settle_s)
 
 
 def load_bench(
@@ -316,4 +334,6 @@ def load_bench(
         str(parsed.ctx.path),
         settings,
         opened.get("radiometer"),
+        clock=WallClock() if parsed.ctx.sim is None else parsed.ctx.sim.clock,
+        settle_s=parsed.settle_s,
     )

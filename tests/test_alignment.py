@@ -26,7 +26,7 @@ def bench():
     bench = load_bench("sim", seed=1)
     display = bench.display
     grid = alignment_dots_px(display.width, display.height)
-    display.show(dots(display.width, display.height, grid, bit_depth=display.bit_depth))
+    bench.show(dots(display.width, display.height, grid, bit_depth=display.bit_depth))
     bench.camera.set_exposure(3000)
     yield bench, grid
     bench.close()

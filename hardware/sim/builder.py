@@ -12,9 +12,9 @@ from hardware.checks import check_setting
 from hardware.config import Section, non_negative, one_of, positive, within
 from hardware.profile_context import ProfileContext, display_settings
 from hardware.sim import optics
-from hardware.sim.camera import SimCamera
+from hardware.sim.camera import DEFAULT_READOUT_MS, SimCamera
 from hardware.sim.clock import SimClock
-from hardware.sim.display import SimDisplay
+from hardware.sim.display import DEFAULT_LATENCY_MS, DEFAULT_REFRESH_HZ, SimDisplay
 from hardware.sim.facility import DisplayGeometry, ErrorScales, FacilityErrors
 from hardware.sim.probe import SimProbe
 from hardware.sim.radiometer import (
@@ -53,6 +53,7 @@ class SimBuilder:
         self.frame_seq = frame_seq  # each camera frame's draws, keyed by what it shows
         self.display_settings: dict[str, Any] | None = None
         self.display_device: SimDisplay | None = None
+        self.timing: dict[str, float] = {}  # the display's refresh and latency, camera's rate
         self.twin: SimTwin | None = None
         self._layout: optics.ParaxialLayout | None = None
 
@@ -63,9 +64,14 @@ class SimBuilder:
         settings = display_settings(section, "simulated OLED microdisplay")
         self.display_settings = settings
         self.peak_rate = section.get("peak_rate_e_per_us", float, 14.0, check=positive)
+        timing = {
+            "refresh_hz": section.get("refresh_hz", float, DEFAULT_REFRESH_HZ, check=positive),
+            "latency_ms": section.get("latency_ms", float, DEFAULT_LATENCY_MS, check=non_negative),
+        }
+        self.timing |= timing
 
         def open_display() -> SimDisplay:
-            self.display_device = SimDisplay(**settings)
+            self.display_device = SimDisplay(clock=self.clock, **timing, **settings)
             return self.display_device
 
         return open_display
@@ -137,7 +143,9 @@ class SimBuilder:
             "exposure_us": section.get("exposure_us", float, 10000.0),
             "gain_db": section.get("gain_db", float, 0.0),
             "frame_rate_hz": section.get("frame_rate_hz", float, 20.0, check=positive),
+            "readout_ms": section.get("readout_ms", float, DEFAULT_READOUT_MS, check=non_negative),
         }
+        self.timing |= {key: settings[key] for key in ("frame_rate_hz", "readout_ms")}
         preset = self.ctx.preset
         try:
             check_setting(
@@ -202,5 +210,6 @@ class SimBuilder:
             "simulated": True,
             "seed": self.seed,
             "clock": self.clock.mode,
+            "timing": dict(self.timing),
             "paraxial_targets_mm": self.layout.as_dict(),
         }

@@ -36,3 +36,7 @@ class SimClock:
 
     def advance_to(self, when_s: float) -> None:
         self.advance(max(0.0, when_s - self.now()))
+
+    def wait(self, seconds: float, cancel: threading.Event | None = None) -> None:
+        """A bench's wait (Bench.wait): simulated time jumps ahead, no real time passes."""
+        self.advance(max(0.0, seconds))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -196,37 +196,54 @@ class SimTwin:
 
     def render(
         self,
-        frame: np.ndarray,
+        scenes: Sequence[tuple[np.ndarray, float]],
         bit_depth: int,
         exposure_us: float,
         gain_db: float,
         key: tuple[int, ...],
         brightness: float = 1.0,
     ) -> np.ndarray:
-        """The camera's DN image of a display frame at a luminance setting (`brightness` of full);
-        key names the grab (see frame_rng)."""
+        """The camera's DN image of display frames at a luminance setting (`brightness` of full),
+        each frame lit for its share of the exposure (one frame: share 1); key names the grab (see
+        frame_rng)."""
         rng = self.frame_rng(key)
         with self._lock:
             model = self.model()
             # the frame's LoS jitter (vibration, air in the enclosure): common to all spots
             shift = rng.normal(0.0, self._jitter_px, 2)
-            if cv2.countNonZero(frame) <= self.sparse_limit:
-                lit = cv2.findNonZero(frame)  # (x, y) row by row, as np.flatnonzero orders them
-                xy = np.zeros((0, 2)) if lit is None else lit.reshape(-1, 2).astype(np.float64)
-                cols, rows = xy.astype(np.int64).T
-                rate = self.radiance_rate(frame[rows, cols], bit_depth)
-                rate *= self._emission[rows, cols]
-                shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(xy), 2))
-                rate = render_sparse(model, xy, rate, shift)
-            else:
-                if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
-                    lut = self.radiance_rate(np.arange(256), bit_depth)
-                    radiance = cv2.LUT(frame, lut.reshape(1, 256))
-                else:
-                    radiance = self.radiance_rate(frame, bit_depth)
-                cv2.multiply(radiance, self._emission, radiance)
-                moving = any(stage.is_moving for stage in self.stages.values())
-                maps = self._moving_maps(model) if moving else self._dense_maps(model)
-                rate = render_dense(radiance, maps, tuple(shift))
+            if len(scenes) == 1:
+                rate = self._rate(model, scenes[0][0], bit_depth, shift, rng)
+            else:  # a refresh switched the frames during the exposure: both, in proportion
+                rate = sum(
+                    np.float32(share) * self._rate(model, frame, bit_depth, shift, rng)
+                    for frame, share in scenes
+                )
             electrons = np.multiply(rate, np.float32(exposure_us * brightness), out=rate)
             return self._sensor.readout(electrons, gain_db, rng)
+
+    def _rate(
+        self,
+        model: FacilityModel,
+        frame: np.ndarray,
+        bit_depth: int,
+        shift: np.ndarray,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """Photo-electrons per microsecond at 0 dB on each camera pixel from a display frame."""
+        if cv2.countNonZero(frame) <= self.sparse_limit:
+            lit = cv2.findNonZero(frame)  # (x, y) row by row, as np.flatnonzero orders them
+            xy = np.zeros((0, 2)) if lit is None else lit.reshape(-1, 2).astype(np.float64)
+            cols, rows = xy.astype(np.int64).T
+            rate = self.radiance_rate(frame[rows, cols], bit_depth)
+            rate *= self._emission[rows, cols]
+            shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(xy), 2))
+            return render_sparse(model, xy, rate, shift)
+        if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
+            lut = self.radiance_rate(np.arange(256), bit_depth)
+            radiance = cv2.LUT(frame, lut.reshape(1, 256))
+        else:
+            radiance = self.radiance_rate(frame, bit_depth)
+        cv2.multiply(radiance, self._emission, radiance)
+        moving = any(stage.is_moving for stage in self.stages.values())
+        maps = self._moving_maps(model) if moving else self._dense_maps(model)
+        return render_dense(radiance, maps, tuple(shift))

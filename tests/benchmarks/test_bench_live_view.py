@@ -20,7 +20,7 @@ VIEW_FACTOR = 2  # a 2048 x 1536 frame in a view about 1000 px wide
 def camera():
     bench = load_bench("sim", seed=1)
     display = bench.display
-    display.show(render_pattern("dots", display.width, display.height, display.bit_depth))
+    bench.show(render_pattern("dots", display.width, display.height, display.bit_depth))
     bench.camera.set_exposure(1500.0)
     yield bench.camera
     bench.close()

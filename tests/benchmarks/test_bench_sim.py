@@ -18,7 +18,7 @@ from hardware.sim.render import render_sparse
 def bench():
     bench = load_bench("sim", seed=1)
     rng = np.random.default_rng(0)
-    bench.display.show(rng.integers(0, 256, (1200, 1920), dtype=np.uint8))
+    bench.show(rng.integers(0, 256, (1200, 1920), dtype=np.uint8))
     bench.camera.set_exposure(500.0)
     bench.camera.grab()  # builds the maps once
     return bench
@@ -45,7 +45,7 @@ def sparse_bench():
     rng = np.random.default_rng(1)
     frame = np.zeros((1200, 1920), np.uint8)
     frame[rng.integers(100, 1100, 500), rng.integers(300, 1600, 500)] = 255
-    bench.display.show(frame)
+    bench.show(frame)
     return bench
 
 

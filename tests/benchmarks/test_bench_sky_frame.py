@@ -48,6 +48,6 @@ def test_sky_frame_end_to_end(benchmark, sky):
 def test_grab_alone_baseline(benchmark, sky):
     bench, calibration, spec, campaign, _ = sky
     frame = campaign.frame(0, spec.exposure_us)
-    bench.display.show(frame.scene.display_dn)
+    bench.show(frame.scene.display_dn)
     grabbed = benchmark(bench.camera.grab)
     assert grabbed.data.max() > 0

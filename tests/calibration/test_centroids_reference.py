@@ -184,7 +184,7 @@ def test_a_sim_bench_frame_equals_the_reference():
         rng = np.random.default_rng(1)
         w, h = bench.display.width, bench.display.height
         dots = np.column_stack([rng.integers(10, w - 10, 600), rng.integers(10, h - 10, 600)])
-        bench.display.show(pattern_frame(dots, w, h, 255))
+        bench.show(pattern_frame(dots, w, h, 255))
         bench.camera.set_exposure(2000.0)
         frame = bench.camera.grab().data
     finally:

@@ -14,7 +14,7 @@ def test_the_twins_brightness_scales_the_light_the_camera_gets():
     try:
         frame = np.zeros((bench.display.height, bench.display.width), np.uint8)
         frame[500:700:40, 800:1100:40] = 255
-        bench.display.show(frame)
+        bench.show(frame)
         bench.camera.set_exposure(20000.0)
         dark = bench.camera.preset.noise.dark_level_dn
         light = []

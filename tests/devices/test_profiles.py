@@ -176,7 +176,7 @@ def test_a_ten_bit_simulated_display_takes_uint16_frames(tmp_path):
     bench = load_bench(write(tmp_path, SIM.replace("bit_depth = 8", "bit_depth = 10")), seed=0)
     frame = np.zeros((1200, 1920), np.uint16)
     frame[600, 960] = 1023
-    bench.display.show(frame)
+    bench.show(frame)
     assert bench.display.radiometry.dn_for(1.0) == 1023
     assert bench.camera.grab().data.max() > 1000  # full radiance, like DN 255 on 8 bits
     frame[600, 960] = 1024

@@ -42,7 +42,7 @@ def _jitter_px(bench, arcsec):
 
 def test_panel_emission_varies_by_three_percent_rms_from_pixel_to_pixel(sim_bench):
     dots, where = _dot_grid(sim_bench, 60)
-    sim_bench.display.show(lit_frame(sim_bench, dots))
+    sim_bench.show(lit_frame(sim_bench, dots))
     flux = np.mean([_fluxes(sim_bench, where) for _ in range(2)], axis=0)
     relative = flux / flux.mean()
     assert len(dots) > 400
@@ -57,10 +57,10 @@ def test_true_display_curve_is_a_few_percent_off_the_nominal_one(seed):
     bench = load_bench("sim", seed=seed)
     dots, where = _dot_grid(bench, 90)
     bench.camera.set_exposure(4000.0)
-    bench.display.show(lit_frame(bench, dots, 255))
+    bench.show(lit_frame(bench, dots, 255))
     full = _fluxes(bench, where)
     bench.camera.set_exposure(16000.0)
-    bench.display.show(lit_frame(bench, dots, 128))
+    bench.show(lit_frame(bench, dots, 128))
     half = _fluxes(bench, where) / 4.0
     # the ratio per pixel cancels the pixel's own emission: what is left is the panel's curve
     deviation = np.median(half / full) / bench.display.radiometry.radiance(128) - 1.0
@@ -70,7 +70,7 @@ def test_true_display_curve_is_a_few_percent_off_the_nominal_one(seed):
 def test_frames_jitter_by_a_common_shift_and_a_tiny_shift_per_spot():
     bench = load_bench("sim", seed=3)
     dots, where = _dot_grid(bench, 90)
-    bench.display.show(lit_frame(bench, dots))
+    bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
 
     def offsets(frames):
@@ -97,7 +97,7 @@ def test_dense_frames_carry_the_jitter_too():
     bench = load_bench("sim", seed=3)
     bench.camera._twin.sparse_limit = 0  # the dense path even for a few lit pixels
     dots, where = _dot_grid(bench, 200)
-    bench.display.show(lit_frame(bench, dots))
+    bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
     common = np.array([(weighted_centroids(bench.camera.grab().data, where, dark) - where)
                        .mean(axis=0) for _ in range(16)])  # fmt: skip
@@ -105,7 +105,7 @@ def test_dense_frames_carry_the_jitter_too():
 
 
 def test_dense_shift_moves_the_image_by_exactly_that_much(sim_bench):
-    sim_bench.display.show(lit_frame(sim_bench, [[960, 600]]))
+    sim_bench.show(lit_frame(sim_bench, [[960, 600]]))
     twin = sim_bench.camera._twin
     maps = twin._dense_maps(twin.model())
     # a smooth blob: the bilinear resampling of sharp pixel edges would bias the centroid
@@ -129,7 +129,7 @@ def test_mid_frequency_distortion_is_left_by_a_degree_5_fit(seed):
     truth map holds it (graders see the real map)."""
     bench = load_bench("sim", seed=seed)
     dots, where = _dot_grid(bench, 40)
-    bench.display.show(lit_frame(bench, dots))
+    bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
     # the common jitter of each frame is a constant term: the fit takes it out
     measured = np.mean([weighted_centroids(bench.camera.grab().data, where, dark)

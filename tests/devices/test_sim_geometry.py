@@ -16,7 +16,7 @@ FIELD = np.array([[960, 600], [400, 250], [1520, 260], [410, 950], [1510, 940], 
 
 
 def test_single_lit_pixel_lands_where_truth_says(sim_bench):
-    sim_bench.display.show(lit_frame(sim_bench, FIELD))
+    sim_bench.show(lit_frame(sim_bench, FIELD))
     expected = truth.screen_to_camera(sim_bench, FIELD.astype(float))
     dark = sim_bench.camera.preset.noise.dark_level_dn
     frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
@@ -106,7 +106,7 @@ def test_relay_off_its_target_defocuses_and_rescales(sim_bench):
     for offset in (0.0, 1.0, 2.0):
         relay.move_to(sim_bench.settings["paraxial_targets_mm"]["relay"] + offset)
         relay.wait()
-        sim_bench.display.show(lit_frame(sim_bench, point))
+        sim_bench.show(lit_frame(sim_bench, point))
         where = truth.screen_to_camera(sim_bench, point.astype(float))[0]
         moments.append(second_moment(sim_bench.camera.grab().data, where, dark))
         scales.append(np.hypot(*(truth.screen_to_camera(sim_bench, edge)[0] - where)))
@@ -149,7 +149,7 @@ def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
         frame[pixels[:, 1], pixels[:, 0]] = dn
     reference = np.array([[1400, 900]])  # a lone pixel: the frames' common jitter
     frame[reference[:, 1], reference[:, 0]] = 255
-    sim_bench.display.show(frame)
+    sim_bench.show(frame)
     gamma = truth.hidden_errors(sim_bench)["display_gamma"]
     expected = []
     for pixels, dn in zip(groups, levels, strict=True):
@@ -174,7 +174,7 @@ def test_dot_grid_centroids_fit_a_polynomial_to_well_under_5_arcsec(seed):
     where = truth.screen_to_camera(bench, dots.astype(float))
     inside = np.all((where > 15) & (where < [2048 - 16, 1536 - 16]), axis=1)
     dots, where = dots[inside], where[inside]
-    bench.display.show(lit_frame(bench, dots))
+    bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
     measured = weighted_centroids(bench.camera.grab().data, where, dark)
     norm = (dots - [959.5, 599.5]) / [959.5, 599.5]

@@ -23,7 +23,7 @@ def manual_profile(tmp_path):
 
 def _open(profile):
     bench = load_bench(profile, seed=2)
-    bench.display.show(np.random.default_rng(0).integers(0, 256, (1200, 1920), dtype=np.uint8))
+    bench.show(np.random.default_rng(0).integers(0, 256, (1200, 1920), dtype=np.uint8))
     bench.camera.set_exposure(500.0)
     bench.camera.grab()  # the exact maps of the starting state
     return bench

@@ -12,7 +12,7 @@ PATCH = (slice(700, 828), slice(960, 1088))  # 128 x 128 camera pixels near the 
 
 
 def _flat(bench, dn, exposure_us, gain_db=0.0):
-    bench.display.show(np.full((1200, 1920), dn, np.uint8))
+    bench.show(np.full((1200, 1920), dn, np.uint8))
     bench.camera.set_exposure(exposure_us)
     bench.camera.set_gain(gain_db)
     return [bench.camera.grab().data[PATCH].astype(np.float64) for _ in range(2)]
@@ -45,7 +45,7 @@ def test_lit_pixel_flux_is_radiance_times_exposure_times_gain(sim_bench):
     window = (slice(where[1] - 20, where[1] + 21), slice(where[0] - 20, where[0] + 21))
 
     def flux_dn(dn, exposure_us, gain_db):
-        sim_bench.display.show(lit_frame(sim_bench, point, dn))
+        sim_bench.show(lit_frame(sim_bench, point, dn))
         sim_bench.camera.set_exposure(exposure_us)
         sim_bench.camera.set_gain(gain_db)
         data = sim_bench.camera.grab().data[window].astype(np.float64)
@@ -77,7 +77,7 @@ def test_same_seed_same_frames_different_seed_different():
     frames = []
     for seed in (11, 11, 12):
         bench = load_bench("sim", seed=seed)
-        bench.display.show(lit_frame(bench, [[960, 600], [500, 300], [1400, 900]]))
+        bench.show(lit_frame(bench, [[960, 600], [500, 300], [1400, 900]]))
         frames.append(bench.camera.grab().data)
     assert np.array_equal(frames[0], frames[1])
     assert not np.array_equal(frames[0], frames[2])
@@ -98,7 +98,7 @@ def test_dense_and_sparse_paths_agree_on_flux():
     dark = bench.camera.preset.noise.dark_level_dn
     block = np.zeros((1200, 1920), np.uint8)
     block[560:640, 900:1020] = 255  # 9600 lit pixels: sparse path
-    bench.display.show(block)
+    bench.show(block)
     sparse = bench.camera.grab().data.astype(np.float64) - dark
     bench.camera._twin.sparse_limit = 0  # force the dense path on the same frame
     dense = bench.camera.grab().data.astype(np.float64) - dark
@@ -116,7 +116,7 @@ def test_vignetting_dims_the_field_edge_when_the_camera_leaves_its_pupil_positio
     assert np.all(truth.transmission(sim_bench, points.astype(float)) == 1.0)
 
     def fluxes():
-        sim_bench.display.show(lit_frame(sim_bench, points))
+        sim_bench.show(lit_frame(sim_bench, points))
         where = np.rint(truth.screen_to_camera(sim_bench, points.astype(float))).astype(int)
         data = sum(sim_bench.camera.grab().data.astype(np.float64) - dark for _ in range(2))
         return np.array([data[y - 18 : y + 19, x - 18 : x + 19].sum() for x, y in where])

@@ -14,7 +14,7 @@ from retina_gui.core.imaging.display_patterns import render_pattern
 def bench():
     bench = load_bench("sim", seed=2)
     display = bench.display
-    display.show(render_pattern("grid", display.width, display.height, display.bit_depth))
+    bench.show(render_pattern("grid", display.width, display.height, display.bit_depth))
     yield bench
     bench.close()
 
@@ -32,12 +32,12 @@ def test_converges_from_either_side(bench, start_us):
 
 def test_a_blank_display_exhausts_the_range_and_says_so(bench):
     display = bench.display
-    display.show(np.zeros((display.height, display.width), dtype=np.uint8))
+    bench.show(np.zeros((display.height, display.width), dtype=np.uint8))
     try:
         bench.camera.set_exposure(1000.0)
         result = auto_expose(bench.camera, target_level=0.7, percentile=99.9, max_iterations=12)
     finally:
-        display.show(render_pattern("grid", display.width, display.height, display.bit_depth))
+        bench.show(render_pattern("grid", display.width, display.height, display.bit_depth))
     assert not result.converged
     assert "longest exposure" in result.reason or "not settled" in result.reason
 
@@ -63,7 +63,7 @@ def test_the_spot_criterion_brings_sparse_dot_peaks_to_the_target(bench, start_u
     bench.camera.set_exposure(start_us)
 
     def show_and_grab():
-        display.show(image)
+        bench.show(image)
         return bench.camera.grab()
 
     result = auto_expose(bench.camera, 0.6, tolerance=0.1, criterion="spots", grab=show_and_grab)
@@ -78,14 +78,14 @@ def test_the_spot_criterion_brings_sparse_dot_peaks_to_the_target(bench, start_u
 
 def test_the_spot_criterion_names_a_blank_display(bench):
     display = bench.display
-    display.show(np.zeros((display.height, display.width), dtype=np.uint8))
+    bench.show(np.zeros((display.height, display.width), dtype=np.uint8))
     try:
         with pytest.raises(RetinaError, match="no spot is visible"):
             auto_expose(bench.camera, criterion="spots")
         with pytest.raises(RetinaError, match="criterion"):
             auto_expose(bench.camera, criterion="edges")
     finally:
-        display.show(render_pattern("grid", display.width, display.height, display.bit_depth))
+        bench.show(render_pattern("grid", display.width, display.height, display.bit_depth))
 
 
 @pytest.mark.parametrize("scene", ["sparse dots", "grid"])
@@ -99,7 +99,7 @@ def test_the_auto_criterion_exposes_any_scene_without_clipping_it(bench, scene):
     bench.camera.set_exposure(200000.0)
 
     def show_and_grab():
-        display.show(image)
+        bench.show(image)
         return bench.camera.grab()
 
     result = auto_expose(bench.camera, 0.6, tolerance=0.1, criterion="auto", grab=show_and_grab)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,13 +61,13 @@ def spots_for(frame: Frame) -> Spots:
     return detect_spots(frame.data, saturation_dn=(1 << frame.bit_depth) - 1)
 
 
-def show_and_grab(bench: Bench, image: NDArray, settle_s: float = 0.0) -> Frame:
-    """Display `image`, then grab; one retry when a device is lost mid-way."""
+def show_and_grab(bench: Bench, image: NDArray, settle_s: float | None = None) -> Frame:
+    """Display `image`, wait `settle_s` on the bench's clock (None: the bench's settle time,
+    Bench.settle_time), then grab; one retry when a device is lost mid-way."""
 
     def once() -> Frame:
         bench.display.show(image)
-        if settle_s > 0:
-            time.sleep(settle_s)
+        bench.wait(bench.settle_time() if settle_s is None else settle_s)
         return bench.camera.grab()
 
     try:
@@ -225,13 +224,13 @@ def acquire(
     cancel: threading.Event | None = None,
     save_frames: bool = False,
     settings: dict | None = None,
-    settle_s: float = 0.0,
+    settle_s: float | None = None,
 ) -> list[Capture]:
     """Show, grab and centroid every job in order; resume from `session_dir` when given.
 
     `settings` (JSON-able: bench, seed, exposure, ...) goes into the manifest, so a session is
     only resumed with the same ones. OperationCancelledError when `cancel` is set between jobs.
-    `settle_s` waits between showing a pattern and grabbing (a real display's latency).
+    `settle_s` waits between showing a pattern and grabbing (None: the bench's settle time).
     """
     names = [job.name for job in jobs]
     if len(set(names)) != len(names):
@@ -251,7 +250,7 @@ def _acquire(
     progress: Progress | None,
     cancel: threading.Event | None,
     save_frames: bool,
-    settle_s: float,
+    settle_s: float | None,
 ) -> list[Capture]:
     captures = []
     for done, job in enumerate(jobs):

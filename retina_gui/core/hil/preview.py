@@ -162,7 +162,7 @@ def preview_scene(
             exposure = auto_expose(bench, frame_dn)
             frame = show_and_grab(bench, frame_dn)
         else:
-            bench.display.show(frame_dn)
+            bench.show(frame_dn)
             exposed = auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL)
             exposure, frame = exposed.exposure_us, exposed.frame
     report(0.8, "measuring")

@@ -133,7 +133,7 @@ def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
         return spec.exposure_us
     if spec.kind in ("stars", "sky"):
         return auto_expose(bench, first.display_dn)
-    bench.display.show(first.display_dn)
+    bench.show(first.display_dn)
     return auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL).exposure_us
 
 

@@ -6,7 +6,7 @@
     seed = 7                   # frame k's scene is drawn from (seed, k) alone
     compensation = "subpixel"  # stars: "subpixel" or "pixelic"; the Moon is always remapped
     exposure_us = "auto"       # or a number: "auto" exposes once, on the first frame
-    settle_s = 0.0
+    settle_s = 0.05            # show -> grab; omitted: the bench's ([display] settle_ms)
     [stars]                    # n_stars, magnitudes, count_slope, min_separation_px, psf_sigma_px
     [moon]                     # [low, high] ranges each frame's Moon is drawn from, and shading
     [sky]                      # catalogue, magnitude_limit, epoch, zero_point_e_per_s, ...
@@ -66,16 +66,13 @@ class MoonSettings:
 class SkySettings:
     """The catalogue stars of a sky campaign and the flux they give at the camera (section 6.1).
 
-    zero_point_e_per_s None: computed from the camera's pupil (V band, quantum efficiency qe),
-    unless zero_point_w_m2 gives a magnitude-0 star's irradiance at the pupil (V band: 3.19e-9),
-    which the bench's power meter turns into display flux (hil.pupil_irradiance).
+    zero_point_e_per_s None: computed from the camera's pupil (V band, quantum efficiency qe).
     """
 
     catalogue: str = "hipparcos"  # or a CSV file: id, ra_deg, dec_deg, magnitude
     magnitude_limit: float = 6.5
     epoch: float = 2026.0
     zero_point_e_per_s: float | None = None
-    zero_point_w_m2: float | None = None
     qe: float = 0.6
     double_separation_px: float = 2.0  # closer pairs are one spot: reported, not scored
     # the display's luminance setting (of full); None: the level putting the brightest star at
@@ -104,7 +101,7 @@ class CampaignSpec:
     seed: int = 0
     compensation: str = "subpixel"
     exposure_us: float | None = None
-    settle_s: float = 0.0
+    settle_s: float | None = None  # None: the bench's settle time (Bench.settle_time)
     stars: StarSettings = StarSettings()
     moon: MoonSettings = MoonSettings()
     sky: SkySettings = SkySettings()
@@ -119,8 +116,6 @@ class CampaignSpec:
                 data.pop(table)
         if self.kind == "sky" and self.sky.zero_point_e_per_s is None:
             data["sky"]["zero_point_e_per_s"] = "camera"
-        if self.kind == "sky" and self.sky.zero_point_w_m2 is None:
-            data["sky"].pop("zero_point_w_m2")  # a manifest from before the key reads the same
         if self.kind == "sky" and self.sky.display_brightness is None:
             data["sky"]["display_brightness"] = "auto"
         return {"format_version": FORMAT_VERSION, **_lists(data)}
@@ -237,12 +232,6 @@ def _sky(table: _Table, base: Path) -> SkySettings:
     if catalogue != "hipparcos":
         catalogue = _file(table, "catalogue", default.catalogue, base)
     zero_point = table.get("zero_point_e_per_s", "camera")
-    irradiance = table.get("zero_point_w_m2", None)
-    if irradiance is not None and zero_point != "camera":
-        raise table.fail(
-            "zero_point_w_m2",
-            "and zero_point_e_per_s both give the zero point; keep one of them",
-        )
     brightness = table.get("display_brightness", "auto")
     settings = SkySettings(
         catalogue=catalogue,
@@ -251,9 +240,6 @@ def _sky(table: _Table, base: Path) -> SkySettings:
         zero_point_e_per_s=None
         if zero_point == "camera"
         else table.number("zero_point_e_per_s", zero_point, 1e-3, 1e15),
-        zero_point_w_m2=None
-        if irradiance is None
-        else table.number("zero_point_w_m2", irradiance, 1e-20, 1.0),
         qe=table.number("qe", default.qe, 0.01, 1.0),
         double_separation_px=table.number(
             "double_separation_px", default.double_separation_px, 0.0, 100.0
@@ -303,6 +289,13 @@ def _exposure(root: _Table) -> float | None:
     return root.number("exposure_us", value, 1.0)
 
 
+def _settle(root: _Table) -> float | None:
+    """settle_s, or None (omitted): the bench's settle time, [display] settle_ms."""
+    if root.get("settle_s", None) is None:
+        return None
+    return root.number("settle_s", 0.0, 0.0, 60.0)
+
+
 def campaign_spec_from_dict(data: dict, path: Path | str = "<campaign spec>") -> CampaignSpec:
     """Validate a parsed spec document."""
     path = Path(path)
@@ -324,7 +317,7 @@ def campaign_spec_from_dict(data: dict, path: Path | str = "<campaign spec>") ->
             "compensation", POINT_MODES, "pixelic" if kind == "moon" else "subpixel"
         ),
         exposure_us=_exposure(root),
-        settle_s=root.number("settle_s", 0.0, 0.0, 60.0),
+        settle_s=_settle(root),
         stars=_stars(_Table(path, "stars", root.get("stars", {})))
         if kind == "stars"
         else StarSettings(),
