@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -315,6 +315,15 @@ def refractive_index(
     material: str, wavelength_nm: ArrayLike, vendors: Sequence[str] = ()
 ) -> NDArray:
     """Index of `material` at `wavelength_nm`: 1 for air, else from the glass catalogue."""
-    if material.strip().upper() in AIR_NAMES:
-        return np.ones_like(np.asarray(wavelength_nm, dtype=float))
-    return find_glass(material.strip(), vendors).index(wavelength_nm)
+    lam = np.asarray(wavelength_nm, dtype=float)
+    found = _index(material.strip(), tuple(lam.ravel().tolist()), tuple(vendors))
+    return found.reshape(lam.shape).copy()
+
+
+@lru_cache(maxsize=4096)
+def _index(material: str, wavelengths_nm: tuple[float, ...], vendors: tuple[str, ...]) -> NDArray:
+    """refractive_index of a flat tuple of wavelengths, cached (a design search builds the same
+    lenses' systems thousands of times)."""
+    if material.upper() in AIR_NAMES:
+        return np.ones(len(wavelengths_nm))
+    return find_glass(material, vendors).index(wavelengths_nm)

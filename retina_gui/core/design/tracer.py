@@ -18,7 +18,6 @@ from numpy.typing import ArrayLike, NDArray
 from retina_gui.core.design.glass import refractive_index
 from retina_gui.core.design.prescription import Lens
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.preliminary.lens_systems import free_space, refraction, thin_lens
 
 
 @dataclass(frozen=True)
@@ -74,22 +73,25 @@ class OpticalSystem:
         self, wavelength_nm: float | Sequence[float], first: int = 0, last: int | None = None
     ) -> NDArray[np.float64]:
         """ABCD matrix (y, n u) from surface `first` to surface `last` (inclusive): (2, 2) for
-        one wavelength, (wavelengths, 2, 2) for a sequence of them."""
+        one wavelength, (wavelengths, 2, 2) for a sequence of them. Its columns are the
+        paraxial rays (1, 0) and (0, 1) traced through: n u -= power y at a surface, y += n u
+        distance / n after it."""
         last = len(self.surfaces) - 1 if last is None else last
-        several = not np.isscalar(wavelength_nm)
         n = self.indices(np.atleast_1d(wavelength_nm))[first : last + 2]  # (surfaces + 1, w)
         chosen = self.surfaces[first : last + 1]
-        gaps = np.diff([s.z_mm for s in chosen])[:, None]
-        radius = np.array([math.inf if s.curvature == 0 else 1 / s.curvature for s in chosen])
-        elements = refraction(radius[:, None], n[:-1], n[1:])  # (surfaces, w, 2, 2)
+        curvature = np.array([[s.curvature] for s in chosen])
+        power = (n[1:] - n[:-1]) * curvature
         for i, s in enumerate(chosen):
             if s.focal_mm is not None:
-                elements[i] = thin_lens(s.focal_mm)
-        transfers = free_space(gaps, n[1:-1])
-        system = elements[0]
-        for transfer, element in zip(transfers, elements[1:], strict=True):
-            system = element @ (transfer @ system)
-        return system if several else system[0]
+                power[i] = 1 / s.focal_mm
+        reduced = np.diff([s.z_mm for s in chosen])[:, None] / n[1:-1]
+        m = np.zeros((2, 2, n.shape[1]))
+        m[0, 0] = m[1, 1] = 1.0
+        for i in range(len(chosen)):
+            if i:
+                m[0] += reduced[i - 1] * m[1]
+            m[1] -= power[i] * m[0]
+        return np.moveaxis(m, -1, 0) if not np.isscalar(wavelength_nm) else m[..., 0]
 
 
 def lens_surfaces(lens: Lens, z_mm: float, label: str = "") -> list[Surface]:
