@@ -5,6 +5,8 @@ from __future__ import annotations
 import threading
 import time
 
+from hardware.base import OperationCancelledError
+
 
 class SimClock:
     """Simulated time in seconds.
@@ -38,5 +40,8 @@ class SimClock:
         self.advance(max(0.0, when_s - self.now()))
 
     def wait(self, seconds: float, cancel: threading.Event | None = None) -> None:
-        """A bench's wait (Bench.wait): simulated time jumps ahead, no real time passes."""
+        """A bench's wait (Bench.wait): simulated time jumps ahead, no real time passes;
+        OperationCancelledError when `cancel` is set, as on hardware."""
+        if cancel is not None and cancel.is_set():
+            raise OperationCancelledError("cancelled while waiting on the bench")
         self.advance(max(0.0, seconds))

@@ -84,6 +84,20 @@ def pupil_power_w(bench: Bench, frame: np.ndarray, brightness: float = 1.0) -> f
     return float(brightness * rate.sum() * watts_per_rate())
 
 
+def visible_from(bench: Bench, shown_s: float) -> float:
+    """When a frame shown at simulated time shown_s lights the twin's panel (the next refresh
+    tick plus the panel's latency): the display-to-camera latency is this minus shown_s."""
+    _twin(bench)
+    return bench.display.visible_from(shown_s)
+
+
+def last_exposed(bench: Bench) -> tuple[tuple[int, float], ...]:
+    """What the last grab integrated: (display frame counter, share of the exposure) of each
+    scene on the panel during it; one pair with share 1 for a pure frame."""
+    _twin(bench)
+    return bench.camera.last_exposed
+
+
 def hidden_errors(bench: Bench) -> dict:
     """The drawn facility errors, in JSON-friendly form (degrees, mm, arcsec per deg C)."""
     e = _twin(bench)._errors
