@@ -29,6 +29,7 @@ USBTMC_CLASS, USBTMC_SUBCLASS = 0xFE, 0x03
 BULK = 0x02  # bmAttributes & 3 of a bulk endpoint
 REPLY_CHUNK = 4096  # bytes asked for per REQUEST_DEV_DEP_MSG_IN
 STALE_REPLIES = 4  # replies to earlier (timed-out) requests skipped before giving up
+MAX_REPLY = 1 << 20  # no SCPI reply of an instrument the workbench drives is this long
 
 
 class BulkDevice(Protocol):
@@ -114,6 +115,11 @@ class UsbTmcLink:
             reply += part
             if eom:
                 return reply
+            if len(reply) > MAX_REPLY:
+                raise DeviceLostError(
+                    f"{self.name} sent over {MAX_REPLY} bytes without ending its reply; "
+                    "switch it off and on, then open the bench again"
+                )
 
     def _part(self, tag: int) -> tuple[bytes, bool]:
         """(data, EOM) of the bulk-in reply to request `tag`, skipping replies to older ones."""
@@ -132,7 +138,13 @@ class UsbTmcLink:
                 )
             data = raw[HEADER.size :]
             while len(data) < size:  # a reply longer than one transfer
-                data += self._read(size - len(data) + 3, "reading a reply")
+                more = self._read(size - len(data) + 3, "reading a reply")
+                if not more:
+                    raise DeviceLostError(
+                        f"{self.name} announced {size} bytes and sent {len(data)}; reconnect it "
+                        "and open the bench again"
+                    )
+                data += more
             if got == tag:
                 return data[:size], bool(attributes & EOM)
         raise DeviceLostError(

@@ -147,6 +147,20 @@ def test_a_malformed_header_is_a_lost_device():
         meter.read()
 
 
+def test_a_reply_that_never_ends_or_falls_short_is_a_lost_device():
+    meter, fake = new_meter()
+    meter._link.write(b"*IDN?\n")
+    fake._output = b"x" * (usbtmc.MAX_REPLY + 8192)
+    with pytest.raises(DeviceLostError, match="without ending its reply"):
+        meter._link.read()
+    short = struct.pack("<BBBxIB3x", 2, 1, 0xFE, 40, 1) + b"0.5\n"  # announces 40 bytes
+    replies = iter([short, b""])
+    fake.read = lambda endpoint, size, timeout=None: next(replies)
+    meter._link._tag = 0
+    with pytest.raises(DeviceLostError, match="announced 40 bytes and sent 4"):
+        meter._link.read()
+
+
 def test_open_finds_the_console_by_serial_number_and_detaches_the_kernel_driver():
     first, second = FakePM100("P0000001"), FakePM100("P0000002", product_id=0x8072)
     other = FakePM100("X")
