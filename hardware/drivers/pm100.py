@@ -52,6 +52,7 @@ class PM100:
     ) -> None:
         self._link, self.name, self.aperture_mm = link, name, aperture_mm
         self._clock, self._poll = clock, poll_s
+        self._closed = False
         idn = self._query("*IDN?").split(",")
         if len(idn) < 4 or idn[0].strip().lower() != "thorlabs":
             raise DeviceNotFoundError(
@@ -72,10 +73,13 @@ class PM100:
 
     # SCPI ------------------------------------------------------------------------------------
     def _command(self, text: str) -> None:
+        if self._closed:
+            raise HardwareError(f"power meter '{self.name}' is closed; open the bench again")
         self._link.write(text.encode("ascii") + b"\n")
 
     def _query(self, text: str) -> str:
-        return self._link.query(text.encode("ascii") + b"\n").decode("ascii", "replace").strip()
+        self._command(text)
+        return self._link.read().decode("ascii", "replace").strip()
 
     def _number(self, text: str) -> float:
         reply = self._query(text)
@@ -146,7 +150,9 @@ class PM100:
         self.zero_w = self._number("SENS:CORR:COLL:ZERO:MAGN?")
 
     def close(self) -> None:
-        self._link.close()
+        if not self._closed:
+            self._closed = True
+            self._link.close()
 
 
 def _find_meters() -> Iterable[Any]:

@@ -13,6 +13,8 @@ from hardware.base import (
     Frame,
     FrameFormatError,
     HardwareError,
+    Radiometer,
+    RadiometerReading,
     SettingError,
     SoftLimitError,
     Stage,
@@ -21,11 +23,13 @@ from hardware.base import (
 from hardware.drivers.apt_stage import AptStage
 from hardware.drivers.manual_stage import ManualStage
 from hardware.drivers.opencv_camera import OpenCVCamera
+from hardware.drivers.pm100 import PM100
 from hardware.drivers.serial_probe import SerialProbe
+from hardware.drivers.usbtmc import UsbTmcLink
 from hardware.presets import load_camera_preset
 from hardware.profile import load_bench
 
-from .fakes import FakeAptController, FakeCapture, FakeSerialLine
+from .fakes import FakeAptController, FakeCapture, FakePM100, FakeSerialLine
 
 Z8_COUNTS_PER_MM = 34554.96
 VIKY_PRESET = Path(__file__).parent / "data" / "viky-400.toml"
@@ -336,3 +340,50 @@ def test_serial_probe_errors():
     line.unplugged = True
     with pytest.raises(DeviceLostError, match="did not answer"):
         SerialProbe(line, "probe").read()
+
+
+# -- radiometers --------------------------------------------------------------------------------
+def make_radiometer(kind):
+    """The meter and a function that puts light (W, or a lit screen) on it."""
+    if kind == "sim":
+        bench = load_bench("sim", seed=0)
+        lit = np.zeros((bench.display.height, bench.display.width), np.uint8)
+        lit[500:700, 860:1060] = 255
+
+        def light(on):
+            bench.display.show(lit if on else np.zeros_like(lit))
+
+        return bench.radiometer, light
+    fake = FakePM100()
+    link = UsbTmcLink(fake, fake.OUT, fake.IN, "power meter 'pm'", timeout_s=0.1)
+    fake.kernel_driver = False
+
+    def light(on):
+        fake.power_w = 3e-7 if on else 0.0
+
+    return PM100(link, "pm", aperture_mm=8.9, wavelength_nm=550.0, poll_s=0.0), light
+
+
+RADIOMETERS = ["sim", "pm100"]
+
+
+@pytest.mark.parametrize("kind", RADIOMETERS)
+def test_radiometer_protocol_zero_and_reading(kind):
+    meter, light = make_radiometer(kind)
+    assert isinstance(meter, Radiometer) and meter.aperture_mm > 0
+    light(False)
+    meter.zero()
+    dark = meter.read()
+    light(True)
+    reading = meter.read()
+    assert isinstance(reading, RadiometerReading) and reading.wavelength_nm == 550.0
+    assert abs(dark.watts) < 1e-9 < reading.watts  # zeroed in the dark, then lit
+    assert reading.irradiance_w_m2 == pytest.approx(
+        reading.watts / (np.pi * (meter.aperture_mm / 2000) ** 2)
+    )
+    with pytest.raises(SettingError):
+        meter.set_wavelength(50.0)
+    assert meter.wavelength_nm == 550.0
+    meter.close()
+    with pytest.raises(HardwareError, match="closed"):
+        meter.read()
