@@ -391,8 +391,10 @@ class Bench:
     settings: dict = field(default_factory=dict)
     radiometer: Radiometer | None = None  # the profile's optional [radiometer]
     clock: BenchClock = field(default_factory=WallClock)
-    # [display] settle_ms of the profile in seconds; None ("auto"): measured (hardware.latency)
+    # [display] settle_ms of the profile in seconds; None ("auto"): measured by measure_settle
     settle_s: float | None = None
+    # how an "auto" settle time is measured (a profile's bench: hardware.latency's blink test)
+    measure_settle: Callable[[Bench], float] | None = None
 
     def wait(self, seconds: float, cancel: threading.Event | None = None) -> None:
         """Let `seconds` pass on the bench's clock (the twin's time jumps ahead)."""
@@ -400,12 +402,15 @@ class Bench:
 
     def settle_time(self) -> float:
         """Seconds from a display's show() until a grab holds only the new frame: the profile's
-        [display] settle_ms, else this bench's measured settle time (hardware.latency)."""
+        [display] settle_ms, else this bench's measured settle time (measure_settle)."""
         if self.settle_s is not None:
             return self.settle_s
-        from hardware.latency import measured_settle_s
-
-        return measured_settle_s(self)
+        if self.measure_settle is None:
+            raise HardwareError(
+                f"bench '{self.name}' has no settle time: give it settle_s, or open it from a "
+                'profile ([display] settle_ms, or "auto" to measure it)'
+            )
+        return self.measure_settle(self)
 
     def show(self, frame: np.ndarray, cancel: threading.Event | None = None) -> None:
         """Show a display frame and wait the settle time, so the next grab holds it alone."""

@@ -38,6 +38,7 @@ from hardware.config import (
     resource_file,
     within,
 )
+from hardware.latency import measured_settle_s
 from hardware.presets import CameraPreset, load_camera_preset
 from hardware.profile_context import ProfileContext, display_settings
 
@@ -336,4 +337,5 @@ def load_bench(
         opened.get("radiometer"),
         clock=WallClock() if parsed.ctx.sim is None else parsed.ctx.sim.clock,
         settle_s=parsed.settle_s,
+        measure_settle=measured_settle_s,
     )

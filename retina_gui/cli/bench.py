@@ -1,21 +1,33 @@
-"""`retina bench` (profiles, USB devices, self-test, power meter) and `retina sim` (the twin's
-truth)."""
+"""`retina bench` (profiles, USB devices, self-test, power meter, display-to-camera latency) and
+`retina sim` (the twin's truth)."""
 
 from __future__ import annotations
 
 import argparse
 import csv
 import io
+import signal
+import sys
+import threading
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
 
 from hardware.base import ProfileError
 from hardware.config import read_text, shipped_names
+from hardware.latency import DEFAULT_TRIALS, measure_latency
 from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
 from retina_gui.cli import add_json_flag
-from retina_gui.cli.arguments import pathname, readable_file, real, seed, writable_file
+from retina_gui.cli.arguments import (
+    integer,
+    pathname,
+    readable_file,
+    real,
+    seed,
+    writable_file,
+)
 from retina_gui.core.storage.atomic import atomic_path
 
 
@@ -35,6 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_json_flag(listing)
     listing.set_defaults(func=_list)
     _register_radiometer(actions)
+    _register_latency(actions)
 
     sim = subparsers.add_parser("sim", help="the simulated bench's truth (for grading)")
     sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -53,6 +66,52 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_json_flag(truth)
     truth.set_defaults(func=_truth, check=_check_truth)
+
+
+def _register_latency(actions: argparse._SubParsersAction) -> None:
+    latency = actions.add_parser(
+        "latency", help="delay from showing a frame to the first camera frame holding only it"
+    )
+    latency.add_argument("--bench", default="sim", help="profile name or .toml path")
+    latency.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    latency.add_argument(
+        "--trials",
+        type=integer("--trials", 2, 10000),
+        default=DEFAULT_TRIALS,
+        help=f"blinks of the marker (default {DEFAULT_TRIALS})",
+    )
+    add_json_flag(latency)
+    latency.set_defaults(func=_latency, check=_check_latency)
+
+
+def _check_latency(args: argparse.Namespace) -> dict:
+    """The profile, read and checked (no device opened)."""
+    parse_profile(args.bench, args.seed)
+    return {}
+
+
+def _latency_progress(done: int, total: int) -> None:
+    """A line on stderr each time another tenth of the trials is done."""
+    if done * 10 // total > (done - 1) * 10 // total:
+        print(f"latency: {done}/{total} trials", file=sys.stderr)
+
+
+def _latency(args: argparse.Namespace) -> dict:
+    cancel = threading.Event()
+    interrupt = signal.signal(signal.SIGINT, lambda *_: cancel.set())  # Ctrl-C: stop cleanly
+    try:
+        with closing(load_bench(args.bench, seed=args.seed)) as bench:
+            report = measure_latency(bench, args.trials, _latency_progress, cancel)
+    finally:
+        signal.signal(signal.SIGINT, interrupt)
+    profile_ms = None if bench.settle_s is None else bench.settle_s * 1e3
+    return {
+        "bench": bench.name,
+        **report.as_dict(),
+        "profile_settle_ms": "auto" if profile_ms is None else profile_ms,
+        "advice": f"[display] settle_ms = {report.settle_s * 1e3:g} in the profile uses this "
+        '(or leave it "auto": measured once per run)',
+    }
 
 
 def _register_radiometer(actions: argparse._SubParsersAction) -> None:

@@ -1,6 +1,8 @@
 """Display-to-camera timing: the twin's refresh and panel latency, the blink measurement graded
 against the twin's truth, and the settle time that keeps every grab pure."""
 
+import json
+import signal
 import threading
 
 import numpy as np
@@ -11,6 +13,8 @@ from hardware.config import resource_file
 from hardware.latency import measure_latency
 from hardware.profile import load_bench
 from hardware.sim import truth
+from retina_gui.cli import bench as bench_cli
+from retina_gui.cli import main
 from retina_gui.core.calibration.acquisition import show_and_grab
 
 SIM = resource_file("benches", "sim").read_text().replace('clock = "realtime"', 'clock = "manual"')
@@ -148,3 +152,24 @@ def test_the_measurement_reports_progress_and_stops_when_cancelled(fast_bench):
     with pytest.raises(OperationCancelledError, match="after 2 of 12 trials"):
         measure_latency(fast_bench, trials=12, progress=progress, cancel=cancel)
     assert seen == [(1, 12), (2, 12)]
+
+
+def test_the_cli_reports_the_latency_and_ctrl_c_stops_it(tmp_path, capsys, monkeypatch):
+    bench = profile(tmp_path, FAST_DISPLAY, FAST_CAMERA)
+    argv = ["bench", "latency", "--bench", bench, "--seed", "1", "--trials", "4"]
+    assert main([*argv, "--json"]) == 0
+    out, err = capsys.readouterr()
+    report = json.loads(out)
+    assert report["trials"] == 4 and report["frame_period_ms"] == pytest.approx(5.0)
+    assert 30.0 < report["latency_ms"]["p50"] <= report["settle_ms"] < 30.0 + 1000 / 60 + 5.0
+    assert report["profile_settle_ms"] == "auto" and "latency: 4/4 trials" in err
+
+    handler = signal.getsignal(signal.SIGINT)
+
+    def interrupted(done, total):  # Ctrl-C during the first trial's report
+        signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(bench_cli, "_latency_progress", interrupted)
+    assert main(argv) == 2
+    assert "cancelled after 1 of 4 trials" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is handler  # the usual Ctrl-C again
