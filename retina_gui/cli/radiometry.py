@@ -29,9 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--calibration", type=pathname, required=True, help="the bench's calibration JSON"
     )
     parser.add_argument(
-        "-o", "--out", type=pathname, required=True, metavar="FILE.json",
+        "-o",
+        "--out",
+        type=pathname,
+        required=True,
+        metavar="FILE.json",
         help="radiometric file to write (its emission map goes beside it, FILE.emission.*.npz)",
-    )  # fmt: skip
+    )
     parser.add_argument(
         "--no-emission", action="store_true", help="measure the response only (about 10 s)"
     )
@@ -86,6 +90,7 @@ def _radiometry(args: argparse.Namespace, calibration: Calibration, sha256: str)
             emission_patterns=emission["patterns"],
             emission_pixels=emission["measured_pixels"],
             emission_seconds=emission["seconds"],
+            single_pixel_deviation_percent=100 * emission["sparse_response"]["max_deviation"],
         )
     result.update(seconds=stats["seconds"], warnings=run.warnings)
     return result

@@ -25,7 +25,8 @@ def test_arrays_round_trip(tmp_path):
 @pytest.mark.parametrize(
     ("name", "value", "match"),
     [
-        ("emission", -VALUES, "> 0"),
+        ("emission", -VALUES, "outside 0.1..10"),
+        ("emission_sigma", -MAP.sigma, "uncertainties outside"),
         ("emission_sigma", np.zeros((3, 2), np.float32), "shape"),
         ("emission_origin_px", np.array([-1, 0]), ">= 0"),
         ("emission", VALUES.astype(complex), "complex"),

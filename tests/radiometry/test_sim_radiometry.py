@@ -48,7 +48,9 @@ def test_the_measured_curve_is_the_true_one_within_half_a_percent(calibrated):
 
 def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibrated):
     bench, calibration = calibrated
-    measured = measure_emission(bench, calibration, EmissionSettings(region=REGION))
+    true_curve = RadiometricCurve(truth.hidden_errors(bench)["display_gamma"], 8)
+    settings = EmissionSettings(region=REGION, box_sigmas=2.5)  # 169 patterns, not 225
+    measured = measure_emission(bench, calibration, settings, response=true_curve)
     emission = measured.emission
     assert (emission.x0, emission.y0, emission.shape) == (900, 500, (48, 48))
     y, x = np.mgrid[500:548, 900:948]
@@ -61,14 +63,23 @@ def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibra
     assert abs(stats["emission_rms"] - true.std()) < 0.005
     assert stats["patterns"] == stats["pitch_px"] ** 2 and stats["unmeasured_pixels"] == 0
     assert np.all(emission.sigma < 0.01)
+    # a lone pixel follows the panel's curve as a flat patch does
+    assert stats["sparse_response"]["max_deviation"] < 0.01
 
 
-def test_a_cancel_stops_the_measurements(calibrated):
+def test_a_cancel_stops_the_measurements_and_puts_the_camera_back(calibrated):
     bench, calibration = calibrated
-    cancel = threading.Event()
-    cancel.set()
-    with pytest.raises(OperationCancelledError, match="cancelled"):
-        measure_response(bench, calibration, FAST, cancel=cancel)
+    exposure, cancel, seen = bench.camera.exposure_us, threading.Event(), []
+
+    def progress(done, total, step):
+        seen.append((done, total, step))
+        if done == 2:
+            cancel.set()
+
+    with pytest.raises(OperationCancelledError, match="after 2 of 13 steps"):
+        measure_response(bench, calibration, FAST, progress, cancel)
+    assert seen[0] == (1, 13, "reference exposure") and seen[1][2].startswith("linearity")
+    assert bench.camera.exposure_us == exposure
     with pytest.raises(OperationCancelledError, match="cancelled"):
         measure_emission(bench, calibration, EmissionSettings(region=REGION), cancel=cancel)
 

@@ -77,15 +77,13 @@ def emission_from_arrays(arrays: dict[str, np.ndarray], path: Path | str) -> Emi
             f"{ADVICE}"
         )
     origin = check_array(path, ARRAYS[0], arrays[ARRAYS[0]], "iu", (2,), minimum=0, advice=ADVICE)
-    values = check_array(path, ARRAYS[1], arrays[ARRAYS[1]], "f", (None, None), positive=True,
-                         advice=ADVICE)  # fmt: skip
-    sigma = check_array(path, ARRAYS[2], arrays[ARRAYS[2]], "f", values.shape, minimum=0.0,
-                        advice=ADVICE)  # fmt: skip
+    values = check_array(path, ARRAYS[1], arrays[ARRAYS[1]], "f", (None, None), advice=ADVICE)
+    sigma = check_array(path, ARRAYS[2], arrays[ARRAYS[2]], "f", values.shape, advice=ADVICE)
     low, high = 1.0 / MAX_RELATIVE, MAX_RELATIVE
-    if values.min() < low or values.max() > high or sigma.max(initial=0) > high:
+    if values.min() < low or values.max() > high or not 0 <= sigma.min() <= sigma.max() <= high:
         raise RetinaError(
             f"{path}: the emission map holds values outside {low:g}..{high:g} x the nominal "
-            f"emission (or uncertainties above {high:g}), unlike any panel; {ADVICE}"
+            f"emission (or uncertainties outside 0..{high:g}), unlike any panel; {ADVICE}"
         )
     x0, y0 = (int(scalar(path, ARRAYS[0], v, "iu")) for v in origin)
     if min(values.shape) < 1 or max(x0 + values.shape[1], y0 + values.shape[0]) > MAX_SIDE_PX:

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter, median
 
-from hardware.base import Bench, OperationCancelledError
+from hardware.base import Bench, Camera, DisplayCurve, OperationCancelledError
 from retina_gui.core.calibration.acquisition import Progress, auto_expose, show_and_grab
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.patterns import ScreenRegion, pattern_frame
@@ -41,6 +41,7 @@ PROBE_HALF_PX = 12  # box half-width (camera px) in which the probe's spot sizes
 SPOT_PERCENTILE = 95.0  # the spot size the apertures are made for: nearly the widest
 LEVEL_PIXELS = 1000  # pixels per pattern from which its level is matched (3 % / 31: 0.1 %)
 MAX_PITCH_PX = 64  # 4096 patterns: a spot wider than this allows is a bench out of focus
+SPARSE_LEVELS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)  # of DN max: the single-pixel response's DN
 
 
 @dataclass(frozen=True)
@@ -207,15 +208,43 @@ def _wiener(
     return values.astype(np.float32), sigma.astype(np.float32), figures
 
 
+def _sparse_response(
+    camera: Camera,
+    grab: Callable[[NDArray], NDArray[np.float32]],
+    frame_at: Callable[[int], NDArray],
+    centres: NDArray,
+    curve: DisplayCurve,
+    exposure_us: float,
+) -> dict:
+    """Single pixels' flux at a few DN relative to DN max's (the probe grid, each DN exposed
+    longer by the power of two that `curve` says it is fainter), and its largest departure from
+    `curve` (the flat patch's response): whether a lone pixel follows the same curve."""
+    high = camera.exposure_range_us[1]
+    dn_max = curve.dn_max
+    levels = [max(1, round(dn_max * f)) for f in SPARSE_LEVELS]
+    rates = {}
+    for dn in levels:
+        exposure = min(exposure_us * 2.0 ** np.floor(-np.log2(curve.radiance(dn))), high)
+        camera.set_exposure(float(exposure))
+        dark = grab(frame_at(0))
+        flux = box_sums(integral_image(grab(frame_at(dn)) - dark), centres, PROBE_HALF_PX)
+        rates[dn] = flux / camera.exposure_us
+    ratio = {dn: float(np.median(rates[dn] / rates[dn_max])) for dn in levels}
+    deviation = max(abs(ratio[dn] / float(curve.radiance(dn)) - 1.0) for dn in levels)
+    return {"relative_flux": {str(dn): r for dn, r in ratio.items()}, "max_deviation": deviation}
+
+
 def measure_emission(
     bench: Bench,
     calibration: Calibration,
     settings: EmissionSettings | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    response: DisplayCurve | None = None,
 ) -> EmissionMeasurement:
-    """Measure the relative emission of every pixel of the region; the camera's exposure and
-    the display are put back after. OperationCancelledError when `cancel` is set."""
+    """Measure the relative emission of every pixel of the region; with the flat `response`,
+    also the single-pixel response against it. The camera's exposure and the display are put
+    back after. OperationCancelledError when `cancel` is set."""
     settings = settings or EmissionSettings()
     display, camera = bench.display, bench.camera
     level, dtype = (1 << display.bit_depth) - 1, display.current_frame().dtype
@@ -231,8 +260,8 @@ def measure_emission(
     grid_camera = camera_px(calibration, screen_xy).reshape(len(rows), len(cols), 2)
     crop = _Crop(grid_camera.reshape(-1, 2), 2 * PROBE_HALF_PX, camera.width, camera.height)
 
-    def frame_of(pixels: NDArray) -> NDArray:
-        return pattern_frame(pixels, display.width, display.height, level, dtype)
+    def frame_of(pixels: NDArray, dn: int = level) -> NDArray:
+        return pattern_frame(pixels, display.width, display.height, dn, dtype)
 
     def grab(image: NDArray) -> NDArray[np.float32]:
         if cancel is not None and cancel.is_set():
@@ -247,9 +276,19 @@ def measure_emission(
         darks = [grab(np.zeros_like(probe)) for _ in range(max(settings.dark_frames, 2))]
         dark = np.mean(darks, axis=0, dtype=np.float32)
         dark_noise = float(np.std(darks[1] - darks[0]) / np.sqrt(2))
-        sigma = _spot_sigma(grab(probe) - dark, crop.centres[on_probe])
-        if sigma.size == 0:
+        on_probe &= boxes_inside(crop.centres, PROBE_HALF_PX, crop.width, crop.height)
+        probe_centres = crop.centres[on_probe]
+        if len(probe_centres) == 0:
             raise RetinaError("no probe spot of the emission map lies inside the camera frame")
+        sigma = _spot_sigma(grab(probe) - dark, probe_centres)
+        sparse = None
+        if response is not None:
+
+            def probe_at(dn: int) -> NDArray:
+                return frame_of(screen_xy[on_probe], dn)
+
+            sparse = _sparse_response(camera, grab, probe_at, probe_centres, response, exposure)
+            camera.set_exposure(exposure)
         spot_px = float(np.percentile(sigma, SPOT_PERCENTILE))
         half = int(np.ceil(settings.box_sigmas * spot_px))
         pitch = _pitch(grid_camera, half)
@@ -264,8 +303,9 @@ def measure_emission(
     read_var = (2 * half + 1) ** 2 * dark_noise**2
     values, sigma_map, figures = _wiener(ratio, flux, again, read_var)
     shape = xs.shape
-    emission = EmissionMap(int(cols[0]), int(rows[0]), values.reshape(shape),
-                           sigma_map.reshape(shape))  # fmt: skip
+    emission = EmissionMap(
+        int(cols[0]), int(rows[0]), values.reshape(shape), sigma_map.reshape(shape)
+    )
     statistics = {
         **figures,
         "patterns": pitch * pitch,
@@ -275,4 +315,6 @@ def measure_emission(
         "region_px": [int(cols[0]), int(rows[0]), len(cols), len(rows)],
         "seconds": round(time.monotonic() - started, 2),
     }
+    if sparse is not None:
+        statistics["sparse_response"] = sparse
     return EmissionMeasurement(emission, exposure, statistics)

@@ -139,11 +139,13 @@ def _linearity(
 ) -> tuple[float, CameraLinearity, dict]:
     """The sweep at DN max: (rate DN/us at the reference, CameraLinearity, sweep points)."""
     low, high = patch.bench.camera.exposure_range_us
-    exposures = [reference_us * 2.0**r for r in LINEARITY_RUNGS]
-    exposures = [e for e in exposures if low <= e <= high]
-    signals = []
-    for exposure in exposures:
+    exposures, signals = [], []
+    for exposure in (reference_us * 2.0**r for r in LINEARITY_RUNGS):
+        if not low <= exposure <= high:
+            step(f"linearity {exposure:.0f} us: beyond the camera's exposures")
+            continue
         step(f"linearity {exposure:.0f} us")
+        exposures.append(exposure)
         signals.append(patch.signal(dn_max, exposure, 1)[0][0])
     t, s = np.array(exposures), np.array(signals)
     below = t <= reference_us  # the line is fitted where the sweep is surely linear

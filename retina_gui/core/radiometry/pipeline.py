@@ -56,7 +56,9 @@ def measure_radiometry(
     response = measure_response(bench, calibration, response_settings, stage("response"), cancel)
     mapped = None
     if emission:
-        mapped = measure_emission(bench, calibration, emission_settings, stage("emission"), cancel)
+        mapped = measure_emission(
+            bench, calibration, emission_settings, stage("emission"), cancel, response.response
+        )
     nominal = nominal_curve(bench.display)
     statistics = {
         "response_deviation_from_nominal": response.response.deviation_from(nominal),
@@ -69,8 +71,6 @@ def measure_radiometry(
     if mapped is not None:
         statistics["emission"] = mapped.statistics
         metadata["emission_exposure_us"] = mapped.exposure_us
-    radiometry = Radiometry(
-        response.response, response.camera, mapped.emission if mapped else None, metadata,
-        statistics,
-    )  # fmt: skip
+    emission_map = mapped.emission if mapped is not None else None
+    radiometry = Radiometry(response.response, response.camera, emission_map, metadata, statistics)
     return RadiometryRun(radiometry, warnings)
