@@ -47,6 +47,9 @@ class LatencyReport:
     mixed_frames: int  # grabs that held some of both markers
     tolerance: float  # a pure frame's largest trace of the old marker (share of its signal)
     marker_level: float  # the markers' DN, of full scale
+    # per trial: show() -> the display driver drawing the frame (a driver recording it, such as
+    # the Qt window's last_swap_time), else None
+    swap_s: np.ndarray | None = None
 
     @property
     def settle_s(self) -> float:
@@ -59,7 +62,7 @@ class LatencyReport:
             p50, p99 = np.percentile(values, [50, 99]) * scale
             return {"p50": float(p50), "p99": float(p99), "max": float(values.max() * scale)}
 
-        return {
+        summary = {
             "trials": len(self.latency_s),
             "latency_ms": spread(self.latency_s, 1e3),
             "latency_frames": spread(self.frames, 1.0),
@@ -67,6 +70,9 @@ class LatencyReport:
             "mixed_frames": self.mixed_frames,
             "settle_ms": round(self.settle_s * 1e3, 3),
         }
+        if self.swap_s is not None:
+            summary["display_swap_ms"] = spread(self.swap_s, 1e3)
+        return summary
 
 
 def _markers(width: int, height: int, bit_depth: int, level: float) -> list[np.ndarray]:
@@ -159,11 +165,20 @@ def _reference(bench: Bench, cancel: threading.Event | None) -> tuple[list, _Lev
     )
 
 
+def _swap_delay(display: object, shown: float) -> float | None:
+    """From show() to the driver drawing that frame, when the driver records it."""
+    swapped = getattr(display, "last_swap_time", None)
+    if swapped is None or getattr(display, "swapped_frame", None) != display.frame_counter:
+        return None
+    return swapped - shown
+
+
 def _trial(
     bench: Bench, levels: _Levels, marker: np.ndarray, new: int, check: Callable[[], None]
-) -> tuple[float, list[float], int]:
+) -> tuple[float, list[float], int, float | None]:
     """Show the marker `new` and grab until a frame holds only it: the time of show(), the start
-    times of the grabs (the last one pure), how many held both markers."""
+    times of the grabs (the last one pure), how many held both markers, and the delay to the
+    display driver drawing it (None when the driver does not say)."""
     clock, tol, old = bench.clock, levels.tolerance, 1 - new
     shown = clock.now()
     bench.display.show(marker)
@@ -179,7 +194,7 @@ def _trial(
             )
         level = levels.read(bench.camera.grab().data)
         if level[new] >= 1.0 - tol and level[old] <= tol:
-            return shown, starts, mixed
+            return shown, starts, mixed, _swap_delay(bench.display, shown)
         if not (level[old] >= 1.0 - tol and level[new] <= tol):
             mixed += 1
 
@@ -203,7 +218,7 @@ def measure_latency(
         )
     kept = display.current_frame()
     rng = np.random.default_rng(seed)
-    latency, frames, shown, intervals, mixed = [], [], [], [], 0
+    latency, frames, shown, intervals, swaps, mixed = [], [], [], [], [], 0
     try:
         markers, levels, period, level = _reference(bench, cancel)
         for trial in range(trials):
@@ -214,7 +229,8 @@ def measure_latency(
             check()
             new = trial % 2  # the reference frames end with the second marker shown
             bench.wait(rng.uniform(0.0, period), cancel)
-            when, starts, held_both = _trial(bench, levels, markers[new], new, check)
+            when, starts, held_both, swap = _trial(bench, levels, markers[new], new, check)
+            swaps.append(swap)
             shown.append(when)
             latency.append(starts[-1] - when)
             frames.append(len(starts))
@@ -232,6 +248,7 @@ def measure_latency(
         mixed,
         float(levels.tolerance),
         level,
+        None if None in swaps else np.array(swaps),
     )
 
 

@@ -3,7 +3,10 @@
 The window is refused unless the chosen screen has exactly the display's resolution in device
 pixels; frames are drawn unscaled (the image carries the screen's device-pixel ratio, so HiDPI
 scaling does not resample it) with smoothing off. PySide6 is imported inside functions only.
-show() may be called from any thread: the repaint is queued to the GUI thread.
+show() may be called from any thread: the repaint is queued to the GUI thread. The driver records
+when the window drew each new frame (`last_swap_time`, Unix seconds like the cameras' frames; the
+backing store goes to the compositor right after), and which one (`swapped_frame`, its
+frame_counter): a latency measurement splits the display's share off with them.
 """
 
 from __future__ import annotations
@@ -11,6 +14,9 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import threading
+import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -31,6 +37,8 @@ def _qt() -> tuple[Any, Any, Any, type]:
             flags |= QtCore.Qt.WindowType.WindowStaysOnTopHint
             super().__init__(None, flags)
             self.image: Any = None
+            self.pending: int | None = None  # the frame_counter of a frame not drawn yet
+            self.on_drawn: Callable[[int, float], None] = lambda counter, when: None
             self.setCursor(QtCore.Qt.CursorShape.BlankCursor)
             self.frame_ready.connect(self.update)  # queued when emitted from another thread
 
@@ -41,6 +49,9 @@ def _qt() -> tuple[Any, Any, Any, type]:
                 painter.setRenderHint(QtGui.QPainter.RenderHint.SmoothPixmapTransform, False)
                 painter.drawImage(QtCore.QPointF(0, 0), self.image)
             painter.end()
+            counter, self.pending = self.pending, None
+            if counter is not None:
+                self.on_drawn(counter, time.time())
 
     return QtCore, QtGui, QtWidgets, FrameWindow
 
@@ -112,7 +123,11 @@ class QtDisplay(DisplayBase):
         grey = qt_gui.QImage.Format
         self._format = grey.Format_Grayscale8 if bit_depth <= 8 else grey.Format_Grayscale16
         self._ratio, self._qt_gui = ratio, qt_gui
+        self._swap_lock = threading.Lock()
+        self.last_swap_time: float | None = None  # when the window last drew a new frame
+        self.swapped_frame = 0  # the frame_counter of that frame
         self._window = frame_window()
+        self._window.on_drawn = self._drawn
         self._window.setGeometry(chosen.geometry())
         self._window.showFullScreen()
         handle = self._window.windowHandle()
@@ -126,7 +141,12 @@ class QtDisplay(DisplayBase):
         ).copy()  # owns its pixels
         image.setDevicePixelRatio(self._ratio)  # drawn unscaled: one frame pixel per device pixel
         self._window.image = image
+        self._window.pending = self.frame_counter + 1  # show() counts the frame once presented
         self._window.frame_ready.emit()
+
+    def _drawn(self, counter: int, when: float) -> None:
+        with self._swap_lock:
+            self.swapped_frame, self.last_swap_time = counter, when
 
     def rendered(self) -> np.ndarray:
         """What the window draws, read back in device pixels (call from the GUI thread)."""

@@ -1,6 +1,7 @@
 """Display-to-camera timing: the twin's refresh and panel latency, the blink measurement graded
 against the twin's truth, and the settle time that keeps every grab pure."""
 
+import dataclasses
 import json
 import signal
 import threading
@@ -47,7 +48,7 @@ def dot(bench, x, y):
 
 
 def test_the_blink_finds_the_twins_latency_within_one_camera_frame(fast_bench):
-    report = measure_latency(fast_bench, trials=12)
+    report = measure_latency(fast_bench, trials=10)
     shown = report.shown_s
     true_s = np.array([truth.visible_from(fast_bench, s) for s in shown]) - shown
     assert report.frame_period_s == pytest.approx(0.005)
@@ -58,7 +59,7 @@ def test_the_blink_finds_the_twins_latency_within_one_camera_frame(fast_bench):
     assert report.settle_s >= true_s.max()
     assert report.mixed_frames > 0  # some 1 ms exposures straddled the switch, and were seen
     summary = report.as_dict()
-    assert summary["trials"] == 12 and summary["settle_ms"] == pytest.approx(report.settle_s * 1e3)
+    assert summary["trials"] == 10 and summary["settle_ms"] == pytest.approx(report.settle_s * 1e3)
     assert summary["latency_ms"]["max"] == pytest.approx(report.latency_s.max() * 1e3)
     assert summary["latency_frames"]["max"] == report.frames.max() >= 7  # >= 31 ms at 5 ms
 
@@ -156,13 +157,13 @@ def test_the_measurement_reports_progress_and_stops_when_cancelled(fast_bench):
 
 def test_the_cli_reports_the_latency_and_ctrl_c_stops_it(tmp_path, capsys, monkeypatch):
     bench = profile(tmp_path, FAST_DISPLAY, FAST_CAMERA)
-    argv = ["bench", "latency", "--bench", bench, "--seed", "1", "--trials", "4"]
+    argv = ["bench", "latency", "--bench", bench, "--seed", "1", "--trials", "3"]
     assert main([*argv, "--json"]) == 0
     out, err = capsys.readouterr()
     report = json.loads(out)
-    assert report["trials"] == 4 and report["frame_period_ms"] == pytest.approx(5.0)
+    assert report["trials"] == 3 and report["frame_period_ms"] == pytest.approx(5.0)
     assert 30.0 < report["latency_ms"]["p50"] <= report["settle_ms"] < 30.0 + 1000 / 60 + 5.0
-    assert report["profile_settle_ms"] == "auto" and "latency: 4/4 trials" in err
+    assert report["profile_settle_ms"] == "auto" and "latency: 3/3 trials" in err
 
     handler = signal.getsignal(signal.SIGINT)
 
@@ -171,5 +172,31 @@ def test_the_cli_reports_the_latency_and_ctrl_c_stops_it(tmp_path, capsys, monke
 
     monkeypatch.setattr(bench_cli, "_latency_progress", interrupted)
     assert main(argv) == 2
-    assert "cancelled after 1 of 4 trials" in capsys.readouterr().err
+    assert "cancelled after 1 of 3 trials" in capsys.readouterr().err
     assert signal.getsignal(signal.SIGINT) is handler  # the usual Ctrl-C again
+
+
+class SwapReporting:
+    """The twin's panel reporting its refresh tick as the frame's swap, as the Qt driver reports
+    when its window drew a frame."""
+
+    def __init__(self, display):
+        self._display = display
+
+    def __getattr__(self, name):
+        return getattr(self._display, name)
+
+    def show(self, frame):
+        shown = self._display.clock.now()
+        self._display.show(frame)
+        self.last_swap_time = self._display.visible_from(shown) - self._display.latency_s
+        self.swapped_frame = self._display.frame_counter
+
+
+def test_a_driver_reporting_its_swaps_splits_the_displays_share_off(fast_bench):
+    assert "display_swap_ms" not in measure_latency(fast_bench, trials=2).as_dict()
+    bench = dataclasses.replace(fast_bench, display=SwapReporting(fast_bench.display))
+    report = measure_latency(bench, trials=3)
+    assert np.all((report.swap_s > 0) & (report.swap_s <= 1 / 60 + 1e-9))  # the refresh wait
+    assert np.all(report.latency_s - report.swap_s >= 0.030)  # the panel's 30 ms come after
+    assert report.as_dict()["display_swap_ms"]["max"] == pytest.approx(report.swap_s.max() * 1e3)

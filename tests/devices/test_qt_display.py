@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -71,4 +72,21 @@ def test_frames_shown_from_a_worker_thread_are_drawn_by_the_gui_thread(qapp, qtb
     worker.join(5.0)
     qtbot.waitUntil(lambda: display.rendered()[0, 0] == 77, timeout=2000)
     assert np.array_equal(display.rendered(), frame)
+    display.close()
+
+
+def test_records_when_each_frame_was_drawn(qapp, screen_size):
+    width, height = screen_size
+    display = QtDisplay("oled", 0, width, height, 0.0096, 8, 2.2)
+    qapp.processEvents()
+    assert display.swapped_frame == display.frame_counter == 1  # the black frame it opened with
+    before = time.time()
+    display.show(np.full((height, width), 7, np.uint8))
+    assert display.swapped_frame == 1 and display.last_swap_time < before  # queued, not drawn
+    qapp.processEvents()
+    assert display.swapped_frame == display.frame_counter == 2
+    assert before <= display.last_swap_time <= time.time()
+    drawn = display.last_swap_time
+    display.rendered()  # reading the window back draws it again, but no new frame
+    assert display.swapped_frame == 2 and display.last_swap_time == drawn
     display.close()
