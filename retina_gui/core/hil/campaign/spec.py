@@ -66,13 +66,16 @@ class MoonSettings:
 class SkySettings:
     """The catalogue stars of a sky campaign and the flux they give at the camera (section 6.1).
 
-    zero_point_e_per_s None: computed from the camera's pupil (V band, quantum efficiency qe).
+    zero_point_e_per_s None: computed from the camera's pupil (V band, quantum efficiency qe),
+    unless zero_point_w_m2 gives a magnitude-0 star's irradiance at the pupil (V band: 3.19e-9),
+    which the bench's power meter turns into display flux (hil.pupil_irradiance).
     """
 
     catalogue: str = "hipparcos"  # or a CSV file: id, ra_deg, dec_deg, magnitude
     magnitude_limit: float = 6.5
     epoch: float = 2026.0
     zero_point_e_per_s: float | None = None
+    zero_point_w_m2: float | None = None
     qe: float = 0.6
     double_separation_px: float = 2.0  # closer pairs are one spot: reported, not scored
     # the display's luminance setting (of full); None: the level putting the brightest star at
@@ -116,6 +119,8 @@ class CampaignSpec:
                 data.pop(table)
         if self.kind == "sky" and self.sky.zero_point_e_per_s is None:
             data["sky"]["zero_point_e_per_s"] = "camera"
+        if self.kind == "sky" and self.sky.zero_point_w_m2 is None:
+            data["sky"].pop("zero_point_w_m2")  # a manifest from before the key reads the same
         if self.kind == "sky" and self.sky.display_brightness is None:
             data["sky"]["display_brightness"] = "auto"
         return {"format_version": FORMAT_VERSION, **_lists(data)}
@@ -232,6 +237,12 @@ def _sky(table: _Table, base: Path) -> SkySettings:
     if catalogue != "hipparcos":
         catalogue = _file(table, "catalogue", default.catalogue, base)
     zero_point = table.get("zero_point_e_per_s", "camera")
+    irradiance = table.get("zero_point_w_m2", None)
+    if irradiance is not None and zero_point != "camera":
+        raise table.fail(
+            "zero_point_w_m2",
+            "and zero_point_e_per_s both give the zero point; keep one of them",
+        )
     brightness = table.get("display_brightness", "auto")
     settings = SkySettings(
         catalogue=catalogue,
@@ -240,6 +251,9 @@ def _sky(table: _Table, base: Path) -> SkySettings:
         zero_point_e_per_s=None
         if zero_point == "camera"
         else table.number("zero_point_e_per_s", zero_point, 1e-3, 1e15),
+        zero_point_w_m2=None
+        if irradiance is None
+        else table.number("zero_point_w_m2", irradiance, 1e-20, 1.0),
         qe=table.number("qe", default.qe, 0.01, 1.0),
         double_separation_px=table.number(
             "double_separation_px", default.double_separation_px, 0.0, 100.0
