@@ -113,9 +113,12 @@ class _Levels:
         grown = [cv2.dilate(s.astype(np.uint8), kernel, iterations=2).astype(bool) for s in seen]
         overlap = grown[0] & grown[1]
         self.index = [np.flatnonzero(g & ~overlap) for g in grown]
-        on = [a.ravel()[self.index[0]].sum(dtype=np.float64), b.ravel()[self.index[1]].sum()]
-        off = [b.ravel()[self.index[0]].sum(dtype=np.float64), a.ravel()[self.index[1]].sum()]
-        self.off, self.signal = np.array(off), np.array(on) - np.array(off)
+
+        def total(image: np.ndarray, marker: int) -> float:
+            return float(image.ravel()[self.index[marker]].sum(dtype=np.float64))
+
+        on, off = np.array([total(a, 0), total(b, 1)]), np.array([total(b, 0), total(a, 1)])
+        self.off, self.signal = off, on - off
 
         # the frame-to-frame noise of each marker's sum, lit and dark (two frames of each)
         def sigma(index: np.ndarray) -> float:

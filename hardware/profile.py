@@ -6,7 +6,9 @@ optional [radiometer] (a power meter at the camera pupil; `radiometer = "pm100"`
 table with only its driver) and, for simulated devices, [sim]. The whole file is read and checked
 before any device opens: unknown keys, missing devices and bad values raise ProfileError naming
 the file, the key and the fix. Real drivers import their libraries only when a profile uses them;
-an absent device raises DeviceNotFoundError.
+an absent device raises DeviceNotFoundError. [display] settle_ms (any driver) is the wait from
+show to grab: milliseconds, or "auto" (the default), the bench's measured settle time
+(hardware.latency).
 
 Drivers: display sim | qt; camera sim | opencv | genicam; stage sim | apt | manual;
 probe sim | serial; radiometer sim | pm100.

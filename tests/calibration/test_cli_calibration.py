@@ -211,13 +211,14 @@ def test_drift_refuses_too_few_samples(tmp_path, capsys):
 def test_drift_waits_in_real_time_on_hardware_and_in_simulated_time_on_the_twin():
     import threading
     import time
-    from types import SimpleNamespace
 
-    from hardware.base import OperationCancelledError
+    from hardware.base import Bench, OperationCancelledError
     from retina_gui.core.compensation.thermal import bench_wait
 
-    hardware = SimpleNamespace(name="lab", camera=object())
-    assert bench_wait(hardware) is time.sleep
+    hardware = Bench("lab", None, object(), {}, None, None)  # the wall clock, as a real bench
+    started = time.monotonic()
+    bench_wait(hardware)(0.05)
+    assert time.monotonic() - started >= 0.05
     cancel = threading.Event()
     started = time.monotonic()
     threading.Timer(0.05, cancel.set).start()

@@ -8,15 +8,13 @@ The offset follows the temperature (thermo-elastic tilts) while the spread stays
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.base import Bench, HardwareError, OperationCancelledError
-from hardware.sim import sim_clock
+from hardware.base import Bench, OperationCancelledError
 from retina_gui.core.calibration.bench_match import check_calibration_bench
 from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.compensation.validation import validate_bench
@@ -49,7 +47,7 @@ def monitor_drift(
     calibration: Calibration,
     samples: int,
     interval_s: float,
-    wait: Callable[[float], None] = time.sleep,
+    wait: Callable[[float], None] | None = None,
     mode: str = "subpixel",
     n_points: int = 300,
     progress: Callable[[int, int], None] | None = None,
@@ -58,8 +56,9 @@ def monitor_drift(
     on_sample: Callable[[list[DriftSample]], None] | None = None,
     previous: Sequence[DriftSample] = (),
 ) -> list[DriftSample]:
-    """Validate `samples` times, `interval_s` apart (`wait` lets simulated time pass); a
-    calibration of another bench is refused before the first sample unless allowed.
+    """Validate `samples` times, `interval_s` apart (`wait`, by default bench_wait: simulated
+    time on the twin, real time on hardware); a calibration of another bench is refused before
+    the first sample unless allowed.
     `on_sample(samples so far)` hears of each sample as it is taken (to keep them on disk).
 
     `previous` resumes a stopped run of the same settings: its samples count towards `samples`,
@@ -70,6 +69,7 @@ def monitor_drift(
     if len(previous) > samples:
         raise RetinaError(f"{len(previous)} samples were taken already, more than {samples}")
     check_calibration_bench(calibration, bench, allow_other_bench)
+    wait = bench_wait(bench, cancel) if wait is None else wait
     ifov = float(calibration.statistics.get("camera_ifov_arcsec", 0.0))
     result = list(previous)
     for index in range(len(previous), samples):
@@ -102,18 +102,16 @@ def monitor_drift(
 
 
 def bench_wait(bench: Bench, cancel: threading.Event | None = None) -> Callable[[float], None]:
-    """How a drift run waits on `bench`: a simulated bench lets its simulated time pass, real
-    hardware waits in real time (ended by `cancel` with OperationCancelledError)."""
-    try:
-        return sim_clock(bench).advance
-    except HardwareError:
-        pass
-    if cancel is None:
-        return time.sleep
+    """How a drift run waits on `bench`: Bench.wait (a simulated bench lets its simulated time
+    pass, real hardware waits in real time), ended by `cancel` with OperationCancelledError."""
 
     def wait(seconds: float) -> None:
-        if cancel.wait(seconds):
-            raise OperationCancelledError("drift monitoring cancelled while waiting for a sample")
+        try:
+            bench.wait(seconds, cancel)
+        except OperationCancelledError:
+            raise OperationCancelledError(
+                "drift monitoring cancelled while waiting for a sample"
+            ) from None
 
     return wait
 
