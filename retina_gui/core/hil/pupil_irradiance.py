@@ -10,13 +10,11 @@ is the display flux that shows it, with no assumption about the camera's quantum
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from hardware.base import Bench, DisplayCurve, OperationCancelledError, RadiometerReading
-from retina_gui.core.compensation.thermal import bench_wait
 from retina_gui.core.errors import RetinaError
 
 PATCH_PX = 200  # side of the flat patch, at the screen's centre (the unvignetted field)
@@ -59,10 +57,10 @@ class PupilIrradiance:
 
 
 def _readings(
-    bench: Bench, frame: np.ndarray, count: int, wait: Callable[[float], None]
+    bench: Bench, frame: np.ndarray, count: int, cancel: threading.Event | None
 ) -> list[RadiometerReading]:
     bench.display.show(frame)
-    wait(SETTLE_S)
+    bench.wait(SETTLE_S, cancel)
     return [bench.radiometer.read() for _ in range(count)]
 
 
@@ -95,12 +93,11 @@ def measure_pupil_irradiance(
     lit = dark.copy()
     x0, y0 = (display.width - patch_px) // 2, (display.height - patch_px) // 2
     lit[y0 : y0 + patch_px, x0 : x0 + patch_px] = dn
-    wait = bench_wait(bench, cancel)
     try:
-        dark_w = float(np.mean([r.watts for r in _readings(bench, dark, readings, wait)]))
+        dark_w = float(np.mean([r.watts for r in _readings(bench, dark, readings, cancel)]))
         if cancel is not None and cancel.is_set():
             raise OperationCancelledError("pupil irradiance measurement cancelled")
-        patch = _readings(bench, lit, readings, wait)
+        patch = _readings(bench, lit, readings, cancel)
     finally:
         display.show(dark)
     watts = np.array([r.watts for r in patch])
