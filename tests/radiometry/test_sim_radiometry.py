@@ -14,6 +14,8 @@ from retina_gui.cli import main
 from retina_gui.core.calibration.patterns import ScreenRegion
 from retina_gui.core.radiometry.measure_emission import EmissionSettings, measure_emission
 from retina_gui.core.radiometry.measure_response import ResponseSettings, measure_response
+from retina_gui.core.radiometry.pipeline import measure_radiometry
+from retina_gui.core.radiometry.radiometric_file import load_radiometry, save_radiometry
 
 SEED = 1
 FAST = ResponseSettings(knots_dn=(1, 3, 10, 30, 90, 255), repeats=1, dark_frames=1)
@@ -28,43 +30,73 @@ def calibrated(seed1_calibration):
     bench.close()
 
 
-def test_the_measured_curve_is_the_true_one_within_half_a_percent(calibrated):
+@pytest.fixture(scope="module")
+def measured(calibrated):
+    """One radiometric characterisation, quick: 6 DN, one grab each, a 48 x 48 px map measured
+    with 2.5-sigma apertures (169 patterns where 3 sigma takes 225)."""
     bench, calibration = calibrated
     exposure = bench.camera.exposure_us
-    measured = measure_response(bench, calibration, FAST)
+    run = measure_radiometry(
+        bench,
+        calibration,
+        "sim",
+        response_settings=FAST,
+        emission_settings=EmissionSettings(region=REGION, box_sigmas=2.5),
+        calibration_sha256="0" * 64,
+    )
+    assert bench.camera.exposure_us == exposure  # put back
+    return run
+
+
+def test_the_measured_curve_is_the_true_one_within_half_a_percent(calibrated, measured):
+    bench = calibrated[0]
+    radiometry = measured.radiometry
     dn = np.arange(10, 256, dtype=float)
     true = truth.display_response(bench, dn)
-    error = np.max(np.abs(measured.response.radiance(dn) / true - 1))
+    error = np.max(np.abs(radiometry.response.radiance(dn) / true - 1))
     nominal = np.max(np.abs(RadiometricCurve(2.2, 8).radiance(dn) / true - 1))
     print(f"seed {SEED}: response error {100 * error:.3f} %, nominal gamma's {100 * nominal:.1f} %")
     assert error <= 0.005 < nominal
-    camera = measured.camera
+    nominal_curve = RadiometricCurve(2.2, 8)
+    from_nominal = np.max(np.abs(true / nominal_curve.radiance(dn) - 1))
+    stats = radiometry.statistics
+    assert stats["response_deviation_from_nominal"] == pytest.approx(from_nominal, rel=0.01)
+    camera = radiometry.camera
     assert abs(camera.black_level_dn - 64.0) < 0.1  # the preset's dark level
     assert 0.8 < camera.noise_dn < 1.1  # read noise 2.4 e- at 0.38 DN/e-
     assert camera.max_deviation < 0.002 and camera.linear_limit_dn > 3000
-    assert measured.exposures_us[1] > 100 * measured.exposures_us[255]  # bracketed
-    assert bench.camera.exposure_us == exposure  # put back
+    exposures = radiometry.metadata["response_exposures_us"]
+    assert exposures["1"] > 100 * exposures["255"]  # bracketed
 
 
-def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibrated):
-    bench, calibration = calibrated
-    true_curve = RadiometricCurve(truth.hidden_errors(bench)["display_gamma"], 8)
-    settings = EmissionSettings(region=REGION, box_sigmas=2.5)  # 169 patterns, not 225
-    measured = measure_emission(bench, calibration, settings, response=true_curve)
-    emission = measured.emission
+def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibrated, measured):
+    bench = calibrated[0]
+    emission = measured.radiometry.emission
     assert (emission.x0, emission.y0, emission.shape) == (900, 500, (48, 48))
     y, x = np.mgrid[500:548, 900:948]
     xy = np.column_stack([x.ravel(), y.ravel()]).astype(float)
     true = truth.emission(bench, xy)
     error = np.sqrt(np.mean((emission.at(xy) - true) ** 2))
-    stats = measured.statistics
+    stats = measured.radiometry.statistics["emission"]
     print(f"seed {SEED}: emission error {100 * error:.2f} % RMS, truth {100 * true.std():.2f} %")
     assert error <= 0.01 and error < 0.3 * true.std()
     assert abs(stats["emission_rms"] - true.std()) < 0.005
-    assert stats["patterns"] == stats["pitch_px"] ** 2 and stats["unmeasured_pixels"] == 0
+    assert stats["patterns"] == stats["pitch_px"] ** 2 == 169 and stats["unmeasured_pixels"] == 0
     assert np.all(emission.sigma < 0.01)
-    # a lone pixel follows the panel's curve as a flat patch does
+    # a lone pixel follows the curve the flat patch measured
     assert stats["sparse_response"]["max_deviation"] < 0.01
+
+
+def test_the_file_keeps_the_bench_it_was_measured_on(calibrated, measured, tmp_path):
+    bench = calibrated[0]
+    path = save_radiometry(tmp_path / "radiometry.json", measured.radiometry)
+    again = load_radiometry(path)
+    metadata = again.metadata
+    assert metadata["seed"] == SEED and metadata["camera"] == bench.camera.name
+    assert metadata["display_size"] == [1920, 1200] and metadata["brightness"] == 1.0
+    assert metadata["calibration_sha256"] == "0" * 64 and measured.warnings == []
+    assert np.array_equal(again.emission.values, measured.radiometry.emission.values)
+    assert again.response.dn_for(0.5) == measured.radiometry.response.dn_for(0.5)
 
 
 def test_a_cancel_stops_the_measurements_and_puts_the_camera_back(calibrated):

@@ -238,7 +238,7 @@ def measure_response(
     response = DisplayResponse(display.bit_depth, dn, radiance[keep], sigma[keep])
     statistics = {
         "knots": int(keep.sum()),
-        "knots_left_out": [int(dn) for dn in knots[~keep]],
+        "knots_left_out": [int(level) for level in knots[~keep]],
         "grabs": patch.grabs,
         "seconds": round(time.monotonic() - started, 2),
         "patch_camera_px": int(patch.mask.sum()),
