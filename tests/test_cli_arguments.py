@@ -35,6 +35,7 @@ TRIPWIRES = {
         "write_drift",
     ),
     "retina_gui.cli.campaign": ("load_bench", "run_campaign"),
+    "retina_gui.cli.radiometry": ("load_bench", "measure_radiometry", "save_radiometry"),
     "retina_gui.cli.doctor": ("run_doctor",),
     "retina_gui.cli.design": (
         "design_search",
@@ -48,7 +49,7 @@ TRIPWIRES = {
 }
 
 COMMANDS = {"paraxial", "feasibility", "envelope", "spot", "design-search", "calibrate"}
-COMMANDS |= {"validate", "drift", "compensate", "campaign", "bench", "sim", "doctor"}
+COMMANDS |= {"validate", "drift", "compensate", "campaign", "bench", "sim", "doctor", "radiometry"}
 COMMANDS |= {"selftest", "check", "list", "truth", "radiometer"}  # the actions of bench and sim
 CALIB = ["--calibration", "{calib}"]
 LENS = ["spot", "--lens", "AC254-100-A", "--epd", "12", "--fields", "0,2"]
@@ -61,6 +62,7 @@ TRUTH = ["sim", "truth", "--seed", "1", "--points", "{points}"]
 DRIFT = ["drift", *CALIB, "--samples", "3"]
 COMPENSATE = ["compensate", *CALIB]
 CAMPAIGN = ["campaign", *CALIB, "--spec", "{spec}"]
+RADIOMETRY = ["radiometry", *CALIB, "-o", "{tmp}/r.json"]
 
 # (argv, a word the message must hold); the cases first, then what fuzzing found
 CASES = [
@@ -74,6 +76,12 @@ CASES = [
     ([*DRIFT, "--interval-s", "60", "--seed", "-1"], "non-negative integer"),
     ([*COMPENSATE, "{scene}", "{tmp}/o.png", "--seed", "-1"], "non-negative integer"),
     ([*CAMPAIGN, "--out", "{tmp}/run", "--seed", "-1"], "non-negative integer"),
+    ([*RADIOMETRY, "--seed", "-1"], "non-negative integer"),
+    (["radiometry", *CALIB, "-o", "{tmp}/r.npz"], "must end in .json"),
+    (["radiometry", *CALIB, "-o", "{dir}"], "must end in .json"),
+    (["radiometry", "--calibration", "{junk_json}", "-o", "{tmp}/r.json"], "JSON"),
+    (["radiometry", "--calibration", "{missing}.json", "-o", "{tmp}/r.json"], "no such file"),
+    ([*RADIOMETRY, "--bench", "nope"], "no bench profile named"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", "1.5"], "seed"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", "abc"], "seed"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", str(2**70)], "2**63 - 1"),
@@ -388,6 +396,7 @@ def test_a_bad_argument_exits_2_with_one_line_before_anything_starts(
         ([*CAMPAIGN, "--out", "{tmp}/new/run", "--health-ratio", "1.5"], "load_bench"),
         (["bench", "selftest", "--seed", str(2**63 - 1)], "run_selftest"),
         (["doctor", "--bench", "lab-example", "--json"], "run_doctor"),
+        ([*RADIOMETRY, "--no-emission", "--json"], "load_bench"),
         ([*TRUTH, "--out", "{tmp}/t.csv"], "load_bench"),
     ],
     ids=case_id,

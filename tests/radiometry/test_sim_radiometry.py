@@ -10,7 +10,6 @@ import pytest
 from hardware.base import OperationCancelledError, RadiometricCurve
 from hardware.profile import load_bench
 from hardware.sim import truth
-from retina_gui.cli import main
 from retina_gui.core.calibration.patterns import ScreenRegion
 from retina_gui.core.radiometry.measure_emission import EmissionSettings, measure_emission
 from retina_gui.core.radiometry.measure_response import ResponseSettings, measure_response
@@ -114,13 +113,3 @@ def test_a_cancel_stops_the_measurements_and_puts_the_camera_back(calibrated):
     assert bench.camera.exposure_us == exposure
     with pytest.raises(OperationCancelledError, match="cancelled"):
         measure_emission(bench, calibration, EmissionSettings(region=REGION), cancel=cancel)
-
-
-def test_the_command_refuses_bad_input_before_opening_the_bench(tmp_path, capsys):
-    missing = tmp_path / "none.json"
-    assert main(["radiometry", "--calibration", str(missing), "-o", str(tmp_path / "r.json")]) == 2
-    assert "--calibration" in capsys.readouterr().err
-    calibration = tmp_path / "cal.json"
-    calibration.write_text("{}")
-    assert main(["radiometry", "--calibration", str(calibration), "-o", "r.txt"]) == 2
-    assert "not a RETINA calibration file" in capsys.readouterr().err
