@@ -2,7 +2,8 @@
 
 An OLED's pixels differ by a few percent in emission (a fixed pattern). The map covers a
 rectangle of the screen (origin x0, y0, an (H, W) float32 array) with each value's standard
-uncertainty; pixels outside it, or never measured, are 1 (nominal).
+uncertainty; pixels outside it are 1 (nominal), as are pixels inside it that could not be measured
+(their sigma is then the panel's spread).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ ARRAYS = ("emission_origin_px", "emission", "emission_sigma")
 
 @dataclass(frozen=True, eq=False)
 class EmissionMap:
-    """Relative emission of the screen pixels [y0:y0+H, x0:x0+W] and its 1-sigma (0 unmeasured)."""
+    """Relative emission of the screen pixels [y0:y0+H, x0:x0+W] and its 1-sigma."""
 
     x0: int
     y0: int
