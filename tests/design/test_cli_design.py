@@ -132,7 +132,8 @@ def test_design_search_command(capsys, tmp_path):
     assert out["evaluated"] == notes["groups_screened"] + notes["pairs_traced"] == 6 + 9
 
 
-# retina spot --lens AC254-100-A --epd 24 --fields 0,2 --json before clear apertures
+# retina spot --lens AC254-100-A --epd 24 --fields 0,2 --json before clear apertures (the tracer
+# has since changed its arithmetic: the same figures to 1e-9 relative, not to the last bit)
 BEFORE_CLEAR_APERTURES = {
     "efl_mm": 100.06984064409458,
     "rms_um": [
@@ -147,7 +148,8 @@ BEFORE_CLEAR_APERTURES = {
 def test_full_clear_aperture_reproduces_the_figures_before_clear_apertures(capsys):
     argv = ["spot", "--lens", "AC254-100-A", "--epd", "24", "--fields", "0,2"]
     full = run_json(capsys, [*argv, "--clear-aperture", "full"])
-    assert {key: full[key] for key in BEFORE_CLEAR_APERTURES} == BEFORE_CLEAR_APERTURES
+    for key, value in BEFORE_CLEAR_APERTURES.items():
+        np.testing.assert_allclose(full[key], value, rtol=1e-9, atol=0, err_msg=key)
     assert full["clear_aperture"] == "full"
     assert main(argv) == 2  # wider than the 22.86 mm clear aperture
     assert "clear aperture (22.86 mm)" in capsys.readouterr().err
@@ -157,4 +159,6 @@ def test_full_clear_aperture_reproduces_the_figures_before_clear_apertures(capsy
     lost = [row["vignetted_fraction"] for row in clear["rows"]]
     np.testing.assert_allclose(lost, [0, 0, 0, 0.1623], atol=1e-3)  # per field, area share
     full = run_json(capsys, [*base, "--clear-aperture", "full"])
-    assert [row["vignetted_fraction"] for row in full["rows"]][3] == 0.05991910197388384
+    assert [row["vignetted_fraction"] for row in full["rows"]][3] == pytest.approx(
+        0.05991910197388384, rel=1e-9
+    )

@@ -54,21 +54,23 @@ class ObjectSpec:
 
 
 def _launcher(system: OpticalSystem, obj: ObjectSpec, field: NDArray):
-    """make(q) for aim_rays: q is a launch-plane position (infinity) or a pair of tangents."""
+    """make(q, rows) for aim_rays: q is a launch-plane position (infinity) or a pair of
+    tangents, of the rays `rows` of `field` (None: all)."""
     if obj.at_infinity:
         theta = np.radians(field)
         direction = np.column_stack([np.zeros_like(theta), np.sin(theta), np.cos(theta)])
         z0 = system.surfaces[0].z_mm - 1.0
 
-        def make(q: NDArray):
-            return np.column_stack([q, np.full(len(q), z0)]), direction
+        def make(q: NDArray, rows: NDArray | None = None):
+            chosen = direction if rows is None else direction[rows]
+            return np.column_stack([q, np.full(len(q), z0)]), chosen
 
         return make
     z_obj = float(obj.z_mm)
     origin = np.column_stack([np.zeros_like(field), field, np.full(len(field), z_obj)])
 
-    def make(q: NDArray):
-        return origin, np.column_stack([q, np.ones(len(q))])
+    def make(q: NDArray, rows: NDArray | None = None):
+        return origin if rows is None else origin[rows], np.column_stack([q, np.ones(len(q))])
 
     return make
 

@@ -332,9 +332,25 @@ def _aim_step(
     return np.where(ok.any(axis=1, keepdims=True), moved, q)
 
 
+AIM_STEP = 1e-6  # finite-difference step of launch parameters for rays the fit does not serve
+
+
+def _newton_step(at: NDArray, beside: NDArray, target: NDArray, q: NDArray) -> NDArray:
+    """q moved by a Newton step with the finite-difference Jacobian of the stop points `at` of
+    rays launched at q and `beside` (2, rays, 2) of rays launched AIM_STEP along each parameter;
+    a ray whose Jacobian is lost keeps q."""
+    jx, jy = (beside - at) / AIM_STEP
+    f = at - target
+    with np.errstate(invalid="ignore", divide="ignore"):
+        det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
+        dq0 = -(jy[:, 1] * f[:, 0] - jy[:, 0] * f[:, 1]) / det
+        dq1 = -(-jx[:, 1] * f[:, 0] + jx[:, 0] * f[:, 1]) / det
+    return q + np.nan_to_num(np.column_stack([dq0, dq1]), nan=0.0, posinf=0.0, neginf=0.0)
+
+
 def aim_rays(
     system: OpticalSystem,
-    make: Callable[[NDArray], tuple[NDArray, NDArray]],
+    make: Callable[[NDArray, NDArray | None], tuple[NDArray, NDArray]],
     targets: NDArray[np.float64],
     wavelength: NDArray[np.intp],
     wavelengths_nm: Sequence[float],
@@ -343,29 +359,53 @@ def aim_rays(
     iterations: int = 12,
     tolerance_mm: float = 1e-9,
 ) -> tuple[NDArray[np.float64], Rays, list]:
-    """Ray aiming: launch parameters q (N, 2) with `make(q)` -> (origins, directions) whose rays
-    cross the stop surface at `targets` (N, 2) within `tolerance_mm` (clear apertures ignored
-    while aiming, as optical design codes do). The rays come in `groups` equal runs, each (a
-    field at one wavelength) a smooth map from q to the stop. A pass traces every ray once and
-    moves it by a Newton step whose derivatives are those of a polynomial fitted to its group's
-    (stop point, q) pairs of that pass, q += P(target) - P(stop point): no rays are traced for
-    derivatives, and the fit's own error shrinks with the step. Returns q, the rays leaving the
-    stop as last traced and each surface's hits up to it (trace's `hits`)."""
+    """Ray aiming: launch parameters q (N, 2) with `make(q, rows)` -> (origins, directions) of
+    rays `rows` (None: all) whose rays cross the stop surface at `targets` (N, 2) within
+    `tolerance_mm` (clear apertures ignored while aiming, as optical design codes do). The rays
+    come in `groups` equal runs, each (a field at one wavelength) a smooth map from q to the
+    stop. A pass traces every ray once and moves it by a Newton step whose derivatives are
+    those of a polynomial fitted to its group's (stop point, q) pairs of that pass, q +=
+    P(target) - P(stop point): no rays are traced for derivatives, and the fit's own error
+    shrinks with the step. A ray whose miss did not shrink a hundredfold in a step (a pupil too
+    aberrated for the fit) is aimed from then on by Newton steps with finite differences, its
+    two neighbours traced in the same pass. Returns q, the rays leaving the stop as last
+    traced and each surface's hits up to it (trace's `hits`)."""
     q = (np.zeros_like(targets) if guess is None else guess).reshape(groups, -1, 2)
-    members = q.shape[1]
-    degree = max(d for d in range(AIM_DEGREE + 1) if (d + 1) * (d + 2) // 2 <= max(members, 1))
+    count = len(targets)
+    degree = max(d for d in range(AIM_DEGREE + 1) if (d + 1) * (d + 2) // 2 <= q.shape[1])
     goal = targets.reshape(q.shape)
     centre = goal.mean(axis=1, keepdims=True)
     spread = np.maximum(np.abs(goal - centre).max(axis=(1, 2), keepdims=True), 1e-12)
     basis = monomials((goal - centre) / spread, degree)
+    newton = np.zeros(count, dtype=bool)  # rays aimed by finite differences
+    before = np.full(count, np.inf)
     for step in range(iterations):
+        flat, rows = q.reshape(-1, 2), np.flatnonzero(newton)
+        launched = launch(*make(flat, None), wavelength)
+        if len(rows):  # the finite-difference neighbours ride along in the same pass
+            beside = np.concatenate([flat[rows] + [AIM_STEP, 0.0], flat[rows] + [0.0, AIM_STEP]])
+            extra = launch(*make(beside, np.tile(rows, 2)), wavelength[np.tile(rows, 2)])
+            launched = Rays(
+                np.concatenate([launched.position, extra.position]),
+                np.concatenate([launched.direction, extra.direction]),
+                np.concatenate([launched.wavelength, extra.wavelength]),
+                np.concatenate([launched.valid, extra.valid]),
+            )
         hits: list = []
-        rays = launch(*make(q.reshape(-1, 2)), wavelength)
-        rays = trace(system, rays, wavelengths_nm, last=system.stop, clip=False, hits=hits)
-        at = rays.position[:, :2].reshape(q.shape)
-        if step == iterations - 1 or np.nanmax(np.abs(at - goal), initial=0.0) < tolerance_mm:
+        rays = trace(system, launched, wavelengths_nm, last=system.stop, clip=False, hits=hits)
+        at = rays.position[:, :2]
+        miss = np.abs(at[:count] - targets).max(axis=1)
+        if step == iterations - 1 or np.nanmax(miss, initial=0.0) < tolerance_mm:
             break
-        q = _aim_step(at, q, basis, centre, spread, degree)
+        moved = _aim_step(at[:count].reshape(q.shape), q, basis, centre, spread, degree)
+        if len(rows):
+            beside = at[count:].reshape(2, -1, 2)
+            moved.reshape(-1, 2)[rows] = _newton_step(at[rows], beside, targets[rows], flat[rows])
+        newton |= (miss > tolerance_mm) & ~(miss < 0.01 * before)
+        q, before = moved, miss
+    if len(rays.valid) > count:
+        rays = Rays(rays.position[:count], rays.direction[:count], wavelength, rays.valid[:count])
+        hits = [(x[:count], y[:count]) for x, y in hits]
     return q.reshape(-1, 2), rays, hits
 
 
