@@ -26,7 +26,8 @@ AUTO_TRIALS = 16  # the measurement Bench.settle_time makes once per bench when 
 MARKER_SIDE = 1 / 100  # of the screen height (few lit pixels: cheap on the twin)
 MARKER_LEVELS = (1.0, 0.5, 0.25, 0.125)  # of full DN, tried in turn until one does not saturate
 REFERENCE_WAIT_S = 0.5  # before the reference frames: far longer than any display's latency
-MAX_WAIT_S = 2.0  # a trial with no pure frame this long after show() fails
+MAX_WAIT_S = 2.0  # a trial with no pure frame this long after show() fails ...
+MAX_WAIT_FRAMES = 8  # ... or after this many grab periods, when that is longer
 DETECT_SIGMA = 6.0  # a marker pixel is brighter with its marker shown by this many noise sigma
 PURE_SIGMA = 6.0  # a pure frame's marker levels lie within this many sigma of the references
 MIN_TOLERANCE = 0.005  # ... and within this share of the marker's signal, at least
@@ -177,7 +178,12 @@ def _swap_delay(display: object, shown: float) -> float | None:
 
 
 def _trial(
-    bench: Bench, levels: _Levels, marker: np.ndarray, new: int, check: Callable[[], None]
+    bench: Bench,
+    levels: _Levels,
+    marker: np.ndarray,
+    new: int,
+    give_up_s: float,
+    check: Callable[[], None],
 ) -> tuple[float, list[float], int, float | None]:
     """Show the marker `new` and grab until a frame holds only it: the time of show(), the start
     times of the grabs (the last one pure), how many held both markers, and the delay to the
@@ -189,9 +195,9 @@ def _trial(
     while True:
         check()
         starts.append(clock.now())
-        if starts[-1] - shown > MAX_WAIT_S:
+        if starts[-1] - shown > give_up_s:
             raise HardwareError(
-                f"no frame held only the new latency marker within {MAX_WAIT_S:g} s of show(): "
+                f"no frame held only the new latency marker within {give_up_s:.3g} s of show(): "
                 "the display or the camera is stuck, or the light on the screen changes by "
                 "itself (room light, reflections)"
             )
@@ -224,6 +230,7 @@ def measure_latency(
     latency, frames, shown, intervals, swaps, mixed = [], [], [], [], [], 0
     try:
         markers, levels, period, level = _reference(bench, cancel)
+        give_up_s = max(MAX_WAIT_S, MAX_WAIT_FRAMES * period)
         for trial in range(trials):
 
             def check(done: int = trial) -> None:
@@ -232,7 +239,9 @@ def measure_latency(
             check()
             new = trial % 2  # the reference frames end with the second marker shown
             bench.wait(rng.uniform(0.0, period), cancel)
-            when, starts, held_both, swap = _trial(bench, levels, markers[new], new, check)
+            when, starts, held_both, swap = _trial(
+                bench, levels, markers[new], new, give_up_s, check
+            )
             swaps.append(swap)
             shown.append(when)
             latency.append(starts[-1] - when)

@@ -48,7 +48,7 @@ def dot(bench, x, y):
 
 
 def test_the_blink_finds_the_twins_latency_within_one_camera_frame(fast_bench):
-    report = measure_latency(fast_bench, trials=10)
+    report = measure_latency(fast_bench, trials=8)
     shown = report.shown_s
     true_s = np.array([truth.visible_from(fast_bench, s) for s in shown]) - shown
     assert report.frame_period_s == pytest.approx(0.005)
@@ -59,9 +59,10 @@ def test_the_blink_finds_the_twins_latency_within_one_camera_frame(fast_bench):
     assert report.settle_s >= true_s.max()
     assert report.mixed_frames > 0  # some 1 ms exposures straddled the switch, and were seen
     summary = report.as_dict()
-    assert summary["trials"] == 10 and summary["settle_ms"] == pytest.approx(report.settle_s * 1e3)
+    assert summary["trials"] == 8 and summary["settle_ms"] == pytest.approx(report.settle_s * 1e3)
     assert summary["latency_ms"]["max"] == pytest.approx(report.latency_s.max() * 1e3)
     assert summary["latency_frames"]["max"] == report.frames.max() >= 7  # >= 31 ms at 5 ms
+    assert "display_swap_ms" not in summary  # the twin's panel does not report swaps
 
 
 def test_a_grab_straddling_a_switch_sees_both_frames_in_proportion(fast_bench):
@@ -156,13 +157,13 @@ def test_the_measurement_reports_progress_and_stops_when_cancelled(fast_bench):
 
 
 def test_the_cli_reports_the_latency_and_ctrl_c_stops_it(tmp_path, capsys, monkeypatch):
-    bench = profile(tmp_path, FAST_DISPLAY, FAST_CAMERA)
-    argv = ["bench", "latency", "--bench", bench, "--seed", "1", "--trials", "3"]
+    argv = ["bench", "latency", "--bench", profile(tmp_path), "--seed", "1", "--trials", "3"]
     assert main([*argv, "--json"]) == 0
     out, err = capsys.readouterr()
-    report = json.loads(out)
-    assert report["trials"] == 3 and report["frame_period_ms"] == pytest.approx(5.0)
-    assert 30.0 < report["latency_ms"]["p50"] <= report["settle_ms"] < 30.0 + 1000 / 60 + 5.0
+    report = json.loads(out)  # the default twin: pure on the second frame, 50 ms after show()
+    assert report["trials"] == 3 and report["frame_period_ms"] == pytest.approx(50.0)
+    assert report["latency_ms"] == pytest.approx({"p50": 50.0, "p99": 50.0, "max": 50.0})
+    assert report["latency_frames"]["max"] == 2 and report["settle_ms"] == pytest.approx(50.0)
     assert report["profile_settle_ms"] == "auto" and "latency: 3/3 trials" in err
 
     handler = signal.getsignal(signal.SIGINT)
@@ -194,9 +195,31 @@ class SwapReporting:
 
 
 def test_a_driver_reporting_its_swaps_splits_the_displays_share_off(fast_bench):
-    assert "display_swap_ms" not in measure_latency(fast_bench, trials=2).as_dict()
     bench = dataclasses.replace(fast_bench, display=SwapReporting(fast_bench.display))
     report = measure_latency(bench, trials=3)
     assert np.all((report.swap_s > 0) & (report.swap_s <= 1 / 60 + 1e-9))  # the refresh wait
     assert np.all(report.latency_s - report.swap_s >= 0.030)  # the panel's 30 ms come after
     assert report.as_dict()["display_swap_ms"]["max"] == pytest.approx(report.swap_s.max() * 1e3)
+
+
+class StuckAfter(SwapReporting):
+    """The twin's panel freezing after its first `shows` frames (a hung video link)."""
+
+    def __init__(self, display, shows):
+        super().__init__(display)
+        self.shows = shows
+
+    def show(self, frame):
+        self.shows -= 1
+        if self.shows >= 0:
+            self._display.show(frame)
+
+
+def test_a_display_that_stops_changing_is_a_clear_error_after_a_few_frames(tmp_path):
+    slow = load_bench(profile(tmp_path, camera="frame_rate_hz = 2.0\n"), seed=1)  # 0.5 s frames
+    stuck = dataclasses.replace(slow, display=StuckAfter(slow.display, 2))  # the references' two
+    before = slow.clock.now()
+    with pytest.raises(HardwareError, match="no frame held only the new latency marker within 4 s"):
+        measure_latency(stuck, trials=2)
+    # the references (2 x (0.5 s wait + 2 frames)), the dither (< 1 frame), then 4 s and a frame
+    assert slow.clock.now() - before <= 3.0 + 0.5 + 4.0 + 0.5
