@@ -37,8 +37,13 @@ What it models (see hardware.sim.facility for the geometric chain, hardware.sim.
   exposure, ADC quantisation. Few lit pixels are rendered exactly (sparse path), whole frames by
   remapping (dense path).
 
-Simulated time (SimClock) drives stage motion and the probe's temperature cycle; blocking waits
-jump ahead instead of sleeping. sim_clock(bench) returns it. Grading code reads the truth only
+- display-to-camera timing: a shown frame lights the panel at the next refresh tick (60 Hz) plus
+  the panel's latency (10 ms), the whole panel at once; a grab integrates its exposure window on
+  the simulated clock (two frames blended by their share of it when a switch falls inside) and
+  reads out in 15 ms, so a show-then-grab needs the bench's settle time (hardware.latency).
+
+Simulated time (SimClock) drives stage motion, the probe's temperature cycle and the display's
+refresh; blocking waits jump ahead instead of sleeping. sim_clock(bench) returns it. Grading code reads the truth only
 through hardware.sim.truth.
 """
 
