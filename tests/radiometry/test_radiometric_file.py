@@ -18,11 +18,14 @@ from fuzzing import (
 from hypothesis import given
 from hypothesis import strategies as st
 
+from hardware.profile import load_bench
+from retina_gui.core.calibration.bench_match import OtherBenchError
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.radiometry.emission import EmissionMap, emission_from_arrays
 from retina_gui.core.radiometry.radiometric_file import (
     CameraLinearity,
     Radiometry,
+    check_radiometry_bench,
     load_radiometry,
     save_radiometry,
 )
@@ -132,3 +135,22 @@ def test_fuzz_emission_sidecar(data):
         assert np.all(emission.at(np.array([[120.0, 60.0]])) > 0)
 
     assert_held("emission.npz", mutant, read_emission, use)
+
+
+def test_a_radiometry_is_bound_to_its_bench(saved):
+    radiometry = load_radiometry(saved[0])
+    bench = load_bench("sim", seed=2)
+    try:
+        same = {**radiometry.metadata, "simulated": True, "seed": 2, "display": bench.display.name}
+        assert check_radiometry_bench(Radiometry(RESPONSE, CAMERA, metadata=same), bench) == []
+        other = {**same, "seed": 1}
+        (warning,) = check_radiometry_bench(Radiometry(RESPONSE, CAMERA, metadata=other), bench)
+        assert "seed 1 then, 2 now" in warning
+        small = {**same, "display_size": [640, 400]}
+        with pytest.raises(OtherBenchError, match="measure this bench's radiometry"):
+            check_radiometry_bench(Radiometry(RESPONSE, CAMERA, metadata=small), bench)
+        deep = DisplayResponse(10, np.array([1.0, 1023.0]), np.array([1e-6, 1.0]), np.zeros(2))
+        with pytest.raises(OtherBenchError, match="10-bit"):
+            check_radiometry_bench(Radiometry(deep, CAMERA, metadata=same), bench)
+    finally:
+        bench.close()

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from hardware.base import Bench
+from retina_gui.core.calibration.bench_match import OtherBenchError, bench_seed
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.radiometry.emission import EmissionMap, emission_from_arrays, fits_screen
 from retina_gui.core.radiometry.response import DisplayResponse, response_from_dict
@@ -180,3 +182,32 @@ def load_radiometry(path: str | Path) -> Radiometry:
     if not path.exists():
         raise RetinaError(f"radiometric file {path} does not exist; run `retina radiometry`")
     return radiometry_from_dict(read_json(path, "radiometric file"), path)
+
+
+def check_radiometry_bench(radiometry: Radiometry, bench: Bench) -> list[str]:
+    """Refuse (OtherBenchError) a radiometry of a display of another bit depth or size, whose
+    curve or map cannot apply; return warnings about another display, camera or simulated seed
+    by name, whose panel is another one."""
+    display, metadata = bench.display, radiometry.metadata
+    size = metadata.get("display_size")
+    if radiometry.response.bit_depth != display.bit_depth or (
+        size is not None and size != [display.width, display.height]
+    ):
+        raise OtherBenchError(
+            f"the radiometry was measured on a {radiometry.response.bit_depth}-bit display of "
+            f"{size} px, this one is {display.bit_depth}-bit {display.width} x {display.height}: "
+            "measure this bench's radiometry (`retina radiometry`)"
+        )
+    found = [
+        f"{key} {metadata[key]!r} then, {name!r} now"
+        for key, name in (("display", display.name), ("camera", bench.camera.name))
+        if key in metadata and metadata[key] != name
+    ]
+    if metadata.get("simulated") and metadata.get("seed") != bench_seed(bench):
+        found.append(f"simulated bench seed {metadata.get('seed')} then, {bench_seed(bench)} now")
+    if not found:
+        return []
+    return [
+        "the radiometry was measured on another bench (" + "; ".join(found) + "): its curve "
+        "and emission map may not fit this panel; measure this bench (`retina radiometry`)"
+    ]
