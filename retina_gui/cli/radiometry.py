@@ -57,16 +57,21 @@ def _progress(done: int, total: int, step: str) -> None:
 
 
 def _radiometry(args: argparse.Namespace, calibration: Calibration, sha256: str) -> dict:
+    live = sys.stderr.isatty()  # a progress line for a person, none in a script's log
     with closing(load_bench(args.bench, seed=args.seed)) as bench:
-        run = measure_radiometry(
-            bench,
-            calibration,
-            args.bench,
-            emission=not args.no_emission,
-            calibration_sha256=sha256,
-            allow_other_bench=args.allow_other_bench,
-            progress=_progress if sys.stderr.isatty() else None,
-        )
+        try:
+            run = measure_radiometry(
+                bench,
+                calibration,
+                args.bench,
+                emission=not args.no_emission,
+                calibration_sha256=sha256,
+                allow_other_bench=args.allow_other_bench,
+                progress=_progress if live else None,
+            )
+        finally:
+            if live:
+                print(file=sys.stderr)
     warn("radiometry", run.warnings)
     path = save_radiometry(args.out, run.radiometry)
     stats = run.radiometry.statistics
