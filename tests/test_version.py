@@ -35,6 +35,7 @@ def test_the_changelog_keeps_a_changelog_and_releases_this_version():
 def written_files(tmp_path: Path) -> dict[str, Path]:
     """One file of each kind the workbench writes, from small inputs."""
     import numpy as np
+    from storage.test_atomic import small_calibration
 
     from hardware.base import Frame
     from retina_gui.core.compensation.drift_file import DriftSettings, drift_document, write_drift
@@ -44,7 +45,6 @@ def written_files(tmp_path: Path) -> dict[str, Path]:
     from retina_gui.core.storage.frames import save_frame_tiff
     from retina_gui.core.storage.session_log import SessionLog
     from retina_gui.ui.session import Session, save_session
-    from storage.test_atomic import small_calibration
 
     calibration = small_calibration(1)
     frame = Frame(np.zeros((4, 6), np.uint16), 1.0, 1000.0, 0.0, 1, 12)
