@@ -320,3 +320,26 @@ def test_a_moon_algorithm_is_scored_on_the_limb_it_finds(bench, calibration, tmp
     quaternions.write_text("frame,q_x,q_y,q_z,q_w\n0,0,0,0,1\n")
     assert main(argv[:-1][:4] + ["--results", str(quaternions)]) == 2
     assert "is a moon campaign: give limb ellipses" in capsys.readouterr().err
+
+
+def test_a_zero_point_in_watts_is_read_once_and_kept_for_the_resumed_frames(
+    bench, calibration, tmp_path, monkeypatch
+):
+    from retina_gui.core.hil.campaign import sky
+
+    spec = sky_spec(1)
+    spec["sky"] = spec["sky"] | {"zero_point_w_m2": 3.19e-9}
+    run_campaign(bench, calibration, campaign_spec_from_dict(spec), tmp_path)
+    manifest = json.loads((tmp_path / "campaign.json").read_text())
+    reading = manifest["pupil_w_m2_per_pixel"]
+    assert reading > 0 and manifest["display_brightness"] < 1.0
+
+    def no_meter(*_args, **_kwargs):
+        raise AssertionError("the power meter was read again on resume")
+
+    monkeypatch.setattr(sky, "measure_pupil_irradiance", no_meter)
+    extended = run_campaign(
+        bench, calibration, campaign_spec_from_dict(spec | {"frames": 2}), tmp_path
+    )
+    assert extended.frames == 2
+    assert json.loads((tmp_path / "campaign.json").read_text())["pupil_w_m2_per_pixel"] == reading

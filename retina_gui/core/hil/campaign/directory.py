@@ -39,6 +39,7 @@ class Manifest:
     exposure_us: float
     pixel_response_e_per_us: float | None = None  # a sky campaign's measured display response
     display_brightness: float = 1.0  # the display's luminance setting it was measured at
+    pupil_w_m2_per_pixel: float | None = None  # the power meter's reading of a pixel there
 
 
 def spec_refusal(recorded: Any, spec: CampaignSpec, out: Path) -> str | None:
@@ -92,12 +93,16 @@ def read_manifest(out: Path) -> Manifest | None:
     brightness = document.get("display_brightness", 1.0)
     if not (is_number(brightness, positive=True) and brightness <= 1.0):
         raise RetinaError(f"{refused} (its display_brightness is not in (0, 1])")
+    pupil = document.get("pupil_w_m2_per_pixel")
+    if pupil is not None and not is_number(pupil, positive=True):
+        raise RetinaError(f"{refused} (its pupil_w_m2_per_pixel is not a positive number)")
     return Manifest(
         spec,
         bench,
         float(exposure),
         None if response is None else float(response),
         float(brightness),
+        None if pupil is None else float(pupil),
     )
 
 
@@ -108,6 +113,7 @@ def write_manifest(
     exposure_us: float,
     pixel_response_e_per_us: float | None = None,
     display_brightness: float = 1.0,
+    pupil_w_m2_per_pixel: float | None = None,
 ) -> None:
     manifest = {
         **document_header(MANIFEST_KIND, 1),
@@ -118,6 +124,8 @@ def write_manifest(
     if pixel_response_e_per_us is not None:
         manifest["pixel_response_e_per_us"] = pixel_response_e_per_us
         manifest["display_brightness"] = display_brightness
+    if pupil_w_m2_per_pixel is not None:
+        manifest["pupil_w_m2_per_pixel"] = pupil_w_m2_per_pixel
     write_text_atomic(out / MANIFEST, json.dumps(manifest, indent=1))
 
 

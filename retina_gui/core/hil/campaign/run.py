@@ -117,13 +117,17 @@ def _open_manifest(out: Path, spec: CampaignSpec, bench_info: dict) -> Manifest 
             manifest.exposure_us,
             manifest.pixel_response_e_per_us,
             manifest.display_brightness,
+            manifest.pupil_w_m2_per_pixel,
         )
     return manifest
 
 
-def _display_fields(setting: SkyDisplay | None) -> tuple[float | None, float]:
-    """The manifest's pixel response and display brightness of a sky campaign's setting."""
-    return (None, 1.0) if setting is None else (setting.pixel_response_e_per_us, setting.brightness)
+def _display_fields(setting: SkyDisplay | None) -> tuple[float | None, float, float | None]:
+    """The manifest's pixel response, display brightness and pupil reading of a sky campaign's
+    setting."""
+    if setting is None:
+        return None, 1.0, None
+    return setting.pixel_response_e_per_us, setting.brightness, setting.pupil_w_m2_per_pixel
 
 
 def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
@@ -320,7 +324,11 @@ def run_campaign(
         if manifest is not None and log:  # else exposed afresh, as a run that never stopped is
             exposure_us = manifest.exposure_us
             if manifest.pixel_response_e_per_us is not None:
-                setting = SkyDisplay(manifest.display_brightness, manifest.pixel_response_e_per_us)
+                setting = SkyDisplay(
+                    manifest.display_brightness,
+                    manifest.pixel_response_e_per_us,
+                    manifest.pupil_w_m2_per_pixel,
+                )
         needed_mb, free = (spec.frames - len(log)) * FRAME_MB, free_mb(out)
         if free < needed_mb:
             warnings = [
@@ -346,7 +354,9 @@ def run_campaign(
         if spec.kind == "sky" and len(log) < spec.frames:
             catalogue = sky_catalogue(spec)
             setting = sky_display(bench, calibration, spec, catalogue, setting)
-            radiometry = sky_radiometry(bench, spec, setting.pixel_response_e_per_us)
+            radiometry = sky_radiometry(
+                bench, spec, setting.pixel_response_e_per_us, setting.pupil_w_m2_per_pixel
+            )
             sky = SkyCampaign(calibration, spec, radiometry, curve, catalogue)
             advice = display_range_warning(sky.radiometry, curve, sky.catalogue.magnitudes)
             if advice is not None:

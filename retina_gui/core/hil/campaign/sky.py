@@ -75,15 +75,27 @@ def sky_catalogue(spec: CampaignSpec) -> StarCatalogue:
     return load_user_catalogue(sky.catalogue, sky.epoch, sky.magnitude_limit)
 
 
-def sky_radiometry(bench: Bench, spec: CampaignSpec, response: float) -> SkyRadiometry:
+def pupil_reading(bench: Bench, spec: CampaignSpec) -> float | None:
+    """A full-scale pixel's irradiance at the pupil (W/m^2, the bench's power meter, at the
+    display's present brightness) when the spec's zero point is in W/m^2; else None."""
+    if spec.sky.zero_point_w_m2 is None:
+        return None
+    return measure_pupil_irradiance(bench).w_m2_per_pixel
+
+
+def sky_radiometry(
+    bench: Bench, spec: CampaignSpec, response: float, pupil_w_m2_per_pixel: float | None = None
+) -> SkyRadiometry:
     """The spec's zero point (or the camera's, from its pupil) and the display's response. A zero
     point in W/m^2 at the pupil is carried to the camera by the bench's power meter: a pixel's
-    `response` e-/us there against its irradiance at the pupil (both at the display's present
-    brightness), so no quantum efficiency is assumed."""
+    `response` e-/us there against its irradiance at the pupil (`pupil_w_m2_per_pixel`, measured
+    now when not given; both at the display's present brightness), so no quantum efficiency is
+    assumed."""
     zero_point = spec.sky.zero_point_e_per_s
     if spec.sky.zero_point_w_m2 is not None:
-        pupil = measure_pupil_irradiance(bench)
-        zero_point = spec.sky.zero_point_w_m2 * response * 1e6 / pupil.w_m2_per_pixel
+        if pupil_w_m2_per_pixel is None:
+            pupil_w_m2_per_pixel = pupil_reading(bench, spec)
+        zero_point = spec.sky.zero_point_w_m2 * response * 1e6 / pupil_w_m2_per_pixel
     elif zero_point is None:
         preset = bench.camera.preset
         zero_point = camera_zero_point(preset.focal_length_mm, preset.f_number, spec.sky.qe)
@@ -92,10 +104,13 @@ def sky_radiometry(bench: Bench, spec: CampaignSpec, response: float) -> SkyRadi
 
 @dataclass(frozen=True)
 class SkyDisplay:
-    """The display's luminance setting for a sky campaign, and its pixel response there."""
+    """The display's luminance setting for a sky campaign, its pixel response there and, for a
+    zero point in W/m^2, the power meter's reading of a pixel there (both recorded: a resumed
+    campaign draws its stars at the fluxes of the first run)."""
 
     brightness: float  # of full
     pixel_response_e_per_us: float
+    pupil_w_m2_per_pixel: float | None = None
 
 
 def sky_display(
@@ -121,7 +136,8 @@ def sky_display(
         level = float(np.clip(np.ceil(100 * brightest) / 100, MIN_BRIGHTNESS, 1.0))
     if level is not None:
         display.set_brightness(level)
-    return SkyDisplay(display.brightness, measure_pixel_response(bench, calibration))
+    response = measure_pixel_response(bench, calibration)
+    return SkyDisplay(display.brightness, response, pupil_reading(bench, spec))
 
 
 @contextmanager
