@@ -72,6 +72,35 @@ def count_grabs(monkeypatch, bench, lose_from: int | None = None) -> list[int]:
     return calls
 
 
+def record_exposed(monkeypatch, bench) -> list[bool]:
+    """For each camera grab: whether it held only the frame shown last (the twin's truth)."""
+    grab, pure = bench.camera.grab, []
+
+    def recorded(*args, **kwargs):
+        frame = grab(*args, **kwargs)
+        pure.append(truth.last_exposed(bench) == ((bench.display.frame_counter, 1.0),))
+        return frame
+
+    monkeypatch.setattr(bench.camera, "grab", recorded)
+    return pure
+
+
+def test_a_campaign_with_the_measured_settle_time_never_grabs_a_mixed_frame(
+    bench, calibration, tmp_path, monkeypatch
+):
+    settle = bench.settle_time()  # measured: [display] settle_ms is "auto"
+    assert settle >= 1 / 60 + 0.010  # the twin's worst case: a 60 Hz tick and 10 ms of panel
+    pure = record_exposed(monkeypatch, bench)
+    run_campaign(bench, calibration, campaign_spec_from_dict(star_spec(3)), tmp_path / "settled")
+    assert len(pure) >= 3 and all(pure)  # the health check's, the auto exposure's, each frame's
+    pure.clear()
+    spec = campaign_spec_from_dict(star_spec(1, exposure_us=2000.0, settle_s=0.0))
+    run_campaign(bench, calibration, spec, tmp_path / "at-once")
+    # the health check still waits the bench's settle time; the frame, grabbed at once, holds
+    # the previous scene or a mix
+    assert all(pure[:-1]) and pure[-1] is False
+
+
 def test_subpixel_star_campaign_is_logged_saved_and_within_6_arcsec(bench, calibration, tmp_path):
     spec = campaign_spec_from_dict(star_spec(3))
     done = []
