@@ -12,11 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 from retina_gui.core.design.tracer import (
+    APERTURE_SLACK,
     OpticalSystem,
     PupilSampling,
     Rays,
@@ -25,7 +27,6 @@ from retina_gui.core.design.tracer import (
     launch,
     monomials,
     trace,
-    within_apertures,
 )
 from retina_gui.core.errors import RetinaError
 
@@ -108,18 +109,32 @@ def _mirror_half(points: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray
     y-z plane (fields lie along y), so a ray through (-x, y) is the mirror image of the ray
     through (x, y): where every point's mirror is among the points (to 1e-9 of the pupil), only
     those with x >= 0 are traced."""
+    return _mirror_of(np.ascontiguousarray(points, dtype=float).tobytes())
+
+
+@lru_cache(maxsize=64)
+def _mirror_of(data: bytes) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """_mirror_half of the points whose bytes are `data` (patterns recur: cached)."""
+    points = np.frombuffer(data).reshape(-1, 2)
     every = np.arange(len(points))
     keys = np.round(points * 1e9).astype(np.int64)
     by_x = np.lexsort((keys[:, 0], keys[:, 1]))
     by_minus_x = np.lexsort((-keys[:, 0], keys[:, 1]))
     if not np.array_equal(keys[by_x] * [-1, 1], keys[by_minus_x]):
-        return every, every + 1
+        return _shared(every, every + 1)
     mirror = np.empty_like(every)
     mirror[by_x] = by_minus_x
     traced = np.flatnonzero(keys[:, 0] >= 0)
     slot = np.zeros_like(every)
     slot[traced] = np.arange(1, len(traced) + 1)
-    return traced, np.where(keys[:, 0] >= 0, slot, -slot[mirror])
+    return _shared(traced, np.where(keys[:, 0] >= 0, slot, -slot[mirror]))
+
+
+def _shared(*arrays: NDArray) -> tuple[NDArray, ...]:
+    """`arrays` made read-only, to be handed out from a cache."""
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 def _mirrored(rays: Rays, rows: NDArray[np.intp], sign: NDArray[np.float64]) -> Rays:
@@ -200,7 +215,7 @@ def trace_bundle(
     _, at_stop, found, shape = _aim(system, obj, pupil, wavelengths_nm)
     rays = trace(system, at_stop, wavelengths_nm, clip=False, hits=found, first=system.stop + 1)
     if clip:
-        rays.valid &= within_apertures(system, found)
+        rays.valid &= _transmitted(*_squared_radii(system, found)[:2])
     if hits is not None:
         hits += found
     return rays, shape
@@ -276,6 +291,21 @@ def transmitted_region(
     return centre, np.where((count > 0)[..., None] & (out > 0), secant(), 0.0)
 
 
+def _squared_radii(
+    system: OpticalSystem, hits: list
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Each ray's squared distance from the axis at each surface (surfaces, rays), from trace's
+    `hits`, the surfaces' semi-diameters, and which of them clip beside the stop."""
+    limits = np.array([s.semi_diameter_mm for s in system.surfaces])
+    radius2 = np.array([x * x + y * y for x, y in hits])
+    return radius2, limits, np.isfinite(limits) & (np.arange(len(limits)) != system.stop)
+
+
+def _transmitted(radius2: NDArray[np.float64], limits: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether each ray passed every surface's clear aperture (see _squared_radii)."""
+    return np.all(radius2 <= (limits * APERTURE_SLACK)[:, None] ** 2, axis=0)
+
+
 def _clipping_hits(
     system: OpticalSystem, hits: list, shape: tuple[int, ...]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -307,11 +337,12 @@ def trace_pupil(
     found: list = []
     rays, shape = trace_bundle(system, obj, pupil.points, wavelengths_nm, clip=False, hits=found)
     weights = np.broadcast_to(pupil.weights, shape)
-    rays.valid &= within_apertures(system, found)
-    hits, limits = _clipping_hits(system, found, shape)
-    inside = np.sum(hits**2, axis=-1) <= limits**2
-    if not pupil.rings or np.all(inside) or not np.all(np.isfinite(hits)):
+    radius2, limits, clipping = _squared_radii(system, found)
+    rays.valid &= _transmitted(radius2, limits)
+    inside = radius2[clipping] <= limits[clipping, None] ** 2
+    if not pupil.rings or np.all(inside) or not np.all(np.isfinite(radius2[clipping])):
         return rays, shape, np.where(rays.valid.reshape(shape), weights, 0.0)  # lost rays weigh 0
+    hits, limits = _clipping_hits(system, found, shape)
     directions = pupil.points[: pupil.arms] / np.hypot(*pupil.points[: pupil.arms].T)[:, None]
     radius = np.hypot(*pupil.points[:: pupil.arms].T)  # Gauss nodes sqrt(u_i) on each arm
 

@@ -210,18 +210,11 @@ def trace(
     return Rays(position, direction, rays.wavelength, valid)
 
 
+APERTURE_SLACK = 1 + 1e-9  # a ray this close to an aperture's edge (relative) passes it
+
+
 def _inside(surface: Surface, x: NDArray, y: NDArray) -> NDArray[np.bool_]:
-    return x * x + y * y <= (surface.semi_diameter_mm * (1 + 1e-9)) ** 2
-
-
-def within_apertures(system: OpticalSystem, hits: list) -> NDArray[np.bool_]:
-    """Whether each ray passed inside the clear aperture of every surface it was traced
-    through, from trace's `hits` (traced unclipped)."""
-    inside = np.ones(len(hits[0][0]), dtype=bool) if hits else np.ones(0, dtype=bool)
-    for s, (x, y) in zip(system.surfaces, hits, strict=False):
-        if math.isfinite(s.semi_diameter_mm):
-            inside &= _inside(s, x, y)
-    return inside
+    return x * x + y * y <= (surface.semi_diameter_mm * APERTURE_SLACK) ** 2
 
 
 @dataclass(frozen=True)
