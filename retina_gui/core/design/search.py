@@ -69,10 +69,11 @@ RMS_SCALE_UM = 20.0  # scale of the gap-refinement residuals
 RIM_CLEARANCE_MM = 0.5  # air the search leaves between neighbouring lenses (mounting)
 FOCUS_RANGE_MM = 20.0  # screen focus travel the refinement may use, either way
 POLL_S = 0.25  # a cluster search checks its cancel flag this often
-# Prior cost of a work item, in screening items (one core, 4 AC508 parts: screening 0.047 s,
-# pairing 0.16 s, refinement 27 s at 40 evaluations); replaced by measured rates as items finish.
-STAGE_WEIGHTS = {"screening": 1.0, "pairing": 3.4}
-REFINE_WEIGHT_PER_NFEV = 14.5
+# Prior cost of a work item, in screening items (one core's CPU time, 4 AC508 parts: screening
+# 0.019 s, pairing 0.078 s, refinement 23 s at 40 evaluations); replaced by measured rates as
+# items finish.
+STAGE_WEIGHTS = {"screening": 1.0, "pairing": 4.1}
+REFINE_WEIGHT_PER_NFEV = 30.0
 Progress = Callable[[float, str], None]  # (fraction of the estimated work, message)
 
 
