@@ -217,14 +217,11 @@ def measure_latency(
 ) -> LatencyReport:
     """Blink the markers `trials` times; each show() is delayed by a random part of a frame
     period (from `seed`) so the trials sample every phase of the camera's and display's cycles.
-    The display shows its previous frame again at the end."""
+    The display shows its previous frame again at the end. A camera streaming meanwhile (a live
+    view) grabs between the trial's grabs: the delays come out longer, never shorter."""
     if trials < 2:
         raise HardwareError(f"the latency measurement needs >= 2 trials, got {trials}")
-    camera, display = bench.camera, bench.display
-    if camera.is_streaming:
-        raise HardwareError(
-            f"camera '{camera.name}' is streaming (a live view?): stop it to measure the latency"
-        )
+    display = bench.display
     kept = display.current_frame()
     rng = np.random.default_rng(seed)
     latency, frames, shown, intervals, swaps, mixed = [], [], [], [], [], 0
@@ -270,9 +267,12 @@ _MEASURED_LOCK = threading.Lock()
 
 def measured_settle_s(bench: Bench) -> float:
     """The settle time measured on `bench` (AUTO_TRIALS trials), once per process for each bench
-    timing: a simulated bench's timing settings, else its profile."""
+    timing: a simulated bench's timing settings and clock mode, else its profile."""
     timing = bench.settings.get("timing")
-    key = json.dumps(timing, sort_keys=True) if timing else bench.profile_path or str(id(bench))
+    if timing:
+        key = json.dumps({**timing, "clock": bench.settings.get("clock")}, sort_keys=True)
+    else:
+        key = bench.profile_path or str(id(bench))
     with _MEASURED_LOCK:
         if key not in _MEASURED:
             _MEASURED[key] = measure_latency(bench, AUTO_TRIALS).settle_s

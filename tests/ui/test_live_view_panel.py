@@ -32,6 +32,7 @@ def show_dots(panel, qtbot):
     display = panel.workbench.bench.display
     expected = render_pattern("dots", display.width, display.height, display.bit_depth)
     qtbot.waitUntil(lambda: np.array_equal(display.current_frame(), expected), timeout=5000)
+    panel.workbench.bench.wait(0.1)  # lit at the panel's next refresh: a grab sees it alone
 
 
 def test_live_stream_shows_frames_on_a_throttled_timer(panel, qtbot):

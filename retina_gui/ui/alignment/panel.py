@@ -389,7 +389,7 @@ class AlignmentPanel(Panel):
         def run(progress):
             with lock:
                 progress(0.1, "dot grid on the display")
-                display.show(frame)
+                bench.show(frame)  # and wait until the camera sees it alone
                 if expose:  # unsaturated spots for the focus metric
                     progress(0.2, "exposure")
                     image = auto_expose(camera, percentile=AUTO_EXPOSURE_PERCENTILE).frame
