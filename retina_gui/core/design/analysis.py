@@ -10,8 +10,8 @@ vignetted ray weighs 0, and wavelengths are weighted (equally by default).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -145,14 +145,37 @@ def _mirrored(rays: Rays, rows: NDArray[np.intp], sign: NDArray[np.float64]) -> 
     return Rays(position, direction, rays.wavelength[rows], rays.valid[rows])
 
 
+@dataclass(frozen=True)
+class _Aimed:
+    """Rays aimed at the stop (_aim): the traced ones as they leave it (unclipped) and each
+    surface's hits up to it, the (fields, wavelengths, samples) shape of every sample, and for
+    each sample its traced ray's index (None: one each) and -1 where it is that ray's mirror."""
+
+    at_stop: Rays
+    hits: list
+    shape: tuple[int, int, int]
+    launched: Callable[[], Rays]  # the traced rays' launch state
+    rows: NDArray[np.intp] | None = None
+    sign: NDArray[np.float64] | None = None
+
+    def every(self, rays: Rays) -> Rays:
+        """Traced `rays` (in the traced order) as the rays of every sample."""
+        return rays if self.rows is None else _mirrored(rays, self.rows, self.sign)
+
+    def every_hit(self, hits: list) -> list:
+        """Traced rays' `hits` as every sample's."""
+        if self.rows is None:
+            return hits
+        return [(x[self.rows] * self.sign, y[self.rows]) for x, y in hits]
+
+
 def _aim(
     system: OpticalSystem, obj: ObjectSpec, pupil: NDArray, wavelengths_nm: Sequence[float]
-) -> tuple[Rays, Rays, list, tuple[int, int, int]]:
-    """The aimed rays (see aimed_rays): their launch state, as they leave the stop (traced
-    unclipped), each surface's hits up to it, and their (fields, wavelengths, samples) shape.
-    A field and wavelength's samples are aimed together (aim_rays' groups): a pupil pattern
-    symmetric in x is traced on its x >= 0 half and mirrored (_mirror_half), and fewer than
-    three samples get helper points beside them, traced while aiming and dropped after."""
+) -> _Aimed:
+    """The rays of every (field, wavelength, pupil sample) aimed (see aimed_rays). A field and
+    wavelength's samples are aimed together (aim_rays' groups): a pupil pattern symmetric in x
+    is traced on its x >= 0 half and mirrored (_mirror_half), and fewer than three samples get
+    helper points beside them, traced while aiming and dropped after."""
     n_f, n_w, n_p = len(obj.fields), len(wavelengths_nm), pupil.shape[-2]
     if n_f == 0 or n_w == 0:
         raise RetinaError("a spot diagram needs at least one field and one wavelength")
@@ -179,13 +202,11 @@ def _aim(
     q, at_stop, hits = aim_rays(
         system, make, targets.reshape(-1, 2), wavelength, wavelengths_nm, guess, n_f * n_w
     )
-    launched = launch(*make(q), wavelength)
-    if members != n_p or np.any(source != np.arange(1, n_p + 1)):  # every sample, from those
-        rows = (np.arange(n_f * n_w)[:, None] * members + np.abs(source) - 1).ravel()
-        sign = np.tile(np.where(source < 0, -1.0, 1.0), n_f * n_w)
-        launched, at_stop = (_mirrored(r, rows, sign) for r in (launched, at_stop))
-        hits = [(x[rows] * sign, y[rows]) for x, y in hits]
-    return launched, at_stop, hits, (n_f, n_w, n_p)
+    aimed = _Aimed(at_stop, hits, (n_f, n_w, n_p), lambda: launch(*make(q), wavelength))
+    if members == n_p and np.all(source == np.arange(1, n_p + 1)):
+        return aimed
+    rows = (np.arange(n_f * n_w)[:, None] * members + np.abs(source) - 1).ravel()
+    return replace(aimed, rows=rows, sign=np.tile(np.where(source < 0, -1.0, 1.0), n_f * n_w))
 
 
 def aimed_rays(
@@ -198,8 +219,25 @@ def aimed_rays(
     (unit-pupil coordinates times the stop's semi-diameter: (samples, 2), or (fields,
     wavelengths, samples, 2) for samples of their own), and the (fields, wavelengths, samples)
     shape they flatten."""
-    launched, _, _, shape = _aim(system, obj, pupil, wavelengths_nm)
-    return launched, shape
+    aimed = _aim(system, obj, pupil, wavelengths_nm)
+    return aimed.every(aimed.launched()), aimed.shape
+
+
+def _bundle(
+    system: OpticalSystem, obj: ObjectSpec, pupil: NDArray, wavelengths_nm: Sequence[float]
+) -> tuple[Rays, NDArray[np.float64], Callable[[], list], tuple[int, int, int]]:
+    """The aimed rays traced unclipped through the whole system (the aiming's last pass carried
+    on past the stop), each one's squared distance from the axis at every surface (surfaces,
+    rays), every surface's hits (trace's `hits`, when asked for) and their shape."""
+    aimed = _aim(system, obj, pupil, wavelengths_nm)
+    found = list(aimed.hits)
+    rays = trace(
+        system, aimed.at_stop, wavelengths_nm, clip=False, hits=found, first=system.stop + 1
+    )
+    radius2 = np.array([x * x + y * y for x, y in found])  # a mirror's as its ray's
+    if aimed.rows is not None:
+        radius2 = radius2[:, aimed.rows]
+    return aimed.every(rays), radius2, lambda: aimed.every_hit(found), aimed.shape
 
 
 def trace_bundle(
@@ -212,12 +250,11 @@ def trace_bundle(
 ) -> tuple[Rays, tuple[int, int, int]]:
     """The aimed rays (see aimed_rays) traced through the whole system, and their shape: the
     aiming's last pass carried on past the stop; `hits` as trace's."""
-    _, at_stop, found, shape = _aim(system, obj, pupil, wavelengths_nm)
-    rays = trace(system, at_stop, wavelengths_nm, clip=False, hits=found, first=system.stop + 1)
+    rays, radius2, found, shape = _bundle(system, obj, pupil, wavelengths_nm)
     if clip:
-        rays.valid &= _transmitted(*_squared_radii(system, found)[:2])
+        rays.valid &= _transmitted(radius2, _limits(system)[0])
     if hits is not None:
-        hits += found
+        hits += found()
     return rays, shape
 
 
@@ -291,14 +328,10 @@ def transmitted_region(
     return centre, np.where((count > 0)[..., None] & (out > 0), secant(), 0.0)
 
 
-def _squared_radii(
-    system: OpticalSystem, hits: list
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Each ray's squared distance from the axis at each surface (surfaces, rays), from trace's
-    `hits`, the surfaces' semi-diameters, and which of them clip beside the stop."""
+def _limits(system: OpticalSystem) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The surfaces' semi-diameters and which of them clip beside the stop."""
     limits = np.array([s.semi_diameter_mm for s in system.surfaces])
-    radius2 = np.array([x * x + y * y for x, y in hits])
-    return radius2, limits, np.isfinite(limits) & (np.arange(len(limits)) != system.stop)
+    return limits, np.isfinite(limits) & (np.arange(len(limits)) != system.stop)
 
 
 def _transmitted(radius2: NDArray[np.float64], limits: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -312,10 +345,10 @@ def _clipping_hits(
     """Where the rays cross every clipping surface but the stop (where the pupil coordinate
     bounds them), (fields, wavelengths, samples, surfaces, 2), from trace's `hits`, and those
     surfaces' semi-diameters."""
-    limits = np.array([s.semi_diameter_mm for s in system.surfaces])
-    clipping = np.flatnonzero(np.isfinite(limits) & (np.arange(len(limits)) != system.stop))
-    found = np.array([hits[i] for i in clipping]).reshape(len(clipping), 2, len(hits[0][0]))
-    return found.transpose(2, 0, 1).reshape(*shape, -1, 2), limits[clipping]
+    limits, clipping = _limits(system)
+    chosen = np.flatnonzero(clipping)
+    found = np.array([hits[i] for i in chosen]).reshape(len(chosen), 2, len(hits[0][0]))
+    return found.transpose(2, 0, 1).reshape(*shape, -1, 2), limits[chosen]
 
 
 REGION_SLACK = 1.05  # the refitting pass reaches this far past the estimated edge
@@ -334,15 +367,14 @@ def trace_pupil(
     from the region's centre (transmitted_region), weights scaled by reach^2, so the area
     integral stays Gaussian over the transmitted pupil alone. The region is found from the
     pupil's own rays, then refitted from rays laid just past its estimated edge."""
-    found: list = []
-    rays, shape = trace_bundle(system, obj, pupil.points, wavelengths_nm, clip=False, hits=found)
+    rays, radius2, found, shape = _bundle(system, obj, pupil.points, wavelengths_nm)
     weights = np.broadcast_to(pupil.weights, shape)
-    radius2, limits, clipping = _squared_radii(system, found)
+    limits, clipping = _limits(system)
     rays.valid &= _transmitted(radius2, limits)
     inside = radius2[clipping] <= limits[clipping, None] ** 2
     if not pupil.rings or np.all(inside) or not np.all(np.isfinite(radius2[clipping])):
         return rays, shape, np.where(rays.valid.reshape(shape), weights, 0.0)  # lost rays weigh 0
-    hits, limits = _clipping_hits(system, found, shape)
+    hits, limits = _clipping_hits(system, found(), shape)
     directions = pupil.points[: pupil.arms] / np.hypot(*pupil.points[: pupil.arms].T)[:, None]
     radius = np.hypot(*pupil.points[:: pupil.arms].T)  # Gauss nodes sqrt(u_i) on each arm
 
