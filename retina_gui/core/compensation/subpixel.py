@@ -16,8 +16,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from hardware.base import RadiometricCurve
 from retina_gui.core.calibration.projection import as_points
+from retina_gui.core.compensation.radiometric import radiometric_sources_dn
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.imaging.radiometry import lit_intensity_to_dn
+from retina_gui.core.radiometry.radiometric_file import Radiometry
 
 
 @dataclass(frozen=True)
@@ -47,13 +49,19 @@ def three_pixel_split(targets_px: ArrayLike, flux: ArrayLike) -> PixelSplit:
     return PixelSplit(pixels=pixels, intensities=weights * flux[:, None])
 
 
+def _on_screen(split: PixelSplit, width: int, height: int) -> NDArray[np.bool_]:
+    """Which sources have all their pixels on a width x height screen."""
+    x, y = split.pixels[..., 0], split.pixels[..., 1]
+    return ((x >= 0) & (x < width) & (y >= 0) & (y < height)).all(axis=1)
+
+
 def _accumulate_flat(split: PixelSplit, width: int, height: int) -> tuple[NDArray, ...]:
     """The flat relative-intensity image (one np.bincount), the flat indices (y * width + x) of
     the pixels it was summed from, and the mask of the sources drawn (all their pixels on
     screen; a split may light any number of pixels a source)."""
-    x, y = split.pixels[..., 0], split.pixels[..., 1]
-    drawn = ((x >= 0) & (x < width) & (y >= 0) & (y < height)).all(axis=1)
-    flat, weights = y * width + x, split.intensities
+    drawn = _on_screen(split, width, height)
+    flat = split.pixels[..., 1] * width + split.pixels[..., 0]
+    weights = split.intensities
     if not drawn.all():
         flat, weights = flat[drawn], weights[drawn]
     flat = flat.ravel()
@@ -75,8 +83,19 @@ def render_point_sources(
     width: int,
     height: int,
     curve: RadiometricCurve,
+    radiometry: Radiometry | None = None,
 ) -> tuple[NDArray[np.integer], NDArray[np.bool_]]:
-    """Display frame (DN) of point sources at sub-pixel screen positions; and the drawn mask."""
-    image, lit, drawn = _accumulate_flat(three_pixel_split(targets_px, flux), width, height)
+    """Display frame (DN) of point sources at sub-pixel screen positions; and the drawn mask.
+
+    With a measured `radiometry`, each lit pixel's intensity is divided by its relative emission
+    and mapped through the measured response instead of `curve`, each source's rounding carried
+    from pixel to pixel (radiometric.radiometric_sources_dn); without, today's frame."""
+    split = three_pixel_split(targets_px, flux)
+    if radiometry is not None:
+        drawn = _on_screen(split, width, height)
+        shape = (height, width)
+        frame = radiometric_sources_dn(split.pixels, split.intensities, drawn, shape, radiometry)
+        return frame, drawn
+    image, lit, drawn = _accumulate_flat(split, width, height)
     # the lit pixels are the split's: read their sums there rather than scan the whole frame
     return lit_intensity_to_dn(lit, image[lit], (height, width), curve), drawn
