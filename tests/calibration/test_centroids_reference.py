@@ -9,7 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from retina_gui.core.imaging.centroids import MAD_TO_SIGMA, detect_spots, fast_median
+from retina_gui.core.imaging.centroids import (
+    BRACKET_MIN_VALUES,
+    MAD_TO_SIGMA,
+    detect_spots,
+    fast_median,
+)
 
 from .synthetic import render_spots
 
@@ -241,10 +246,47 @@ def test_fast_median_is_np_median(dtype):
             assert np.array_equal(fast_median(copy, overwrite_input=True), want)
 
 
+@pytest.mark.parametrize("dtype", [np.uint16, np.float32, np.float64])
+def test_fast_median_of_many_values_is_np_median(dtype):
+    """Long 1-D inputs take the bracketed selection: noise, few distinct values, one value most
+    pixels share (a dark frame's background map), sorted values, odd and even counts."""
+    rng = np.random.default_rng(3)
+    n = BRACKET_MIN_VALUES + 1
+    flat = np.full(n, 64.0)
+    flat[rng.integers(0, n, n // 20)] = rng.normal(64, 2, n // 20)
+    for values in (
+        rng.normal(64, 3, n),
+        rng.integers(60, 68, n),
+        flat,
+        np.sort(rng.normal(64, 3, n)),
+        np.linspace(0, 1000, n),
+    ):
+        values = np.clip(values, 0, None).astype(dtype)
+        for part in (values, values[1:]):
+            want = np.median(part)
+            got = fast_median(part)
+            assert np.asarray(got).dtype == np.asarray(want).dtype and got == want
+
+
+def test_fast_median_falls_back_where_the_bracket_misses(monkeypatch):
+    from retina_gui.core.imaging import centroids
+
+    values = np.random.default_rng(4).normal(64, 3, BRACKET_MIN_VALUES)
+    assert centroids._bracketed_middle(values) is not None
+    monkeypatch.setattr(centroids, "BRACKET_MARGIN", 0.0)  # the sample's median alone
+    assert centroids._bracketed_middle(values) is None
+    assert fast_median(values) == np.median(values)
+
+
 def test_fast_median_gives_nan_as_np_median():
     values = np.arange(20, dtype=np.float32).reshape(2, 10)
     values[1, 3] = np.nan
     assert np.array_equal(fast_median(values), np.median(values, axis=-1), equal_nan=True)
+    many = np.random.default_rng(0).normal(0, 1, BRACKET_MIN_VALUES).astype(np.float32)
+    for at in (0, 7, len(many) - 1):  # one NaN, in the subsample or not
+        with_nan = many.copy()
+        with_nan[at] = np.nan
+        assert np.isnan(fast_median(with_nan))
 
 
 @pytest.mark.parametrize("shape", [(1, 50), (2, 300), (50, 1), (3, 129), (400, 600)])

@@ -20,6 +20,11 @@ from retina_gui.core.errors import RetinaError
 MAD_TO_SIGMA = 1.4826
 REJECT_REASONS = ("saturated", "merged", "edge", "small")
 NOISE_STRIDE = 3  # the noise is estimated on every third pixel of every third row
+# a median of at least BRACKET_MIN_VALUES values is read from the values between the quantiles
+# 0.5 -/+ BRACKET_MARGIN of a subsample of about BRACKET_SAMPLE of them
+BRACKET_MIN_VALUES = 1 << 16
+BRACKET_SAMPLE = 1 << 14
+BRACKET_MARGIN = 0.015  # 4 standard errors of the subsample's median
 
 
 class _FrameBuffers(threading.local):
@@ -69,12 +74,17 @@ def fast_median(values: NDArray, overwrite_input: bool = False) -> NDArray:
     vectorised (SIMD) selection, for 32- and 64-bit values. The lower middle of an even count is
     then the largest value below the upper one, and a NaN anywhere gives NaN, as in np.median.
     `overwrite_input` lets the selection reorder `values` in place instead of copying them.
+    A long 1-D input is selected from its bracket instead (see `_bracketed_middle`).
     """
     values = np.asarray(values)
     if values.dtype.kind in "bu" or (values.dtype.kind == "i" and values.itemsize < 4):
         values, overwrite_input = values.astype(np.int32), True  # a copy of our own
     n = values.shape[-1]
     half = n // 2
+    if values.ndim == 1 and n >= BRACKET_MIN_VALUES:
+        middle = _bracketed_middle(values)
+        if middle is not None:
+            return np.mean(middle)
     if overwrite_input:
         values.partition(half, axis=-1)
         part = values
@@ -88,6 +98,35 @@ def fast_median(values: NDArray, overwrite_input: bool = False) -> NDArray:
     if values.dtype.kind == "f":  # NaNs select as the largest values
         result = np.where(np.isnan(part[..., half:].max(axis=-1)), np.nan, result)
     return result[()]
+
+
+def _bracketed_middle(values: NDArray) -> NDArray | None:
+    """The middle value(s) of a long 1-D array (NaN if it holds one), or None where a subsample's
+    bracket of the median misses it.
+
+    numpy's SIMD selection slows by 10-20x on many equal or nearly sorted values (the smooth
+    background map of a dark frame: 90-190 ms for 3 Mpx against 7 ms for noise). Instead the
+    values between two quantiles of a subsample (a few % of them) are sorted, and the middle
+    ranks read there once the values below the bracket are counted: a few passes.
+    """
+    n, half = len(values), len(values) // 2
+    # scattered by a multiplicative hash: a strided sample of a smooth map is biased
+    picks = np.arange(min(n, BRACKET_SAMPLE), dtype=np.int64) * 2654435761 % n
+    sample = np.sort(values[picks])
+    margin = int(BRACKET_MARGIN * len(sample)) + 1
+    centre = len(sample) // 2
+    low, high = sample[max(0, centre - margin)], sample[min(len(sample) - 1, centre + margin)]
+    if values.dtype.kind == "f" and np.isnan(high):  # NaNs sort last: one in the sample at least
+        return np.full(1, np.nan, values.dtype)
+    below, up_to_high = np.count_nonzero(values < low), np.count_nonzero(values <= high)
+    if values.dtype.kind == "f" and up_to_high + np.count_nonzero(values > high) < n:
+        return np.full(1, np.nan, values.dtype)  # a NaN compares false with either bound
+    ranks = np.array([half] if n % 2 else [half - 1, half]) - below
+    if ranks[0] < 0 or ranks[-1] >= up_to_high - below:
+        return None
+    if low == high:  # the median is one value many pixels share
+        return np.full(len(ranks), low)
+    return np.sort(values[(values >= low) & (values <= high)])[ranks]
 
 
 def background_map(
