@@ -57,6 +57,8 @@ def recorded(qtbot, sim_bench):
         optics=sim_bench.optics,
         profile_path=sim_bench.profile_path,
         settings=sim_bench.settings,
+        clock=sim_bench.clock,
+        measure_settle=sim_bench.measure_settle,  # measured through the recorders
     )
     window = MainWindow(bench=bench)
     qtbot.addWidget(window)
