@@ -24,6 +24,9 @@ from retina_gui.core.calibration.calibration_file import Calibration
 from retina_gui.core.calibration.error_model import fit_error_model
 from retina_gui.core.calibration.projection import ScreenCamera
 from retina_gui.core.design.facility import DESIGN_DIR
+from retina_gui.core.radiometry.emission import EmissionMap
+from retina_gui.core.radiometry.radiometric_file import CameraLinearity, Radiometry, save_radiometry
+from retina_gui.core.radiometry.response import DisplayResponse
 
 TRIPWIRES = {
     "retina_gui.cli.bench": ("load_bench", "run_selftest"),
@@ -31,6 +34,7 @@ TRIPWIRES = {
         "load_bench",
         "calibrate_bench",
         "validate_bench",
+        "validate_radiometry",
         "monitor_drift",
         "write_drift",
     ),
@@ -46,6 +50,7 @@ TRIPWIRES = {
     ),
     "retina_gui.cli.optics": ("feasibility_map", "camera_envelope", "evaluate_design"),
     "retina_gui.core.compensation.pixelic": ("PixelicCompensator",),
+    "retina_gui.core.compensation.radiometric": ("RadiometricCompensator",),
 }
 
 COMMANDS = {"paraxial", "feasibility", "envelope", "spot", "design-search", "calibrate"}
@@ -63,6 +68,7 @@ DRIFT = ["drift", *CALIB, "--samples", "3"]
 COMPENSATE = ["compensate", *CALIB]
 CAMPAIGN = ["campaign", *CALIB, "--spec", "{spec}"]
 RADIOMETRY = ["radiometry", *CALIB, "-o", "{tmp}/r.json"]
+FLUXES = ["validate", *CALIB, "--mode", "radiometric", "--radiometry"]
 
 # (argv, a word the message must hold); the cases first, then what fuzzing found
 CASES = [
@@ -82,6 +88,15 @@ CASES = [
     (["radiometry", "--calibration", "{junk_json}", "-o", "{tmp}/r.json"], "JSON"),
     (["radiometry", "--calibration", "{missing}.json", "-o", "{tmp}/r.json"], "no such file"),
     ([*RADIOMETRY, "--bench", "nope"], "no bench profile named"),
+    # --radiometry: junk, missing, another display's, a damaged map, where it has no use
+    ([*FLUXES, "{junk_json}"], "JSON"),
+    ([*FLUXES, "{missing}.json"], "no such file"),
+    ([*FLUXES, "{radio_other}"], "display of 640 x 400 px"),
+    ([*FLUXES, "{radio_damaged}"], "does not match"),
+    (["validate", *CALIB, "--radiometry", "{radio}"], "is for --mode radiometric"),
+    (["validate", *CALIB, "--mode", "radiometric", "--report", "{tmp}"], "geometric modes"),
+    ([*COMPENSATE, "{scene}", "{tmp}/o.png", "--radiometry", "{radio_other}"], "640 x 400"),
+    ([*COMPENSATE, "{float_tif}", "{tmp}/o.tif", "--radiometry", "{radio}"], "one-channel"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", "1.5"], "seed"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", "abc"], "seed"),
     (["calibrate", "--out", "{tmp}/c.json", "--seed", str(2**70)], "2**63 - 1"),
@@ -297,7 +312,19 @@ def calibration_files(tmp_path_factory):
     screen = ScreenCamera(1920, 1200, -5661.0)
     calib = Calibration(screen, camera, model, {"temperature_c": 22.0}).save(folder / "c.json")
     notemp = Calibration(screen, camera, model).save(folder / "notemp.json")
-    return {"calib": calib, "notemp": notemp}
+    dn = np.array([1.0, 16.0, 255.0])
+    response = DisplayResponse(8, dn, (dn / 255) ** 2.15, np.zeros(3))
+    emission = EmissionMap(100, 50, np.ones((20, 30), np.float32), np.zeros((20, 30), np.float32))
+    camera_figures = CameraLinearity(64.0, 1.0, 0.0, 3800.0)
+    radiometry = {}
+    for name, size in (("radio", [1920, 1200]), ("radio_other", [640, 400]), ("damaged", None)):
+        metadata = {"display_size": size or [1920, 1200]}
+        stats = {"nominal_gamma": 2.2}
+        measured = Radiometry(response, camera_figures, emission, metadata, stats)
+        radiometry[name] = save_radiometry(folder / f"{name}.json", measured)
+    for sidecar in folder.glob("damaged.emission.*.npz"):
+        sidecar.write_bytes(sidecar.read_bytes()[:-1] + b"x")
+    return {"calib": calib, "notemp": notemp, **radiometry, "radio_damaged": radiometry["damaged"]}
 
 
 @pytest.fixture
@@ -390,8 +417,13 @@ def test_a_bad_argument_exits_2_with_one_line_before_anything_starts(
         ([*SEARCH, "--name", 'a/b "c"'], "design_search"),
         (["calibrate", "--out", "{tmp}/c.json", "--seed", "0", "--degree", "7"], "load_bench"),
         (["validate", *CALIB, "--points", "50"], "load_bench"),
+        ([*FLUXES, "{radio}", "--points", "50"], "load_bench"),
         ([*DRIFT, "--interval-s", "604800", "--out", "{tmp}/d.json"], "load_bench"),
         ([*COMPENSATE, "{scene}", "{dir}/inside.png"], "PixelicCompensator"),
+        (
+            [*COMPENSATE, "{scene}", "{tmp}/o.png", "--radiometry", "{radio}"],
+            "RadiometricCompensator",
+        ),
         ([*COMPENSATE, "{float_tif}", "{tmp}/o.tif", "--bench", "sim"], "load_bench"),
         ([*CAMPAIGN, "--out", "{tmp}/new/run", "--health-ratio", "1.5"], "load_bench"),
         (["bench", "selftest", "--seed", str(2**63 - 1)], "run_selftest"),

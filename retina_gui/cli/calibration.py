@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from contextlib import closing, nullcontext
 from pathlib import Path
 
 import numpy as np
 
-from hardware.base import CameraIntrinsics
+from hardware.base import CameraIntrinsics, RadiometricCurve
 from hardware.profile import load_bench, parse_profile
 from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
 from retina_gui.cli.arguments import (
@@ -38,9 +40,15 @@ from retina_gui.core.compensation.drift_file import (
     drift_document,
     write_drift,
 )
+from retina_gui.core.compensation.radiometric_validation import KINDS, validate_radiometry
 from retina_gui.core.compensation.thermal import DriftSample, bench_wait, fit_drift, monitor_drift
 from retina_gui.core.compensation.validation import MAX_POINTS, MIN_POINTS, MODES, validate_bench
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.radiometry.radiometric_file import (
+    Radiometry,
+    check_radiometry_bench,
+    load_radiometry,
+)
 from retina_gui.core.storage.atomic import atomic_path
 from retina_gui.core.storage.lock import file_lock
 from retina_gui.core.storage.paths import new_session_dir
@@ -49,6 +57,7 @@ TIFF_SUFFIXES = (".tif", ".tiff")
 OUT_SUFFIXES = (".png", *TIFF_SUFFIXES)  # lossless: a compensated image is exact to the pixel
 REMAP_DTYPES = ("uint8", "uint16", "int16", "float32", "float64")  # what cv2.remap takes
 PNG_DTYPES = ("uint8", "uint16")
+RADIOMETRIC = "radiometric"  # validate's flux mode beside the geometric MODES
 
 
 def _add_bench(
@@ -96,12 +105,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     validate = subparsers.add_parser("validate", help="compensation on never-seen patterns")
     validate.add_argument("--calibration", type=pathname, required=True, help="calibration JSON")
-    validate.add_argument("--mode", choices=MODES, default="subpixel", help="compensation")
-    validate.add_argument("--points", type=TARGETS, default=2000, help="number of targets")
+    validate.add_argument(
+        "--mode",
+        choices=(*MODES, RADIOMETRIC),
+        default="subpixel",
+        help=f"compensation ({RADIOMETRIC}: point-source and flat-field fluxes)",
+    )
+    validate.add_argument(
+        "--points",
+        type=TARGETS,
+        default=None,
+        help=f"number of targets (default 2000, {RADIOMETRIC} 600)",
+    )
+    _add_radiometry(validate, f"with --mode {RADIOMETRIC}: also show the sources through it")
     _add_bench_run(validate)
     add_other_bench_flag(validate)
     add_json_flag(validate)
-    validate.set_defaults(func=_validate, check=_check_validate)
+    validate.set_defaults(func=_run_validate, check=_check_validate)
 
     drift = subparsers.add_parser("drift", help="thermal stability of a calibration (5.4)")
     _add_bench(drift)
@@ -139,13 +159,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "output", type=pathname, metavar="OUT_IMAGE", help=f"{' or '.join(OUT_SUFFIXES)} file"
     )
     _add_bench(compensate, None, "the bench the image will be shown on: its calibration is checked")
+    _add_radiometry(compensate, "show the image at its radiance through it (one-channel DN image)")
     add_other_bench_flag(compensate)
     add_json_flag(compensate)
     compensate.set_defaults(func=_compensate, check=_check_compensate)
 
 
+def _add_radiometry(parser: argparse.ArgumentParser, text: str) -> None:
+    parser.add_argument(
+        "--radiometry", type=pathname, metavar="FILE.json", help=f"radiometric file: {text}"
+    )
+
+
 def _calibration(args: argparse.Namespace) -> Calibration:
     return load_calibration(readable_file(args.calibration, "--calibration"))
+
+
+def _radiometry(args: argparse.Namespace, calibration: Calibration) -> Radiometry | None:
+    """The --radiometry file, read, of the calibration's display size (refused otherwise)."""
+    if args.radiometry is None:
+        return None
+    radiometry = load_radiometry(readable_file(args.radiometry, "--radiometry"))
+    size = radiometry.metadata.get("display_size")
+    screen = [calibration.screen.width, calibration.screen.height]
+    if size is not None and size != screen:
+        raise RetinaError(
+            f"{args.radiometry} was measured on a display of {size[0]} x {size[1]} px, the "
+            f"calibration's is {screen[0]} x {screen[1]}: measure this bench's radiometry "
+            "(`retina radiometry`)"
+        )
+    return radiometry
 
 
 def _check_run(args: argparse.Namespace) -> None:
@@ -219,9 +262,67 @@ def _calibrate(
 def _check_validate(args: argparse.Namespace) -> dict:
     if args.save_frames and args.session is None:
         raise RetinaError("--save-frames keeps the frames in --session: give --session DIR")
+    if args.mode == RADIOMETRIC and (args.session, args.report) != (None, None):
+        raise RetinaError(f"--session and --report are for the geometric modes, not {RADIOMETRIC}")
+    if args.radiometry is not None and args.mode != RADIOMETRIC:
+        raise RetinaError(f"--radiometry is for --mode {RADIOMETRIC}")
     calibration = _calibration(args)
+    radiometry = _radiometry(args, calibration)
     _check_run(args)
+    if args.mode == RADIOMETRIC:
+        return {"calibration": calibration, "radiometry": radiometry}
     return {"calibration": calibration}
+
+
+def _progress(done: int, total: int, step: str) -> None:
+    print(f"\rretina validate: {step} ({done}/{total})\033[K", end="", file=sys.stderr)
+
+
+def _validate_radiometry(
+    args: argparse.Namespace, calibration: Calibration, radiometry: Radiometry | None
+) -> dict:
+    live = sys.stderr.isatty()  # a progress line for a person, none in a script's log
+    cancel = threading.Event()
+    interrupt = signal.signal(signal.SIGINT, lambda *_: cancel.set())  # Ctrl-C: stop cleanly
+    try:
+        with closing(load_bench(args.bench, seed=args.seed)) as bench:
+            run = validate_radiometry(
+                bench,
+                calibration,
+                radiometry,
+                args.points or 600,
+                progress=_progress if live else None,
+                cancel=cancel,
+                allow_other_bench=args.allow_other_bench,
+            )
+    finally:
+        signal.signal(signal.SIGINT, interrupt)
+        if live:
+            print(file=sys.stderr)
+    warn("validate", run.warnings)
+    stats = run.statistics
+    result = {"mode": RADIOMETRIC}
+    for curve in run.errors:  # nominal, then measured
+        for kind in KINDS:
+            figures = stats[curve][kind]
+            result[f"{curve}_{kind}_count"] = figures["count"]
+            result[f"{curve}_{kind}_rms_percent"] = figures["rms_percent"]
+            result[f"{curve}_{kind}_p99_percent"] = figures["p99_percent"]
+    result.update(
+        common_scale="one factor per curve and kind, the median of measured/requested "
+        "(the absolute throughput is not known)",
+        flux_range=stats["flux_range"],
+        aperture_camera_px=stats["aperture_camera_px"],
+        seconds=stats["seconds"],
+        warnings=run.warnings,
+    )
+    return result
+
+
+def _run_validate(args: argparse.Namespace, **inputs) -> dict:
+    if args.mode == RADIOMETRIC:
+        return _validate_radiometry(args, **inputs)
+    return _validate(args, **inputs)
 
 
 def _validate(args: argparse.Namespace, calibration: Calibration) -> dict:
@@ -230,7 +331,7 @@ def _validate(args: argparse.Namespace, calibration: Calibration) -> dict:
             bench,
             calibration,
             args.mode,
-            args.points,
+            args.points or 2000,
             session_dir=args.session,
             save_frames=args.save_frames,
             allow_other_bench=args.allow_other_bench,
@@ -333,14 +434,30 @@ def _check_image(path: Path, image: np.ndarray, calibration: Calibration, output
 
 def _check_compensate(args: argparse.Namespace) -> dict:
     calibration = _calibration(args)
+    radiometry = _radiometry(args, calibration)
     image = _read_image(readable_file(args.input, "IN_IMAGE"))
     writable_file(args.output, "OUT_IMAGE", OUT_SUFFIXES)
     _check_image(args.input, image, calibration, args.output)
+    if radiometry is not None and (image.ndim != 2 or image.dtype.kind != "u"):
+        raise RetinaError(
+            f"{args.input} holds a {image.dtype} image of {'x'.join(map(str, image.shape))}; "
+            "--radiometry shows one-channel display levels (8- or 16-bit grey): convert it"
+        )
     if args.bench is not None:
         parse_profile(args.bench, args.seed)
     elif args.seed is not None or args.allow_other_bench:
         raise RetinaError("--seed and --allow-other-bench are for the --bench the image is for")
-    return {"calibration": calibration, "image": image}
+    return {"calibration": calibration, "image": image, "radiometry": radiometry}
+
+
+def _nominal_gamma(args: argparse.Namespace, radiometry: Radiometry) -> float:
+    gamma = radiometry.statistics.get("nominal_gamma")
+    if not isinstance(gamma, int | float) or not 0 < gamma < 10:
+        raise RetinaError(
+            f"{args.radiometry} records no nominal gamma (statistics.nominal_gamma): measure "
+            "the radiometry again (`retina radiometry`)"
+        )
+    return float(gamma)
 
 
 def _write_image(path: Path, image: np.ndarray) -> None:
@@ -355,15 +472,27 @@ def _write_image(path: Path, image: np.ndarray) -> None:
             raise RetinaError(f"cannot write {path}: use a .png or .tif name")
 
 
-def _compensate(args: argparse.Namespace, calibration: Calibration, image: np.ndarray) -> dict:
+def _compensate(
+    args: argparse.Namespace,
+    calibration: Calibration,
+    image: np.ndarray,
+    radiometry: Radiometry | None,
+) -> dict:
     from retina_gui.core.compensation.pixelic import PixelicCompensator
+    from retina_gui.core.compensation.radiometric import RadiometricCompensator
 
     warnings = []
     if args.bench is not None:  # the image is for this bench: its calibration must be this one's
         with closing(load_bench(args.bench, seed=args.seed)) as bench:
             warnings = check_calibration_bench(calibration, bench, args.allow_other_bench)
+            if radiometry is not None:
+                warnings += check_radiometry_bench(radiometry, bench)
         warn("compensate", warnings)
-    compensated = PixelicCompensator(calibration).apply(image)
+    if radiometry is None:
+        compensated = PixelicCompensator(calibration).apply(image)
+    else:  # the image's levels read through the nominal gamma the radiometry was measured beside
+        nominal = RadiometricCurve(_nominal_gamma(args, radiometry), radiometry.response.bit_depth)
+        compensated = RadiometricCompensator(calibration, radiometry, nominal).apply(image)
     _write_image(args.output, compensated)
     return {
         "input": str(args.input),
@@ -371,5 +500,6 @@ def _compensate(args: argparse.Namespace, calibration: Calibration, image: np.nd
         "width": int(compensated.shape[1]),
         "height": int(compensated.shape[0]),
         "dtype": str(compensated.dtype),
+        "radiometry": None if args.radiometry is None else str(args.radiometry),
         "warnings": warnings,
     }

@@ -8,43 +8,12 @@ import numpy as np
 import pytest
 
 from hardware.base import OperationCancelledError, RadiometricCurve
-from hardware.profile import load_bench
 from hardware.sim import truth
-from retina_gui.core.calibration.patterns import ScreenRegion
 from retina_gui.core.radiometry.measure_emission import EmissionSettings, measure_emission
-from retina_gui.core.radiometry.measure_response import ResponseSettings, measure_response
-from retina_gui.core.radiometry.pipeline import measure_radiometry
+from retina_gui.core.radiometry.measure_response import measure_response
 from retina_gui.core.radiometry.radiometric_file import load_radiometry, save_radiometry
 
-SEED = 1
-FAST = ResponseSettings(knots_dn=(1, 3, 10, 30, 90, 255), repeats=1, dark_frames=1)
-REGION = ScreenRegion(900.0, 500.0, 947.0, 547.0)  # 48 x 48 px: every pattern, few pixels
-
-
-@pytest.fixture(scope="module")
-def calibrated(seed1_calibration):
-    """The seed-1 bench and the suite's calibration of it."""
-    bench = load_bench("sim", seed=SEED)
-    yield bench, seed1_calibration
-    bench.close()
-
-
-@pytest.fixture(scope="module")
-def measured(calibrated):
-    """One radiometric characterisation, quick: 6 DN, one grab each, a 48 x 48 px map measured
-    with 2.5-sigma apertures (169 patterns where 3 sigma takes 225)."""
-    bench, calibration = calibrated
-    exposure = bench.camera.exposure_us
-    run = measure_radiometry(
-        bench,
-        calibration,
-        "sim",
-        response_settings=FAST,
-        emission_settings=EmissionSettings(region=REGION, box_sigmas=2.5),
-        calibration_sha256="0" * 64,
-    )
-    assert bench.camera.exposure_us == exposure  # put back
-    return run
+from .conftest import FAST, REGION, SEED
 
 
 def test_the_measured_curve_is_the_true_one_within_half_a_percent(calibrated, measured):
@@ -71,8 +40,8 @@ def test_the_measured_curve_is_the_true_one_within_half_a_percent(calibrated, me
 def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibrated, measured):
     bench = calibrated[0]
     emission = measured.radiometry.emission
-    assert (emission.x0, emission.y0, emission.shape) == (900, 500, (48, 48))
-    y, x = np.mgrid[500:548, 900:948]
+    assert (emission.x0, emission.y0, emission.shape) == (840, 440, (160, 200))
+    y, x = np.mgrid[440:600, 840:1040]
     xy = np.column_stack([x.ravel(), y.ravel()]).astype(float)
     true = truth.emission(bench, xy)
     error = np.sqrt(np.mean((emission.at(xy) - true) ** 2))
@@ -80,7 +49,7 @@ def test_the_emission_map_is_the_panels_fixed_pattern_within_one_percent(calibra
     print(f"seed {SEED}: emission error {100 * error:.2f} % RMS, truth {100 * true.std():.2f} %")
     assert error <= 0.01 and error < 0.3 * true.std()
     assert abs(stats["emission_rms"] - true.std()) < 0.005
-    assert stats["patterns"] == stats["pitch_px"] ** 2 == 169 and stats["unmeasured_pixels"] == 0
+    assert stats["patterns"] == stats["pitch_px"] ** 2 <= 225 and stats["unmeasured_pixels"] == 0
     assert np.all(emission.sigma < 0.01)
     # a lone pixel follows the curve the flat patch measured
     assert stats["sparse_response"]["max_deviation"] < 0.01

@@ -81,7 +81,7 @@ class _Crop:
         return window.astype(np.float32)
 
 
-def _spot_sigma(image: NDArray, centres: NDArray) -> NDArray[np.float64]:
+def spot_sigma(image: NDArray, centres: NDArray) -> NDArray[np.float64]:
     """RMS radius (camera px, mean of both axes) of the spots at these centres: second moments
     in boxes summed off integral images of I, I x, I x^2, I y, I y^2."""
     height, width = image.shape
@@ -280,7 +280,7 @@ def measure_emission(
         probe_centres = crop.centres[on_probe]
         if len(probe_centres) == 0:
             raise RetinaError("no probe spot of the emission map lies inside the camera frame")
-        sigma = _spot_sigma(grab(probe) - dark, probe_centres)
+        sigma = spot_sigma(grab(probe) - dark, probe_centres)
         sparse = None
         if response is not None:
 

@@ -48,8 +48,8 @@ def seen_region(calibration: Calibration, margin_px: float = 0.0) -> ScreenRegio
     return ScreenRegion(float(x0), float(y0), float(x1), float(y1))
 
 
-def patch_mask(calibration: Calibration, region: ScreenRegion) -> NDArray[np.bool_]:
-    """Camera pixels inside the image of a screen box (its outline mapped through D)."""
+def _outline_px(calibration: Calibration, region: ScreenRegion) -> NDArray[np.int32]:
+    """The image of a screen box's outline through D (camera px, a cv2.fillPoly polygon)."""
     edge = np.linspace(0.0, 1.0, 32)
     x0, y0, x1, y1 = region.x0, region.y0, region.x1, region.y1
     outline = np.vstack(
@@ -60,10 +60,22 @@ def patch_mask(calibration: Calibration, region: ScreenRegion) -> NDArray[np.boo
             np.column_stack([np.full_like(edge, x0), y1 - edge * (y1 - y0)]),
         ]
     )
-    polygon = np.rint(camera_px(calibration, outline)).astype(np.int32)
+    return np.rint(camera_px(calibration, outline)).astype(np.int32).reshape(-1, 1, 2)
+
+
+def patch_mask(calibration: Calibration, region: ScreenRegion) -> NDArray[np.bool_]:
+    """Camera pixels inside the image of a screen box (its outline mapped through D)."""
     mask = np.zeros((calibration.camera.height, calibration.camera.width), np.uint8)
-    cv2.fillPoly(mask, [polygon.reshape(-1, 1, 2)], 1)
+    cv2.fillPoly(mask, [_outline_px(calibration, region)], 1)
     return mask.astype(bool)
+
+
+def patch_labels(calibration: Calibration, regions: list[ScreenRegion]) -> NDArray[np.int32]:
+    """Camera image labelling the images of screen boxes: n + 1 inside box n's, 0 elsewhere."""
+    labels = np.zeros((calibration.camera.height, calibration.camera.width), np.int32)
+    for n, region in enumerate(regions):
+        cv2.fillPoly(labels, [_outline_px(calibration, region)], n + 1)
+    return labels
 
 
 def integral_image(image: NDArray) -> NDArray[np.float64]:
