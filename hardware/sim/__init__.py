@@ -43,8 +43,8 @@ What it models (see hardware.sim.facility for the geometric chain, hardware.sim.
   reads out in 15 ms, so a show-then-grab needs the bench's settle time (hardware.latency).
 
 Simulated time (SimClock) drives stage motion, the probe's temperature cycle and the display's
-refresh; blocking waits jump ahead instead of sleeping. sim_clock(bench) returns it. Grading code reads the truth only
-through hardware.sim.truth.
+refresh; blocking waits jump ahead instead of sleeping. sim_clock(bench) returns it. Grading
+code reads the truth only through hardware.sim.truth.
 """
 
 from __future__ import annotations
