@@ -42,6 +42,7 @@ from retina_gui.core.radiometry.measure_emission import spot_sigma
 from retina_gui.core.radiometry.photometry import (
     box_sums,
     boxes_inside,
+    camera_px,
     integral_image,
     patch_labels,
 )
@@ -184,6 +185,15 @@ def _flat_frame(
     return frame
 
 
+def _area_magnification(calibration: Calibration, xy_screen: NDArray) -> NDArray[np.float64]:
+    """Camera pixels per screen pixel (area) at these screen points: |det| of D's Jacobian."""
+    step = np.array([[0.5, 0.0], [0.0, 0.5]])
+    dx, dy = (
+        camera_px(calibration, xy_screen + d) - camera_px(calibration, xy_screen - d) for d in step
+    )
+    return np.abs(dx[:, 0] * dy[:, 1] - dx[:, 1] * dy[:, 0])
+
+
 def _values(measured: dict, curve: str, kind: str, counts: dict[str, int]) -> NDArray:
     """A curve's measured fluxes of one kind, in the order requested."""
     return np.concatenate([measured[curve, kind, n] for n in range(counts[kind])] or [[]])
@@ -278,6 +288,9 @@ def validate_radiometry(
     ]
     labels = patch_labels(calibration, inner).ravel()
     label_count = np.bincount(labels, minlength=len(corners) + 1)[1:]
+    # a patch's light per screen pixel: its mean per camera pixel x camera pixels per screen pixel
+    centre = np.array(corners, dtype=np.float64).reshape(-1, 2) + (size - 1) / 2
+    magnification = _area_magnification(calibration, centre)
 
     exposure_before, shown_before = bench.camera.exposure_us, display.current_frame().copy()
     low, high = bench.camera.exposure_range_us
@@ -337,7 +350,7 @@ def validate_radiometry(
             else:
                 sums = np.bincount(labels, weights=image.ravel(), minlength=len(corners) + 1)
                 flux = np.where(label_count >= 0.5 * np.median(label_count), sums[1:], np.nan)
-                flux /= np.maximum(label_count, 1)
+                flux *= magnification / np.maximum(label_count, 1)
             measured[frame.curve, frame.kind, frame.index] = flux / exposure
     finally:
         bench.camera.set_exposure(exposure_before)
