@@ -160,6 +160,8 @@ CASES = [
     ([*SEARCH[:-1], "{tmp}/found.json"], "must end in .toml"),
     ([*SEARCH[:-1], "/proc/x/found.toml"], "nothing can be written"),
     ([*SEARCH[:-1], "{dir}"], "must end in .toml"),
+    ([*SEARCH, "--fov-min", "nan"], "field of view"),
+    ([*SEARCH, "--fov-min", "20", "--fov-max", "10"], "fov_min <= fov_max"),
     ([*SEARCH, "--relay-lenses", "0"], "1 <= N <= M <= 3"),
     ([*SEARCH, "--relay-lenses", "3-1"], "1 <= N <= M <= 3"),
     ([*SEARCH, "--collimator-lenses", "x"], "1 <= N <= M <= 3"),

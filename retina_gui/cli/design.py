@@ -13,6 +13,7 @@ import time
 
 from retina_gui.cli import add_json_flag
 from retina_gui.cli.arguments import (
+    angle,
     count_range,
     f_number,
     integer,
@@ -39,6 +40,7 @@ from retina_gui.core.design.analysis import (
     wavelength_weights,
 )
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
+from retina_gui.core.design.configuration import traced_coverage
 from retina_gui.core.design.facility import (
     CAMERA_PLACEMENTS,
     CLEAR_APERTURES,
@@ -215,6 +217,7 @@ def _facility_spot(
         "camera_z_mm": model.camera_z_mm,
         "camera_shift_mm": model.camera_shift_mm,
         "rows": spot_table(model, pupil=pupil, weights=weights),
+        **traced_coverage(model),
         "clear_aperture": args.clear_aperture,
         "rms_definition": rms_definition(
             pupil.label, FRAUNHOFER_NM, wavelength_weights(weights, FRAUNHOFER_NM)
@@ -283,6 +286,7 @@ def check_search(args: argparse.Namespace) -> dict:
         refine=args.refine,
         max_nfev=args.max_nfev,
         prefer_within=args.prefer_within,
+        fov_deg=(args.fov_min, args.fov_max),
     )
     writable_file(args.out, "--out", (".toml",))
     try:
@@ -475,6 +479,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="camera focal lengths (default 25,50)",
     )
     search.add_argument("--fnum", type=f_number, default=2.8, help="camera f-number")
+    for option, default in (("--fov-min", 4.0), ("--fov-max", 22.0)):
+        search.add_argument(
+            option,
+            type=angle("field of view"),
+            default=default,
+            metavar="DEG",
+            help=f"the cameras' FoV range the facility must serve (default {default:g} deg)",
+        )
     search.add_argument(
         "--shortlist",
         type=integer("the shortlist", 1, MAX_SHORTLIST, "the search traces its square of pairs"),

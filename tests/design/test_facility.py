@@ -132,6 +132,7 @@ def test_searched_design_is_feasible_with_the_papers_lens_counts():
     assert is_feasible(design.relay, design.collimator, catalog.full_apertures(), DEFAULT_LIMITS)
     # at the clear apertures its extremal rays leave the lenses above 18.8 deg FoV
     assert not is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS)
+    assert is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS, (4.0, 18.5))
     for objective in (25.0, 50.0):
         model = build_facility(design, objective, 2.8, catalog)
         # longer focal lengths than the paper's 82.8/86.8 mm, as section 4.3 prefers

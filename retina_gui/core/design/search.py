@@ -100,10 +100,12 @@ class SearchSpace:
     fit_camera: bool = True
     prefer_within: float = 0.1
     limits: FacilityLimits = DEFAULT_LIMITS
+    fov_deg: tuple[float, float] = (4.0, 22.0)  # the cameras' FoV range the facility must serve
 
     def __post_init__(self) -> None:
         if not self.parts:
             raise RetinaError("the design search needs at least one catalogue part")
+        fov_range_deg(*self.fov_deg)  # a RetinaError naming a FoV range it cannot take
         for low, high in (self.relay_lenses, self.collimator_lenses):
             if not 1 <= low <= high <= 3:
                 raise RetinaError("lens counts per group must satisfy 1 <= min <= max <= 3")
@@ -233,16 +235,20 @@ def _evaluate(task: tuple, cancel: threading.Event | None = None) -> Candidate:
         tuple(float(c) for c in costs),
         f_r,
         f_c,
-        is_feasible(relay, collimator, catalog, space.limits),
+        is_feasible(relay, collimator, catalog, space.limits, space.fov_deg),
         tuple(float(v) for v in cameras),
         tuple(float(v) for v in screens or ()),
     )
 
 
 def is_feasible(
-    relay: LensGroup, collimator: LensGroup, catalog: LensCatalog, limits: FacilityLimits
+    relay: LensGroup,
+    collimator: LensGroup,
+    catalog: LensCatalog,
+    limits: FacilityLimits,
+    fov_deg: tuple[float, float] = (4.0, 22.0),
 ) -> bool:
-    """(f_r, f_c) inside the feasible region over the 4-22 deg FoV range (paper section 4.2),
+    """(f_r, f_c) inside the feasible region over the FoV range (paper section 4.2: 4-22 deg),
     with the groups' own clear radii in the vignetting constraint."""
     f_r = float(group_equivalent(relay, catalog).focal_mm)
     f_c = float(group_equivalent(collimator, catalog).focal_mm)
@@ -251,7 +257,7 @@ def is_feasible(
     radius_r = min(s.semi_diameter_mm for s in group_surfaces(relay, catalog))
     radius_c = min(s.semi_diameter_mm for s in group_surfaces(collimator, catalog))
     limits = replace(limits, relay_radius_mm=radius_r, collimator_radius_mm=radius_c)
-    found = evaluate_design(f_r, f_c, fov_range_deg(), limits)
+    found = evaluate_design(f_r, f_c, fov_range_deg(*fov_deg), limits)
     return not bool(np.any(found.violations.classes() != DesignClass.FEASIBLE))
 
 
@@ -306,7 +312,7 @@ def refine_placement(
         check()
         r, c, screens, cameras = split(x)
         found = spot_costs(r, c, catalog, space, cameras, screens, space.refine_pupil).ravel()
-        if not is_feasible(r, c, catalog, space.limits):
+        if not is_feasible(r, c, catalog, space.limits, space.fov_deg):
             found = found + FAILED_RMS_UM / 10
         return found / RMS_SCALE_UM
 
@@ -513,9 +519,11 @@ def design_search(
     if not paired:
         if stopped:
             raise OperationCancelledError("design search cancelled before a feasible pair")
+        low, high = space.fov_deg
         raise RetinaError(
             "no relay/collimator pair from these parts has equivalent focal lengths inside the "
-            "feasible region: add longer-focal or 2-inch lenses to the search"
+            f"feasible region over {low:g}-{high:g} deg FoV: add longer-focal or 2-inch lenses "
+            "to the search, or narrow the FoV range (--fov-min/--fov-max)"
         )
     refine_tasks = [
         ("refine", c.relay, c.collimator, catalog, space)
@@ -536,6 +544,7 @@ def design_search(
     notes = {
         "objectives_mm": list(space.objectives_mm),
         "fnum": space.fnum,
+        "fov_deg": list(space.fov_deg),
         "parts_searched": list(space.parts),
         "pairs_traced": len(pair_tasks),
         "groups_screened": len(screen_tasks),
