@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hardware.base import Frame
+from hardware.sim import truth
 from retina_gui.core.imaging.display_patterns import dot_grid_px, render_pattern
 from retina_gui.core.storage.frames import load_frame_tiff
 from retina_gui.ui.live.display import (
@@ -35,6 +36,20 @@ def show_dots(panel, qtbot):
     panel.workbench.bench.wait(0.1)  # lit at the panel's next refresh: a grab sees it alone
 
 
+def assert_the_dots_in_view(panel, spots) -> None:
+    """`spots` are the shown dots where the twin's truth puts them (jitter aside), all of those
+    well inside the frame, and the overlay draws them."""
+    bench = panel.workbench.bench
+    display, camera = bench.display, bench.camera
+    truth_xy = truth.screen_to_camera(bench, dot_grid_px(display.width, display.height))
+    inside = np.all((truth_xy >= 50) & (truth_xy < [camera.width - 50, camera.height - 50]), 1)
+    gaps = np.linalg.norm(spots.xy_px[:, None] - truth_xy[None], axis=2)
+    assert np.all(gaps.min(axis=1) < 1.0)  # each spot is a dot
+    assert np.all(gaps[:, inside].min(axis=0) < 1.0) and inside.sum() >= 9  # each dot is found
+    shown = np.column_stack(panel.centroids.getData())
+    np.testing.assert_array_equal(shown, spots.xy_px)
+
+
 def test_live_stream_shows_frames_on_a_throttled_timer(panel, qtbot):
     show_dots(panel, qtbot)
     panel.live_button.click()
@@ -52,8 +67,7 @@ def test_grabbed_dots_are_found_and_the_cursor_reads_the_pixel(panel, qtbot):
     panel.exposure.setValue(3000)
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.spots is not None, timeout=10000)
-    display = panel.workbench.bench.display
-    assert len(panel.spots) == len(dot_grid_px(display.width, display.height)) == 63
+    assert_the_dots_in_view(panel, panel.spots)
     x, y = panel.spots.xy_px[0]
     panel.show_readout(x, y)
     value = int(panel.frame.data[int(np.floor(y)), int(np.floor(x))])
@@ -214,5 +228,6 @@ def test_streaming_shows_the_newest_frames_without_stalls_or_memory_growth(
     np.testing.assert_array_equal(live.image, block_max(live.frame.data, 2, np.empty((768, 1024))))
     assert live.image.max() == live.frame.data.max()  # no spot dimmed by the display
     assert panel.histogram.getLevels() == live.levels
-    assert len(panel.spots) == 63 and not panel.saturated.isVisible()
+    assert_the_dots_in_view(panel, panel.spots)
+    assert not panel.saturated.isVisible()
     qtbot.waitUntil(lambda: not panel.workbench.bench.camera.is_streaming, timeout=5000)

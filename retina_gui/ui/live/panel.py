@@ -66,8 +66,9 @@ class LiveViewPanel(Panel):
         self.view_box.addItem(self.image)
         self.image_factor = 1  # the shown image's block size in camera pixels
         self.histogram = pg.HistogramLUTItem(self.image)
-        # redrawn on a clock, not with each frame: its np.histogram and repaint cost about what
-        # showing the frame does; its levels follow each frame (see _show)
+        # redrawn on a clock, not with each frame, and its levels with it: its np.histogram and
+        # repaint (moving the level region rescales its axis) cost more than showing the frame
+        # does; the image's own levels follow each frame (see _show)
         self.image.sigImageChanged.disconnect(self.histogram.imageChanged)
         self.histogram_drawn_at = -np.inf
         self.view.addItem(self.histogram)
@@ -220,6 +221,7 @@ class LiveViewPanel(Panel):
             self.workbench.record("live", streaming=True)
         elif not on and self.timer.isActive():
             self.timer.stop()
+            self.draw_histogram()  # of the last frame shown
 
             def stop(_progress) -> None:  # waits for the frame in flight: not on this thread
                 if camera.is_streaming:
@@ -342,8 +344,9 @@ class LiveViewPanel(Panel):
             self._show(live)
         self.pipeline.factor = self.display_factor()
         self.follow_display()
-        rate = self.mailbox.rate_hz()
-        self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
+        if time.monotonic() - self.histogram_drawn_at < 0.5 * HISTOGRAM_INTERVAL_S:
+            rate = self.mailbox.rate_hz()  # written as often as the histogram is drawn
+            self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
         bench = self.workbench.bench
         if self.stream_started and bench is not None and not bench.camera.is_streaming:
             self._on_stream_lost(bench.camera.stream_error)
@@ -376,14 +379,13 @@ class LiveViewPanel(Panel):
         self.frame = frame
         self.frames_shown += 1
         self.follow_camera(frame.exposure_us, frame.gain_db)
-        if self.auto_levels.isChecked() or first:
-            self.histogram.setLevels(*live.levels)  # and so the image's: rendered once, at paint
-        self.image.setImage(live.image.T, autoLevels=False)
+        follow = self.auto_levels.isChecked() or first
+        levels = {"levels": live.levels} if follow else {}  # else the histogram's, as locked
+        self.image.setImage(live.image.T, autoLevels=False, **levels)  # rendered once, at paint
         self._show_saturation()
         now = time.monotonic()
-        if now - self.histogram_drawn_at >= HISTOGRAM_INTERVAL_S:
-            self.histogram.imageChanged()
-            self.histogram_drawn_at = now
+        if not self.timer.isActive() or now - self.histogram_drawn_at >= HISTOGRAM_INTERVAL_S:
+            self.draw_histogram()
         if first or live.factor != self.image_factor:
             scale = QTransform.fromScale(live.factor, live.factor)
             self.image.setTransform(scale)
@@ -401,6 +403,13 @@ class LiveViewPanel(Panel):
                 self._show_spots,
                 key="centroids",
             )
+
+    def draw_histogram(self) -> None:
+        """The shown frame's histogram, with its levels while they follow each frame."""
+        if self.live is not None and self.auto_levels.isChecked():
+            self.histogram.setLevels(*self.live.levels)
+        self.histogram.imageChanged()
+        self.histogram_drawn_at = time.monotonic()
 
     def _show_saturation(self) -> None:
         """The shown frame's saturated pixels in red, when asked for and it has any."""
