@@ -28,6 +28,7 @@ from hardware.sim.facility import FacilityModel
 SQRT_2PI = np.sqrt(2.0 * np.pi)
 SPARSE_CHUNK = 4096  # lit pixels rendered per batch (bounds memory)
 SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
+BLOCK_SIDE_PX = 33  # spots this wide and wider are added a block at a time (_footprint_blocks)
 MAP_STEP_PX = 8  # spacing of the exactly inverted nodes of the dense maps
 NOISE_POOL = 1 << 23  # standard normal samples drawn once per camera, read at random offsets
 
@@ -165,24 +166,28 @@ def render_sparse(
     image = np.zeros(cam.height * cam.width) if n == 0 else None
     for start in range(0, n, SPARSE_CHUNK):
         batch = order[start : start + SPARSE_CHUNK]
-        flat, values = _footprints(
+        args = (
             (cam.width, cam.height), centre[batch], width[batch], sigma[batch], rate[batch],
             int(np.ceil(reach[batch].max())) + 1,
         )  # fmt: skip
-        light = np.bincount(flat, weights=values, minlength=cam.height * cam.width)
+        if 2 * args[-1] + 1 >= BLOCK_SIDE_PX:
+            light = _footprint_blocks(*args).ravel()
+        else:
+            flat, values = _footprints(*args)
+            light = np.bincount(flat, weights=values, minlength=cam.height * cam.width)
         image = light if image is None else np.add(image, light, out=image)  # 0 + x is x
     return image.reshape(cam.height, cam.width).astype(np.float32)
 
 
-def _footprints(
+def _axis_weights(
     size: tuple[int, int],
     centre: np.ndarray,
     width: np.ndarray,
     sigma: np.ndarray,
-    rate: np.ndarray,
     reach: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Flat pixel indices and values of box (x) Gaussian spots integrated over camera pixels."""
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per camera axis, each spot's (n, 2 reach + 1) pixel indices (clipped to the sensor) and
+    its box (x) Gaussian light on them (0 beyond the sensor's edge)."""
     base = np.rint(centre).astype(np.int64)
     steps = np.arange(-reach, reach + 1)
     edges = np.arange(-reach, reach + 2) - 0.5
@@ -196,6 +201,44 @@ def _footprints(
         weight[outside] = 0.0  # spots cut by the sensor edge lose that light
         grids.append(np.clip(grid, 0, size[axis] - 1))
         weights.append(weight)
+    return grids, weights
+
+
+def _footprint_blocks(
+    size: tuple[int, int],
+    centre: np.ndarray,
+    width: np.ndarray,
+    sigma: np.ndarray,
+    rate: np.ndarray,
+    reach: int,
+) -> np.ndarray:
+    """The (height, width) image of `_footprints` summed as np.bincount sums it (each pixel's
+    values in spot order, from 0), one spot's block at a time: for wide spots (a defocused dot:
+    sigma 5.6 px, 69 x 69 px each) it holds no (n, k, k) index and value arrays."""
+    _, (w_col, w_row) = _axis_weights(size, centre, width, sigma, reach)
+    first = np.rint(centre).astype(np.int64) - reach  # each block's first column and row
+    side = 2 * reach + 1
+    low = np.maximum(0, -first)  # the part of each block on the sensor
+    high = np.minimum(side, np.array(size) - first)
+    image = np.zeros((size[1], size[0]))
+    for k in np.flatnonzero(np.all(low < high, axis=1)):
+        (c0, r0), (c1, r1) = low[k], high[k]
+        block = (rate[k] * w_row[k, r0:r1])[:, None] * w_col[k, None, c0:c1]
+        x, y = first[k]
+        image[y + r0 : y + r1, x + c0 : x + c1] += block
+    return image
+
+
+def _footprints(
+    size: tuple[int, int],
+    centre: np.ndarray,
+    width: np.ndarray,
+    sigma: np.ndarray,
+    rate: np.ndarray,
+    reach: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flat pixel indices and values of box (x) Gaussian spots integrated over camera pixels."""
+    grids, weights = _axis_weights(size, centre, width, sigma, reach)
     values = rate[:, None, None] * weights[1][:, :, None] * weights[0][:, None, :]
     flat = grids[1][:, :, None] * size[0] + grids[0][:, None, :]
     return flat.ravel(), values.ravel()
