@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -143,12 +144,6 @@ def _lit_region(width: int, height: int, radiometry: Radiometry | None) -> Scree
     return ScreenRegion(x0, y0, x1, y1)
 
 
-def _band_fluxes(
-    rng: np.random.Generator, edges: NDArray, band: int, count: int
-) -> NDArray[np.float64]:
-    return np.exp(rng.uniform(np.log(edges[band]), np.log(edges[band + 1]), count))
-
-
 def _patches(region: ScreenRegion, settings: RadiometricSettings) -> list[tuple[int, int]]:
     """Top-left screen pixels of the flat patches: one centred in each whole cell."""
     cell, size = settings.cell_px, settings.patch_px
@@ -214,86 +209,57 @@ def _error_statistics(measured: NDArray, requested: NDArray) -> tuple[NDArray, d
     return error, figures
 
 
-def validate_radiometry(
-    bench: Bench,
+def _sources(
     calibration: Calibration,
-    radiometry: Radiometry | None = None,
-    n_points: int = 600,
-    seed: int = 1,
-    settings: RadiometricSettings | None = None,
-    progress: Progress | None = None,
-    cancel: threading.Event | None = None,
-    allow_other_bench: bool = False,
-) -> RadiometricValidationRun:
-    """Show never-seen point sources and flat patches at requested fluxes through the nominal
-    curve (and the measured `radiometry`), acquire them and measure the flux errors. A
-    calibration or radiometry of another bench is refused or warned about (in `warnings`);
-    OperationCancelledError when `cancel` is set; the camera's exposure and the display are
-    put back after."""
-    settings = settings or RadiometricSettings()
-    settings.check()
-    warnings = check_calibration_bench(calibration, bench, allow_other_bench)
-    if radiometry is not None:
-        warnings += check_radiometry_bench(radiometry, bench)
-    started = time.monotonic()
-    screen, camera, display = calibration.screen, calibration.camera, bench.display
-    shape = (screen.height, screen.width)
-    region = settings.region or _region(calibration, radiometry)
-    nominal = nominal_curve(display)
-    curves: dict[str, DisplayCurve] = {NOMINAL: nominal}
-    if radiometry is not None:
-        curves[MEASURED] = radiometry.response
-    edges = np.geomspace(*settings.flux_range, settings.bands + 1)
-    rng = np.random.default_rng(seed)
-    dots = calibration_dots(calibration)
-    per_band = -(-n_points // settings.bands)
-
-    # what is shown: per band, source targets and fluxes, patch levels
+    radiometry: Radiometry | None,
+    region: ScreenRegion,
+    settings: RadiometricSettings,
+    n_points: int,
+    seed: int,
+    fluxes: Callable[[int, int], NDArray],
+) -> tuple[list[NDArray], list[NDArray], list[NDArray], list[int]]:
+    """Per point pattern: the targets (screen px, off the calibration dots), where the upstream
+    compensation shows them (their split's pixels on the screen and the map), their requested
+    fluxes and their band."""
+    screen = calibration.screen
     lit_region = _lit_region(screen.width, screen.height, radiometry)
-    targets, shown, fluxes, band_of = [], [], [], []
+    dots, per_band = calibration_dots(calibration), -(-n_points // settings.bands)
+    targets, shown, flux, band_of = [], [], [], []
     for band in range(settings.bands):
         for pattern in validation_targets(
             region, per_band, settings.spacing_px, exclude_px=dots, seed=seed * 1000 + band
         ):
             upstream = upstream_screen_px(calibration, pattern.dots_px)
-            kept = lit_region.contains(upstream)  # the split's pixels on the screen and map
+            kept = lit_region.contains(upstream)
             targets.append(pattern.dots_px[kept])
             shown.append(upstream[kept])
-            fluxes.append(_band_fluxes(rng, edges, band, int(kept.sum())))
+            flux.append(fluxes(band, int(kept.sum())))
             band_of.append(band)
-    corners = _patches(region, settings)
-    levels = [_band_fluxes(rng, edges, band, len(corners)) for band in range(settings.bands)]
-    emission = None if radiometry is None else emission_frame(radiometry, *shape[::-1])
-    frames: list[_Frame] = []
-    for name, curve in curves.items():
-        applied = radiometry if name == MEASURED else None
-        for n, band in enumerate(band_of):
-            image, _ = render_point_sources(
-                shown[n], fluxes[n], screen.width, screen.height, nominal, applied
-            )
-            frames.append(_Frame("points", name, band, n, image))
-        for band in range(settings.bands if corners else 0):
-            patch_emission = emission if name == MEASURED else None
-            image = _flat_frame(
-                corners, levels[band], settings.patch_px, curve, patch_emission, shape
-            )
-            frames.append(_Frame("flats", name, band, band, image))
+    count = sum(len(t) for t in targets)
+    if count < MIN_SOURCES:
+        raise RetinaError(
+            f"only {count} sources can be shown in the screen region (at least {MIN_SOURCES} are "
+            "needed); measure the emission map over the region the camera sees (`retina "
+            "radiometry`)"
+        )
+    return targets, shown, flux, band_of
 
-    # where it is measured: source apertures, patch labels
-    centres = [predicted_camera_px(t, screen, camera) for t in targets]
-    size, margin = settings.patch_px, settings.margin_px
-    inner = [
-        ScreenRegion(x + margin, y + margin, x + size - 1 - margin, y + size - 1 - margin)
-        for x, y in corners
-    ]
-    labels = patch_labels(calibration, inner).ravel()
-    label_count = np.bincount(labels, minlength=len(corners) + 1)[1:]
-    # a patch's light per screen pixel: its mean per camera pixel x camera pixels per screen pixel
-    centre = np.array(corners, dtype=np.float64).reshape(-1, 2) + (size - 1) / 2
-    magnification = _area_magnification(calibration, centre)
 
-    exposure_before, shown_before = bench.camera.exposure_us, display.current_frame().copy()
-    low, high = bench.camera.exposure_range_us
+def _acquire(
+    bench: Bench,
+    frames: list[_Frame],
+    settings: RadiometricSettings,
+    edges: NDArray,
+    measure: Callable[[_Frame, NDArray], NDArray],
+    progress: Progress | None,
+    cancel: threading.Event | None,
+) -> tuple[dict, list[float]]:
+    """Expose each kind's ladder from its brightest frame, grab every frame (darks once per
+    exposure) and `measure` its dark-subtracted mean: {(curve, kind, index): DN/us}, exposures.
+    The camera's exposure and the display are put back after."""
+    camera, display = bench.camera, bench.display
+    exposure_before, shown_before = camera.exposure_us, display.current_frame().copy()
+    low, high = camera.exposure_range_us
     counter = {"done": 0, "total": 0}
 
     def shoot(image: NDArray) -> Frame:
@@ -320,17 +286,16 @@ def validate_radiometry(
                 continue
             brightest = max(ones, key=lambda f: f.band).image
             reference = auto_exposure.auto_expose(
-                bench.camera, grab=lambda image=brightest: shoot(image), **AUTO_EXPOSURE[kind]
+                camera, grab=lambda image=brightest: shoot(image), **AUTO_EXPOSURE[kind]
             ).exposure_us
             for frame in ones:  # a rung per power of two the band is fainter than the top one
                 rung = np.floor(np.log2(edges[-1] / edges[frame.band + 1]) + 1e-9)
                 frame.exposure_us = float(np.clip(reference * 2.0**rung, low, high))
         exposures = sorted({f.exposure_us for f in frames})
         counter["total"] = len(frames) * settings.grabs + len(exposures) * settings.dark_frames
-        darks, half, measured = {}, None, {}
+        darks, measured = {}, {}
         for frame in sorted(frames, key=lambda f: (KINDS.index(f.kind), -f.band)):
-            bench.camera.set_exposure(frame.exposure_us)
-            exposure = bench.camera.exposure_us
+            camera.set_exposure(frame.exposure_us)
             if frame.exposure_us not in darks:
                 blank = np.zeros_like(frame.image)
                 darks[frame.exposure_us] = np.mean(
@@ -338,25 +303,100 @@ def validate_radiometry(
                 )
             step = f"{frame.kind} band {frame.band + 1} of {settings.bands} ({frame.curve} curve)"
             image = np.mean([grab(frame.image, step) for _ in range(settings.grabs)], axis=0)
-            image -= darks[frame.exposure_us]
-            if frame.kind == "points":
-                where = centres[frame.index]
-                if half is None:  # the brightest band's spots size the apertures
-                    sigma = spot_sigma(image, where)
-                    half = int(np.ceil(settings.aperture_sigmas * np.percentile(sigma, 99)))
-                inside = boxes_inside(where, half, camera.width, camera.height)
-                flux = np.full(len(where), np.nan)
-                flux[inside] = box_sums(integral_image(image), where[inside], half)
-            else:
-                sums = np.bincount(labels, weights=image.ravel(), minlength=len(corners) + 1)
-                flux = np.where(label_count >= 0.5 * np.median(label_count), sums[1:], np.nan)
-                flux *= magnification / np.maximum(label_count, 1)
-            measured[frame.curve, frame.kind, frame.index] = flux / exposure
+            flux = measure(frame, image - darks[frame.exposure_us])
+            measured[frame.curve, frame.kind, frame.index] = flux / camera.exposure_us
     finally:
-        bench.camera.set_exposure(exposure_before)
+        camera.set_exposure(exposure_before)
         display.show(shown_before)
+    return measured, exposures
 
-    requested = {"points": np.concatenate(fluxes), "flats": np.concatenate(levels)}
+
+def validate_radiometry(
+    bench: Bench,
+    calibration: Calibration,
+    radiometry: Radiometry | None = None,
+    n_points: int = 600,
+    seed: int = 1,
+    settings: RadiometricSettings | None = None,
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+    allow_other_bench: bool = False,
+) -> RadiometricValidationRun:
+    """Show never-seen point sources and flat patches at requested fluxes through the nominal
+    curve (and the measured `radiometry`), acquire them and measure the flux errors. A
+    calibration or radiometry of another bench is refused or warned about (in `warnings`);
+    OperationCancelledError when `cancel` is set; the camera's exposure and the display are
+    put back after."""
+    settings = settings or RadiometricSettings()
+    settings.check()
+    warnings = check_calibration_bench(calibration, bench, allow_other_bench)
+    if radiometry is not None:
+        warnings += check_radiometry_bench(radiometry, bench)
+    started = time.monotonic()
+    screen, camera = calibration.screen, calibration.camera
+    shape = (screen.height, screen.width)
+    region = settings.region or _region(calibration, radiometry)
+    nominal = nominal_curve(bench.display)
+    curves: dict[str, DisplayCurve] = {NOMINAL: nominal}
+    if radiometry is not None:
+        curves[MEASURED] = radiometry.response
+    edges = np.geomspace(*settings.flux_range, settings.bands + 1)
+    rng = np.random.default_rng(seed)
+
+    def fluxes(band: int, count: int) -> NDArray[np.float64]:  # log-uniform in the band
+        return np.exp(rng.uniform(np.log(edges[band]), np.log(edges[band + 1]), count))
+
+    # what is shown: point patterns and a frame of patches per band, through each curve
+    targets, shown, flux, band_of = _sources(
+        calibration, radiometry, region, settings, n_points, seed, fluxes
+    )
+    corners = _patches(region, settings)
+    levels = [fluxes(band, len(corners)) for band in range(settings.bands)]
+    emission = None if radiometry is None else emission_frame(radiometry, *shape[::-1])
+    frames: list[_Frame] = []
+    for name, curve in curves.items():
+        applied = radiometry if name == MEASURED else None
+        for n, band in enumerate(band_of):
+            image, _ = render_point_sources(
+                shown[n], flux[n], screen.width, screen.height, nominal, applied
+            )
+            frames.append(_Frame("points", name, band, n, image))
+        for band in range(settings.bands if corners else 0):
+            on = emission if name == MEASURED else None
+            image = _flat_frame(corners, levels[band], settings.patch_px, curve, on, shape)
+            frames.append(_Frame("flats", name, band, band, image))
+
+    # where it is measured: source apertures, patch labels
+    centres = [predicted_camera_px(t, screen, camera) for t in targets]
+    size, margin = settings.patch_px, settings.margin_px
+    inner = [
+        ScreenRegion(x + margin, y + margin, x + size - 1 - margin, y + size - 1 - margin)
+        for x, y in corners
+    ]
+    labels = patch_labels(calibration, inner).ravel()
+    label_count = np.bincount(labels, minlength=len(corners) + 1)[1:]
+    whole = label_count >= 0.5 * np.median(label_count) if corners else label_count > 0
+    # a patch's light per screen pixel: its mean per camera pixel x camera pixels per screen pixel
+    centre = np.array(corners, dtype=np.float64).reshape(-1, 2) + (size - 1) / 2
+    per_pixel = _area_magnification(calibration, centre) / np.maximum(label_count, 1)
+    aperture: list[int] = []
+
+    def measure(frame: _Frame, image: NDArray) -> NDArray[np.float64]:
+        if frame.kind == "flats":
+            sums = np.bincount(labels, weights=image.ravel(), minlength=len(corners) + 1)
+            return np.where(whole, sums[1:] * per_pixel, np.nan)
+        where = centres[frame.index]
+        if not aperture:  # the brightest band's spots size the apertures
+            sigma = np.percentile(spot_sigma(image, where), 99)
+            aperture.append(int(np.ceil(settings.aperture_sigmas * sigma)))
+        inside = boxes_inside(where, aperture[0], camera.width, camera.height)
+        out = np.full(len(where), np.nan)
+        out[inside] = box_sums(integral_image(image), where[inside], aperture[0])
+        return out
+
+    measured, exposures = _acquire(bench, frames, settings, edges, measure, progress, cancel)
+
+    requested = {"points": np.concatenate(flux), "flats": np.concatenate(levels)}
     counts = {"points": len(targets), "flats": settings.bands if corners else 0}
     errors: dict[str, dict[str, NDArray]] = {}
     statistics: dict = {"region_px": [region.x0, region.y0, region.x1, region.y1]}
@@ -376,7 +416,7 @@ def validate_radiometry(
     for kind in KINDS:  # the measured ones (the same for every curve: apertures in the frame)
         requested[kind] = requested[kind][np.isfinite(_values(measured, NOMINAL, kind, counts))]
     statistics.update(
-        aperture_camera_px=2 * half + 1,
+        aperture_camera_px=2 * aperture[0] + 1,
         flux_range=list(settings.flux_range),
         bands=settings.bands,
         exposures_us=exposures,
