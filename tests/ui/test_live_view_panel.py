@@ -68,6 +68,7 @@ def test_grabbed_dots_are_found_and_the_cursor_reads_the_pixel(panel, qtbot):
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.spots is not None, timeout=10000)
     assert_the_dots_in_view(panel, panel.spots)
+    assert panel.info.text().startswith(f"spots of frame {panel.frame.frame_id}: ")
     x, y = panel.spots.xy_px[0]
     panel.show_readout(x, y)
     value = int(panel.frame.data[int(np.floor(y)), int(np.floor(x))])

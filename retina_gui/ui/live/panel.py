@@ -396,11 +396,10 @@ class LiveViewPanel(Panel):
         due = now - self.detected_at >= OVERLAY_INTERVAL_S
         if self.show_centroids.isChecked() and due and not self.tasks.is_busy():
             self.detected_at = now
-            data = frame.data
             self.tasks.submit(
                 "centroids",
-                lambda _progress: detect_spots(data),
-                self._show_spots,
+                lambda _progress: detect_spots(frame.data),
+                lambda spots: self._show_spots(spots, frame),
                 key="centroids",
             )
 
@@ -419,13 +418,15 @@ class LiveViewPanel(Panel):
             self.saturated.setImage(live.saturated.T, lut=SATURATION_LUT, levels=(0, 1))
         self.saturated.setVisible(on)
 
-    def _show_spots(self, spots) -> None:
+    def _show_spots(self, spots, frame: Frame) -> None:
+        """The overlay: the spots of `frame` (a frame or a few behind the one on show while
+        streaming: detection runs at most every OVERLAY_INTERVAL_S), named in the status line."""
         self.spots = spots
         xy = spots.xy_px
         self.centroids.setData(xy[:, 0], xy[:, 1])
         self.info.setText(
-            f"frame {self.frame.frame_id}: {len(spots)} spots, exposure "
-            f"{self.frame.exposure_us:.0f} µs, gain {self.frame.gain_db:.1f} dB"
+            f"spots of frame {frame.frame_id}: {len(spots)}, exposure "
+            f"{frame.exposure_us:.0f} µs, gain {frame.gain_db:.1f} dB"
         )
 
     def _on_mouse_moved(self, scene_pos: QPointF) -> None:
