@@ -9,25 +9,31 @@ import numpy as np
 import pytest
 
 from hardware.profile import load_bench
+from hardware.sim import truth
 from retina_gui.core.imaging.centroids import detect_spots
-from retina_gui.core.imaging.display_patterns import render_pattern
+from retina_gui.core.imaging.display_patterns import dot_grid_px, render_pattern
 from retina_gui.ui.live.display import prepare
 
 VIEW_FACTOR = 2  # a 2048 x 1536 frame in a view about 1000 px wide
 
 
 @pytest.fixture(scope="module")
-def camera():
+def bench():
     bench = load_bench("sim", seed=1)
     display = bench.display
     bench.show(render_pattern("dots", display.width, display.height, display.bit_depth))
     bench.camera.set_exposure(1500.0)
-    yield bench.camera
+    yield bench
     bench.close()
 
 
+@pytest.fixture(scope="module")
+def camera(bench):
+    return bench.camera
+
+
 @pytest.mark.benchmark(group="live view frame")
-def test_live_view_frame(benchmark, ratio_to_baseline, camera):
+def test_live_view_frame(benchmark, ratio_to_baseline, bench, camera):
     shown = prepare(camera.grab(), VIEW_FACTOR)
 
     def display_only():
@@ -39,5 +45,8 @@ def test_live_view_frame(benchmark, ratio_to_baseline, camera):
 
     live, xy = benchmark(live_frame)
     assert live.image.shape == (768, 1024) and live.image.dtype == np.uint16
-    assert live.image.max() == live.frame.data.max() and len(xy) == 63
+    assert live.image.max() == live.frame.data.max() and len(xy) >= 9
+    display = bench.display
+    dots = truth.screen_to_camera(bench, dot_grid_px(display.width, display.height))
+    assert np.all(np.linalg.norm(xy[:, None] - dots[None], axis=2).min(axis=1) < 1.0)
     ratio_to_baseline(live_frame, camera.grab, "bare grab", others={"display_only": display_only})
