@@ -167,6 +167,9 @@ class FacilityOptics:
     relay: LensSystemSpec | None  # None for a collimator-only (single-lens) facility
     design_fov_deg: float
     camera_preset: str
+    # mm (or "N%" of the screen's short side) the screen's image overfills the sensor by on each
+    # side; None: the mounting tolerance budget (hardware.coverage)
+    coverage_margin_mm: float | str | None = None
 
 
 @dataclass(frozen=True)

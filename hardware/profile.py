@@ -17,6 +17,7 @@ probe sim | serial; radiometer sim | pm100.
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -245,8 +246,22 @@ def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
         preset.fov_deg,
         check=lambda v: None if 0 < v < 90 else "must be in (0, 90)",
     )
+    margin = section.get("coverage_margin_mm", (int, float, str), None, check=_margin_problem)
     section.done()
-    return FacilityOptics(collimator, relay, fov, preset.name), preset
+    return FacilityOptics(collimator, relay, fov, preset.name, margin), preset
+
+
+def _margin_problem(value: float | str) -> str | None:
+    """A coverage margin: mm >= 0, or "N%" of the screen's short side with 0 <= N < 50."""
+    text = str(value).strip()
+    share = text.endswith("%")
+    try:
+        number = float(text[:-1] if share else text)
+    except ValueError:
+        number = math.nan
+    if math.isfinite(number) and number >= 0 and (not share or number < 50):
+        return None
+    return 'must be mm >= 0 or a share of the screen\'s short side such as "5%"'
 
 
 @dataclass
@@ -264,15 +279,18 @@ class ParsedProfile:
 
 
 def parse_profile(
-    profile: str = "sim", seed: int | None = None, operator: OperatorPrompt | None = None
+    profile: str = "sim",
+    seed: int | None = None,
+    operator: OperatorPrompt | None = None,
+    nominal: bool = False,
 ) -> ParsedProfile:
-    """Read and check a whole profile without opening any device."""
+    """Read and check a whole profile without opening any device (nominal: load_bench's)."""
     path = resource_file("benches", profile)
     root = Section(path, "", read_toml(path))
     name = root.get("name", str)
     root.get("description", str, "")
     optics, preset = _optics(root)
-    ctx = ProfileContext(path, root, optics, preset, seed, operator)
+    ctx = ProfileContext(path, root, optics, preset, seed, operator, nominal=nominal)
     display = root.table("display")
     settle_s = _settle_s(display)
     openers = {"display": _parse("display", display, ctx, "display")}
@@ -304,16 +322,25 @@ def parse_profile(
 
 
 def load_bench(
-    profile: str = "sim", seed: int | None = None, operator: OperatorPrompt | None = None
+    profile: str = "sim",
+    seed: int | None = None,
+    operator: OperatorPrompt | None = None,
+    nominal: bool = False,
 ) -> Bench:
     """Open every device of a bench profile (a shipped name such as "sim", or a .toml path).
 
     seed draws the simulated bench's hidden errors and noise (None: the profile's [sim] seed, or
     hardware.sim.builder.DEFAULT_SEED, so a simulated bench is one bench); operator is the
-    GUI's prompt for manual stages. ProfileError for a malformed profile (nothing is opened),
+    GUI's prompt for manual stages; nominal opens a simulated bench without hidden errors (its
+    truth is the nominal design's). ProfileError for a malformed profile (nothing is opened),
     DeviceNotFoundError when a real device is absent (those already open are closed again).
     """
-    parsed = parse_profile(profile, seed, operator)
+    parsed = parse_profile(profile, seed, operator, nominal)
+    if nominal and parsed.ctx.sim is None:
+        raise ProfileError(
+            f"{parsed.ctx.path}: only a simulated bench can be opened nominal (without hidden "
+            "errors); open a sim profile"
+        )
     opened: dict[str, Any] = {}
     try:
         for key, opener in parsed.openers.items():

@@ -24,6 +24,7 @@ class ProfileContext:
     seed: int | None
     operator: OperatorPrompt | None
     sim: Any = None  # hardware.sim.builder.SimBuilder once a device is simulated
+    nominal: bool = False  # a simulated bench without hidden errors (its truth is the design)
     drivers: dict[str, str] = field(default_factory=dict)
 
 

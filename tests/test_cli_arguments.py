@@ -241,7 +241,14 @@ CASES = [
     ([*TRUTH, "--out", "{tmp}/t.csv", "--bench", "lab-example"], "not a simulated bench"),
     (["sim", "truth", "--seed", "1", "--points", "{nan_csv}", "--out", "{tmp}/t.csv"], "finite"),
     (["sim", "truth", "--seed", "1", "--points", "{missing}", "--out", "{tmp}/t.csv"], "no such"),
-    (["sim", "truth", "--points", "{points}", "--out", "{tmp}/t.csv"], "required: --seed"),
+    (
+        ["sim", "truth", "--points", "{points}", "--out", "{tmp}/t.csv"],
+        "--seed --nominal is required",
+    ),
+    (
+        ["sim", "truth", "--seed", "1", "--nominal", *TRUTH[4:], "--out", "{tmp}/t.csv"],
+        "not allowed",
+    ),
     # doctor
     (["doctor", "--bench", "nope"], "no bench profile named 'nope'"),
     (["doctor", "--bench", ""], "no bench profile named ''"),

@@ -10,6 +10,7 @@ import numpy as np
 from hardware.base import HardwareError, ProfileError, SettingError, Stage, TemperatureProbe
 from hardware.checks import check_setting
 from hardware.config import Section, non_negative, one_of, positive, within
+from hardware.coverage import facility_margin_mm, filled_height_mm
 from hardware.profile_context import ProfileContext, display_settings
 from hardware.sim import optics
 from hardware.sim.camera import DEFAULT_READOUT_MS, SimCamera
@@ -47,7 +48,12 @@ class SimBuilder:
         seeds = np.random.SeedSequence(self.seed).spawn(5)
         errors_seq, noise_seq, panel_seq, frame_seq, self.radiometer_seq = seeds
         rng = np.random.default_rng(errors_seq)
-        self.errors = FacilityErrors.draw(rng, ErrorScales.scaled(scale))
+        nominal = ctx.nominal  # no hidden errors: the twin is the nominal design
+        self.errors = (
+            FacilityErrors.nominal()
+            if nominal
+            else FacilityErrors.draw(rng, ErrorScales.scaled(scale))
+        )
         self.noise_seq = noise_seq  # the sensor's pool of normal samples
         self.panel_seq = panel_seq  # the panel's fixed pattern: the same whenever it opens
         self.frame_seq = frame_seq  # each camera frame's draws, keyed by what it shows
@@ -56,6 +62,7 @@ class SimBuilder:
         self.timing: dict[str, float] = {}  # the display's refresh and latency, camera's rate
         self.twin: SimTwin | None = None
         self._layout: optics.ParaxialLayout | None = None
+        self.coverage_margin_mm = 0.0  # set with the layout
 
     def _fail(self, what: str) -> ProfileError:
         return ProfileError(f"{self.ctx.path}: {what}")
@@ -85,6 +92,13 @@ class SimBuilder:
             o, preset = self.ctx.optics, self.ctx.preset
             d = self.display_settings
             screen_h = d["height"] * d["pixel_pitch_mm"]
+            # the screen's image overfills the sensor by the design's margin (hardware.coverage)
+            aspect = preset.sensor_width_mm / preset.sensor_height_mm
+            try:
+                self.coverage_margin_mm = facility_margin_mm(o, aspect, screen_h)
+            except HardwareError as error:
+                raise self._fail(f"[optics] coverage_margin_mm: {error}") from None
+            screen_h = filled_height_mm(screen_h, self.coverage_margin_mm)
             relay = None
             if o.relay is not None:
                 m = optics.magnification(o.collimator.focal_mm, o.design_fov_deg, screen_h)
@@ -209,7 +223,9 @@ class SimBuilder:
         return {
             "simulated": True,
             "seed": self.seed,
+            "nominal": self.ctx.nominal,
             "clock": self.clock.mode,
             "timing": dict(self.timing),
             "paraxial_targets_mm": self.layout.as_dict(),
+            "coverage_margin_mm": self.coverage_margin_mm,
         }

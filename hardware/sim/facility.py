@@ -118,6 +118,11 @@ class FacilityErrors:
     spot_jitter_rad: float
 
     @classmethod
+    def nominal(cls) -> FacilityErrors:
+        """No hidden errors: the twin is its nominal design (every scale 0, nothing drawn)."""
+        return cls.draw(np.random.default_rng(0), ErrorScales.scaled(0.0))
+
+    @classmethod
     def draw(cls, rng: np.random.Generator, scales: ErrorScales) -> FacilityErrors:
         def sym(scale: float, size: int | None = None) -> np.ndarray:
             return rng.uniform(-scale, scale, size)

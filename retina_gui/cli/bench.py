@@ -53,7 +53,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
     truth = sim_actions.add_parser("truth", help="true camera pixels of screen pixels")
     truth.add_argument("--bench", default="sim", help="simulated profile name or .toml path")
-    truth.add_argument("--seed", type=seed, required=True, help="the bench's seed")
+    which = truth.add_mutually_exclusive_group(required=True)
+    which.add_argument("--seed", type=seed, help="the bench's seed")
+    which.add_argument(
+        "--nominal",
+        action="store_true",
+        help="the twin without hidden errors: its map is the nominal design's",
+    )
     truth.add_argument(
         "--points", type=pathname, required=True, help="CSV with columns x,y (screen)"
     )
@@ -211,7 +217,7 @@ def read_points(path: Path) -> np.ndarray:
 def _check_truth(args: argparse.Namespace) -> dict:
     """The points, a simulated profile (no device opened) and the output."""
     screen = read_points(readable_file(args.points, "--points"))
-    if parse_profile(args.bench, args.seed).ctx.sim is None:
+    if parse_profile(args.bench, args.seed, nominal=args.nominal).ctx.sim is None:
         raise ProfileError(
             f"--bench {args.bench} is not a simulated bench: only the twin has a truth"
         )
@@ -222,7 +228,7 @@ def _check_truth(args: argparse.Namespace) -> dict:
 def _truth(args: argparse.Namespace, screen: np.ndarray) -> dict:
     from hardware.sim import truth
 
-    bench = load_bench(args.bench, seed=args.seed)
+    bench = load_bench(args.bench, seed=args.seed, nominal=args.nominal)
     try:
         camera = truth.screen_to_camera(bench, screen)
     finally:
@@ -231,4 +237,10 @@ def _truth(args: argparse.Namespace, screen: np.ndarray) -> dict:
         writer = csv.writer(f)
         writer.writerow(["x", "y"])
         writer.writerows(camera.round(6).tolist())
-    return {"bench": bench.name, "seed": args.seed, "points": len(screen), "out": str(args.out)}
+    return {
+        "bench": bench.name,
+        "seed": args.seed,
+        "nominal": args.nominal,
+        "points": len(screen),
+        "out": str(args.out),
+    }

@@ -40,6 +40,7 @@ from retina_gui.core.design.analysis import (
     wavelength_weights,
 )
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
+from retina_gui.core.design.configuration import traced_coverage
 from retina_gui.core.design.facility import (
     CAMERA_PLACEMENTS,
     CLEAR_APERTURES,
@@ -216,6 +217,7 @@ def _facility_spot(
         "camera_z_mm": model.camera_z_mm,
         "camera_shift_mm": model.camera_shift_mm,
         "rows": spot_table(model, pupil=pupil, weights=weights),
+        **traced_coverage(model),
         "clear_aperture": args.clear_aperture,
         "rms_definition": rms_definition(
             pupil.label, FRAUNHOFER_NM, wavelength_weights(weights, FRAUNHOFER_NM)

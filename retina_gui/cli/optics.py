@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
+from hardware.base import HardwareError
+from hardware.coverage import margin_mm, paraxial_coverage, tolerance_margin_mm
 from retina_gui.cli import add_json_flag
 from retina_gui.cli.arguments import (
     MAX_LENGTH_MM,
@@ -29,6 +32,7 @@ from retina_gui.core.preliminary.feasibility import (
     fov_range_deg,
 )
 from retina_gui.core.preliminary.figures import envelope_png, feasibility_png
+from retina_gui.core.preliminary.paraxial import magnification
 
 # (option, FacilityLimits field, help): one table for the parser and for reading the arguments
 LIMIT_OPTIONS = (
@@ -144,11 +148,43 @@ def check_envelope(args: argparse.Namespace) -> dict:
     return inputs
 
 
+def coverage_margin(text: str) -> str:
+    """--margin: "budget", mm, or a share of the screen's short side ("5%")."""
+    value = text.strip()
+    if value != "budget":
+        number = value[:-1] if value.endswith("%") else value
+        try:
+            if not float(number) >= 0:
+                raise ValueError
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"--margin must be 'budget', mm >= 0 or a % of the screen's short side, got "
+                f"{text!r}"
+            ) from None
+    return value
+
+
 def run_paraxial(args: argparse.Namespace) -> dict:
-    """Layout, extremal rays and broken constraints of one design at one FoV."""
-    design = evaluate_design(args.relay_focal, args.collimator_focal, args.fov, _limits(args))
+    """Layout, extremal rays and broken constraints of one design at one FoV, the screen's
+    image overfilling the sensor by `--margin`, and the sensor coverage it reaches."""
+    limits = _limits(args)
+    height = limits.screen_height_mm
+    exact = magnification(args.collimator_focal, args.fov, height)
+    try:
+        budget = tolerance_margin_mm(args.collimator_focal, exact, height, args.sensor_aspect)
+        margin = margin_mm(budget if args.margin == "budget" else args.margin, height)
+    except HardwareError as error:
+        raise RetinaError(str(error)) from None
+    filled = height - 2.0 * margin
+    limits = replace(limits, screen_height_mm=filled)
+    design = evaluate_design(args.relay_focal, args.collimator_focal, args.fov, limits)
     layout, rays = design.layout, design.rays
+    # the sensor's short side sees the filled height; under the budget's worst case it shifts
+    coverage = paraxial_coverage((None, height), (None, filled), 1.0, budget)
     return {
+        "coverage_margin_mm": margin,
+        "tolerance_margin_mm": budget,
+        "sensor_coverage_under_tolerances": coverage,
         "magnification": float(layout.magnification),
         "screen_to_relay_mm": float(layout.screen_to_relay_mm),
         "relay_to_image_mm": float(layout.relay_to_image_mm),
@@ -228,6 +264,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         required=True,
         metavar="DEG",
         help="camera full-cone FoV in degrees",
+    )
+    parser.add_argument(
+        "--margin",
+        type=coverage_margin,
+        default="budget",
+        metavar="MM|N%|budget",
+        help="mm the screen's image overfills the sensor by on each side (default: the mounting "
+        "tolerance budget's worst case)",
+    )
+    parser.add_argument(
+        "--sensor-aspect",
+        type=real("sensor aspect ratio"),
+        default=4 / 3,
+        metavar="W/H",
+        help="sensor width over height, for the budget's rotation term (default 4:3)",
     )
     _add_limits(parser)
     add_json_flag(parser)

@@ -28,7 +28,7 @@ def colour_fraction(png_path, hex_colour, tolerance=40):
 
 
 def test_paraxial_json_matches_the_hand_numbers(capsys):
-    result = run_json(capsys, "paraxial", *DESIGN, "--fov", "20")
+    result = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--margin", "0")  # exact fill
     assert result["magnification"] == pytest.approx(-2.605, abs=1e-3)
     assert result["screen_to_relay_mm"] == pytest.approx(114.6, abs=0.1)
     assert result["relay_to_image_mm"] == pytest.approx(298.5, abs=0.1)
@@ -41,8 +41,30 @@ def test_paraxial_json_matches_the_hand_numbers(capsys):
     assert result["violations"] == []
 
 
+def test_paraxial_keeps_the_tolerance_budget_as_margin_by_default(capsys):
+    exact = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--margin", "0")
+    kept = run_json(capsys, "paraxial", *DESIGN, "--fov", "20")
+    m, h = -2.60514, 11.75
+    # decentres 0.5 mm (screen, relay |1 - M| / |M|, collimator 1 / |M|), 0.5 deg pointing
+    # f_c / |M| and the corner (4:3) swung by 1.5 deg
+    budget = 0.5 * (1 + (1 - m) / -m + 1 / -m) + np.tan(np.radians(0.5)) * 86.8 / -m
+    budget += h / 2 * 4 / 3 * np.sin(np.radians(1.5))
+    assert kept["coverage_margin_mm"] == kept["tolerance_margin_mm"] == pytest.approx(budget, 1e-5)
+    assert kept["sensor_coverage_under_tolerances"] == 1.0
+    # the filled height h - 2 margin sets the magnification
+    assert kept["magnification"] == pytest.approx(m * h / (h - 2 * budget), rel=1e-5)
+    assert exact["sensor_coverage_under_tolerances"] == pytest.approx((h - 2 * budget) / h)
+    half = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--margin", "10%")
+    assert half["coverage_margin_mm"] == pytest.approx(1.175)
+    assert main(["paraxial", *DESIGN, "--fov", "20", "--margin", "6"]) == 2
+    assert "coverage margin '6' must be" in capsys.readouterr().err
+
+
 def test_paraxial_lists_every_broken_constraint(capsys):
-    half_inch = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--collimator-radius", "12.7")
+    exact = ["--margin", "0"]  # the paper's exact-fill layouts
+    half_inch = run_json(
+        capsys, "paraxial", *DESIGN, "--fov", "20", "--collimator-radius", "12.7", *exact
+    )
     assert half_inch["violations"] == ["vignetting"]
     assert half_inch["lens_usage_pct"] > 100
     cramped = run_json(
@@ -56,6 +78,7 @@ def test_paraxial_lists_every_broken_constraint(capsys):
         "22",
         "--pupil",
         "40",
+        *exact,
     )
     assert cramped["violations"] == ["gap_screen_relay", "vignetting"]
     long_rail = run_json(
@@ -69,12 +92,13 @@ def test_paraxial_lists_every_broken_constraint(capsys):
         "4",
         "--rail-max",
         "900",
+        *exact,
     )
     assert long_rail["violations"] == ["length"]
 
 
 def test_paraxial_prints_readable_lines_without_json(capsys):
-    assert main(["paraxial", *DESIGN, "--fov", "20"]) == 0
+    assert main(["paraxial", *DESIGN, "--fov", "20", "--margin", "0"]) == 0
     out = capsys.readouterr().out
     assert "screen_to_collimator_mm: 499.889" in out
     assert "violations: []" in out

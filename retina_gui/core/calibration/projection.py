@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hardware.base import Bench, CameraIntrinsics
+from hardware.coverage import facility_margin_mm, filled_height_mm
+from hardware.presets import load_camera_preset
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.paraxial import magnification
 
@@ -75,19 +77,20 @@ def screen_camera(
     collimator_focal_mm: float,
     fov_deg: float | None,
     inverted: bool,
+    coverage_margin_mm: float = 0.0,
 ) -> ScreenCamera:
     """K_s with the facility camera's FoV: f_s = f_c / (|M| pitch_s), sign -1 when inverted.
 
     For a two-lens facility M is the paraxial magnification that fits the screen's short side to
-    `fov_deg`; a collimator-only facility (fov_deg None) has the screen in the collimator's focal
-    plane, i.e. |M| = 1.
+    `fov_deg` with `coverage_margin_mm` off each edge (hardware.coverage); a collimator-only
+    facility (fov_deg None) has the screen in the collimator's focal plane, i.e. |M| = 1.
     """
     if width <= 0 or height <= 0 or pitch_mm <= 0:
         raise RetinaError(
             f"screen size {width}x{height} px and pitch {pitch_mm} mm must be positive; "
             "check the display settings of the bench profile"
         )
-    screen_height_mm = height * pitch_mm
+    screen_height_mm = filled_height_mm(height * pitch_mm, coverage_margin_mm)
     m = (
         1.0
         if fov_deg is None
@@ -108,6 +111,18 @@ def screen_camera_for_bench(bench: Bench) -> ScreenCamera:
         optics.collimator.focal_mm,
         optics.design_fov_deg if two_lens else None,
         inverted=two_lens,
+        coverage_margin_mm=bench_margin_mm(bench),
+    )
+
+
+def bench_margin_mm(bench: Bench) -> float:
+    """The coverage margin (mm on the screen) the bench's nominal design keeps."""
+    preset = load_camera_preset(bench.optics.camera_preset)
+    display = bench.display
+    return facility_margin_mm(
+        bench.optics,
+        preset.sensor_width_mm / preset.sensor_height_mm,
+        display.height * display.pixel_pitch_mm,
     )
 
 

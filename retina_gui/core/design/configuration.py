@@ -18,7 +18,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hardware.base import FacilityOptics, field_of_view_deg, pixel_ifov_arcsec
+from hardware.base import FacilityOptics, HardwareError, field_of_view_deg, pixel_ifov_arcsec
+from hardware.coverage import (
+    facility_margin_mm,
+    filled_height_mm,
+    paraxial_coverage,
+    tolerance_margin_mm,
+)
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
     IDEAL_PREFIX,
@@ -27,6 +33,7 @@ from retina_gui.core.design.facility import (
     group_equivalent,
     group_surfaces,
 )
+from retina_gui.core.design.facility import FacilityModel as TracedFacility
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.feasibility import DEFAULT_LIMITS, FacilityLimits, evaluate_design
 from retina_gui.core.preliminary.lens_systems import (
@@ -40,6 +47,7 @@ from retina_gui.core.preliminary.paraxial import (
     paraxial_layout,
     single_lens_fov_deg,
 )
+from retina_gui.core.preliminary.paraxial import magnification as magnification_for
 from retina_gui.core.preliminary.vignetting import cast_extremal_rays
 
 
@@ -137,12 +145,16 @@ class CameraSpec:
     sensor_height_mm: float
     pixel_pitch_mm: float
     f_number: float
+    sensor_width_mm: float | None = None  # None: the coverage counts the short side only
 
     def __post_init__(self) -> None:
         for key in ("focal_mm", "sensor_height_mm", "pixel_pitch_mm", "f_number"):
             value = getattr(self, key)
             if not (np.isfinite(value) and value > 0):
                 raise RetinaError(f"camera {key} must be a positive number, got {value!r}")
+        width = self.sensor_width_mm
+        if width is not None and not (np.isfinite(width) and width > 0):
+            raise RetinaError(f"camera sensor_width_mm must be a positive number, got {width!r}")
 
     @property
     def fov_deg(self) -> float:
@@ -168,10 +180,21 @@ class FacilityConfig:
     camera: CameraSpec
     limits: FacilityLimits = DEFAULT_LIMITS
     screen_height_mm: float = SCREEN_HEIGHT_MM
+    # mm the screen's image overfills the sensor by on each side (0: the paper's exact fill)
+    coverage_margin_mm: float = 0.0
+    screen_width_mm: float | None = None  # None: the coverage counts the short side only
 
     @property
     def has_relay(self) -> bool:
         return bool(self.relay.lenses)
+
+    @property
+    def filled_height_mm(self) -> float:
+        """The screen height whose image fills the sensor's short side (section 4.1)."""
+        try:
+            return filled_height_mm(self.screen_height_mm, self.coverage_margin_mm)
+        except HardwareError as error:
+            raise RetinaError(str(error)) from None
 
     def traced_design(self, name: str = "lens configuration") -> FacilityDesign:
         """The configuration as a design of the ray tracer (thin lenses as ideal lenses)."""
@@ -214,10 +237,23 @@ class DesignReport:
     relay_ray_height_mm: float | None
     violations: list[str] = field(default_factory=list)
     camera_shift_mm: float = 0.0  # camera pupil moved from the least-vignetting s_cam
+    coverage_margin_mm: float = 0.0  # the margin the magnification keeps, mm on the screen
+    tolerance_margin_mm: float = 0.0  # the mounting tolerance budget's worst case, mm
+    coverage: float = 1.0  # share of the sensor seeing the screen at the nominal placement
+    coverage_under_tolerances: float = 1.0  # ... with the budget's worst case applied
 
     @property
     def vignetted(self) -> bool:
         return "vignetting" in self.violations
+
+    def coverage_text(self) -> str:
+        """The sensor coverage in one line (the lens and alignment panels show it)."""
+        return (
+            f"sensor sees the screen: {100 * self.coverage:.1f} % at the nominal placement, "
+            f"{100 * self.coverage_under_tolerances:.1f} % under the mounting tolerance budget "
+            f"(margin {self.coverage_margin_mm:.2f} mm each side; the budget needs "
+            f"{self.tolerance_margin_mm:.2f} mm)"
+        )
 
     @property
     def total_length_mm(self) -> float:
@@ -257,7 +293,7 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
         config.limits,
         collimator_radius_mm=config.collimator.radius_mm,
         pupil_mm=config.camera.pupil_mm,
-        screen_height_mm=config.screen_height_mm,
+        screen_height_mm=config.filled_height_mm,
         relay_radius_mm=config.relay.radius_mm
         if config.has_relay
         else config.limits.relay_radius_mm,
@@ -268,7 +304,7 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
     found = evaluate_design(relay.focal_mm, collimator.focal_mm, fov, limits)
     s_cam = _scalar(found.rays.camera_distance_mm)
     positions = stage_positions(
-        relay, collimator, fov, config.screen_height_mm, camera_distance_mm=s_cam
+        relay, collimator, fov, config.filled_height_mm, camera_distance_mm=s_cam
     )
     relay_vertex = _scalar(positions.relay_first_vertex_mm)
     collimator_vertex = _scalar(positions.collimator_first_vertex_mm)
@@ -276,11 +312,12 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
         "relay": _principal_planes(relay, relay_vertex),
         "collimator": _principal_planes(collimator, collimator_vertex),
     }
+    magnification = _scalar(found.layout.magnification)
     return DesignReport(
         relay=relay,
         collimator=collimator,
         fov_deg=fov,
-        magnification=_scalar(found.layout.magnification),
+        magnification=magnification,
         stage_targets_mm={
             "screen": _scalar(positions.screen_mm),
             "relay": relay_vertex,
@@ -293,7 +330,28 @@ def evaluate(config: FacilityConfig, catalog: LensCatalog | None = None) -> Desi
         collimator_ray_height_mm=_scalar(found.rays.collimator_ray_height_mm),
         relay_ray_height_mm=_scalar(found.rays.relay_ray_height_mm),
         violations=found.violations.names(),
+        **_coverage(config, _scalar(collimator.focal_mm), magnification),
     )
+
+
+def _coverage(config: FacilityConfig, f_c: float, magnification: float | None) -> dict:
+    """The report's coverage fields: the sensor share that sees the screen at the nominal
+    placement and under the mounting tolerance budget's worst case (hardware.coverage)."""
+    camera = config.camera
+    exact = None
+    if magnification is not None:  # the budget at the exact-fill magnification bounds it
+        exact = _scalar(magnification_for(f_c, camera.fov_deg, config.screen_height_mm))
+    aspect = (camera.sensor_width_mm or camera.sensor_height_mm) / camera.sensor_height_mm
+    budget = tolerance_margin_mm(f_c, exact, config.screen_height_mm, aspect)
+    scale = f_c / (abs(magnification or 1.0) * camera.focal_mm)  # screen mm per sensor mm
+    screen = (config.screen_width_mm, config.screen_height_mm)
+    sensor = (camera.sensor_width_mm, camera.sensor_height_mm)
+    return {
+        "coverage_margin_mm": config.coverage_margin_mm if magnification is not None else 0.0,
+        "tolerance_margin_mm": budget,
+        "coverage": paraxial_coverage(screen, sensor, scale),
+        "coverage_under_tolerances": paraxial_coverage(screen, sensor, scale, budget),
+    }
 
 
 def with_camera_shift(
@@ -307,7 +365,7 @@ def with_camera_shift(
     relay = ()
     if report.relay is not None:
         layout = paraxial_layout(
-            report.relay.focal_mm, f_c, report.fov_deg, config.screen_height_mm
+            report.relay.focal_mm, f_c, report.fov_deg, config.filled_height_mm
         )
         relay = (_scalar(layout.relay_to_image_mm), config.relay.radius_mm)
     rays = cast_extremal_rays(
@@ -359,13 +417,18 @@ def _evaluate_single_lens(
         collimator_ray_height_mm=_scalar(rays.collimator_ray_height_mm),
         relay_ray_height_mm=None,
         violations=violations,
+        **_coverage(config, f_c, None),
     )
 
 
 def config_from_optics(
-    optics: FacilityOptics, camera: CameraSpec, screen_height_mm: float = SCREEN_HEIGHT_MM
+    optics: FacilityOptics,
+    camera: CameraSpec,
+    screen_height_mm: float = SCREEN_HEIGHT_MM,
+    screen_width_mm: float | None = None,
 ) -> FacilityConfig:
-    """The configuration a bench profile declares (each system as its equivalent thin lens)."""
+    """The configuration a bench profile declares (each system as its equivalent thin lens),
+    with the coverage margin its nominal design keeps (hardware.coverage)."""
     relay = (
         LensSystem.single(optics.relay.focal_mm, optics.relay.radius_mm)
         if optics.relay is not None
@@ -376,6 +439,12 @@ def config_from_optics(
         collimator=LensSystem.single(optics.collimator.focal_mm, optics.collimator.radius_mm),
         camera=camera,
         screen_height_mm=screen_height_mm,
+        coverage_margin_mm=facility_margin_mm(
+            optics,
+            (camera.sensor_width_mm or camera.sensor_height_mm) / camera.sensor_height_mm,
+            screen_height_mm,
+        ),
+        screen_width_mm=screen_width_mm,
     )
 
 
@@ -408,3 +477,20 @@ def extremal_rays_mm(config: FacilityConfig, report: DesignReport) -> np.ndarray
     planes.append(report.stage_targets_mm["screen"])
     heights = np.stack(points, axis=1)  # (4, K)
     return np.stack([np.broadcast_to(np.asarray(planes), heights.shape), heights], axis=-1)
+
+
+def traced_coverage(model: TracedFacility, sensor_aspect: float = 4 / 3) -> dict[str, float]:
+    """The sensor coverage of a ray-traced facility placement (its screen's short side fills
+    the design's sensor_height_mm exactly): the mounting tolerance budget's worst case and the
+    share of the sensor's short side that still sees the screen under it."""
+    design = model.design
+    height = design.screen_height_mm
+    budget = tolerance_margin_mm(
+        model.collimator_focal_mm, model.magnification, height, sensor_aspect
+    )
+    return {
+        "tolerance_margin_mm": budget,
+        "sensor_coverage_under_tolerances": paraxial_coverage(
+            (None, height), (None, height), 1.0, budget
+        ),
+    }

@@ -195,7 +195,7 @@ def fit_limb(
     if scene is not None:
         bias, blur = edge_bias(scene, lines, predicted, float(np.median(length[valid])))
         edge = edge - bias
-    points = lines.points(edge[valid])
+    points = lines.points(edge)[valid]  # one point per scan line that found its edge
     inliers = np.ones(len(points), dtype=bool)
     for _ in range(LIMB_FIT_ROUNDS):
         ellipse = fit_ellipse(points[inliers])

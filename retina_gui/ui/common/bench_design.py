@@ -17,11 +17,17 @@ def camera_from_preset(name: str) -> CameraSpec:
         sensor_height_mm=preset.sensor_height_mm,
         pixel_pitch_mm=preset.pixel_pitch_mm,
         f_number=preset.f_number,
+        sensor_width_mm=preset.sensor_width_mm,
     )
 
 
 def bench_config(bench: Bench) -> FacilityConfig:
     """The configuration a bench profile declares, with its camera preset and screen height."""
-    screen_height_mm = bench.display.height * bench.display.pixel_pitch_mm
+    display = bench.display
     camera = camera_from_preset(bench.optics.camera_preset)
-    return config_from_optics(bench.optics, camera, screen_height_mm)
+    return config_from_optics(
+        bench.optics,
+        camera,
+        display.height * display.pixel_pitch_mm,
+        display.width * display.pixel_pitch_mm,
+    )

@@ -204,6 +204,8 @@ class LensPanel(Panel):
         self.extra_lenses = LensCatalog({}, {})  # lenses from vendor files the user added
         self.lens_files: list[str] = []
         self.screen_height_mm = SCREEN_HEIGHT_MM
+        self.screen_width_mm: float | None = None
+        self.coverage_margin_mm = 0.0  # the bench design's (hardware.coverage); 0: exact fill
         self.kept_design: FacilityDesign | None = None  # the design file or search result shown
         # what the lens lists held before each replacement (a design file, a picked design)
         self.undo_stack: list[tuple[FacilityConfig, str, FacilityDesign | None]] = []
@@ -393,9 +395,12 @@ class LensPanel(Panel):
         if bench is not None:
             design = bench_config(bench)
             self.screen_height_mm = design.screen_height_mm
+            self.screen_width_mm = design.screen_width_mm
+            self.coverage_margin_mm = design.coverage_margin_mm
             self.set_design(design)
             return
         self.screen_height_mm = SCREEN_HEIGHT_MM
+        self.screen_width_mm, self.coverage_margin_mm = None, 0.0
         self.set_design(
             FacilityConfig(
                 LensSystem.single(PAPER_DESIGN[0], INCH_MM),
@@ -470,6 +475,8 @@ class LensPanel(Panel):
             sensor_height_mm=self.camera_sensor.value(),
             pixel_pitch_mm=self.camera_pitch.value() / 1000,
             f_number=self.camera_fnumber.value(),
+            # a preset's sensor width; a custom camera's coverage counts its short side only
+            sensor_width_mm=None if name == CUSTOM else camera_from_preset(name).sensor_width_mm,
         )
 
     def _on_preset(self, name: str) -> None:
@@ -627,6 +634,8 @@ class LensPanel(Panel):
                 collimator=self.collimator_table.system("collimator", self.catalog_lens),
                 camera=self.camera(),
                 screen_height_mm=self.screen_height_mm,
+                coverage_margin_mm=self.coverage_margin_mm,
+                screen_width_mm=self.screen_width_mm,
             )
             report = evaluate(design, self.catalog)
         except ValueError as error:
@@ -834,7 +843,14 @@ class LensPanel(Panel):
             self.camera_placement.setCurrentText(placement)
             self.camera_placement.blockSignals(False)
         self.set_design(
-            FacilityConfig(systems[0], systems[1], camera, screen_height_mm=self.screen_height_mm)
+            FacilityConfig(
+                systems[0],
+                systems[1],
+                camera,
+                screen_height_mm=self.screen_height_mm,
+                coverage_margin_mm=self.coverage_margin_mm,
+                screen_width_mm=self.screen_width_mm,
+            )
         )
 
 

@@ -58,14 +58,18 @@ def results_html(design: FacilityConfig, report: DesignReport) -> str:
 
 
 def verdict_html(report: DesignReport) -> str:
-    """The constraints a configuration breaks, or its L%max and length when it breaks none."""
+    """The constraints a configuration breaks, or its L%max and length when it breaks none;
+    then its sensor coverage (red when the tolerance budget leaves part of the sensor dark)."""
+    colour = "#080" if report.coverage_under_tolerances >= 1.0 else "#b00"
+    coverage = f"<br><span style='color:{colour}'>{report.coverage_text()}</span>"
     if report.violations:
-        return "<b style='color:#b00'>not feasible: " + ", ".join(report.violations) + "</b>"
+        verdict = "<b style='color:#b00'>not feasible: " + ", ".join(report.violations) + "</b>"
+        return verdict + coverage
     usage, length = report.lens_usage_pct, report.total_length_mm
     return (
         f"<b style='color:#080'>feasible, no vignetting (L%max {usage:.1f} %, "
         f"length {length:.0f} mm)</b>"
-    )
+    ) + coverage
 
 
 def draw_schematic(
