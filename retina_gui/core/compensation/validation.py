@@ -140,9 +140,10 @@ def validate_bench(
     patterns = validation_targets(
         region, n_points, spacing_px, exclude_px=calibration_dots(calibration), seed=seed
     )
-    jobs, shown_patterns = [], []
+    jobs, shown_patterns, off_screen = [], [], 0
     for pattern in patterns:
         frame, drawn = validation_frame(bench, calibration, pattern.dots_px, mode)
+        off_screen += int(np.sum(~drawn))  # compensated off the display: sensor coverage
         jobs.append(DisplayJob(f"{pattern.name}-{mode}", frame))
         shown_patterns.append(DotPattern(pattern.name, pattern.dots_px[drawn], pattern.ids[drawn]))
     exposure_us = session_exposure(bench, jobs[0].frame, session_dir)
@@ -171,6 +172,7 @@ def validate_bench(
         "screen_ifov_arcsec": screen_ifov_arcsec(screen, calibration.model),
         "unmatched_targets": matches.unmatched_dots,
         "outside_targets": matches.outside_dots,
+        "off_screen_targets": off_screen,
         "unmatched_spots": matches.unmatched_spots,
     }
     return ValidationRun(mode, matches.dots_px, error_arcsec, error_px, statistics, warnings)

@@ -57,19 +57,41 @@ def star_display_image(
     return image
 
 
-def visible_stars(calibration: Calibration, field: StarField, margin_px: float = 10.0) -> StarField:
-    """The stars the facility can show and the camera can see once compensated: the compensated
-    screen position is on the display and the intended LoS lands `margin_px` inside the frame."""
+@dataclass(frozen=True)
+class StarVisibility:
+    """The stars a frame can show, and how many it cannot by reason."""
+
+    field: StarField  # the stars the facility shows and the camera sees
+    off_screen: int  # seen by the camera, but compensated off the display (sensor coverage)
+    off_camera: int  # intended LoS outside the camera frame's margin
+
+
+def star_visibility(
+    calibration: Calibration, field: StarField, margin_px: float = 10.0
+) -> StarVisibility:
+    """The stars the facility can show and the camera can see once compensated: the intended
+    LoS lands `margin_px` inside the frame and the compensated screen position is on the display;
+    the others are counted by reason (none is dropped silently)."""
     screen, camera = calibration.screen, calibration.camera
     shown = upstream_screen_px(calibration, field.xy_px)
     seen = project_distorted(screen.los(field.xy_px), camera)
-    keep = np.all((shown >= 1) & (shown <= [screen.width - 2, screen.height - 2]), axis=1)
-    keep &= np.all(
+    on_screen = np.all((shown >= 1) & (shown <= [screen.width - 2, screen.height - 2]), axis=1)
+    on_camera = np.all(
         (seen >= margin_px)
         & (seen <= [camera.width - 1 - margin_px, camera.height - 1 - margin_px]),
         axis=1,
     )
-    return StarField(field.xy_px[keep], field.magnitude[keep], field.flux[keep])
+    keep = on_screen & on_camera
+    return StarVisibility(
+        StarField(field.xy_px[keep], field.magnitude[keep], field.flux[keep]),
+        off_screen=int(np.sum(on_camera & ~on_screen)),
+        off_camera=int(np.sum(~on_camera)),
+    )
+
+
+def visible_stars(calibration: Calibration, field: StarField, margin_px: float = 10.0) -> StarField:
+    """The stars of `field` the facility can show and the camera can see (star_visibility)."""
+    return star_visibility(calibration, field, margin_px).field
 
 
 @dataclass(frozen=True)

@@ -111,6 +111,8 @@ def frame_row(entry: dict) -> FrameRow:
     stats = entry.get("statistics") or {}
     if "matched" in stats:
         count, arcsec = f"{stats['matched']} / {stats['stars']}", stats["error_arcsec"]
+        if stats.get("stars_off_screen"):  # in the camera's field, but off the display
+            count += f" ({stats['stars_off_screen']} off screen)"
     elif "limb_points" in stats:
         count = f"{stats['limb_points']} limb pts ({stats['rejected_points']} rejected)"
         arcsec = stats["abs_offset_arcsec"]
@@ -216,6 +218,8 @@ def format_summary(summary: CampaignSummary) -> str:
         )
     if summary.kind == "stars":
         text += f"; {summary.frames_with_unmatched_stars} frames with unmatched stars"
+    if summary.stars_off_screen:
+        text += f"; {summary.stars_off_screen} stars off screen (sensor coverage)"
     if summary.attitude is not None:
         text += f"; {attitude_summary_text(summary.attitude)}"
     if summary.failed_frames:

@@ -156,7 +156,7 @@ def _measure(
         if isinstance(scene.truth, StarField):
             errors = star_errors(calibration, scene.truth, data, bits)
             return {
-                "statistics": errors.statistics,
+                "statistics": errors.statistics | scene.lost,
                 "errors_arcsec": errors.error_arcsec.tolist(),
                 "errors_px": np.linalg.norm(errors.error_px, axis=1).tolist(),
             }
@@ -167,7 +167,8 @@ def _measure(
             "errors_px": np.abs(limb.offset_px).tolist(),
         }
     except RetinaError as error:  # a frame that cannot be measured is logged, not fatal
-        return {"measurement_error": str(error), "errors_arcsec": [], "errors_px": []}
+        failed = {"measurement_error": str(error), "errors_arcsec": [], "errors_px": []}
+        return failed | ({"statistics": dict(scene.lost)} if scene.lost else {})
 
 
 def _run_frame(
@@ -224,6 +225,8 @@ class CampaignSummary:
     errors_px: dict | None
     frames_with_unmatched_stars: int
     failed_frames: list[int]  # frames whose measurement failed (logged with the reason)
+    # stars drawn in the camera's field that the display could not show (sensor coverage)
+    stars_off_screen: int = 0
     warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
     health: dict | None = None  # the calibration health check run before the frames, if any
     attitude: dict | None = None  # sky campaigns: the reference tracker's score (scoring)
@@ -241,6 +244,7 @@ class CampaignSummary:
             "errors_px": self.errors_px,
             "frames_with_unmatched_stars": self.frames_with_unmatched_stars,
             "failed_frames": self.failed_frames,
+            "stars_off_screen": self.stars_off_screen,
             "warnings": self.warnings,
             "health": self.health,
             "attitude": self.attitude,
@@ -260,6 +264,7 @@ def summarise(
     arcsec = np.concatenate([np.asarray(e["errors_arcsec"], dtype=float) for e in entries] or [[]])
     px = np.concatenate([np.asarray(e["errors_px"], dtype=float) for e in entries] or [[]])
     unmatched = sum(1 for e in entries if (e.get("statistics") or {}).get("unmatched_stars", 0) > 0)
+    off_screen = sum((e.get("statistics") or {}).get("stars_off_screen", 0) for e in entries)
     return CampaignSummary(
         spec.kind,
         len(entries),
@@ -270,6 +275,7 @@ def summarise(
         summary(px) if px.size else None,
         unmatched,
         [e["frame"] for e in entries if "measurement_error" in e],
+        stars_off_screen=int(off_screen),
         attitude=attitude_summary(logged_scores(entries)) if spec.kind == "sky" else None,
         algorithm=algorithm_summary(spec.kind, entries)
         if any("algorithm" in e for e in entries)

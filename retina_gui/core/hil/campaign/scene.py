@@ -7,7 +7,7 @@ The Moon is ray-cast and remapped by the pixelic compensator, as in the panel.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -20,7 +20,7 @@ from retina_gui.core.compensation.pixelic import PixelicCompensator
 from retina_gui.core.hil.campaign.spec import CampaignSpec
 from retina_gui.core.hil.preview import STAR_MARGIN_PX
 from retina_gui.core.hil.scenes import MoonScene, StarField, moon_scene, star_field
-from retina_gui.core.hil.stars import star_display_image, visible_stars
+from retina_gui.core.hil.stars import StarVisibility, star_display_image, star_visibility
 from retina_gui.core.imaging.radiometry import display_frame
 
 
@@ -31,6 +31,8 @@ class CampaignScene:
     truth: StarField | MoonScene
     display_dn: NDArray
     metadata: dict[str, Any]  # the truth, JSON-able (scene_truth)
+    # stars drawn but not shown, by reason: stars_off_screen (coverage), stars_off_camera
+    lost: dict[str, int] = field(default_factory=dict)
 
 
 def frame_rng(spec: CampaignSpec, index: int) -> np.random.Generator:
@@ -58,13 +60,19 @@ def draw_moon(calibration: Calibration, spec: CampaignSpec, index: int) -> tuple
 
 def draw_stars(calibration: Calibration, spec: CampaignSpec, index: int) -> StarField:
     """Frame `index`'s star field, the stars the facility can show and the camera can see."""
+    return frame_stars(calibration, spec, index).field
+
+
+def frame_stars(calibration: Calibration, spec: CampaignSpec, index: int) -> StarVisibility:
+    """Frame `index`'s stars the facility can show and the camera can see, and the count of
+    those it cannot by reason."""
     stars = spec.stars
     region = visible_region(calibration.screen, calibration.camera, STAR_MARGIN_PX)
     seed = int(frame_rng(spec, index).integers(2**63))
-    field = star_field(
+    drawn = star_field(
         region, stars.n_stars, stars.magnitudes, stars.count_slope, stars.min_separation_px, seed
     )
-    return visible_stars(calibration, field)
+    return star_visibility(calibration, drawn)
 
 
 def build_scene(
@@ -76,9 +84,16 @@ def build_scene(
 ) -> CampaignScene:
     """Draw frame `index`, compensate it upstream and convert it to display DN through `curve`."""
     if spec.kind == "stars":
-        field = draw_stars(calibration, spec, index)
-        image = star_display_image(calibration, field, spec.compensation, spec.stars.psf_sigma_px)
-        return CampaignScene(field, display_frame(image, curve), star_truth(calibration, field))
+        visibility = frame_stars(calibration, spec, index)
+        stars = visibility.field
+        image = star_display_image(calibration, stars, spec.compensation, spec.stars.psf_sigma_px)
+        lost = {
+            "stars_off_screen": visibility.off_screen,
+            "stars_off_camera": visibility.off_camera,
+        }
+        return CampaignScene(
+            stars, display_frame(image, curve), star_truth(calibration, stars), lost
+        )
     moon, radius_deg = draw_moon(calibration, spec, index)
     compensator = compensator or PixelicCompensator(calibration)
     image = compensator.apply(moon.image.astype(np.float32))

@@ -34,6 +34,7 @@ from retina_gui.core.hil.sky import (
 )
 from retina_gui.core.hil.sky.field import close_doubles, stars_in_field
 from retina_gui.core.hil.sky_scene import (
+    OFF_SCREEN,
     OFF_SENSOR,
     TOO_FAINT,
     SkyRadiometry,
@@ -257,6 +258,7 @@ class SkyCampaign:
             "stars_shown": int(scene.shown.sum()),
             "stars_saturated": int(scene.saturated.sum()),
             "stars_too_faint": int(np.sum(scene.state == TOO_FAINT)),
+            "stars_off_screen": int(np.sum(scene.state == OFF_SCREEN)),  # sensor coverage
             "doubles": int(np.sum(frame.double & scene.shown)),
             "spots": len(spots),
         }
