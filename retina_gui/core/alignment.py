@@ -20,8 +20,10 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.base import CameraIntrinsics
+from hardware.base import Bench, CameraIntrinsics
+from retina_gui.core.calibration.acquisition import show_and_grab
 from retina_gui.core.calibration.association import associate
+from retina_gui.core.calibration.patterns import ScreenRegion
 from retina_gui.core.calibration.projection import (
     ScreenCamera,
     camera_los,
@@ -29,11 +31,15 @@ from retina_gui.core.calibration.projection import (
     project_distorted,
 )
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.core.imaging.display_patterns import dot_grid_px
 from retina_gui.core.preliminary.lens_systems import compose, free_space, thin_lens
 
 MIN_MATCHED_DOTS = 8  # the association's minimum
+COVERAGE_THRESHOLD = 0.5  # a pixel sees the screen above half its lit level
+COVERAGE_EXPOSURE_LEVEL = 0.5  # of full scale, for the full-screen frame...
+COVERAGE_EXPOSURE_TOLERANCE = 0.4  # ...anywhere from 0.3 to 0.7 unsaturated: the lit share holds
 ALIGNMENT_JITTER = 0.15  # of the dot spacing: distinct neighbourhoods for the shift vote
 
 
@@ -79,11 +85,17 @@ def alignment_dots_px(
     rows: int = 7,
     margin_frac: float = 0.1,
     seed: int = 0,
+    seen: ScreenRegion | None = None,
 ) -> NDArray[np.float64]:
-    """Dot centres (N, 2) on integer pixels for the measurement: the display's dot grid with each
-    dot jittered by up to ALIGNMENT_JITTER of the smaller spacing, so that the association finds
-    a shift of several spacings (a periodic grid has no unique one)."""
-    grid = dot_grid_px(width, height, columns, rows, margin_frac)
+    """Dot centres (N, 2) on integer pixels for the measurement: the display's dot grid (over
+    `seen`, the screen box the camera sees, when given) with each dot jittered by up to
+    ALIGNMENT_JITTER of the smaller spacing, so that the association finds a shift of several
+    spacings (a periodic grid has no unique one)."""
+    x0, y0 = (0.0, 0.0) if seen is None else (seen.x0, seen.y0)
+    box_w = width if seen is None else seen.x1 - seen.x0 + 1
+    box_h = height if seen is None else seen.y1 - seen.y0 + 1
+    grid = dot_grid_px(int(round(box_w)), int(round(box_h)), columns, rows, margin_frac)
+    grid = np.rint(grid + [x0, y0])
     spacing = min(np.ptp(grid[:, 0]) / max(columns - 1, 1), np.ptp(grid[:, 1]) / max(rows - 1, 1))
     rng = np.random.default_rng(seed)
     jittered = grid + rng.uniform(-ALIGNMENT_JITTER, ALIGNMENT_JITTER, grid.shape) * spacing
@@ -198,3 +210,37 @@ def stage_differences_mm(
     return {
         name: positions_mm[name] - targets_mm[name] for name in targets_mm if name in positions_mm
     }
+
+
+def lit_fraction(lit: ArrayLike, dark: ArrayLike) -> float:
+    """Share of the sensor pixels a full-screen frame lights: those above half the way from the
+    dark frame to the frame's lit level (its 99.9th percentile above the dark frame)."""
+    signal = np.asarray(lit, dtype=float) - np.asarray(dark, dtype=float)
+    level = float(np.percentile(signal, 99.9))
+    if not level > 0:
+        raise RetinaError(
+            "the full-screen frame is no brighter than the dark one: check that the display is "
+            "on, the exposure, and that the camera sees the screen"
+        )
+    return float(np.mean(signal > COVERAGE_THRESHOLD * level))
+
+
+def measure_sensor_coverage(bench: Bench) -> float:
+    """The share of the camera sensor that sees the screen (section 4: all of it), measured on
+    the live image: a full-screen frame exposed to half of full scale, then a dark frame at the
+    same exposure; the camera's exposure is put back."""
+    display, camera = bench.display, bench.camera
+    full = np.full((display.height, display.width), (1 << display.bit_depth) - 1)
+    full = full.astype(display.current_frame().dtype)
+    before = float(camera.exposure_us)
+    try:
+        exposed = auto_exposure.auto_expose(
+            camera,
+            COVERAGE_EXPOSURE_LEVEL,
+            tolerance=COVERAGE_EXPOSURE_TOLERANCE,
+            grab=lambda: show_and_grab(bench, full),
+        )
+        dark = show_and_grab(bench, np.zeros_like(full))
+    finally:
+        camera.set_exposure(before)
+    return lit_fraction(exposed.frame.data, dark.data)

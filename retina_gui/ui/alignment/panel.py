@@ -36,9 +36,11 @@ from retina_gui.core.alignment import (
     AlignmentTolerances,
     alignment_dots_px,
     measure_alignment,
+    measure_sensor_coverage,
     predicted_magnification_error_pct,
     stage_differences_mm,
 )
+from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
 from retina_gui.core.design.configuration import DesignReport, FacilityConfig, evaluate
 from retina_gui.core.imaging.auto_exposure import auto_expose, saturation_dn
@@ -52,6 +54,7 @@ from retina_gui.ui.workbench import Workbench
 AIDS = ("dot grid", "centre cross", "grid", "edge markers")
 POLL_MS = 500
 STAGE_TOLERANCE_MM = 0.05
+COVERAGE_SLACK = 1e-4  # of the sensor: a few edge pixels in the half-lit threshold's noise
 FAR_FROM_TARGETS_MM = 1.0  # beyond this the paraxial prediction is a distance, not an error
 STALE = "STALE:"
 AUTO_EXPOSURE_PERCENTILE = 99.99  # the dots light about 0.1 % of the frame
@@ -93,6 +96,7 @@ class AlignmentPanel(Panel):
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         self.move_all = QPushButton("Set every stage to its target")
         self.prediction = QLabel()
+        self.prediction.setWordWrap(True)
         stages_box = QGroupBox("Stages")
         stages_layout = QVBoxLayout(stages_box)
         origin_row = QHBoxLayout()
@@ -117,6 +121,8 @@ class AlignmentPanel(Panel):
             "focus": QLabel(),
         }
         self.detail = QLabel("show the dot grid and press Measure")
+        self.coverage_button = QPushButton("Measure sensor coverage")
+        self.coverage = QLabel("share of the sensor the full screen lights: not measured")
         measure_box = QGroupBox("Alignment measurements (camera)")
         grid = QGridLayout(measure_box)
         controls = QHBoxLayout()
@@ -133,6 +139,10 @@ class AlignmentPanel(Panel):
             label.setMinimumHeight(60)
             grid.addWidget(label, 1, column)
         grid.addWidget(self.detail, 2, 0, 1, 4)
+        coverage_row = QHBoxLayout()
+        coverage_row.addWidget(self.coverage_button)
+        coverage_row.addWidget(self.coverage, 1)
+        grid.addLayout(coverage_row, 3, 0, 1, 4)
 
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
@@ -160,6 +170,7 @@ class AlignmentPanel(Panel):
         self.repeat.timeout.connect(self._repeat_measurement)
         self.continuous.toggled.connect(self._set_continuous)
         self.measure_button.clicked.connect(self.measure)
+        self.coverage_button.clicked.connect(self.measure_coverage)
         self.move_all.clicked.connect(self.move_all_to_targets)
         self.aid.currentTextChanged.connect(self.show_aid)
         self.origin.valueChanged.connect(lambda _value: self.show_table())
@@ -176,7 +187,8 @@ class AlignmentPanel(Panel):
         self.origin.blockSignals(True)
         self.origin.setValue(default_screen_origin_mm(bench))
         self.origin.blockSignals(False)
-        for widget in (self.move_all, self.measure_button, self.continuous, self.aid):
+        widgets = (self.move_all, self.measure_button, self.continuous, self.aid)
+        for widget in (*widgets, self.coverage_button):
             widget.setEnabled(bench is not None)
         self.positions = {}
         self.show_table()
@@ -267,11 +279,12 @@ class AlignmentPanel(Panel):
             return
         _, report = design
         relay = float(report.relay.focal_mm) if report.relay is not None else None
+        coverage = f"Design: {report.coverage_text()}. "
         predicted = predicted_magnification_error_pct(
             self.positions, targets, float(report.collimator.focal_mm), relay
         )
-        text = (
-            f"paraxial magnification error of the stages as they stand, against this design's "
+        text = coverage + (
+            f"Paraxial magnification error of the stages as they stand, against this design's "
             f"targets: {predicted:+.2f} %"
         )
         worst = max(abs(d) for d in self.differences_mm().values())
@@ -353,8 +366,11 @@ class AlignmentPanel(Panel):
 
     def dot_grid(self):
         """The jittered dot grid the measurement associates (robust to a bench far off)."""
-        display = self.workbench.bench.display
-        return alignment_dots_px(display.width, display.height)
+        bench = self.workbench.bench
+        display = bench.display
+        # over the screen box the nominal design shows the camera (its coverage margin aside)
+        seen = visible_region(self.expected_screen_camera(), bench.camera.intrinsics)
+        return alignment_dots_px(display.width, display.height, seen=seen)
 
     def expected_screen_camera(self):
         """K_s of the configuration (its collimator and camera FoV), else the bench's nominal."""
@@ -371,6 +387,7 @@ class AlignmentPanel(Panel):
             float(report.collimator.focal_mm),
             report.fov_deg if report.relay is not None else None,
             inverted=report.relay is not None,
+            coverage_margin_mm=report.coverage_margin_mm,
         )
 
     def measure(self) -> None:
@@ -406,6 +423,34 @@ class AlignmentPanel(Panel):
         self.tasks.submit(
             "alignment measurement", run, self.show_measurement, self.measurement_failed, "measure"
         )
+
+    def measure_coverage(self) -> None:
+        """The share of the sensor the full screen lights, on the live image (section 4)."""
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        lock = self.workbench.device_lock
+
+        def run(progress):
+            with lock:
+                progress(0.2, "full screen and dark frames")
+                return measure_sensor_coverage(bench)
+
+        self.tasks.submit(
+            "sensor coverage", run, self.show_coverage, self.coverage_failed, "coverage"
+        )
+
+    def show_coverage(self, fraction: float) -> None:
+        whole = fraction >= 1.0 - COVERAGE_SLACK
+        self.coverage.setText(
+            f"share of the sensor the full screen lights: {100 * fraction:.2f} %"
+            + ("" if whole else ": the screen does not reach the whole sensor")
+        )
+        self.coverage.setStyleSheet(GOOD if whole else BAD)
+        self.log("sensor_coverage", fraction=fraction)
+
+    def coverage_failed(self, error: Exception) -> None:
+        self.banner.show_message(f"sensor coverage: {user_message(error)}")
 
     def measurement_failed(self, error: Exception) -> None:
         """A failed measurement also ends continuous measuring (a lost camera would repeat it)."""
