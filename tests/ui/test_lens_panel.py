@@ -318,3 +318,27 @@ def test_a_camera_clipped_at_the_clear_apertures_is_named(panel, qtbot, tmp_path
     assert "rays are clipped at the lenses' clear apertures or mounts" in text
     lost = float(text.split("% of the pupil lost at 9.6 mm")[0].split()[-1])
     assert 20 < lost < 40 and "lost at 0 mm" not in text
+
+
+def test_a_sim_bench_keeps_its_coverage_margin_and_a_smaller_one_shows_the_loss(qtbot):
+    bench = load_bench("sim", seed=1)
+    panel = LensPanel(Workbench(bench))
+    qtbot.addWidget(panel)
+    try:
+        twin = bench.settings["paraxial_targets_mm"]
+        assert panel.coverage_margin.value() == pytest.approx(2.30)  # shown rounded
+        # the exact margin, so the lens panel's targets are the twin's (to the camera boxes'
+        # rounding: the sensor's 5.2992 mm shows as 5.299)
+        for role in ("relay", "collimator"):
+            assert panel.report.stage_targets_mm[role] == pytest.approx(
+                twin[role] - twin["screen"], abs=0.02
+            )
+        assert "100.0 % under the mounting tolerance budget" in panel.verdict.text()
+        panel.coverage_margin.setValue(0.0)  # the paper's exact fill
+        assert panel.report.coverage_under_tolerances == pytest.approx(0.5406, abs=1e-4)
+        assert "54.1 % under the mounting tolerance budget" in panel.verdict.text()
+        assert "color:#b00" in panel.verdict.text()
+        assert abs(panel.report.magnification) == pytest.approx(1.5971, abs=1e-4)
+    finally:
+        panel.shutdown()
+        bench.close()

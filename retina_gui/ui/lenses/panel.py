@@ -269,6 +269,13 @@ class LensPanel(Panel):
         self.camera_sensor = spin_box(5.3, 0.5, 100, " mm", 3)
         self.camera_pitch = spin_box(3.45, 0.5, 50, " µm", 2)
         self.camera_fnumber = spin_box(2.8, 0.5, 32, "", 2)
+        # the bench design's margin (hardware.coverage: the mounting tolerance budget), 0 the
+        # paper's exact fill
+        self.coverage_margin = spin_box(0.0, 0.0, 20.0, " mm", 2)
+        self.coverage_margin.setToolTip(
+            "how far the screen's image overfills the sensor on each side (mm on the screen); a "
+            "bench's design keeps the worst case of the mounting tolerance budget"
+        )
         camera_box = QGroupBox("Camera")
         camera_form = QFormLayout(camera_box)
         camera_form.addRow("preset", self.camera_preset)
@@ -276,6 +283,7 @@ class LensPanel(Panel):
         camera_form.addRow("sensor short side", self.camera_sensor)
         camera_form.addRow("pixel pitch", self.camera_pitch)
         camera_form.addRow("F#", self.camera_fnumber)
+        camera_form.addRow("coverage margin", self.coverage_margin)
 
         left = QVBoxLayout()
         left.addWidget(systems)
@@ -362,6 +370,7 @@ class LensPanel(Panel):
         self.camera_placement.currentTextChanged.connect(self._on_placement)
         for box in (self.camera_focal, self.camera_sensor, self.camera_pitch, self.camera_fnumber):
             box.valueChanged.connect(self._on_camera_edited)
+        self.coverage_margin.valueChanged.connect(self._on_margin_edited)
         workbench.focal_lengths_picked.connect(self.set_focal_lengths)
         workbench.bench_changed.connect(self.follow_bench)
 
@@ -396,11 +405,11 @@ class LensPanel(Panel):
             design = bench_config(bench)
             self.screen_height_mm = design.screen_height_mm
             self.screen_width_mm = design.screen_width_mm
-            self.coverage_margin_mm = design.coverage_margin_mm
+            self._set_margin(design.coverage_margin_mm)
             self.set_design(design)
             return
-        self.screen_height_mm = SCREEN_HEIGHT_MM
-        self.screen_width_mm, self.coverage_margin_mm = None, 0.0
+        self.screen_height_mm, self.screen_width_mm = SCREEN_HEIGHT_MM, None
+        self._set_margin(0.0)
         self.set_design(
             FacilityConfig(
                 LensSystem.single(PAPER_DESIGN[0], INCH_MM),
@@ -408,6 +417,17 @@ class LensPanel(Panel):
                 camera_from_preset(DEFAULT_CAMERA),
             )
         )
+
+    def _set_margin(self, margin_mm: float) -> None:
+        """The margin as given (the box shows it rounded)."""
+        self.coverage_margin_mm = float(margin_mm)
+        self.coverage_margin.blockSignals(True)
+        self.coverage_margin.setValue(margin_mm)
+        self.coverage_margin.blockSignals(False)
+
+    def _on_margin_edited(self, value: float) -> None:
+        self.coverage_margin_mm = float(value)
+        self.recompute()
 
     def remember(self, replaced_by: str) -> None:
         """Keep what the lens lists hold before `replaced_by` replaces it (Undo brings it back);
