@@ -121,6 +121,11 @@ def test_levels_follow_each_frame_until_locked(panel, qtbot):
     low, high = panel.histogram.getLevels()
     assert high == panel.frame.data.max() > 10 * low  # a spot's peak is white, not clipped
     assert low == pytest.approx(np.percentile(panel.frame.data[::4, ::4], 1.0))
+    bottom, top = panel.histogram.getHistogramRange()  # 0 to the power of two above the peak
+    top_dn = 1 << int(high).bit_length()
+    assert bottom == pytest.approx(-0.02 * (top_dn - 1)) and top == pytest.approx(
+        1.02 * (top_dn - 1)
+    )
     panel.auto_levels.setChecked(False)  # locked: the next frame keeps them
     panel.exposure.setValue(1500)
     panel.grab_one()

@@ -71,6 +71,7 @@ class LiveViewPanel(Panel):
         # does; the image's own levels follow each frame (see _show)
         self.image.sigImageChanged.disconnect(self.histogram.imageChanged)
         self.histogram_drawn_at = -np.inf
+        self.histogram_top = 0  # the DN axis's range: 0 to this less one (see draw_histogram)
         self.view.addItem(self.histogram)
         self.saturated = pg.ImageItem()
         self.saturated.setZValue(10)
@@ -404,9 +405,18 @@ class LiveViewPanel(Panel):
             )
 
     def draw_histogram(self) -> None:
-        """The shown frame's histogram, with its levels while they follow each frame."""
-        if self.live is not None and self.auto_levels.isChecked():
-            self.histogram.setLevels(*self.live.levels)
+        """The shown frame's histogram, with its levels while they follow each frame, on a DN
+        axis from 0 to the power of two above the frame's brightest pixel: the axis (10 ms to
+        draw) is redrawn when that changes, not with every frame's range."""
+        live = self.live
+        if live is not None:
+            if self.auto_levels.isChecked():
+                self.histogram.setLevels(*live.levels)
+            brightest = max(int(live.image.max()), 15)
+            top = min(1 << brightest.bit_length(), 1 << live.frame.bit_depth)
+            if top != self.histogram_top:
+                self.histogram.setHistogramRange(0, top - 1, padding=0.02)
+                self.histogram_top = top
         self.histogram.imageChanged()
         self.histogram_drawn_at = time.monotonic()
 
