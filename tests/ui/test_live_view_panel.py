@@ -15,6 +15,7 @@ from retina_gui.ui.live.display import (
     block_max,
     block_shape,
     display_levels,
+    prepare,
 )
 from retina_gui.ui.live.panel import LiveViewPanel
 from retina_gui.ui.workbench import Workbench
@@ -131,6 +132,23 @@ def test_levels_follow_each_frame_until_locked(panel, qtbot):
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.frame.exposure_us == 1500, timeout=10000)
     assert panel.histogram.getLevels() == (low, high)
+
+
+def test_levels_lock_at_the_frame_on_show_while_streaming(panel, qtbot):
+    show_dots(panel, qtbot)
+    camera = panel.workbench.bench.camera
+    frames = []
+    for exposure in (3000.0, 1000.0):
+        camera.set_exposure(exposure)
+        frames.append(camera.grab())
+    panel.timer.start()  # as while streaming: the histogram and its levels 4 times a second
+    panel._show(prepare(frames[0], 2))
+    panel._show(prepare(frames[1], 2))  # within 0.25 s: the histogram not drawn again
+    shown = (panel.live.levels[0], panel.live.levels[1])
+    assert tuple(panel.image.getLevels()) == shown != panel.histogram.getLevels()
+    panel.auto_levels.setChecked(False)
+    panel.timer.stop()
+    assert panel.histogram.getLevels() == shown == tuple(panel.image.getLevels())
 
 
 def test_the_controls_show_what_others_did_to_the_devices(panel, qtbot):

@@ -160,6 +160,7 @@ class LiveViewPanel(Panel):
         self.save_button.clicked.connect(self.choose_save_path)
         self.show_centroids.toggled.connect(lambda on: self.centroids.setVisible(on))
         self.show_saturation.toggled.connect(self._show_saturation)
+        self.auto_levels.toggled.connect(self._lock_levels)
         self.image.scene().sigMouseMoved.connect(self._on_mouse_moved)
         workbench.bench_changed.connect(lambda _bench: self.attach_bench())
         self.attach_bench()
@@ -419,6 +420,12 @@ class LiveViewPanel(Panel):
                 self.histogram_top = top
         self.histogram.imageChanged()
         self.histogram_drawn_at = time.monotonic()
+
+    def _lock_levels(self, follow: bool) -> None:
+        """Locked at the levels on show: the image's, which the histogram's may lag (it is
+        drawn 4 times a second while streaming)."""
+        if not follow and self.image.image is not None:
+            self.histogram.setLevels(*(float(level) for level in self.image.getLevels()))
 
     def _show_saturation(self) -> None:
         """The shown frame's saturated pixels in red, when asked for and it has any."""
