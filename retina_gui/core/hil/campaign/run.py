@@ -225,13 +225,13 @@ class CampaignSummary:
     errors_px: dict | None
     frames_with_unmatched_stars: int
     failed_frames: list[int]  # frames whose measurement failed (logged with the reason)
-    # stars drawn in the camera's field that the display could not show (sensor coverage)
-    stars_off_screen: int = 0
     warnings: list[str] = field(default_factory=list)  # e.g. a calibration of another bench
     health: dict | None = None  # the calibration health check run before the frames, if any
     attitude: dict | None = None  # sky campaigns: the reference tracker's score (scoring)
     algorithm: dict | None = None  # the user's algorithm's score, when one ran (as attitude/limb)
     figures: list[str] = field(default_factory=list)  # sky campaigns: attitude error PNGs
+    # stars drawn in the camera's field that the display could not show (sensor coverage)
+    stars_off_screen: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
