@@ -123,6 +123,7 @@ class AlignmentPanel(Panel):
         self.detail = QLabel("show the dot grid and press Measure")
         self.coverage_button = QPushButton("Measure sensor coverage")
         self.coverage = QLabel("share of the sensor the full screen lights: not measured")
+        self.coverage.setWordWrap(True)
         measure_box = QGroupBox("Alignment measurements (camera)")
         grid = QGridLayout(measure_box)
         controls = QHBoxLayout()

@@ -295,6 +295,7 @@ class LensPanel(Panel):
         self.results.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.results.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
         self.verdict = QLabel()
+        self.verdict.setWordWrap(True)  # its coverage line is long
 
         self.schematic = pg.PlotWidget(background="w", title="Paraxial layout (to scale)")
         self.schematic.setLabel("bottom", "rail position", units="mm")
