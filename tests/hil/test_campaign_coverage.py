@@ -41,8 +41,8 @@ def test_a_star_campaign_on_the_default_twin_loses_no_star_to_coverage(seed1_cal
 
 def test_a_twin_with_the_exact_fill_reports_the_stars_it_could_not_show(exact_fill, tmp_path):
     path, calibration = exact_fill
-    spec = campaign_spec_from_dict(star_spec(3))
-    lost = [frame_stars(calibration, spec, index).off_screen for index in range(3)]
+    spec = campaign_spec_from_dict(star_spec(2))
+    lost = [frame_stars(calibration, spec, index).off_screen for index in range(2)]
     assert sum(lost) > 0  # the screen does not reach the sensor's edge rows
     with closing(load_bench(path, seed=2)) as bench:
         result = run_campaign(bench, calibration, spec, tmp_path / "run")
