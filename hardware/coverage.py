@@ -18,6 +18,8 @@ import numpy as np
 from hardware.base import FacilityOptics, HardwareError
 from hardware.sim.optics import magnification
 
+BUDGET = "budget"  # a profile's coverage_margin_mm naming the tolerance budget's worst case
+
 
 @dataclass(frozen=True)
 class MountingTolerances:
@@ -115,10 +117,14 @@ def facility_margin_mm(
     optics: FacilityOptics, sensor_aspect: float, screen_height_mm: float
 ) -> float:
     """The margin (mm on the screen) a bench's nominal design keeps: its profile's
-    coverage_margin_mm, else the tolerance budget's worst case. A collimator-only facility has
-    no relay to size: its focal length alone sets the field, its margin is 0."""
-    if optics.coverage_margin_mm is not None:
-        return margin_mm(optics.coverage_margin_mm, screen_height_mm)
+    coverage_margin_mm, "budget" for the tolerance budget's worst case, or (omitted) none: the
+    paper's exact fill. A collimator-only facility has no relay to size: its focal length alone
+    sets the field, its margin is 0."""
+    margin = optics.coverage_margin_mm
+    if margin is None:
+        return 0.0
+    if margin != BUDGET:
+        return margin_mm(margin, screen_height_mm)
     if optics.relay is None:
         return 0.0
     f_c = optics.collimator.focal_mm

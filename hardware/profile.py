@@ -41,6 +41,7 @@ from hardware.config import (
     resource_file,
     within,
 )
+from hardware.coverage import BUDGET
 from hardware.latency import measured_settle_s
 from hardware.presets import CameraPreset, load_camera_preset
 from hardware.profile_context import ProfileContext, display_settings
@@ -252,7 +253,10 @@ def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
 
 
 def _margin_problem(value: float | str) -> str | None:
-    """A coverage margin: mm >= 0, or "N%" of the screen's short side with 0 <= N < 50."""
+    """A coverage margin: mm >= 0, "N%" of the screen's short side with 0 <= N < 50, or
+    "budget" (the mounting tolerance budget's worst case)."""
+    if value == BUDGET:
+        return None
     text = str(value).strip()
     share = text.endswith("%")
     try:
@@ -261,7 +265,7 @@ def _margin_problem(value: float | str) -> str | None:
         number = math.nan
     if math.isfinite(number) and number >= 0 and (not share or number < 50):
         return None
-    return 'must be mm >= 0 or a share of the screen\'s short side such as "5%"'
+    return 'must be mm >= 0, a share of the screen\'s short side such as "5%", or "budget"'
 
 
 @dataclass

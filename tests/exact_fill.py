@@ -1,4 +1,5 @@
-"""A copy of the `sim` profile whose relay is sized to the paper's exact fill (no margin)."""
+"""Copies of the `sim` profile at a chosen coverage margin: the paper's exact fill (the default,
+no margin) named explicitly, or the mounting tolerance budget's worst case."""
 
 from pathlib import Path
 
@@ -7,10 +8,19 @@ from hardware.config import resource_file
 PRESET = 'camera_preset = "cam-25mm"'
 
 
-def exact_fill_profile(folder: Path) -> Path:
-    """Write the exact-fill twin's profile into `folder` and return its path."""
+def _profile(folder: Path, name: str, margin: str) -> Path:
     text = resource_file("benches", "sim").read_text(encoding="utf-8")
-    text = text.replace(PRESET, f"{PRESET}\ncoverage_margin_mm = 0.0")
-    path = folder / "sim-exact-fill.toml"
-    path.write_text(text.replace('name = "sim"', 'name = "sim-exact-fill"'), encoding="utf-8")
+    text = text.replace(PRESET, f"{PRESET}\ncoverage_margin_mm = {margin}")
+    path = folder / f"{name}.toml"
+    path.write_text(text.replace('name = "sim"', f'name = "{name}"'), encoding="utf-8")
     return path
+
+
+def exact_fill_profile(folder: Path) -> Path:
+    """The exact-fill twin's profile (the default, margin 0) written into `folder`."""
+    return _profile(folder, "sim-exact-fill", "0.0")
+
+
+def budget_profile(folder: Path) -> Path:
+    """The twin whose relay keeps the tolerance budget's worst case as margin, in `folder`."""
+    return _profile(folder, "sim-budget", '"budget"')

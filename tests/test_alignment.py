@@ -15,7 +15,6 @@ from retina_gui.core.alignment import (
     spot_sigma_px,
     stage_differences_mm,
 )
-from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.calibration.projection import screen_camera_for_bench
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.imaging.auto_exposure import saturation_dn
@@ -26,8 +25,7 @@ from retina_gui.core.imaging.display_patterns import dot_grid_px, dots
 def bench():
     bench = load_bench("sim", seed=1)
     display = bench.display
-    seen = visible_region(screen_camera_for_bench(bench), bench.camera.intrinsics)
-    grid = alignment_dots_px(display.width, display.height, seen=seen)
+    grid = alignment_dots_px(display.width, display.height)
     bench.show(dots(display.width, display.height, grid, bit_depth=display.bit_depth))
     bench.camera.set_exposure(3000)
     yield bench, grid
@@ -79,30 +77,25 @@ def offset_measurement(bench, grid, role, delta_mm):
     return before, after, predicted, after.magnification_error_pct - before.magnification_error_pct
 
 
-@pytest.mark.parametrize(
-    ("role", "delta_mm", "blurs"),
-    [("relay", 0.75, True), ("relay", -0.75, False), ("screen", 0.75, False)],
-)
-def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, role, delta_mm, blurs):
+@pytest.mark.parametrize(("role", "delta_mm"), [("relay", 2.0), ("relay", -2.0), ("screen", 2.0)])
+def test_a_known_stage_offset_gives_the_predicted_magnification_error(bench, role, delta_mm):
     before, after, predicted, measured = offset_measurement(*bench, role, delta_mm)
-    # 0.75 mm on the relay is 1 % (section 4.2's driver): the margin's |M| = 2.66 makes the
-    # facility 2.8 times as sensitive to the relay as the exact fill's 1.60
-    assert abs(predicted) > 0.7
+    assert abs(predicted) > 2.0  # 2 mm on the relay is a few per cent (section 4.2's driver)
     assert np.sign(measured) == np.sign(predicted)
     assert measured == pytest.approx(predicted, rel=0.1)
-    if blurs:  # away from focus (the seed's hidden placements leave the targets ~6 px defocused)
-        assert after.spot_sigma_px > 1.5 * before.spot_sigma_px
+    assert after.spot_sigma_px > 1.5 * before.spot_sigma_px  # and it defocuses
 
 
 @pytest.mark.parametrize(
-    ("role", "delta_mm", "rel"), [("relay", 1.0, 0.1), ("relay", 3.0, 0.15), ("screen", -2.0, 1.0)]
+    ("role", "delta_mm", "rel"),
+    [("relay", 5.0, 0.15), ("relay", -5.0, 0.15), ("screen", -5.0, 1.0), ("relay", 10.0, 0.15)],
 )
-def test_a_stage_set_millimetres_off_still_measures_with_the_right_sign(bench, role, delta_mm, rel):
+def test_a_stage_set_5_mm_off_still_measures_with_the_right_sign(bench, role, delta_mm, rel):
     _, after, predicted, measured = offset_measurement(*bench, role, delta_mm)
-    # 3 mm on the relay is ~4 % of scale; 2 mm on the screen blurs its dots until they break up
-    # (only the sign is graded there). The depth of focus scales as 1 / M^2: the stages set
-    # 5-10 mm off that the exact fill measured blur the margin's dots past detection
-    assert abs(predicted) > 1.0
+    # 5 mm is ~7 % of scale: the outer dots move by a third of a spacing, and they blur (the
+    # screen's defocused dots break up, so only the sign is graded there); 10 mm moves them by
+    # more than half a spacing, past where nearest-neighbour matching pairs the wrong dots
+    assert abs(predicted) > 5.0
     assert after.matched_dots >= 20
     assert np.sign(measured) == np.sign(predicted)
     assert measured == pytest.approx(predicted, rel=rel)

@@ -44,11 +44,8 @@ def sparse_bench():
     bench = load_bench("sim", seed=1)
     rng = np.random.default_rng(1)
     frame = np.zeros((1200, 1920), np.uint8)
-    # inside the screen box the camera sees (the margin's |M| = 2.66), exposed for the ~6 px
-    # spots at the targets to peak well above the dark level
-    frame[rng.integers(260, 940, 500), rng.integers(420, 1500, 500)] = 255
+    frame[rng.integers(100, 1100, 500), rng.integers(300, 1600, 500)] = 255
     bench.show(frame)
-    bench.camera.set_exposure(30000.0)
     return bench
 
 

@@ -114,20 +114,7 @@ def test_cli_validate_exits_2_on_another_camera_and_warns_when_allowed(
     calibration, tmp_path, capsys
 ):
     path = calibration.save(tmp_path / "calib.json")
-    # the 50 mm twin with sim's coverage margin: its screen box fills its sensor as sim's fills
-    # sim's, so the other camera's nominal model still associates the dots
-    margin = load_bench("sim", seed=1).settings["coverage_margin_mm"]
-    text = (
-        resource_file("benches", "sim-50mm")
-        .read_text()
-        .replace(
-            'camera_preset = "cam-50mm"',
-            f'camera_preset = "cam-50mm"\ncoverage_margin_mm = {margin!r}',
-        )
-    )
-    (tmp_path / "sim-50mm.toml").write_text(text)
-    bench = str(tmp_path / "sim-50mm.toml")
-    argv = ["validate", "--bench", bench, "--calibration", str(path), "--points", "60"]
+    argv = ["validate", "--bench", "sim-50mm", "--calibration", str(path), "--points", "60"]
     assert main([*argv, "--json"]) == 2
     err = capsys.readouterr().err
     assert "retina validate: the calibration was made on another bench" in err

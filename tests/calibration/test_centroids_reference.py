@@ -188,15 +188,14 @@ def test_a_sim_bench_frame_equals_the_reference():
     try:
         rng = np.random.default_rng(1)
         w, h = bench.display.width, bench.display.height
-        # inside the screen box the camera sees (the margin's |M| = 2.66 shows it 36 % of it)
-        dots = np.column_stack([rng.integers(420, 1500, 600), rng.integers(260, 940, 600)])
+        dots = np.column_stack([rng.integers(10, w - 10, 600), rng.integers(10, h - 10, 600)])
         bench.show(pattern_frame(dots, w, h, 255))
         bench.camera.set_exposure(2000.0)
         frame = bench.camera.grab().data
     finally:
         bench.close()
     spots = assert_same_spots(frame, saturation_dn=4095)
-    assert len(spots) > 250  # a rich frame: the ~6 px spots at the targets merge a few dots
+    assert len(spots) > 300
 
 
 def test_frames_of_other_sizes_and_threads_do_not_share_results():

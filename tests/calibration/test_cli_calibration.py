@@ -52,10 +52,10 @@ def test_calibrate_validate_and_compensate(tmp_path, capsys):
             "--json",
         ],
     )
-    assert result["degree"] == 5 and result["points"] > 1500  # 36 % of the screen in view
+    assert result["degree"] == 5 and result["points"] > 3000
     assert set(result["residual_arcsec"]) == STAT_KEYS == set(result["residual_px"])
     assert result["residual_arcsec"]["p99"] <= 5.0
-    assert 27 < result["camera_ifov_arcsec"] < 30 and 58 < result["screen_ifov_arcsec"] < 63
+    assert 27 < result["camera_ifov_arcsec"] < 30 and 30 < result["screen_ifov_arcsec"] < 42
     assert sorted(p.name for p in report.glob("*.png")) == [
         "calibration_2d_pdf.png",
         "calibration_error_field.png",

@@ -45,12 +45,11 @@ def test_calibration_residual_p99_within_five_arcsec(runs, seed):
         f"seed {seed}: calibration {stats['points']} points, degree {stats['degree']}, "
         f"residual {stats['residual_arcsec']}"
     )
-    assert stats["points"] > 1500  # the margin's |M| = 2.66 shows the camera 36 % of the screen
+    assert stats["points"] > 3000
     assert stats["residual_arcsec"]["p99"] <= 5.0  # paper: 99 % below 5 arcsec
     assert stats["residual_arcsec"]["p99"] < stats["camera_ifov_arcsec"]
     assert 27 < stats["camera_ifov_arcsec"] < 30  # 3.45 um / 25 mm
-    # the dots on the sensor's edge rows (which see the screen now) that the frame's edge cuts
-    assert stats["unmatched_dots"] < 0.02 * stats["points"]
+    assert stats["unmatched_dots"] < 0.01 * stats["points"]
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -87,7 +86,7 @@ def test_pixelic_compensation_within_the_screen_ifov(validations, seed):
     print(f"seed {seed}: pixelic {stats['points']} points {stats['error_arcsec']}")
     assert stats["points"] > 0.8 * POINTS
     assert stats["error_arcsec"]["p99"] <= stats["screen_ifov_arcsec"]
-    assert 58 < stats["screen_ifov_arcsec"] < 63  # 36.3" at the exact fill, times 2.66 / 1.60
+    assert 30 < stats["screen_ifov_arcsec"] < 42
 
 
 @pytest.mark.parametrize("seed", SEEDS)

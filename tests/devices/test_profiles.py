@@ -53,10 +53,7 @@ def test_sim_profile_is_the_papers_final_design():
     # the FoV across the sensor's short side: 2 atan(1536 * 3.45 um / 2 / 25 mm)
     assert bench.optics.design_fov_deg == pytest.approx(12.0997, abs=1e-3)
     t = bench.settings["paraxial_targets_mm"]
-    # the screen's short side less the tolerance budget's margin off each edge fills the FoV
-    margin = bench.settings["coverage_margin_mm"]
-    assert margin == pytest.approx(2.3015, abs=1e-4)
-    m = -2 * 86.8 / (11.52 - 2 * margin) * 0.0529992 / 0.5  # -2 (f_c/h_s) tan(FoV/2)
+    m = -2 * 86.8 / 11.52 * 0.0529992 / 0.5  # -2 (f_c/h_s) tan(FoV/2)
     assert t["relay"] - t["screen"] == pytest.approx(82.8 * (1 - 1 / m), rel=1e-3)
     assert t["collimator"] - t["relay"] == pytest.approx(82.8 * (1 - m) + 86.8, rel=1e-3)
 
@@ -178,7 +175,7 @@ def test_simulated_facility_with_a_manual_screen_stage(tmp_path):
 def test_a_ten_bit_simulated_display_takes_uint16_frames(tmp_path):
     bench = load_bench(write(tmp_path, SIM.replace("bit_depth = 8", "bit_depth = 10")), seed=0)
     frame = np.zeros((1200, 1920), np.uint16)
-    frame[595:606, 955:966] = 1023  # a patch: the spots are ~6 px wide at the targets
+    frame[600, 960] = 1023
     bench.show(frame)
     assert bench.display.radiometry.dn_for(1.0) == 1023
     assert bench.camera.grab().data.max() > 1000  # full radiance, like DN 255 on 8 bits

@@ -1,6 +1,7 @@
-"""The twin's sensor coverage and its nominal truth, graded with hardware.sim.truth: the default
-design keeps the mounting tolerance budget as margin, so every seed sees the screen on the whole
-sensor; the nominal twin (no hidden errors) maps the screen as the paraxial design does."""
+"""The twin's sensor coverage and its nominal truth, graded with hardware.sim.truth: a design that
+keeps the mounting tolerance budget as margin ("budget") sees the screen on the whole sensor on
+every seed, the default exact fill does not; the nominal twin (no hidden errors) maps the screen
+as the paraxial design does."""
 
 import csv
 import json
@@ -9,7 +10,7 @@ from contextlib import closing
 import cv2
 import numpy as np
 import pytest
-from exact_fill import exact_fill_profile
+from exact_fill import budget_profile, exact_fill_profile
 
 from hardware.base import ProfileError
 from hardware.coverage import MOUNTING, margin_mm, sensor_grid, tolerance_margin_mm
@@ -36,10 +37,10 @@ def spare_mm(bench) -> float:
     return float(inside.min() * d.pixel_pitch_mm)
 
 
-def test_every_seed_of_the_default_twin_sees_the_screen_on_the_whole_sensor():
-    spares = []
+def test_every_seed_of_the_budget_twin_sees_the_screen_on_the_whole_sensor(tmp_path):
+    spares, profile = [], str(budget_profile(tmp_path))
     for seed in range(1, 21):
-        with closing(load_bench("sim", seed=seed)) as bench:
+        with closing(load_bench(profile, seed=seed)) as bench:
             spares.append(spare_mm(bench))
             margin = bench.settings["coverage_margin_mm"]
     assert min(spares) > 0.5  # the worst seed keeps half a millimetre of screen beyond the sensor
@@ -127,8 +128,8 @@ def test_retina_sim_truth_nominal_writes_the_error_free_map(capsys, tmp_path):
         load_bench("lab-example", nominal=True)
 
 
-def test_the_design_evaluation_reports_the_coverage_and_agrees_with_the_twin():
-    with closing(load_bench("sim", seed=1)) as bench:
+def test_the_design_evaluation_reports_the_coverage_and_agrees_with_the_twin(tmp_path):
+    with closing(load_bench(str(budget_profile(tmp_path)), seed=1)) as bench:
         config = bench_config(bench)
         twin = bench.settings["paraxial_targets_mm"]
     report = evaluate(config)

@@ -41,7 +41,7 @@ def _jitter_px(bench, arcsec):
 
 
 def test_panel_emission_varies_by_three_percent_rms_from_pixel_to_pixel(sim_bench):
-    dots, where = _dot_grid(sim_bench, 36)  # 76 camera px apart (|M| = 2.66)
+    dots, where = _dot_grid(sim_bench, 60)
     sim_bench.show(lit_frame(sim_bench, dots))
     flux = np.mean([_fluxes(sim_bench, where) for _ in range(2)], axis=0)
     relative = flux / flux.mean()
@@ -69,7 +69,7 @@ def test_true_display_curve_is_a_few_percent_off_the_nominal_one(seed):
 
 def test_frames_jitter_by_a_common_shift_and_a_tiny_shift_per_spot():
     bench = load_bench("sim", seed=3)
-    dots, where = _dot_grid(bench, 60)  # 127 camera px apart
+    dots, where = _dot_grid(bench, 90)
     bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
 
@@ -128,14 +128,12 @@ def test_mid_frequency_distortion_is_left_by_a_degree_5_fit(seed):
     """A few hundredths of a camera pixel that the calibration's polynomial cannot follow; the
     truth map holds it (graders see the real map)."""
     bench = load_bench("sim", seed=seed)
-    dots, where = _dot_grid(bench, 24)  # 51 camera px apart
+    dots, where = _dot_grid(bench, 40)
     bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
-    # the common jitter of each frame is a constant term: the fit takes it out; 8
-    # frames beat the centroid noise of spots ~6 px wide (where the seed's hidden placements
-    # leave the margin's |M| = 2.66 focus), in windows that hold them
-    measured = np.mean([weighted_centroids(bench.camera.grab().data, where, dark, half=20)
-                        for _ in range(8)], axis=0)  # fmt: skip
+    # the common jitter of each frame is a constant term: the fit takes it out
+    measured = np.mean([weighted_centroids(bench.camera.grab().data, where, dark)
+                        for _ in range(3)], axis=0)  # fmt: skip
     design = _poly_design((dots - [959.5, 599.5]) / [959.5, 599.5], 5)
 
     def residual(points):

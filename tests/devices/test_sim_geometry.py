@@ -10,21 +10,18 @@ from hardware.sim import truth
 
 from .conftest import lit_frame, second_moment, weighted_centroids
 
-# well separated screen pixels across the field the camera sees (x, y): the margin's |M| = 2.66
-# shows it the central 1250 x 720 screen pixels
-FIELD = np.array([[960, 600], [652, 407], [1268, 412], [657, 792], [1263, 786], [960, 380],
-                  [960, 820], [608, 600], [1312, 600]])  # fmt: skip
+# well separated screen pixels across the field (x, y)
+FIELD = np.array([[960, 600], [400, 250], [1520, 260], [410, 950], [1510, 940], [960, 200],
+                  [960, 1000], [320, 600], [1600, 600]])  # fmt: skip
 
 
 def test_single_lit_pixel_lands_where_truth_says(sim_bench):
     sim_bench.show(lit_frame(sim_bench, FIELD))
     expected = truth.screen_to_camera(sim_bench, FIELD.astype(float))
     dark = sim_bench.camera.preset.noise.dark_level_dn
-    # windows of 41 px hold the spots, ~6 px sigma where seed 1's hidden placements leave the
-    # focus of the margin's |M| = 2.66; 8 frames beat their centroid noise
-    frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(8)]
-    offset = weighted_centroids(np.mean(frames, axis=0), expected, dark, half=20) - expected
-    common = offset.mean(axis=0)  # the frames' LoS jitter, averaged over 8 frames (~0.01 px)
+    frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
+    offset = weighted_centroids(np.mean(frames, axis=0), expected, dark) - expected
+    common = offset.mean(axis=0)  # the frames' LoS jitter, averaged over 4 frames (~0.01 px)
     error = np.hypot(*(offset - common).T)
     assert np.hypot(*common) < 0.05
     assert np.median(error) < 0.01
@@ -47,11 +44,9 @@ def test_two_lens_facility_inverts_single_lens_does_not():
 
 
 @pytest.mark.parametrize("profile", ["sim", "sim-50mm"])
-def test_the_screens_short_side_less_its_margins_fills_the_sensors_short_side(profile):
+def test_screen_short_side_fills_sensor_short_side(profile):
     bench = load_bench(profile, seed=4)
-    half = 600.0 - bench.settings["coverage_margin_mm"] / 0.0096  # screen px off each edge
-    ends = np.array([[959.5, 599.5 - half], [959.5, 599.5 + half]])
-    top, bottom = truth.screen_to_camera(bench, ends)
+    top, bottom = truth.screen_to_camera(bench, np.array([[959.5, -0.5], [959.5, 1199.5]]))
     assert abs(np.hypot(*(top - bottom)) / bench.camera.height - 1.0) < 0.02
 
 
@@ -147,12 +142,12 @@ def test_thermal_drift_follows_probe_temperature(tmp_path):
 
 def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
     """The sub-pixel compensation's premise: partial intensities move the spot between pixels."""
-    groups = np.array([[960, 600], [961, 600], [960, 601]]), np.array([[700, 420], [699, 421]])
+    groups = np.array([[960, 600], [961, 600], [960, 601]]), np.array([[500, 300], [499, 301]])
     levels = np.array([255, 170, 110]), np.array([255, 200])
     frame = np.zeros((1200, 1920), np.uint8)
     for pixels, dn in zip(groups, levels, strict=True):
         frame[pixels[:, 1], pixels[:, 0]] = dn
-    reference = np.array([[1250, 780]])  # a lone pixel: the frames' common jitter
+    reference = np.array([[1400, 900]])  # a lone pixel: the frames' common jitter
     frame[reference[:, 1], reference[:, 0]] = 255
     sim_bench.show(frame)
     gamma = truth.hidden_errors(sim_bench)["display_gamma"]
@@ -165,9 +160,8 @@ def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
         assert np.hypot(*(expected[-1] - cams[0])) > 0.3  # well away from the brightest pixel
     expected.append(truth.screen_to_camera(sim_bench, reference.astype(float))[0])
     dark = sim_bench.camera.preset.noise.dark_level_dn
-    frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(8)]
-    offset = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark, half=20)
-    offset -= expected  # 41 px windows and 8 frames, as for the single pixels
+    frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(4)]
+    offset = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark) - expected
     assert np.hypot(*(offset[:2] - offset[2]).T).max() < 0.02
 
 
@@ -175,7 +169,7 @@ def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
 def test_dot_grid_centroids_fit_a_polynomial_to_well_under_5_arcsec(seed):
     """The calibration's premise: measured centroids of a sparse dot grid follow a smooth map."""
     bench = load_bench("sim", seed=seed)
-    xs, ys = np.meshgrid(np.arange(40, 1920, 30), np.arange(30, 1200, 30))
+    xs, ys = np.meshgrid(np.arange(40, 1920, 48), np.arange(30, 1200, 48))
     dots = np.column_stack([xs.ravel(), ys.ravel()])
     where = truth.screen_to_camera(bench, dots.astype(float))
     inside = np.all((where > 15) & (where < [2048 - 16, 1536 - 16]), axis=1)

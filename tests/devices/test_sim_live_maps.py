@@ -91,12 +91,9 @@ def test_first_order_maps_follow_a_stage_move_to_a_small_fraction_of_a_pixel(man
         approx = moved_maps(before, twin._model_of(state))
         error = np.hypot(approx.map_x - exact.map_x, approx.map_y - exact.map_y).max()
         stale = np.hypot(before.map_x - exact.map_x, before.map_y - exact.map_y).max()
-        assert stale > 3.0  # screen px: the move shows
+        assert stale > 4.0  # screen px: the move shows
         assert error < 0.05 and error < stale / 100
-        # the moved maps keep the start's vignetting, which the move changes at the sensor's
-        # corners (the margin's larger field reaches the lenses' rims there): inside them only
-        inner = (slice(64, -64), slice(64, -64))
-        np.testing.assert_allclose(approx.area[inner], exact.area[inner], rtol=2e-3)
+        np.testing.assert_allclose(approx.area, exact.area, rtol=2e-3)
     bench.close()
 
 

@@ -31,8 +31,7 @@ def test_the_sim_profile_has_a_meter_at_the_pupil(bench):
     assert 1e-9 <= dark <= 5e-9
 
 
-# the last patch at the top-left corner of the screen box the camera sees (|M| = 2.66)
-@pytest.mark.parametrize("dn, x0, y0", [(255, 880, 520), (128, 880, 520), (200, 340, 250)])
+@pytest.mark.parametrize("dn, x0, y0", [(255, 880, 520), (128, 880, 520), (200, 0, 0)])
 def test_a_zeroed_reading_is_the_true_power_into_the_pupil(bench, dn, x0, y0):
     meter = bench.radiometer
     bench.display.show(patch(bench, 0, 0, 0))

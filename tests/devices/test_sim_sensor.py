@@ -21,7 +21,7 @@ def _flat(bench, dn, exposure_us, gain_db=0.0):
 @pytest.mark.parametrize("gain_db", [0.0, 6.0])
 def test_flat_frame_noise_matches_shot_plus_read_model(sim_bench, gain_db):
     noise = sim_bench.camera.preset.noise
-    a, b = _flat(sim_bench, 200, 1000.0, gain_db)  # |M| = 2.66: a camera pixel sees 0.3 px
+    a, b = _flat(sim_bench, 200, 400.0, gain_db)
     g = noise.conversion_gain_dn_per_e * 10 ** (gain_db / 20)
     electrons = (np.mean([a.mean(), b.mean()]) - noise.dark_level_dn) / g
     assert 1000 < electrons < noise.full_well_e / 2
@@ -110,8 +110,7 @@ def test_dense_and_sparse_paths_agree_on_flux():
 
 def test_vignetting_dims_the_field_edge_when_the_camera_leaves_its_pupil_position(sim_bench):
     """Section 4.2: off its optimal s_cam the camera pupil is no longer filled at the field edge."""
-    corner = truth.camera_to_screen(sim_bench, np.array([[2048 - 31.0, 30.0]]))[0]
-    points = np.array([np.rint(corner), [960, 640]]).astype(int)  # 30 px from a sensor corner
+    points = np.array([[1755, 80], [960, 640]])  # 30 px from a sensor corner, and the centre
     dark = sim_bench.camera.preset.noise.dark_level_dn
     sim_bench.camera.set_exposure(4000.0)
     assert np.all(truth.transmission(sim_bench, points.astype(float)) == 1.0)

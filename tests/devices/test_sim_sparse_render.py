@@ -21,7 +21,9 @@ def test_blocks_sum_each_pixel_as_bincount_does():
 
 
 def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
-    display = sim_bench.display
+    display, relay = sim_bench.display, sim_bench.stages["relay"]
+    relay.move_by(4.0)  # the relay 4 mm off its target: spots of ~12 px sigma
+    relay.wait()
     frame = render_pattern("dots", display.width, display.height, display.bit_depth)
     lit = np.argwhere(frame > 0)[:, ::-1].astype(np.float64)  # (x, y)
     model = truth._twin(sim_bench).model()

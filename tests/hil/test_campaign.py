@@ -24,7 +24,7 @@ from retina_gui.core.hil.campaign import (
     read_log,
     run_campaign,
 )
-from retina_gui.core.hil.campaign.scene import draw_stars
+from retina_gui.core.hil.campaign.scene import draw_stars, frame_stars
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.storage.frames import load_frame_tiff
 
@@ -125,12 +125,11 @@ def test_subpixel_star_campaign_is_logged_saved_and_within_6_arcsec(bench, calib
         # the saved frame measures as logged; its spots are where the twin puts the shown stars
         errors = star_errors(calibration, field, data, meta["bit_depth"])
         lost = {key: stats.pop(key) for key in ("stars_off_screen", "stars_off_camera")}
-        assert errors.statistics == stats and lost["stars_off_screen"] == 0
+        assert errors.statistics == stats
+        assert lost["stars_off_screen"] == frame_stars(calibration, spec, index).off_screen
         shown = upstream_screen_px(calibration, errors.targets_px)
         twin_px = truth.screen_to_camera(bench, shown)
-        # centroid noise grows with the spots, ~6 px sigma where seed 1's hidden placements
-        # leave the margin's |M| = 2.66 focus (0.1 px at the exact fill's ~2-3 px)
-        assert np.percentile(np.linalg.norm(errors.spots_px - twin_px, axis=1), 99) < 0.2
+        assert np.percentile(np.linalg.norm(errors.spots_px - twin_px, axis=1), 99) < 0.1
     everything = np.concatenate([log[k]["errors_arcsec"] for k in sorted(log)])
     assert result.errors_arcsec["p99"] == pytest.approx(np.percentile(everything, 99))
     assert result.errors_arcsec["max"] == everything.max()
@@ -154,13 +153,13 @@ def test_moon_campaign_measures_small_limb_errors(bench, calibration, tmp_path):
         assert np.hypot(*offset) <= 40.0 + 1.0  # the ellipse centre is near the sphere's
         stats = entry["statistics"]
         print(f"Moon frame {entry['frame']}: {stats['abs_offset_px']}, {stats['centre_shift_px']}")
-        # in screen pixels (2.1 camera px at the margin's |M| = 2.66): a mean within 0.15, p95
-        # about one (0.44 at the exact fill; the limb at the targets is ~6 px blurred)
-        assert stats["limb_points"] > 120
-        assert abs(stats["mean_offset_px"]) < 0.15 * camera_px_per_screen_px
-        assert stats["abs_offset_px"]["p95"] < 1.1 * camera_px_per_screen_px
+        # the compensation panel's bounds (tests/ui/test_compensation_panel.py: seed 1, phases
+        # 0-90, mean offsets within +-0.07 camera px, p95 0.51-0.65): a fraction of a screen pixel
+        assert stats["limb_points"] > 150
+        assert abs(stats["mean_offset_px"]) < 0.15
+        assert stats["abs_offset_px"]["p95"] < 0.6 * camera_px_per_screen_px
         assert np.hypot(*stats["centre_shift_px"]) < 0.4 * camera_px_per_screen_px
-    assert result.errors_px["p95"] < 1.1 * camera_px_per_screen_px
+    assert result.errors_px["p95"] < 0.6 * camera_px_per_screen_px
     assert result.frames_with_unmatched_stars == 0
 
 

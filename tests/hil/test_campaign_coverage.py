@@ -1,11 +1,11 @@
-"""Sensor coverage in campaigns: the default twin's screen overfills the sensor by the mounting
-tolerance budget, so a star campaign loses no star to coverage; a twin sized to the paper's
-exact fill reports the stars its display could not show instead of dropping them."""
+"""Sensor coverage in campaigns: a twin whose screen overfills the sensor by the mounting
+tolerance budget ("budget") loses no star to coverage; the default twin, sized to the paper's
+exact fill, reports the stars its display could not show instead of dropping them."""
 
 from contextlib import closing
 
 import pytest
-from exact_fill import exact_fill_profile
+from exact_fill import budget_profile, exact_fill_profile
 
 from hardware.profile import load_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
@@ -29,11 +29,12 @@ def exact_fill(tmp_path_factory):
         return str(path), calibrate_bench(bench, "exact").calibration
 
 
-def test_a_star_campaign_on_the_default_twin_loses_no_star_to_coverage(seed1_calibration, tmp_path):
-    spec = campaign_spec_from_dict(star_spec(20))
-    with closing(load_bench("sim", seed=1)) as bench:
-        result = run_campaign(bench, seed1_calibration, spec, tmp_path / "run")
-    assert result.frames == 20 and result.failed_frames == []
+def test_a_star_campaign_on_the_budget_twin_loses_no_star_to_coverage(tmp_path):
+    spec = campaign_spec_from_dict(star_spec(3))
+    with closing(load_bench(str(budget_profile(tmp_path)), seed=2)) as bench:
+        calibration = calibrate_bench(bench, "budget").calibration
+        result = run_campaign(bench, calibration, spec, tmp_path / "run")
+    assert result.frames == 3 and result.failed_frames == []
     assert result.stars_off_screen == 0 and result.to_dict()["stars_off_screen"] == 0
     stats = [frame["statistics"] for frame in result.per_frame]
     assert all(s["stars_off_screen"] == 0 and s["matched"] == s["stars"] > 100 for s in stats)

@@ -39,10 +39,7 @@ def test_a_moon_lands_on_its_truth_ellipse(bench_and_calibration):
     shown = preview_scene(bench, calibration, request)
     assert shown.mode == "pixelic" and shown.display.shape == (1200, 1920)
     assert abs(shown.errors.statistics["mean_offset_px"]) < 0.2
-    # a fraction of a screen pixel: 2.1 camera px at the margin's |M| = 2.66
-    ifov = calibration.statistics
-    camera_px_per_screen_px = ifov["screen_ifov_arcsec"] / ifov["camera_ifov_arcsec"]
-    assert np.percentile(np.abs(shown.errors.offset_px), 95) < 0.6 * camera_px_per_screen_px
+    assert np.percentile(np.abs(shown.errors.offset_px), 95) < 1.0
 
 
 def test_an_image_scene_needs_its_file(bench_and_calibration, tmp_path):

@@ -1,7 +1,6 @@
 """Sky campaigns on the simulated bench: catalogue stars at known attitudes, at their flux,
 compensated from camera-frame lines of sight, logged with their truth, solved and scored."""
 
-import dataclasses
 import json
 
 import numpy as np
@@ -80,11 +79,6 @@ def test_each_star_is_shown_or_says_why_not(calibration):
     )
     los /= np.linalg.norm(los, axis=1, keepdims=True)
     flux = np.array([0.5, 0.5, 0.5, 1e-9, 5.0, 0.5])
-    # the twin's screen overfills its whole sensor (its coverage margin); a screen camera 1.7x
-    # longer is a facility whose sensor's top rows see past the screen, as the exact fill's do
-    screen = dataclasses.replace(calibration.screen, focal_px=calibration.screen.focal_px * 1.7)
-    assert sky_scene(calibration, los[[5]], flux[[5]], "subpixel", curve).state[0] == SHOWN
-    calibration = dataclasses.replace(calibration, screen=screen)
     scene = sky_scene(calibration, los, flux, "subpixel", curve)
     assert scene.state.tolist() == [SHOWN, OFF_SENSOR, OFF_SENSOR, TOO_FAINT, SHOWN, OFF_SCREEN]
     assert scene.saturated.tolist() == [False, False, False, False, True, False]

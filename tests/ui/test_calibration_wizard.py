@@ -63,7 +63,7 @@ def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_pa
     fit_from_acquisition(panel, qtbot)
     review = panel.page("review")
     assert "matched dots" in review.counts.text()
-    assert review.view.marker_counts["matched"] > 400  # the camera sees 36 % of the screen
+    assert review.view.marker_counts["matched"] > 1000
     panel.wizard.next()
     validation = panel.page("validation")
     validation.points.setValue(1000)
@@ -82,7 +82,7 @@ def test_whole_wizard_saves_a_calibration_meeting_the_paper(panel, qtbot, tmp_pa
     calibration = load_calibration(path)
     stats = calibration.statistics
     assert stats["residual_arcsec"]["p99"] <= PAPER_RESIDUAL_P99_ARCSEC
-    assert stats["points"] > 1500  # the camera sees 36 % of the screen
+    assert stats["points"] > 4000
     validation_stats = stats["validation"]
     assert validation_stats["subpixel"]["error_arcsec"]["p99"] <= SUBPIXEL_P99_ARCSEC
     assert validation_stats["pixelic"]["error_arcsec"]["p99"] <= stats["screen_ifov_arcsec"]
@@ -136,9 +136,8 @@ def test_cancelled_acquisition_resumes_without_acquiring_again(panel, qtbot, tmp
     assert stats["residual_arcsec"]["p99"] <= PAPER_RESIDUAL_P99_ARCSEC
     assert calibration.metadata["patterns"] == 9
     # as good as an uninterrupted run: every dot the camera saw, in all nine patterns, matched
-    # but those on the sensor's edge rows (which see the screen now) that the frame's edge cuts
     shown = sum(len(pattern) for pattern in panel.state.plan.patterns) - stats["outside_dots"]
-    assert stats["points"] >= 0.98 * shown
+    assert stats["points"] >= 0.995 * shown
 
 
 def test_pause_holds_the_acquisition_until_resumed(panel, qtbot, tmp_path):

@@ -64,9 +64,10 @@ def test_star_campaign_fills_the_table_from_the_log(panel, qtbot, tmp_path, hear
     for row, entry in enumerate(lines):
         stats = entry["statistics"]
         cells = [panel.table.item(row, column).text() for column in range(4)]
+        lost = stats["stars_off_screen"]  # the exact fill's screen misses the sensor's edge rows
         assert cells == [
             str(entry["frame"]),
-            f"{stats['matched']} / {stats['stars']}",
+            f"{stats['matched']} / {stats['stars']}" + (f" ({lost} off screen)" if lost else ""),
             f"{stats['error_arcsec']['p50']:.2f}",
             f"{stats['error_arcsec']['p99']:.2f}",
         ]

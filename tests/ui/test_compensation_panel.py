@@ -7,8 +7,7 @@ import pytest
 from retina_gui.ui.compensation.panel import CompensationPanel
 from retina_gui.ui.workbench import Workbench
 
-# paper section 5.3: 99 % below 8 arcsec (the sim's ~6 px spots at the targets give 6.5-7.0)
-SUBPIXEL_P99_ARCSEC = 8.0
+SUBPIXEL_P99_ARCSEC = 6.0  # paper section 5.3: 99 % below 8 arcsec; the sim does better
 
 
 @pytest.fixture
@@ -78,7 +77,7 @@ def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration, phase_d
     panel.phase.setValue(phase_deg)
     result = run(panel, qtbot)
     stats = panel.last_statistics
-    assert result.scene == "Moon" and stats["limb_points"] > 120
+    assert result.scene == "Moon" and stats["limb_points"] > 150
     ifov = calibration.statistics
     camera_px_per_screen_px = ifov["screen_ifov_arcsec"] / ifov["camera_ifov_arcsec"]
     # pixelic compensation of a resolved target: the limb within a fraction of a screen pixel;

@@ -320,8 +320,10 @@ def test_a_camera_clipped_at_the_clear_apertures_is_named(panel, qtbot, tmp_path
     assert 20 < lost < 40 and "lost at 0 mm" not in text
 
 
-def test_a_sim_bench_keeps_its_coverage_margin_and_a_smaller_one_shows_the_loss(qtbot):
-    bench = load_bench("sim", seed=1)
+def test_a_sim_bench_keeps_its_coverage_margin_and_a_smaller_one_shows_the_loss(qtbot, tmp_path):
+    from exact_fill import budget_profile
+
+    bench = load_bench(str(budget_profile(tmp_path)), seed=1)
     panel = LensPanel(Workbench(bench))
     qtbot.addWidget(panel)
     try:
