@@ -125,6 +125,14 @@ def test_camera_range_is_the_vignetting_limit():
         focus_facility(design, 25.0, 2.8, camera="moved")
 
 
+def test_the_clear_aperture_design_is_feasible_over_the_fov_it_was_searched_for():
+    design = load_design(DESIGN_DIR / "retina-clear.toml")
+    catalog = load_catalog()
+    assert design.notes["fov_deg"] == [4.0, 18.0] and design.notes["clear_aperture"] == "clear"
+    assert is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS, (4.0, 18.0))
+    assert not is_feasible(design.relay, design.collimator, catalog, DEFAULT_LIMITS)
+
+
 def test_searched_design_is_feasible_with_the_papers_lens_counts():
     design = load_design(DESIGN_DIR / "retina-final.toml")
     catalog = load_catalog()
