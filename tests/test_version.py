@@ -5,8 +5,11 @@ import sys
 from importlib.metadata import version
 from pathlib import Path
 
+import pytest
+
 from retina_gui import __version__
 from retina_gui.cli import main
+from retina_gui.core.errors import RetinaError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,9 +115,5 @@ def test_files_older_than_the_version_key_still_load(tmp_path):
     document = json.loads(files["calibration"].read_text())
     document["workbench_version"] = 7
     files["calibration"].write_text(json.dumps(document))
-    try:
+    with pytest.raises(RetinaError, match="workbench_version"):  # not text: a damaged file
         load_calibration(files["calibration"])
-    except Exception as error:  # a version that is not text is a damaged file, named
-        assert "workbench_version" in str(error)
-    else:
-        raise AssertionError("a non-text workbench_version was accepted")
