@@ -235,6 +235,8 @@ def test_a_running_search_never_stalls_the_event_loop(dialog, qtbot, heartbeat):
     heartbeat.start()
     dialog.start_button.click()
     qtbot.waitUntil(lambda: bool(outcomes), timeout=SEARCH_TIMEOUT_MS)
+    # a fast search can end within the beats the heartbeat needs to judge: it beats on a while
+    qtbot.waitUntil(lambda: len(heartbeat.beats) > 60, timeout=10000)
     heartbeat.assert_no_stall()
     assert outcomes == ["done"] and dialog.table.rowCount() > 0
 
