@@ -198,6 +198,17 @@ def test_a_sim_bench_frame_equals_the_reference():
     assert len(spots) > 300
 
 
+def test_a_frame_lit_past_16_bit_labels_equals_the_reference():
+    """Over 65,535 lit pixels the components are labelled in 32 bits (fewer take 16)."""
+    rng = np.random.default_rng(11)
+    x, y = np.meshgrid(np.arange(30, 800, 40.0), np.arange(30, 600, 40.0))
+    xy = np.column_stack([x.ravel(), y.ravel()]) + rng.uniform(-0.5, 0.5, (x.size, 2))
+    frame = render_spots(xy, 200000.0, (600, 800), sigma_px=4.0, seed=11)
+    spots = assert_same_spots(frame)
+    assert np.count_nonzero(frame > spots.background_dn + 6 * spots.noise_dn) > 1 << 16
+    assert len(spots) > 250
+
+
 def test_frames_of_other_sizes_and_threads_do_not_share_results():
     """The per-thread frame buffers are rebuilt for another size and are never shared."""
     small, large = FRAMES["random field"](), render_spots(grid(), 9000.0, (600, 800), seed=5)
@@ -266,6 +277,12 @@ def test_fast_median_of_many_values_is_np_median(dtype):
             want = np.median(part)
             got = fast_median(part)
             assert np.asarray(got).dtype == np.asarray(want).dtype and got == want
+
+
+def test_fast_median_of_wide_unsigned_values_is_np_median():
+    values = np.array([1, 2**31 + 5, 2**32 - 1, 7, 2**31], np.uint32)
+    assert fast_median(values) == np.median(values) == 2**31
+    assert np.array_equal(fast_median(values.reshape(1, 5)), np.median(values.reshape(1, 5), -1))
 
 
 def test_fast_median_falls_back_where_the_bracket_misses(monkeypatch):

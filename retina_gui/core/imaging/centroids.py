@@ -25,6 +25,7 @@ NOISE_STRIDE = 3  # the noise is estimated on every third pixel of every third r
 BRACKET_MIN_VALUES = 1 << 16
 BRACKET_SAMPLE = 1 << 14
 BRACKET_MARGIN = 0.015  # 4 standard errors of the subsample's median
+BRACKET_CHUNK = 1 << 18  # values counted while they stay in the cache (1 MB of float32)
 
 
 class _FrameBuffers(threading.local):
@@ -77,7 +78,7 @@ def fast_median(values: NDArray, overwrite_input: bool = False) -> NDArray:
     A long 1-D input is selected from its bracket instead (see `_bracketed_middle`).
     """
     values = np.asarray(values)
-    if values.dtype.kind in "bu" or (values.dtype.kind == "i" and values.itemsize < 4):
+    if values.dtype != _selectable(values.dtype):
         values, overwrite_input = values.astype(np.int32), True  # a copy of our own
     n = values.shape[-1]
     half = n // 2
@@ -100,6 +101,12 @@ def fast_median(values: NDArray, overwrite_input: bool = False) -> NDArray:
     return result[()]
 
 
+def _selectable(dtype: np.dtype) -> np.dtype:
+    """The dtype values of `dtype` take for numpy's SIMD selection: int32 for narrower ints."""
+    narrow = dtype.kind == "b" or (dtype.kind in "iu" and dtype.itemsize < 4)
+    return np.dtype(np.int32) if narrow else dtype
+
+
 def _bracketed_middle(values: NDArray) -> NDArray | None:
     """The middle value(s) of a long 1-D array (NaN if it holds one), or None where a subsample's
     bracket of the median misses it.
@@ -107,7 +114,7 @@ def _bracketed_middle(values: NDArray) -> NDArray | None:
     numpy's SIMD selection slows by 10-20x on many equal or nearly sorted values (the smooth
     background map of a dark frame: 90-190 ms for 3 Mpx against 7 ms for noise). Instead the
     values between two quantiles of a subsample (a few % of them) are sorted, and the middle
-    ranks read there once the values below the bracket are counted: a few passes.
+    ranks read there once the values below the bracket are counted: one pass from memory.
     """
     n, half = len(values), len(values) // 2
     # scattered by a multiplicative hash: a strided sample of a smooth map is biased
@@ -116,17 +123,28 @@ def _bracketed_middle(values: NDArray) -> NDArray | None:
     margin = int(BRACKET_MARGIN * len(sample)) + 1
     centre = len(sample) // 2
     low, high = sample[max(0, centre - margin)], sample[min(len(sample) - 1, centre + margin)]
-    if values.dtype.kind == "f" and np.isnan(high):  # NaNs sort last: one in the sample at least
+    floats = values.dtype.kind == "f"
+    if floats and np.isnan(high):  # NaNs sort last: one in the sample at least
         return np.full(1, np.nan, values.dtype)
-    below, up_to_high = np.count_nonzero(values < low), np.count_nonzero(values <= high)
-    if values.dtype.kind == "f" and up_to_high + np.count_nonzero(values > high) < n:
-        return np.full(1, np.nan, values.dtype)  # a NaN compares false with either bound
+    # a chunk at a time, each read once from memory: the values below, those inside the bracket
+    below, parts = 0, []
+    inside = np.empty(min(n, BRACKET_CHUNK), np.bool_)
+    upper = np.empty_like(inside)
+    for start in range(0, n, BRACKET_CHUNK):
+        chunk = values[start : start + BRACKET_CHUNK]
+        if floats and np.isnan(chunk.max()):  # the maximum propagates NaNs
+            return np.full(1, np.nan, values.dtype)
+        ge = np.greater_equal(chunk, low, out=inside[: len(chunk)])
+        below += len(chunk) - np.count_nonzero(ge)
+        ge &= np.less_equal(chunk, high, out=upper[: len(chunk)])
+        parts.append(chunk[ge])
+    middle = np.concatenate(parts)
     ranks = np.array([half] if n % 2 else [half - 1, half]) - below
-    if ranks[0] < 0 or ranks[-1] >= up_to_high - below:
+    if ranks[0] < 0 or ranks[-1] >= len(middle):
         return None
     if low == high:  # the median is one value many pixels share
         return np.full(len(ranks), low)
-    return np.sort(values[(values >= low) & (values <= high)])[ranks]
+    return np.sort(middle)[ranks]
 
 
 def background_map(
@@ -138,7 +156,8 @@ def background_map(
     ny, nx = max(height // cell_px, 1), max(width // cell_px, 1)
     cropped = image[: ny * (height // ny), : nx * (width // nx)]
     cells = cropped.reshape(ny, height // ny, nx, width // nx)[:, ::2, :, ::2]
-    cells = np.array(cells.transpose(0, 2, 1, 3)).reshape(ny, nx, -1)  # our copy, a row a cell
+    # our copy, a row a cell, in the type the selection takes (one copy, not two)
+    cells = np.array(cells.transpose(0, 2, 1, 3), _selectable(image.dtype)).reshape(ny, nx, -1)
     medians = fast_median(cells, overwrite_input=True).astype(np.float32)
     return cv2.resize(medians, (width, height), dst=out, interpolation=cv2.INTER_LINEAR)
 
@@ -175,6 +194,39 @@ def _above(
     return mask
 
 
+def _components(mask: NDArray[np.uint8]) -> tuple[NDArray, NDArray, NDArray[np.float64]]:
+    """Area, extent (the larger bounding-box side) and centroid of each 8-connected component of
+    `mask`, label 0 (the background) left out: the figures of cv2.connectedComponentsWithStats,
+    bit for bit, summed over the lit pixels only (its statistics visit every pixel of the frame,
+    the background's too, which took 2-3x the labelling itself; in parallel, on one core, 8x)."""
+    # 16-bit labels where they cannot overflow (no more provisional labels than lit pixels):
+    # half the memory, and OpenCV labels them on one thread (its parallel pass, on one core,
+    # took longer)
+    wide = cv2.countNonZero(mask) >= np.iinfo(np.uint16).max
+    labels = _BUFFERS.get("labels", mask.shape, np.int32 if wide else np.uint16)
+    # Grana's block-based labelling: the same components as the default, numbered the same
+    count, labels = cv2.connectedComponentsWithAlgorithm(
+        mask, 8, cv2.CV_32S if wide else cv2.CV_16U, cv2.CCL_GRANA, labels=labels
+    )
+    if count == 1:
+        return np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 2))
+    lit = cv2.findNonZero(mask).reshape(-1, 2)
+    x, y = lit[:, 0], lit[:, 1]
+    label = labels[y, x]
+    area = np.bincount(label, minlength=count)
+    # integer sums, exact in float64 as OpenCV's are in uint64, divided as OpenCV divides them
+    seeds = np.column_stack([np.bincount(label, x, count), np.bincount(label, y, count)])
+    seeds /= np.maximum(area, 1)[:, None]
+    sides = []
+    for coordinate in (x, y):
+        low = np.full(count, np.iinfo(np.int32).max, np.int32)
+        high = np.zeros(count, np.int32)
+        np.minimum.at(low, label, coordinate)
+        np.maximum.at(high, label, coordinate)
+        sides.append(high - low + 1)
+    return area[1:], np.maximum(*sides)[1:], seeds[1:]
+
+
 def windows(image: NDArray, centres: NDArray[np.int64], radius: int) -> NDArray:
     """(N, 2r+1, 2r+1) windows of `image` centred on integer (x, y) centres (all inside)."""
     side = 2 * radius + 1
@@ -185,11 +237,12 @@ def windows(image: NDArray, centres: NDArray[np.int64], radius: int) -> NDArray:
 
 
 def _centroid(patch: NDArray, offsets: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """Flux and intensity-weighted centroid offsets (dx, dy) of each window."""
+    """Flux and intensity-weighted centroid offsets (dx, dy) of each window (the first moments
+    from the windows' column and row sums, in float64)."""
     flux = patch.sum(axis=(1, 2))
     safe = np.where(flux > 0, flux, 1.0)
-    dx = (patch * offsets[None, None, :]).sum(axis=(1, 2)) / safe
-    dy = (patch * offsets[None, :, None]).sum(axis=(1, 2)) / safe
+    dx = patch.sum(axis=1, dtype=np.float64) @ offsets / safe
+    dy = patch.sum(axis=2, dtype=np.float64) @ offsets / safe
     return flux, dx, dy
 
 
@@ -197,11 +250,11 @@ def _elongation(patch: NDArray, dx: NDArray, dy: NDArray, offsets: NDArray) -> N
     """Axis ratio of each window's second moments (of its positive pixels) about (dx, dy)."""
     positive = np.clip(patch, 0, None)
     total = np.maximum(positive.sum(axis=(1, 2)), 1e-12)
-    ox = offsets[None, None, :] - dx[:, None, None]
-    oy = offsets[None, :, None] - dy[:, None, None]
-    mxx = (positive * ox * ox).sum(axis=(1, 2)) / total
-    myy = (positive * oy * oy).sum(axis=(1, 2)) / total
-    mxy = (positive * ox * oy).sum(axis=(1, 2)) / total
+    ox = offsets[None, :] - dx[:, None]  # (N, side)
+    oy = offsets[None, :] - dy[:, None]
+    mxx = np.einsum("nx,nx->n", positive.sum(axis=1, dtype=np.float64), ox * ox) / total
+    myy = np.einsum("ny,ny->n", positive.sum(axis=2, dtype=np.float64), oy * oy) / total
+    mxy = np.einsum("nyx,nx,ny->n", positive.astype(np.float64), ox, oy, optimize=True) / total
     half_trace, det = (mxx + myy) / 2, mxx * myy - mxy**2
     root = np.sqrt(np.maximum(half_trace**2 - det, 0))
     return np.sqrt((half_trace + root) / np.maximum(half_trace - root, 1e-12))
@@ -236,13 +289,7 @@ def detect_spots(
     strided = np.s_[::NOISE_STRIDE, ::NOISE_STRIDE]
     sigma = max(_mad_sigma(_residual(image[strided], background[strided]).ravel()), 1e-6)
     mask = _above(image, background, k_sigma * sigma).view(np.uint8)
-    # Grana's block-based labelling: the same components, a third of the default's time here
-    _, _, stats, seeds = cv2.connectedComponentsWithStatsWithAlgorithm(
-        mask, 8, cv2.CV_32S, cv2.CCL_GRANA, labels=_BUFFERS.get("labels", mask.shape, np.int32)
-    )
-    stats, seeds = stats[1:], seeds[1:]  # label 0 is the background
-    area = stats[:, cv2.CC_STAT_AREA].astype(np.int64)
-    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    area, extent, seeds = _components(mask)
     big_enough = area >= min_area_px
     if window_radius_px is None:
         typical = np.percentile(extent[big_enough], 90) if big_enough.any() else 3
