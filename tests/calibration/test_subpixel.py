@@ -136,6 +136,24 @@ def test_render_refuses_what_intensity_to_dn_refuses():
     assert intensity_to_dn(np.zeros((3, 4)), curve).tolist() == np.zeros((3, 4)).tolist()
 
 
+def test_renders_in_turn_and_after_a_refusal_start_from_a_dark_frame():
+    """The lit pixels' sums are kept in a per-thread frame cleared after each render."""
+    curve = RadiometricCurve(gamma=2.2, bit_depth=8)
+    rng = np.random.default_rng(5)
+    targets, flux = rng.uniform(0, 60, (200, 2)), rng.uniform(0.0, 0.05, 200)
+    first, _ = render_point_sources(targets, flux, 64, 64, curve)
+    assert np.array_equal(
+        first, intensity_to_dn(accumulate(three_pixel_split(targets, flux), 64, 64)[0], curve)
+    )
+    with pytest.raises(RetinaError, match="lower the source fluxes"):
+        render_point_sources(targets, flux * 100, 64, 64, curve)
+    other, _ = render_point_sources(targets[:1], flux[:1], 64, 64, curve)
+    assert np.count_nonzero(other) <= 3 and other.sum() > 0
+    assert np.array_equal(render_point_sources(targets, flux, 64, 64, curve)[0], first)
+    wider, _ = render_point_sources(targets, flux, 80, 64, curve)  # another size
+    assert np.array_equal(wider[:, :64], first)
+
+
 def test_accumulate_takes_splits_of_any_number_of_pixels_a_source():
     one = PixelSplit(np.array([[[3, 4]], [[40, 4]], [[5, 6]]]), np.array([[0.5], [0.7], [0.25]]))
     image, drawn = accumulate(one, 32, 16)

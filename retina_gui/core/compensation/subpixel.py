@@ -9,6 +9,7 @@ barycentric coordinates in that triangle: all non-negative, F1 >= F0 / 2.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,12 +39,14 @@ def three_pixel_split(targets_px: ArrayLike, flux: ArrayLike) -> PixelSplit:
         raise RetinaError("point-source fluxes must be finite and non-negative")
     nearest = np.rint(targets).astype(np.int64)
     offset = targets - nearest  # in [-0.5, 0.5]^2
-    step = np.where(offset >= 0, 1, -1).astype(np.int64)
+    step = np.where(offset >= 0, np.int64(1), np.int64(-1))
     ax, ay = np.abs(offset[:, 0]), np.abs(offset[:, 1])
     along_x = ax >= ay  # P0 is nearer the horizontal neighbour's side of the diagonal
-    side = step * np.column_stack([along_x, ~along_x])  # (step_x, 0) or (0, step_y)
-    diagonal = nearest + step
-    pixels = np.stack([nearest, nearest + side, diagonal], axis=1)
+    pixels = np.empty((len(targets), 3, 2), np.int64)
+    pixels[:, 0] = nearest
+    # pixel 2: (step_x, 0) or (0, step_y) from pixel 1; pixel 3: the diagonal one
+    np.add(nearest, step * np.column_stack([along_x, ~along_x]), out=pixels[:, 1])
+    np.add(nearest, step, out=pixels[:, 2])
     major, minor = np.maximum(ax, ay), np.minimum(ax, ay)
     weights = np.column_stack([1 - major, major - minor, minor])  # barycentric coordinates
     return PixelSplit(pixels=pixels, intensities=weights * flux[:, None])
@@ -51,21 +54,54 @@ def three_pixel_split(targets_px: ArrayLike, flux: ArrayLike) -> PixelSplit:
 
 def _on_screen(split: PixelSplit, width: int, height: int) -> NDArray[np.bool_]:
     """Which sources have all their pixels on a width x height screen."""
-    x, y = split.pixels[..., 0], split.pixels[..., 1]
-    return ((x >= 0) & (x < width) & (y >= 0) & (y < height)).all(axis=1)
+    # an int64 read as uint64 is below the bound only if it is >= 0 too; the and of the few
+    # columns is one vectorised pass each (numpy's all along a short axis is not)
+    pixels = np.asarray(split.pixels, np.int64)
+    columns = pixels.reshape(len(pixels), -1).view(np.uint64)  # x, y, x, y, ...
+    bounds = np.uint64(width), np.uint64(height)
+    ok = [columns[:, i] < bounds[i % 2] for i in range(columns.shape[1])]
+    return np.logical_and.reduce(ok) if ok else np.ones(len(columns), np.bool_)
 
 
-def _accumulate_flat(split: PixelSplit, width: int, height: int) -> tuple[NDArray, ...]:
-    """The flat relative-intensity image (one np.bincount), the flat indices (y * width + x) of
-    the pixels it was summed from, and the mask of the sources drawn (all their pixels on
-    screen; a split may light any number of pixels a source)."""
+def _drawn_pixels(split: PixelSplit, width: int, height: int) -> tuple[NDArray, NDArray, NDArray]:
+    """The flat indices (y * width + x) and intensities of the drawn sources' pixels, and the
+    mask of the sources drawn (all their pixels on screen; a split may light any number of
+    pixels a source)."""
     drawn = _on_screen(split, width, height)
     flat = split.pixels[..., 1] * width + split.pixels[..., 0]
     weights = split.intensities
     if not drawn.all():
         flat, weights = flat[drawn], weights[drawn]
-    flat = flat.ravel()
-    return np.bincount(flat, weights=weights.ravel(), minlength=width * height), flat, drawn
+    return flat.ravel(), weights.ravel(), drawn
+
+
+class _LitSums(threading.local):
+    """The calling thread's flat frame of doubles, zero between calls: a call adds the pixels'
+    intensities into it, reads the sums there and clears them again. The same values as
+    np.bincount's (each pixel's intensities added in their order) without zeroing, filling
+    and scanning width x height doubles a call (18 MB for 1920 x 1200); frames over
+    KEEP_MAX_PX take np.bincount."""
+
+    KEEP_MAX_PX = 1 << 23
+
+    def __init__(self) -> None:
+        self.frame = np.zeros(0)
+
+    def at(self, flat: NDArray, weights: NDArray, size: int) -> NDArray[np.float64]:
+        """np.bincount(flat, weights, size)[flat]."""
+        if size > self.KEEP_MAX_PX:
+            return np.bincount(flat, weights, size)[flat]
+        if self.frame.size != size:
+            self.frame = np.zeros(size)
+        frame = self.frame
+        try:
+            np.add.at(frame, flat, weights)
+            return frame[flat]
+        finally:
+            frame[flat] = 0.0
+
+
+_LIT_SUMS = _LitSums()
 
 
 def accumulate(split: PixelSplit, width: int, height: int) -> tuple[NDArray[np.float64], NDArray]:
@@ -73,8 +109,8 @@ def accumulate(split: PixelSplit, width: int, height: int) -> tuple[NDArray[np.f
 
     Returns the image and a mask of the sources that were drawn.
     """
-    image, _, drawn = _accumulate_flat(split, width, height)
-    return image.reshape(height, width), drawn
+    flat, weights, drawn = _drawn_pixels(split, width, height)
+    return np.bincount(flat, weights, width * height).reshape(height, width), drawn
 
 
 def render_point_sources(
@@ -96,6 +132,7 @@ def render_point_sources(
         shape = (height, width)
         frame = radiometric_sources_dn(split.pixels, split.intensities, drawn, shape, radiometry)
         return frame, drawn
-    image, lit, drawn = _accumulate_flat(split, width, height)
-    # the lit pixels are the split's: read their sums there rather than scan the whole frame
-    return lit_intensity_to_dn(lit, image[lit], (height, width), curve), drawn
+    lit, weights, drawn = _drawn_pixels(split, width, height)
+    # the sums are needed at the lit pixels only: summed and read there
+    sums = _LIT_SUMS.at(lit, weights, width * height)
+    return lit_intensity_to_dn(lit, sums, (height, width), curve), drawn
