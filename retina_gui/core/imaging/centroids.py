@@ -126,8 +126,9 @@ def _bracketed_middle(values: NDArray) -> NDArray | None:
     floats = values.dtype.kind == "f"
     if floats and np.isnan(high):  # NaNs sort last: one in the sample at least
         return np.full(1, np.nan, values.dtype)
-    # a chunk at a time, each read once from memory: the values below, those inside the bracket
-    below, parts = 0, []
+    # a chunk at a time, each read once from memory: the values below the bracket, those inside
+    # (kept unless the bracket is one value, which many pixels share: a dark frame's background)
+    below, within, parts = 0, 0, []
     inside = np.empty(min(n, BRACKET_CHUNK), np.bool_)
     upper = np.empty_like(inside)
     for start in range(0, n, BRACKET_CHUNK):
@@ -137,14 +138,15 @@ def _bracketed_middle(values: NDArray) -> NDArray | None:
         ge = np.greater_equal(chunk, low, out=inside[: len(chunk)])
         below += len(chunk) - np.count_nonzero(ge)
         ge &= np.less_equal(chunk, high, out=upper[: len(chunk)])
-        parts.append(chunk[ge])
-    middle = np.concatenate(parts)
+        within += np.count_nonzero(ge)
+        if low != high:
+            parts.append(chunk[ge])
     ranks = np.array([half] if n % 2 else [half - 1, half]) - below
-    if ranks[0] < 0 or ranks[-1] >= len(middle):
+    if ranks[0] < 0 or ranks[-1] >= within:
         return None
-    if low == high:  # the median is one value many pixels share
+    if low == high:
         return np.full(len(ranks), low)
-    return np.sort(middle)[ranks]
+    return np.sort(np.concatenate(parts))[ranks]
 
 
 def background_map(
@@ -156,8 +158,10 @@ def background_map(
     ny, nx = max(height // cell_px, 1), max(width // cell_px, 1)
     cropped = image[: ny * (height // ny), : nx * (width // nx)]
     cells = cropped.reshape(ny, height // ny, nx, width // nx)[:, ::2, :, ::2]
-    # our copy, a row a cell, in the type the selection takes (one copy, not two)
-    cells = np.array(cells.transpose(0, 2, 1, 3), _selectable(image.dtype)).reshape(ny, nx, -1)
+    # our copy, a row a cell, in the type the selection takes: one copy, in C order (numpy's
+    # default keeps the strided layout, and the reshape to rows copied it again, 4 ms)
+    cells = np.array(cells.transpose(0, 2, 1, 3), _selectable(image.dtype), order="C")
+    cells = cells.reshape(ny, nx, -1)
     medians = fast_median(cells, overwrite_input=True).astype(np.float32)
     return cv2.resize(medians, (width, height), dst=out, interpolation=cv2.INTER_LINEAR)
 
