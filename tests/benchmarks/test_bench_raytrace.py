@@ -7,7 +7,9 @@ least a spot diagram can cost (ratio_to_baseline); the per-ray Python loop is th
 baseline. BEFORE holds the previous implementation's figures (ddc5eec: finite-difference Newton
 aiming, three traces per step, twelve traces per spot diagram), measured on this machine's one core
 (taskset -c 0) in alternate runs with the current one; extra_info["before"] has them beside the
-current figures.
+current figures. PREVIOUS holds the implementation this one replaced (ef26bd1: the same three
+aiming passes with more numpy temporaries per surface, the refraction tables, paraxial matrix and
+monomials rebuilt in every pass), measured the same way, in extra_info["previous"].
 """
 
 import numpy as np
@@ -35,6 +37,12 @@ BEFORE = {
     "spot_diagram_hexapolar_18_ms": {"min_wall": 294.7, "min_cpu": 260.7},
     "screening_ms_per_candidate": {"min_wall": 91.6, "min_cpu": 59.4},
 }
+# ef26bd1 on this machine (taskset -c 0, shared): the least wall and CPU time (ms) over three
+# runs of 500 spot diagrams (62 with hexapolar rings), alternating with the current code's
+PREVIOUS = {
+    "spot_diagram_default_ms": {"min_wall": 4.90, "min_cpu": 4.90},
+    "spot_diagram_hexapolar_18_ms": {"min_wall": 28.3, "min_cpu": 23.9},
+}
 TARGETS = {"spot_diagram_default_ms": 5.0, "screening_candidates_per_minute": 1000}
 PARTS = ("AC508-100-A", "AC508-150-A", "AC508-250-A", "AC508-300-A")
 
@@ -51,6 +59,8 @@ def _starts(model, pupil):
 def _record(benchmark, key: str, seconds: float | None) -> None:
     if seconds is not None:
         benchmark.extra_info["before"] = {key: BEFORE[key]}
+        if key in PREVIOUS:
+            benchmark.extra_info["previous"] = {key: PREVIOUS[key]}
         benchmark.extra_info["now_min_wall_ms"] = seconds * 1e3
 
 

@@ -22,6 +22,7 @@ from retina_gui.core.design.tracer import (
     OpticalSystem,
     PupilSampling,
     Rays,
+    _shared,
     aim_rays,
     gauss_pupil,
     launch,
@@ -128,13 +129,6 @@ def _mirror_of(data: bytes) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     slot = np.zeros_like(every)
     slot[traced] = np.arange(1, len(traced) + 1)
     return _shared(traced, np.where(keys[:, 0] >= 0, slot, -slot[mirror]))
-
-
-def _shared(*arrays: NDArray) -> tuple[NDArray, ...]:
-    """`arrays` made read-only, to be handed out from a cache."""
-    for array in arrays:
-        array.flags.writeable = False
-    return arrays
 
 
 def _mirrored(rays: Rays, rows: NDArray[np.intp], sign: NDArray[np.float64]) -> Rays:

@@ -50,7 +50,7 @@ class OpticalSystem:
 
     surfaces: tuple[Surface, ...]
     stop: int = 0
-    _index_cache: dict = field(default_factory=dict, compare=False, repr=False)
+    _index_cache: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         z = [s.z_mm for s in self.surfaces]
@@ -69,15 +69,41 @@ class OpticalSystem:
             self._index_cache[key] = np.array(rows)
         return self._index_cache[key]
 
+    def refraction(
+        self, wavelengths_nm: Sequence[float], first: int = 0, stop: int | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """For surfaces `first` to `stop` (exclusive, default all) at each wavelength: mu = n
+        before / n after, mu^2 and 1 - mu^2 stacked (3, surfaces, wavelengths), and which
+        surfaces change the index (cached: a trace and every aiming pass need them)."""
+        stop = len(self.surfaces) if stop is None else stop
+        key = ("refraction", tuple(float(w) for w in wavelengths_nm), first, stop)
+        if key not in self._index_cache:
+            n = self.indices(wavelengths_nm)[first : stop + 1]
+            mu = n[:-1] / n[1:]
+            tables = np.stack([mu, mu * mu, 1 - mu * mu])
+            self._index_cache[key] = _shared(tables, (n[:-1] != n[1:]).any(axis=1))
+        return self._index_cache[key]
+
     def paraxial_matrix(
         self, wavelength_nm: float | Sequence[float], first: int = 0, last: int | None = None
     ) -> NDArray[np.float64]:
         """ABCD matrix (y, n u) from surface `first` to surface `last` (inclusive): (2, 2) for
         one wavelength, (wavelengths, 2, 2) for a sequence of them. Its columns are the
         paraxial rays (1, 0) and (0, 1) traced through: n u -= power y at a surface, y += n u
-        distance / n after it."""
+        distance / n after it (cached: every spot diagram starts its aiming from it)."""
         last = len(self.surfaces) - 1 if last is None else last
-        n = self.indices(np.atleast_1d(wavelength_nm))[first : last + 2]  # (surfaces + 1, w)
+        wavelengths = np.atleast_1d(wavelength_nm)
+        key = ("paraxial", tuple(wavelengths.tolist()), first, last)
+        if key not in self._index_cache:
+            self._index_cache[key] = self._paraxial_matrix(wavelengths, first, last)
+        found = self._index_cache[key]
+        return found.copy() if not np.isscalar(wavelength_nm) else found[0].copy()
+
+    def _paraxial_matrix(
+        self, wavelengths_nm: NDArray[np.float64], first: int, last: int
+    ) -> NDArray[np.float64]:
+        """paraxial_matrix, computed: (wavelengths, 2, 2)."""
+        n = self.indices(wavelengths_nm)[first : last + 2]  # (surfaces + 1, w)
         chosen = self.surfaces[first : last + 1]
         curvature = np.array([[s.curvature] for s in chosen])
         power = (n[1:] - n[:-1]) * curvature
@@ -91,7 +117,7 @@ class OpticalSystem:
             if i:
                 m[0] += reduced[i - 1] * m[1]
             m[1] -= power[i] * m[0]
-        return np.moveaxis(m, -1, 0) if not np.isscalar(wavelength_nm) else m[..., 0]
+        return _shared(np.moveaxis(m, -1, 0))[0]
 
 
 def lens_surfaces(lens: Lens, z_mm: float, label: str = "") -> list[Surface]:
@@ -147,7 +173,7 @@ class Rays:
 def launch(origin: ArrayLike, direction: ArrayLike, wavelength: ArrayLike) -> Rays:
     origin = np.asarray(origin, dtype=float)
     direction = np.asarray(direction, dtype=float)
-    direction = direction / np.linalg.norm(direction, axis=-1, keepdims=True)
+    direction = direction / np.sqrt(np.einsum("...i,...i->...", direction, direction))[..., None]
     wavelength = np.asarray(wavelength, dtype=np.intp)
     return Rays(origin.copy(), direction, wavelength, np.ones(len(origin), dtype=bool))
 
@@ -166,48 +192,89 @@ def trace(
     given, receives each surface's transverse ray positions (x, y), in surface order. A ray that
     misses a surface or totally reflects is left non-finite, hence invalid."""
     stop = len(system.surfaces) if last is None else last + 1
-    n = system.indices(wavelengths_nm)[first : stop + 1]
-    mu = (n[:-1] / n[1:])[:, rays.wavelength]  # (surfaces, rays): n before over n after
-    mu2 = mu * mu
-    keep = 1 - mu2
-    bends = (n[:-1] != n[1:]).any(axis=1)
+    per_ray = system.refraction(wavelengths_nm, first, stop)[0].take(rays.wavelength, axis=2)
+    return _trace(system, rays, wavelengths_nm, per_ray, first, stop, clip, hits)
+
+
+def _trace(
+    system: OpticalSystem,
+    rays: Rays,
+    wavelengths_nm: Sequence[float],
+    per_ray: NDArray[np.float64],
+    first: int,
+    stop: int,
+    clip: bool,
+    hits: list | None,
+) -> Rays:
+    """trace through surfaces `first` to `stop` (exclusive), given each ray's refraction
+    tables `per_ray` (3, surfaces, rays: OpticalSystem.refraction's at its wavelength)."""
+    mu, mu2, keep = per_ray
+    bends = system.refraction(wavelengths_nm, first, stop)[1]
     x, y, dz = rays.position.T
-    kx, ky, kz = rays.direction.T
+    kx, ky, kz = np.array(rays.direction.T, order="C")  # updated in place below
     valid, vertex = rays.valid.copy(), 0.0  # z = vertex + dz
     with np.errstate(invalid="ignore", divide="ignore"):
         for i, s in enumerate(system.surfaces[first:stop]):
             # to the vertex plane, then to the sphere c (x^2 + y^2 + z^2) - 2 z = 0 (z from the
             # vertex) along the ray, the root nearest the vertex; the root of the discriminant
-            # is the cosine of incidence (Welford, Aberrations of Optical Systems, 4.4)
-            t = (s.z_mm - vertex - dz) / kz
-            x, y, dz, vertex = x + t * kx, y + t * ky, 0.0, s.z_mm
+            # is the cosine of incidence (Welford, Aberrations of Optical Systems, 4.4); arrays
+            # are updated in place, x and y made anew at each surface (`hits` keeps them)
+            t = s.z_mm - vertex - dz
+            t /= kz
+            x, y, vertex = t * kx + x, t * ky + y, s.z_mm
             c = s.curvature if s.focal_mm is None else 0.0
             if c != 0:
-                f = c * (x * x + y * y)
-                g = kz - c * (x * kx + y * ky)
-                disc = g * g - c * f
+                f = x * x
+                f += y * y
+                f *= c
+                g = x * kx
+                g += y * ky
+                g *= -c
+                g += kz
+                disc = g * g
+                disc -= c * f
                 cos_i = np.sqrt(disc)
-                t = f / (g + cos_i)
-                x, y, dz = x + t * kx, y + t * ky, t * kz
+                t = g + cos_i
+                np.divide(f, t, out=t)
+                x += t * kx
+                y += t * ky
+                dz = t * kz
             else:
-                disc, cos_i = kz * kz, kz
+                disc, cos_i, dz = kz * kz, kz, 0.0
             if hits is not None:
                 hits.append((x, y))
             if clip and math.isfinite(s.semi_diameter_mm):
                 valid &= _inside(s, x, y)
             if s.focal_mm is not None:  # ideal lens: tangents change by -height/f
-                tx, ty = kx / kz - x / s.focal_mm, ky / kz - y / s.focal_mm
-                kz = 1 / np.sqrt(1 + tx * tx + ty * ty)
-                kx, ky = tx * kz, ty * kz
+                kx /= kz
+                kx -= x / s.focal_mm
+                ky /= kz
+                ky -= y / s.focal_mm
+                kz = kx * kx
+                kz += ky * ky
+                kz += 1.0
+                np.sqrt(kz, out=kz)
+                np.divide(1.0, kz, out=kz)
+                kx *= kz
+                ky *= kz
             elif c != 0 or bends[i]:  # Snell: k' = mu k + gamma m, m = (-c x, -c y, 1 - c dz)
-                gamma = np.sqrt(keep[i] + mu2[i] * disc) - mu[i] * cos_i
-                bent = gamma * c
-                kx, ky = mu[i] * kx - bent * x, mu[i] * ky - bent * y
-                kz = mu[i] * kz + gamma - bent * dz
+                m = mu[i]
+                gamma = mu2[i] * disc
+                gamma += keep[i]
+                np.sqrt(gamma, out=gamma)
+                gamma -= m * cos_i
+                kx *= m
+                ky *= m
+                kz *= m
+                kz += gamma
+                if c != 0:
+                    gamma *= c
+                    kx -= gamma * x
+                    ky -= gamma * y
+                    kz -= gamma * dz
     z = vertex + dz if np.ndim(dz) else np.full_like(x, vertex + dz)
-    position, direction = np.column_stack([x, y, z]), np.column_stack([kx, ky, kz])
-    valid &= np.isfinite(position).all(axis=1) & np.isfinite(direction).all(axis=1)
-    return Rays(position, direction, rays.wavelength, valid)
+    valid &= np.isfinite(x + y + z + kx + ky + kz)  # a sum of finite terms is finite
+    return Rays(np.column_stack([x, y, z]), np.column_stack([kx, ky, kz]), rays.wavelength, valid)
 
 
 APERTURE_SLACK = 1 + 1e-9  # a ray this close to an aperture's edge (relative) passes it
@@ -292,11 +359,34 @@ def square_grid(across: int) -> PupilSampling:
 
 def monomials(points: NDArray[np.float64], degree: int) -> NDArray[np.float64]:
     """x^a y^b for a + b <= `degree` of points (..., 2), as (..., terms)."""
-    x, y = [np.ones(points.shape[:-1])], [np.ones(points.shape[:-1])]
-    for _ in range(degree):
-        x.append(x[-1] * points[..., 0])
-        y.append(y[-1] * points[..., 1])
-    return np.stack([x[a] * y[b] for a in range(degree + 1) for b in range(degree + 1 - a)], -1)
+    terms = _terms(points.reshape(1, -1, 2), degree)[0]
+    return terms.T.reshape(*points.shape[:-1], len(terms))
+
+
+def _terms(points: NDArray[np.float64], degree: int) -> NDArray[np.float64]:
+    """monomials of points (groups, members, 2) laid out (groups, terms, members)."""
+    powers = np.empty((degree + 1, 2, *points.shape[:2]))  # x^j and y^j
+    powers[0] = 1.0
+    if degree:
+        powers[1] = np.moveaxis(points, -1, 0)
+    for j in range(2, degree + 1):
+        np.multiply(powers[j - 1], powers[1], out=powers[j])
+    a, b = _exponents(degree)
+    return np.ascontiguousarray(np.swapaxes(powers[a, 0] * powers[b, 1], 0, 1))
+
+
+@lru_cache(maxsize=8)
+def _exponents(degree: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The exponents (a, b) of monomials' terms, in their order."""
+    pairs = [(a, b) for a in range(degree + 1) for b in range(degree + 1 - a)]
+    return _shared(np.array([a for a, _ in pairs]), np.array([b for _, b in pairs]))
+
+
+def _shared(*arrays: NDArray) -> tuple[NDArray, ...]:
+    """`arrays` made read-only, to be handed out from a cache."""
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 AIM_DEGREE = 5  # degree of the polynomial map (stop point -> launch parameters) aiming fits
@@ -312,13 +402,14 @@ def _aim_step(
     ok = np.isfinite(hit).all(axis=-1, keepdims=True)
     whole = bool(ok.all())
     local = (hit - centre) / spread if whole else np.where(ok, (hit - centre) / spread, 0.0)
-    basis = monomials(local, degree) if whole else monomials(local, degree) * ok
-    transposed = np.swapaxes(basis, 1, 2)
-    gram = transposed @ basis
-    ridge = 1e-13 * np.trace(gram, axis1=1, axis2=2)[:, None, None] + 1e-300
-    gram += ridge * np.eye(gram.shape[-1])
-    coefficients = np.linalg.solve(gram, transposed @ (q if whole else np.where(ok, q, 0.0)))
-    moved = q + (target - basis) @ coefficients
+    terms = _terms(local, degree)  # (groups, terms, members)
+    if not whole:
+        terms *= np.swapaxes(ok, 1, 2)
+    gram = terms @ np.swapaxes(terms, 1, 2)
+    diagonal = gram.reshape(len(gram), -1)[:, :: gram.shape[-1] + 1]  # a view into gram
+    diagonal += 1e-13 * diagonal.sum(axis=1, keepdims=True) + 1e-300  # a ridge
+    coefficients = np.linalg.solve(gram, terms @ (q if whole else np.where(ok, q, 0.0)))
+    moved = q + (target - np.swapaxes(terms, 1, 2)) @ coefficients
     if whole:
         return moved
     moved = np.where(ok, moved, target @ coefficients)
@@ -372,9 +463,12 @@ def aim_rays(
     basis = monomials((goal - centre) / spread, degree)
     newton = np.zeros(count, dtype=bool)  # rays aimed by finite differences
     before = np.full(count, np.inf)
+    tables = system.refraction(wavelengths_nm, 0, system.stop + 1)[0]
+    per_ray = tables.take(wavelength, axis=2)  # the same in every pass
+    goal_x, goal_y = np.array(targets.T)
     for step in range(iterations):
         flat, rows = q.reshape(-1, 2), np.flatnonzero(newton)
-        launched = launch(*make(flat, None), wavelength)
+        launched, refraction = launch(*make(flat, None), wavelength), per_ray
         if len(rows):  # the finite-difference neighbours ride along in the same pass
             beside = np.concatenate([flat[rows] + [AIM_STEP, 0.0], flat[rows] + [0.0, AIM_STEP]])
             extra = launch(*make(beside, np.tile(rows, 2)), wavelength[np.tile(rows, 2)])
@@ -384,11 +478,13 @@ def aim_rays(
                 np.concatenate([launched.wavelength, extra.wavelength]),
                 np.concatenate([launched.valid, extra.valid]),
             )
+            refraction = np.concatenate([per_ray, per_ray[:, :, np.tile(rows, 2)]], axis=2)
         hits: list = []
-        rays = trace(system, launched, wavelengths_nm, last=system.stop, clip=False, hits=hits)
+        rays = _trace(system, launched, wavelengths_nm, refraction, 0, system.stop + 1, False, hits)
         at = rays.position[:, :2]
-        miss = np.abs(at[:count] - targets).max(axis=1)
-        if step == iterations - 1 or np.nanmax(miss, initial=0.0) < tolerance_mm:
+        x, y = hits[system.stop]
+        miss = np.maximum(np.abs(x[:count] - goal_x), np.abs(y[:count] - goal_y))
+        if step == iterations - 1 or np.fmax.reduce(miss, initial=0.0) < tolerance_mm:
             break
         moved = _aim_step(at[:count].reshape(q.shape), q, basis, centre, spread, degree)
         if len(rows):
