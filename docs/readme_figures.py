@@ -35,6 +35,7 @@ DESIGN_ROWS = {
     "`retina-final.toml`": ("retina-final", "vignetting", "sum"),
     "`retina-final.toml`, `--camera best`": ("retina-final", "best", "sum"),
     "`retina-final.toml`, `--camera best --criterion worst`": ("retina-final", "best", "worst"),
+    "`retina-clear.toml`, `--camera best`": ("retina-clear", "best", "sum"),
 }
 # the paper's own tables (section 4.3), quoted beside ours
 PAPER_ROWS = {

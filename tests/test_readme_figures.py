@@ -43,12 +43,20 @@ def test_the_figures_are_what_the_bench_measures():
 
 
 @pytest.mark.slow
-def test_the_design_table_is_what_the_tracer_gives():
+@pytest.mark.parametrize("label", ["`retina-final.toml`", "`retina-clear.toml`, `--camera best`"])
+def test_the_design_table_is_what_the_tracer_gives(label):
     from retina_gui.core.design.catalog import load_catalog
     from retina_gui.core.design.facility import DESIGN_DIR, focus_facility, load_design, spot_table
 
-    design = load_design(DESIGN_DIR / "retina-final.toml")
-    model = focus_facility(design, 25.0, readme_figures.FNUM, load_catalog())
+    name, camera, criterion = readme_figures.DESIGN_ROWS[label]
+    design = load_design(DESIGN_DIR / f"{name}.toml")
+    model = focus_facility(
+        design, 25.0, readme_figures.FNUM, load_catalog(), camera=camera, criterion=criterion
+    )
     traced = [row["rms_um"] for row in spot_table(model)]
-    recorded = FIGURES["designs"]["`retina-final.toml`"]["25"]
+    recorded = FIGURES["designs"][label]["25"]
     assert traced == pytest.approx(recorded, rel=1e-6)
+    assert (
+        f"| {label} | {', '.join(f'{v:.1f}' for v in recorded)} |"
+        in readme_figures.README.read_text()
+    )
