@@ -4,6 +4,7 @@ One tiny search (two parts, two-lens groups, 25 work items) runs once for the mo
 that need a result read it from that dialog.
 """
 
+import threading
 import time
 
 import pytest
@@ -14,6 +15,7 @@ from retina_gui.core.design.facility import load_design
 from retina_gui.core.design.search import group_options
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.lenses import panel as lens_panel
+from retina_gui.ui.lenses import search_dialog
 from retina_gui.ui.lenses.panel import LensPanel
 from retina_gui.ui.lenses.search_dialog import DesignSearchDialog, group_text, work_items
 from retina_gui.ui.workbench import Workbench
@@ -272,3 +274,44 @@ def test_cancel_while_refining_keeps_the_ranked_pairs_and_says_cancelling(dialog
     assert not dialog.result.complete and dialog.table.rowCount() == 4  # the traced pairs
     assert dialog.message.text().startswith("Cancelled: ranked from what was done; 24 work")
     assert dialog.use_button.isEnabled() and dialog.start_button.isEnabled()
+
+
+def test_the_fov_range_reaches_the_search_on_its_worker(dialog, qtbot, monkeypatch):
+    assert dialog.space().fov_deg == (4.0, 22.0)  # the search's own default (paper section 4.2)
+    received = []
+
+    def search(space, *args, **kwargs):
+        received.append((space, threading.current_thread() is threading.main_thread()))
+        raise RetinaError("recorded")
+
+    monkeypatch.setattr(search_dialog, "design_search", search)
+    set_tiny(dialog)
+    dialog.fov_min.setValue(5.5)
+    dialog.fov_max.setValue(18.0)
+    assert "work items" in dialog.estimate.text() and dialog.start_button.isEnabled()
+    dialog.start_button.click()
+    qtbot.waitUntil(lambda: dialog.start_button.isEnabled(), timeout=10000)
+    assert [(space.fov_deg, on_main) for space, on_main in received] == [((5.5, 18.0), False)]
+    assert dialog.message.text() == "The design search failed: recorded"
+
+
+def test_a_bad_fov_range_is_refused_with_what_to_fix(dialog, monkeypatch):
+    monkeypatch.setattr(search_dialog, "design_search", pytest.fail)  # never reached
+    for low, high in ((20.0, 10.0), (12.0, 12.0)):
+        dialog.fov_min.setValue(low)
+        dialog.fov_max.setValue(high)
+        expected = (
+            f"camera FoV: the minimum {low:g}° must be below the maximum {high:g}°; lower the "
+            "minimum or raise the maximum"
+        )
+        assert not dialog.start_button.isEnabled()
+        assert dialog.estimate.text() == f"Cannot start: {expected}."
+        dialog.start()  # as if clicked: a message, no traceback and no search
+        assert dialog.message.text() == f"Cannot start: {expected}."
+        assert dialog.tasks.is_busy() is False
+    # the boxes hold only what the CLI's --fov-min/--fov-max accept: inside (0, 180) degrees
+    dialog.fov_min.setValue(0.0)
+    dialog.fov_max.setValue(180.0)
+    assert 0 < dialog.fov_min.value() < dialog.fov_max.value() < 180
+    assert dialog.space().fov_deg == (dialog.fov_min.value(), dialog.fov_max.value())
+    assert dialog.start_button.isEnabled()

@@ -47,6 +47,12 @@ DEFAULT_PREFIX = "AC508-"  # the 2-inch achromats start checked
 TOP_ROWS = 10
 TASK_NAME = "design search"
 ERROR_STYLE = "color:#b00;"
+DEFAULT_FOV_DEG = SearchSpace.__dataclass_fields__["fov_deg"].default  # paper section 4.2
+FOV_LIMITS_DEG = (0.01, 179.99)  # a full-cone angle strictly between 0 and 180 degrees
+FOV_TIP = (
+    "the cameras' full-cone FoV range the facility must serve (the CLI's --fov-min/--fov-max); "
+    "a narrower range admits more designs"
+)
 
 
 @dataclass(frozen=True)
@@ -117,13 +123,32 @@ def count_range(low: int, high: int) -> tuple[QSpinBox, QSpinBox, QHBoxLayout]:
         box.setRange(1, 3)
         box.setValue(value)
         boxes.append(box)
+    return boxes[0], boxes[1], min_max_row(*boxes)
+
+
+def fov_range(low: float, high: float) -> tuple[QDoubleSpinBox, QDoubleSpinBox, QHBoxLayout]:
+    """Min and max FoV boxes (degrees, inside the (0, 180) the CLI's --fov-min/--fov-max take)."""
+    boxes = []
+    for value in (low, high):
+        box = QDoubleSpinBox()
+        box.setRange(*FOV_LIMITS_DEG)
+        box.setDecimals(2)
+        box.setSuffix(" °")
+        box.setValue(value)
+        box.setToolTip(FOV_TIP)
+        boxes.append(box)
+    return boxes[0], boxes[1], min_max_row(*boxes)
+
+
+def min_max_row(low: QWidget, high: QWidget) -> QHBoxLayout:
+    """`low` and `high` side by side, labelled min and max."""
     row = QHBoxLayout()
     row.addWidget(QLabel("min"))
-    row.addWidget(boxes[0])
+    row.addWidget(low)
     row.addWidget(QLabel("max"))
-    row.addWidget(boxes[1])
+    row.addWidget(high)
     row.addStretch(1)
-    return boxes[0], boxes[1], row
+    return row
 
 
 def int_box(value: int, low: int, high: int) -> QSpinBox:
@@ -210,6 +235,7 @@ class DesignSearchDialog(QDialog):
     def _settings_box(self) -> QGroupBox:
         self.relay_min, self.relay_max, relay_row = count_range(1, 3)
         self.collimator_min, self.collimator_max, collimator_row = count_range(1, 2)
+        self.fov_min, self.fov_max, fov_row = fov_range(*DEFAULT_FOV_DEG)
         self.both_orientations = QCheckBox("each lens either way round")
         self.both_orientations.setChecked(True)
         self.objectives = QLineEdit("25, 50")
@@ -242,6 +268,7 @@ class DesignSearchDialog(QDialog):
         form.addRow("orientations", self.both_orientations)
         form.addRow("objectives (mm)", self.objectives)
         form.addRow("f-number", self.fnum)
+        form.addRow("camera FoV", fov_row)
         form.addRow("shortlist per group", self.shortlist)
         form.addRow("pairs refined", self.refine)
         form.addRow("least-squares evaluations", self.evaluations)
@@ -251,7 +278,8 @@ class DesignSearchDialog(QDialog):
             spin.valueChanged.connect(self.update_estimate)
         for spin in (self.shortlist, self.refine, self.evaluations):
             spin.valueChanged.connect(self.update_estimate)
-        self.fnum.valueChanged.connect(self.update_estimate)
+        for spin in (self.fnum, self.fov_min, self.fov_max):
+            spin.valueChanged.connect(self.update_estimate)
         self.both_orientations.toggled.connect(self.update_estimate)
         self.objectives.textChanged.connect(self.update_estimate)
         return box
@@ -317,6 +345,12 @@ class DesignSearchDialog(QDialog):
                 raise RetinaError(
                     f"{name} lenses: the minimum {low.value()} is above the maximum {high.value()}"
                 )
+        fov = (self.fov_min.value(), self.fov_max.value())
+        if not fov[0] < fov[1]:
+            raise RetinaError(
+                f"camera FoV: the minimum {fov[0]:g}° must be below the maximum {fov[1]:g}°; "
+                "lower the minimum or raise the maximum"
+            )
         return SearchSpace(
             parts,
             relay_lenses=(self.relay_min.value(), self.relay_max.value()),
@@ -328,6 +362,7 @@ class DesignSearchDialog(QDialog):
             refine=self.refine.value(),
             max_nfev=self.evaluations.value(),
             prefer_within=self.prefer_within.value() / 100,
+            fov_deg=fov,
         )
 
     def update_estimate(self) -> None:
