@@ -170,6 +170,7 @@ class FacilityOptics:
     # mm (or "N%" of the screen's short side) the screen's image overfills the sensor by on each
     # side; None: the mounting tolerance budget (hardware.coverage)
     coverage_margin_mm: float | str | None = None
+    design: str | None = None  # the design file naming the lenses (resources/designs), if any
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from hardware.coverage import BUDGET
 from hardware.latency import measured_settle_s
 from hardware.presets import CameraPreset, load_camera_preset
 from hardware.profile_context import ProfileContext, display_settings
+from hardware.twin_optics import TwinOptics, open_twin_optics
 
 Opener = Callable[[], Any]
 MAX_SETTLE_MS = 60000
@@ -232,15 +233,30 @@ def _lens_system(section: Section) -> LensSystemSpec:
     return spec
 
 
-def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
+def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset, TwinOptics | None]:
     section = root.table("optics")
     name = section.get("camera_preset", str)
     try:
         preset = load_camera_preset(name)
     except ProfileError as error:
         raise ProfileError(f"{root.path}: [optics] camera_preset: {error}") from None
-    collimator = _lens_system(section.table("collimator"))
-    relay = _lens_system(section.table("relay")) if section.has("relay") else None
+    design = section.get("design", str, None)
+    traced = None
+    if design is not None:  # the lenses are the design's: the profile does not restate them
+        for key in ("relay", "collimator"):
+            if section.has(key):
+                raise ProfileError(
+                    f"{root.path}: [optics.{key}] and [optics] design = {design!r} both name "
+                    f"the lenses; remove [optics.{key}] (the design file holds them)"
+                )
+        try:
+            traced = open_twin_optics(design, preset)
+        except (HardwareError, ValueError, OSError) as error:
+            raise ProfileError(f"{root.path}: [optics] design: {error}") from None
+        collimator, relay = traced.collimator, traced.relay
+    else:
+        collimator = _lens_system(section.table("collimator"))
+        relay = _lens_system(section.table("relay")) if section.has("relay") else None
     fov = section.get(
         "design_fov_deg",
         float,
@@ -249,7 +265,7 @@ def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset]:
     )
     margin = section.get("coverage_margin_mm", (int, float, str), None, check=_margin_problem)
     section.done()
-    return FacilityOptics(collimator, relay, fov, preset.name, margin), preset
+    return FacilityOptics(collimator, relay, fov, preset.name, margin, design), preset, traced
 
 
 def _margin_problem(value: float | str) -> str | None:
@@ -293,8 +309,9 @@ def parse_profile(
     root = Section(path, "", read_toml(path))
     name = root.get("name", str)
     root.get("description", str, "")
-    optics, preset = _optics(root)
+    optics, preset, traced = _optics(root)
     ctx = ProfileContext(path, root, optics, preset, seed, operator, nominal=nominal)
+    ctx.twin_optics = traced
     display = root.table("display")
     settle_s = _settle_s(display)
     openers = {"display": _parse("display", display, ctx, "display")}

@@ -25,6 +25,7 @@ class ProfileContext:
     operator: OperatorPrompt | None
     sim: Any = None  # hardware.sim.builder.SimBuilder once a device is simulated
     nominal: bool = False  # a simulated bench without hidden errors (its truth is the design)
+    twin_optics: Any = None  # hardware.twin_optics.TwinOptics of [optics] design, if named
     drivers: dict[str, str] = field(default_factory=dict)
 
 

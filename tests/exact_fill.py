@@ -1,5 +1,6 @@
-"""Copies of the `sim` profile at a chosen coverage margin: the paper's exact fill (the default,
-no margin) named explicitly, or the mounting tolerance budget's worst case."""
+"""Copies of the paraxial twin's profile (`sim-paraxial`, the paper's thin-lens facility) at a
+chosen coverage margin: the paper's exact fill (the default, no margin) named explicitly, or the
+mounting tolerance budget's worst case."""
 
 from pathlib import Path
 
@@ -9,10 +10,10 @@ PRESET = 'camera_preset = "cam-25mm"'
 
 
 def _profile(folder: Path, name: str, margin: str) -> Path:
-    text = resource_file("benches", "sim").read_text(encoding="utf-8")
+    text = resource_file("benches", "sim-paraxial").read_text(encoding="utf-8")
     text = text.replace(PRESET, f"{PRESET}\ncoverage_margin_mm = {margin}")
     path = folder / f"{name}.toml"
-    path.write_text(text.replace('name = "sim"', f'name = "{name}"'), encoding="utf-8")
+    path.write_text(text.replace('name = "sim-paraxial"', f'name = "{name}"'), encoding="utf-8")
     return path
 
 

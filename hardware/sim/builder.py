@@ -85,7 +85,8 @@ class SimBuilder:
 
     @property
     def layout(self) -> optics.ParaxialLayout:
-        """Paraxial stage targets of the nominal design (the sim's stages start there)."""
+        """Stage targets of the nominal design (the sim's stages start there): the paraxial
+        thin-lens layout, or the design's placement (first vertices, pupil) when traced."""
         if self._layout is None:
             if self.display_settings is None:
                 raise self._fail("simulated stages need the simulated display ([display] sim)")
@@ -99,6 +100,22 @@ class SimBuilder:
             except HardwareError as error:
                 raise self._fail(f"[optics] coverage_margin_mm: {error}") from None
             screen_h = filled_height_mm(screen_h, self.coverage_margin_mm)
+            traced = self.ctx.twin_optics
+            if traced is not None:  # the design's placement for this camera and screen
+                try:
+                    rel = traced.nominal_positions_mm(screen_h)
+                except ValueError as error:
+                    raise self._fail(f"[optics] design: {error}") from None
+                m = optics.magnification(o.collimator.focal_mm, o.design_fov_deg, screen_h)
+                origin = self.rail_origin_mm
+                self._layout = optics.ParaxialLayout(
+                    origin,
+                    origin + rel["relay"],
+                    origin + rel["collimator"],
+                    origin + rel["camera"],
+                    m,
+                )
+                return self._layout
             relay = None
             if o.relay is not None:
                 m = optics.magnification(o.collimator.focal_mm, o.design_fov_deg, screen_h)
@@ -183,6 +200,7 @@ class SimBuilder:
                 d.radiometry.gamma,
                 self.peak_rate,
                 sparse_limit=self.sparse_limit,
+                twin_optics=self.ctx.twin_optics,
             )
             return SimCamera(display=d, twin=self.twin, **settings)
 

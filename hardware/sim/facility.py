@@ -17,9 +17,10 @@ from dataclasses import dataclass, fields
 import cv2
 import numpy as np
 
-from hardware.base import FacilityOptics
+from hardware.base import FacilityOptics, HardwareError
 from hardware.presets import CameraPreset
 from hardware.sim import optics
+from hardware.twin_optics import Mounting, TracedMap, TwinPose
 
 ARCSEC = np.pi / (180.0 * 3600.0)
 REFRACTIVE_INDEX = 1.5  # of the equivalent thin lenses, for their tilt astigmatism
@@ -30,6 +31,7 @@ PUPIL_SAMPLES = (
     * np.sqrt(_SAMPLE / 96)[:, None]
 )
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+MAX_ELEMENTS = 8  # lens elements whose mounting errors a seed draws (relay and collimator)
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,10 @@ class ErrorScales:
     emission_rms: float = 0.03  # OLED pixel-to-pixel emission non-uniformity (relative)
     jitter_arcsec: float = 0.6  # per-axis RMS of the common LoS shift of a frame
     spot_jitter_arcsec: float = 0.1  # per-axis RMS of each spot's own shift in a frame
+    # each lens element in its tube (traced twins): decentre, tilt and spacing (axial) errors
+    element_decentre_mm: float = 0.1
+    element_tilt_deg: float = 0.1
+    element_axial_mm: float = 0.1
 
     @classmethod
     def scaled(cls, factor: float) -> ErrorScales:
@@ -116,6 +122,8 @@ class FacilityErrors:
     emission_rms: float
     jitter_rad: float
     spot_jitter_rad: float
+    # (MAX_ELEMENTS, 5): decentre x, y mm, tilt about x, y rad, axial mm of each lens element
+    elements: np.ndarray
 
     @classmethod
     def nominal(cls) -> FacilityErrors:
@@ -157,7 +165,50 @@ class FacilityErrors:
             emission_rms=scales.emission_rms,
             jitter_rad=scales.jitter_arcsec * ARCSEC,
             spot_jitter_rad=scales.spot_jitter_arcsec * ARCSEC,
+            # drawn last, so the other draws of a seed are those of a paraxial twin
+            elements=rng.uniform(-1.0, 1.0, (MAX_ELEMENTS, 5))
+            * np.array(
+                [
+                    scales.element_decentre_mm,
+                    scales.element_decentre_mm,
+                    np.radians(scales.element_tilt_deg),
+                    np.radians(scales.element_tilt_deg),
+                    scales.element_axial_mm,
+                ]
+            ),
         )
+
+    def pose(self, positions_mm: dict[str, float], elements: int) -> TwinPose:
+        """The traced optics' pose of these true rail positions (screen, relay, collimator,
+        camera) with these errors, for a design of `elements` lens elements."""
+        if elements > MAX_ELEMENTS:
+            raise HardwareError(
+                f"the simulated bench mounts at most {MAX_ELEMENTS} lens elements, the design "
+                f"has {elements}; use a design with fewer lenses"
+            )
+        screen = positions_mm["screen"]
+        groups = {
+            "relay": Mounting(_pair(self.relay_decentre_mm), _pair(self.relay_tilt_rad)),
+            "collimator": Mounting(
+                _pair(self.collimator_decentre_mm), _pair(self.collimator_tilt_rad)
+            ),
+        }
+        return TwinPose(
+            positions_mm={role: z - screen for role, z in positions_mm.items() if role != "screen"},
+            screen_rotation_rad=self.screen_rotation_rad,
+            screen_decentre_mm=_pair(self.screen_decentre_mm),
+            screen_tilt_rad=_pair(self.screen_tilt_rad),
+            groups=groups,
+            elements=tuple(
+                Mounting(_pair(row[:2]), _pair(row[2:4]), float(row[4]))
+                for row in self.elements[:elements]
+            ),
+            camera_decentre_mm=_pair(self.camera_decentre_mm),
+        )
+
+
+def _pair(values: np.ndarray) -> tuple[float, float]:
+    return float(values[0]), float(values[1])
 
 
 def undistort_points(xy_px: np.ndarray, k: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -208,7 +259,12 @@ class DisplayGeometry:
 
 
 class FacilityModel:
-    """The exact geometric map of one facility state, vectorised over points."""
+    """The exact geometric map of one facility state, vectorised over points.
+
+    With `traced` (the traced optics of this state's pose, hardware.twin_optics) the screen ->
+    LoS map, the spot and the vignetting are the design's real lenses'; without, the thin-lens
+    chain of ARCHITECTURE.md with the seeded polynomial distortion.
+    """
 
     def __init__(
         self,
@@ -218,8 +274,12 @@ class FacilityModel:
         errors: FacilityErrors,
         state: FacilityState,
         reference_celsius: float,
+        traced: TracedMap | None = None,
     ) -> None:
         self.display, self.camera, self._errors, self.state = display, camera, errors, state
+        self._traced = traced
+        # the real lenses' distortion is in the traced map; the seeded one stands in for it
+        self._polynomial = errors.distortion if traced is None else np.zeros(4)
         positions = dict(state.positions_mm)
         true_z = {role: z + errors.placement_mm[role] for role, z in positions.items()}
         lenses_x, lenses_y = [], []
@@ -270,7 +330,7 @@ class FacilityModel:
 
     # -- facility distortion (in LoS space, about the facility axis) -------------------------
     def _distort(self, los: np.ndarray) -> np.ndarray:
-        k1, k2, p1, p2 = self._errors.distortion
+        k1, k2, p1, p2 = self._polynomial
         rho = los / self._field_ref
         x, y = rho[:, 0], rho[:, 1]
         r2 = x * x + y * y
@@ -288,18 +348,22 @@ class FacilityModel:
         return los
 
     # -- the whole map -----------------------------------------------------------------------
-    def screen_to_exit(self, xy_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Facility LoS (before drift and camera rotation) and the exit-bundle vergence (1/mm)."""
+    def _paraxial_exit(self, xy_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Thin-lens LoS (undistorted) and the exit-bundle vergence (1/mm) of screen points."""
         x, y, dz = self._local_to_facility(self._screen_local_mm(xy_px))
         ux, vx = optics.chief_ray_exit(self._matrix_x, x, dz)
         uy, vy = optics.chief_ray_exit(self._matrix_y, y, dz)
-        los = self._distort(-np.stack([ux, uy], axis=1))
-        return los, np.sqrt((vx * vx + vy * vy) / 2.0)
+        return -np.stack([ux, uy], axis=1), np.sqrt((vx * vx + vy * vy) / 2.0)
+
+    def screen_to_exit(self, xy_px: np.ndarray) -> np.ndarray:
+        """Facility LoS of screen points (before drift and camera rotation)."""
+        if self._traced is not None:
+            return self._distort(self._traced.los(self._screen_local_mm(xy_px)))
+        return self._distort(self._paraxial_exit(xy_px)[0])
 
     def screen_to_camera_los(self, xy_px: np.ndarray) -> np.ndarray:
         """True LoS in the camera frame, (N, 3) with third component 1."""
-        los, _ = self.screen_to_exit(xy_px)
-        los = los + self._drift
+        los = self.screen_to_exit(xy_px) + self._drift
         rays = np.column_stack([los, np.ones(len(los))]) @ self._rotation.T
         return rays / rays[:, 2:3]
 
@@ -314,6 +378,10 @@ class FacilityModel:
         norm = undistort_points(xy_cam_px, self._k_true, self._dist_true)
         rays = np.column_stack([norm, np.ones(len(norm))]) @ self._rotation
         los = self._undistort(rays[:, :2] / rays[:, 2:3] - self._drift)
+        d = self.display
+        centre = np.array([(d.width - 1) / 2.0, (d.height - 1) / 2.0])
+        if self._traced is not None:
+            return self._traced.local_mm(los) / d.pixel_pitch_mm + centre
         u_exit = -los
         local = np.zeros_like(u_exit)
         for _ in range(4):  # the screen tilt makes depth depend on position: fixed point
@@ -321,8 +389,7 @@ class FacilityModel:
             x = optics.exit_to_object_height(self._matrix_x, u_exit[:, 0], dz)
             y = optics.exit_to_object_height(self._matrix_y, u_exit[:, 1], dz)
             local = self._facility_to_local(x, y)
-        d = self.display
-        return local / d.pixel_pitch_mm + np.array([(d.width - 1) / 2.0, (d.height - 1) / 2.0])
+        return local / d.pixel_pitch_mm + centre
 
     def transmission(self, xy_px: np.ndarray) -> np.ndarray:
         """Fraction of the camera pupil each screen point's light reaches through both lenses.
@@ -330,6 +397,8 @@ class FacilityModel:
         Vignetting (section 4.2): the rays from the point to pupil samples must pass every lens
         within its radius; 1 where the design keeps the beam inside the lenses.
         """
+        if self._traced is not None:
+            return self._traced.transmission(self._screen_local_mm(xy_px))
         x, y, dz = self._local_to_facility(self._screen_local_mm(xy_px))
         lenses = list(zip(self._lens_x, self._lens_y, self._lens_radii, strict=True))
         # rays are affine in the pupil position: a point whose chief ray plus the pupil's reach
@@ -357,9 +426,14 @@ class FacilityModel:
             fraction[near_rim] = passed.mean(axis=1)
         return fraction
 
-    def spot_sigma_px(self, xy_cam_px: np.ndarray, vergence: np.ndarray) -> np.ndarray:
-        """Gaussian sigma of the spot: the design's field-dependent spot plus stage defocus."""
+    def spot_sigma_px(self, xy_px: np.ndarray, xy_cam_px: np.ndarray) -> np.ndarray:
+        """Gaussian sigma of the spot of screen points seen at these camera pixels: the traced
+        bundle's RMS radius over sqrt(2), or the preset's field-dependent spot plus defocus."""
         cam = self.camera
+        if self._traced is not None:
+            rms_mm = self._traced.spot_rms_mm(self._screen_local_mm(xy_px))
+            return rms_mm / np.sqrt(2.0) / cam.pixel_pitch_mm
+        _, vergence = self._paraxial_exit(xy_px)
         centre = cam.intrinsics.camera_matrix[:2, 2]
         field_mm = np.hypot(*(xy_cam_px - centre).T) * cam.pixel_pitch_mm
         rms_mm = np.interp(field_mm, cam.spot_field_mm, cam.spot_rms_radius_um) * 1e-3

@@ -70,14 +70,16 @@ def dense_maps(model: FacilityModel) -> DenseMaps:
         area *= RectBivariateSpline(rows, cols, transmission, kx=1, ky=1)(fine_r, fine_c)
     area = area.astype(np.float32)
     # field-dependent spot: sigma at every coarse node from the screen point it sees
-    _, vergence = model.screen_to_exit(coarse_screen)
-    sigma = model.spot_sigma_px(coarse_cam, vergence).reshape(len(rows), len(cols))
+    sigma = model.spot_sigma_px(coarse_screen, coarse_cam).reshape(len(rows), len(cols))
     low, high = float(sigma.min()), float(sigma.max())
     weight = (sigma - low) / max(high - low, 1e-9)
     weight_full = RectBivariateSpline(rows, cols, weight, kx=1, ky=1)(fine_r, fine_c)
     weight_full = weight_full.astype(np.float32)
     slope = np.array([[dxdc.mean(), dxdr.mean()], [dydc.mean(), dydr.mean()]])
     return DenseMaps(map_x, map_y, area, weight_full, low, high, slope)
+
+
+MOVED_RESIDUAL_PX = 0.01  # screen px of the moved maps' non-affine part worth adding
 
 
 def moved_maps(maps: DenseMaps, model: FacilityModel, nodes: int = 9) -> DenseMaps:
@@ -96,6 +98,19 @@ def moved_maps(maps: DenseMaps, model: FacilityModel, nodes: int = 9) -> DenseMa
     map_x, map_y = (
         cv2.addWeighted(maps.map_x, coef[0, k], maps.map_y, coef[1, k], coef[2, k]) for k in (0, 1)
     )
+    # what the affine change leaves (a traced lens's distortion follows the move too), cubic
+    # between the nodes; nothing to add for thin lenses
+    left = (new - old @ coef).reshape(nodes, nodes, 2)
+    if np.abs(left).max() > MOVED_RESIDUAL_PX:
+        # on a grid an eighth as fine, placed where cv2.resize's bilinear samples it from
+        shape = -(-height // MAP_STEP_PX), -(-width // MAP_STEP_PX)
+        at = [
+            (np.arange(n) + 0.5) * (size / n) - 0.5
+            for n, size in zip(shape, (height, width), strict=True)
+        ]
+        for target, k in ((map_x, 0), (map_y, 1)):
+            coarse = RectBivariateSpline(rows, cols, left[..., k])(*at).astype(np.float32)
+            cv2.add(target, cv2.resize(coarse, (width, height)), target)
     area = maps.area * np.float32(abs(np.linalg.det(linear)))
     return DenseMaps(
         map_x, map_y, area, maps.weight_high, maps.sigma_low_px, maps.sigma_high_px,
@@ -157,8 +172,7 @@ def render_sparse(
     edge_v = mapped[:, 3] - mapped[:, 4]
     # per camera axis, a box with the second moment of the pixel's parallelogram footprint
     width = np.sqrt(edge_u**2 + edge_v**2)
-    _, vergence = model.screen_to_exit(xy_screen_px)
-    sigma = model.spot_sigma_px(centre, vergence)
+    sigma = model.spot_sigma_px(xy_screen_px, centre)
     rate = rate_e_per_us * model.transmission(xy_screen_px)
     # batches of similar spot size, each rendered in a window just large enough for its spots
     reach = width.max(axis=1) / 2.0 + SPARSE_REACH_SIGMA * sigma

@@ -49,8 +49,7 @@ def spot_sigma_px(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
     """Gaussian sigma (camera px) of the spot of each screen point: design spot plus defocus."""
     model = _twin(bench).model()
     points = _points(xy_screen_px, "xy_screen_px")
-    _, vergence = model.screen_to_exit(points)
-    return model.spot_sigma_px(model.screen_to_camera(points), vergence)
+    return model.spot_sigma_px(points, model.screen_to_camera(points))
 
 
 def transmission(bench: Bench, xy_screen_px: np.ndarray) -> np.ndarray:
@@ -123,4 +122,8 @@ def hidden_errors(bench: Bench) -> dict:
         "emission_rms": e.emission_rms,
         "jitter_arcsec": e.jitter_rad * to_arcsec,
         "spot_jitter_arcsec": e.spot_jitter_rad * to_arcsec,
+        # each lens element's own mounting (traced twins): decentre x, y mm, tilt x, y deg, axial mm
+        "element_mountings": [
+            [*row[:2], *np.degrees(row[2:4]), row[4]] for row in e.elements.tolist()
+        ],
     }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 
 import cv2
@@ -22,9 +23,11 @@ from hardware.sim.render import (
     render_sparse,
 )
 from hardware.sim.stage import SimStage
+from hardware.twin_optics import TracedMap, TwinOptics
 
 DEFAULT_CELSIUS = 20.0  # the room, when the probe is not simulated
 TRANSMISSION_STEP_PX = 8  # screen spacing of the exact vignetting samples of the pupil map
+TRACED_CACHE = 16  # traced optics kept, by stage positions (a stage going back and forth)
 
 
 class SimTwin:
@@ -43,6 +46,7 @@ class SimTwin:
         nominal_gamma: float,
         peak_rate_e_per_us: float,
         sparse_limit: int,
+        twin_optics: TwinOptics | None = None,
     ) -> None:
         self.display, self.optics, self.camera, self.clock = display, optics_spec, camera, clock
         self._errors = errors
@@ -65,6 +69,9 @@ class SimTwin:
         self._maps_ready = threading.Condition()
         self._lock = threading.RLock()
         self._pupil_map: tuple[FacilityState, np.ndarray] | None = None
+        self._twin_optics = twin_optics
+        self._traced: OrderedDict[tuple, TracedMap] = OrderedDict()  # by stage positions
+        self._traced_lock = threading.Lock()
 
     def attach(
         self, stages: dict[str, Stage], true_celsius: Callable[[float], float] | None
@@ -98,9 +105,34 @@ class SimTwin:
             return self._model
 
     def _model_of(self, state: FacilityState) -> FacilityModel:
+        traced = None if self._twin_optics is None else self._traced_map(state.positions_mm)
         return FacilityModel(
-            self.display, self.optics, self.camera, self._errors, state, self._reference_celsius
+            self.display,
+            self.optics,
+            self.camera,
+            self._errors,
+            state,
+            self._reference_celsius,
+            traced,
         )
+
+    def _traced_map(self, positions: tuple[tuple[str, float], ...]) -> TracedMap:
+        """The traced optics of these stage readings (the temperature does not change them)."""
+        with self._traced_lock:
+            if positions in self._traced:
+                self._traced.move_to_end(positions)
+                return self._traced[positions]
+        placement = self._errors.placement_mm
+        true = {role: z + placement[role] for role, z in positions}
+        pose = self._errors.pose(true, len(self._twin_optics.elements))
+        d = self.display
+        half = (d.width * d.pixel_pitch_mm / 2.0, d.height * d.pixel_pitch_mm / 2.0)
+        traced = self._twin_optics.traced_map(pose, half)
+        with self._traced_lock:
+            self._traced[positions] = traced
+            while len(self._traced) > TRACED_CACHE:
+                self._traced.popitem(last=False)
+        return traced
 
     def emission(self, xy_px: np.ndarray) -> np.ndarray:
         """Relative emission of the screen pixels containing these points (1: nominal)."""

@@ -54,7 +54,14 @@ def reference_detect_spots(
         typical = np.percentile(extent[big], 90) if big.any() else 3
         window_radius_px = int(np.ceil(typical / 2)) + 2
     r = int(window_radius_px)
-    median_area = np.median(area[big]) if big.any() else np.inf
+    big_seeds, big_area = seeds[big], area[big]
+
+    def typical_area(label):  # the median area of the 9 nearest big components (itself too)
+        if len(big_area) <= 9:
+            return np.median(big_area) if len(big_area) else np.inf
+        distance = np.hypot(*(big_seeds - seeds[label]).T)
+        return np.median(big_area[np.argsort(distance, kind="stable")[:9]])
+
     offsets = np.arange(-r, r + 1, dtype=np.float64)
 
     def inside(c):
@@ -67,7 +74,7 @@ def reference_detect_spots(
         reason, flux, elongation = "", 0.0, 1.0
         if area[label] < min_area_px:
             reason = "small"
-        elif area[label] > max_area_factor * median_area:
+        elif area[label] > max_area_factor * typical_area(label):
             reason = "merged"
         elif not inside(centre):
             reason = "edge"

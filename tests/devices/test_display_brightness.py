@@ -15,7 +15,7 @@ def test_the_twins_brightness_scales_the_light_the_camera_gets():
         frame = np.zeros((bench.display.height, bench.display.width), np.uint8)
         frame[500:700:40, 800:1100:40] = 255
         bench.show(frame)
-        bench.camera.set_exposure(20000.0)
+        bench.camera.set_exposure(5000.0)  # the brightest dot well below full scale
         dark = bench.camera.preset.noise.dark_level_dn
         light = []
         for level in (1.0, 0.25):

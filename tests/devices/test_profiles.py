@@ -44,8 +44,21 @@ def test_shipped_simulated_profiles_open(profile):
         bench.camera.grab()
 
 
-def test_sim_profile_is_the_papers_final_design():
+def test_sim_profile_is_the_twin_of_the_shipped_design():
     bench = load_bench("sim", seed=0)
+    optics = bench.optics
+    assert optics.design == "retina-final" and optics.camera_preset == "cam-25mm"
+    assert optics.relay.parts == ("AC508-250-A:R", "AC508-300-A", "AC508-500-A")
+    assert optics.collimator.parts == ("AC508-150-A:R", "AC508-180-A")
+    # the design's equivalent lenses (the design search recorded 111.942 and 87.831 mm)
+    assert optics.relay.focal_mm == pytest.approx(111.942, abs=1e-3)
+    assert optics.collimator.focal_mm == pytest.approx(87.831, abs=1e-3)
+    assert load_bench("sim-50mm", seed=0).optics.camera_preset == "cam-50mm"
+
+
+def test_sim_paraxial_profile_is_the_papers_final_design():
+    bench = load_bench("sim-paraxial", seed=0)
+    assert bench.optics.design is None
     assert bench.optics.relay.focal_mm == 82.8 and bench.optics.collimator.focal_mm == 86.8
     assert bench.optics.collimator.radius_mm == 25.4
     assert len(bench.optics.relay.parts) == 3 and len(bench.optics.collimator.parts) == 2
@@ -178,7 +191,14 @@ def test_a_ten_bit_simulated_display_takes_uint16_frames(tmp_path):
     frame[600, 960] = 1023
     bench.show(frame)
     assert bench.display.radiometry.dn_for(1.0) == 1023
-    assert bench.camera.grab().data.max() > 1000  # full radiance, like DN 255 on 8 bits
+    eight = load_bench(write(tmp_path, SIM, "eight.toml"), seed=0)
+    lit = np.zeros((1200, 1920), np.uint8)
+    lit[600, 960] = 255
+    eight.show(lit)
+    # full radiance, as DN 255 on 8 bits gives (the same seed: the same spot and noise)
+    ten_max, eight_max = (float(b.camera.grab().data.max()) for b in (bench, eight))
+    assert ten_max == pytest.approx(eight_max, rel=0.03)
+    eight.close()
     frame[600, 960] = 1024
     with pytest.raises(FrameFormatError, match="10-bit range"):
         bench.display.show(frame)

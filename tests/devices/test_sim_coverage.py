@@ -1,7 +1,7 @@
 """The twin's sensor coverage and its nominal truth, graded with hardware.sim.truth: a design that
 keeps the mounting tolerance budget as margin ("budget") sees the screen on the whole sensor on
-every seed, the default exact fill does not; the nominal twin (no hidden errors) maps the screen
-as the paraxial design does."""
+every seed, the default exact fill does not; the nominal paraxial twin (no hidden errors) maps
+the screen as the paraxial design does (the traced twin's nominal map: test_sim_traced)."""
 
 import csv
 import json
@@ -81,7 +81,7 @@ def test_a_margin_is_mm_or_a_share_of_the_short_side_and_a_bad_one_names_the_key
         load_bench(str(path), seed=1)
 
 
-@pytest.mark.parametrize("profile", ["sim", "sim-50mm", "sim-single-lens"])
+@pytest.mark.parametrize("profile", ["sim-paraxial", "sim-single-lens"])
 def test_the_nominal_twin_maps_the_screen_as_the_paraxial_design(profile):
     with closing(load_bench(profile, nominal=True)) as bench:
         rng = np.random.default_rng(3)

@@ -2,7 +2,9 @@
 
 Panel emission non-uniformity, the true display curve's deviation from the nominal one, the
 frame-to-frame LoS jitter (common and per spot) and the mid-spatial-frequency distortion that a
-degree-5 polynomial cannot follow (hardware.sim docstring).
+degree-5 polynomial cannot follow (hardware.sim docstring). They are measured on the paraxial
+twin (`sim-paraxial`), whose thin lenses add no field-dependent blur, vignetting or high-order
+distortion of their own to what is measured; the traced twin draws the same sources.
 """
 
 import numpy as np
@@ -15,6 +17,16 @@ from hardware.sim.render import render_dense
 
 from .conftest import lit_frame, weighted_centroids
 from .test_sim_geometry import _poly_design
+
+
+PROFILE = "sim-paraxial"
+
+
+@pytest.fixture(scope="module")
+def sim_bench():
+    bench = load_bench(PROFILE, seed=1)
+    yield bench
+    bench.close()
 
 
 def _dot_grid(bench, step_px):
@@ -54,7 +66,7 @@ def test_panel_emission_varies_by_three_percent_rms_from_pixel_to_pixel(sim_benc
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 def test_true_display_curve_is_a_few_percent_off_the_nominal_one(seed):
-    bench = load_bench("sim", seed=seed)
+    bench = load_bench(PROFILE, seed=seed)
     dots, where = _dot_grid(bench, 90)
     bench.camera.set_exposure(4000.0)
     bench.show(lit_frame(bench, dots, 255))
@@ -68,7 +80,7 @@ def test_true_display_curve_is_a_few_percent_off_the_nominal_one(seed):
 
 
 def test_frames_jitter_by_a_common_shift_and_a_tiny_shift_per_spot():
-    bench = load_bench("sim", seed=3)
+    bench = load_bench(PROFILE, seed=3)
     dots, where = _dot_grid(bench, 90)
     bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn
@@ -94,7 +106,7 @@ def test_frames_jitter_by_a_common_shift_and_a_tiny_shift_per_spot():
 
 
 def test_dense_frames_carry_the_jitter_too():
-    bench = load_bench("sim", seed=3)
+    bench = load_bench(PROFILE, seed=3)
     bench.camera._twin.sparse_limit = 0  # the dense path even for a few lit pixels
     dots, where = _dot_grid(bench, 200)
     bench.show(lit_frame(bench, dots))
@@ -127,7 +139,7 @@ def test_dense_shift_moves_the_image_by_exactly_that_much(sim_bench):
 def test_mid_frequency_distortion_is_left_by_a_degree_5_fit(seed):
     """A few hundredths of a camera pixel that the calibration's polynomial cannot follow; the
     truth map holds it (graders see the real map)."""
-    bench = load_bench("sim", seed=seed)
+    bench = load_bench(PROFILE, seed=seed)
     dots, where = _dot_grid(bench, 40)
     bench.show(lit_frame(bench, dots))
     dark = bench.camera.preset.noise.dark_level_dn

@@ -51,14 +51,15 @@ def test_lit_pixel_flux_is_radiance_times_exposure_times_gain(sim_bench):
         data = sim_bench.camera.grab().data[window].astype(np.float64)
         return (data - noise.dark_level_dn).sum()
 
-    full = flux_dn(255, 4000.0, 0.0)
+    # exposures that keep the sharpest spot (sigma ~1 px in focus) below full scale
+    full = flux_dn(255, 2000.0, 0.0)
     peak_rate = 14.0  # e-/us of a nominal full-DN pixel (sim.toml), times this pixel's emission
     peak_rate *= truth.emission(sim_bench, point.astype(float))[0]
-    assert full == pytest.approx(noise.conversion_gain_dn_per_e * peak_rate * 4000.0, rel=0.02)
-    assert flux_dn(255, 8000.0, 0.0) / full == pytest.approx(2.0, rel=0.02)
-    assert flux_dn(255, 4000.0, 20 * np.log10(2)) / full == pytest.approx(2.0, rel=0.02)
+    assert full == pytest.approx(noise.conversion_gain_dn_per_e * peak_rate * 2000.0, rel=0.02)
+    assert flux_dn(255, 4000.0, 0.0) / full == pytest.approx(2.0, rel=0.02)
+    assert flux_dn(255, 2000.0, 20 * np.log10(2)) / full == pytest.approx(2.0, rel=0.02)
     # the true panel curve is gamma-like, near the nominal 2.2 the profile states
-    half = flux_dn(128, 16000.0, 0.0) / (4 * full)
+    half = flux_dn(128, 16000.0, 0.0) / (8 * full)
     nominal = sim_bench.display.radiometry.radiance(128)
     assert half == pytest.approx(nominal, rel=0.05)
     assert half != pytest.approx(nominal, rel=1e-3)  # but not exactly (a hidden residual)
@@ -110,10 +111,14 @@ def test_dense_and_sparse_paths_agree_on_flux():
 
 def test_vignetting_dims_the_field_edge_when_the_camera_leaves_its_pupil_position(sim_bench):
     """Section 4.2: off its optimal s_cam the camera pupil is no longer filled at the field edge."""
-    points = np.array([[1755, 80], [960, 640]])  # 30 px from a sensor corner, and the centre
+    # the screen pixels 40 camera px inside a sensor corner, and at the sensor's centre
+    corner = truth.camera_to_screen(sim_bench, np.array([[2007.0, 40.0], [1023.5, 767.5]]))
+    points = np.rint(corner).astype(int)
     dark = sim_bench.camera.preset.noise.dark_level_dn
     sim_bench.camera.set_exposure(4000.0)
-    assert np.all(truth.transmission(sim_bench, points.astype(float)) == 1.0)
+    # the mounting errors already clip the corner a little; the centre's beam is whole
+    nominal = truth.transmission(sim_bench, points.astype(float))
+    assert nominal[1] == 1.0
 
     def fluxes():
         sim_bench.show(lit_frame(sim_bench, points))
@@ -125,6 +130,6 @@ def test_vignetting_dims_the_field_edge_when_the_camera_leaves_its_pupil_positio
     sim_bench.stages["camera"].move_by(25.0)
     sim_bench.stages["camera"].wait()
     passed = truth.transmission(sim_bench, points.astype(float))
-    assert passed[0] < 0.95 and passed[1] == 1.0
+    assert passed[0] < nominal[0] - 0.05 and passed[1] == 1.0
     ratio = fluxes() / before
-    assert ratio == pytest.approx(passed, rel=0.02)
+    assert ratio == pytest.approx(passed / nominal, rel=0.02)

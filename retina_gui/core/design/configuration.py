@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hardware.base import FacilityOptics, HardwareError, field_of_view_deg, pixel_ifov_arcsec
+from hardware.config import resource_file
 from hardware.coverage import (
     facility_margin_mm,
     filled_height_mm,
@@ -32,6 +33,7 @@ from retina_gui.core.design.facility import (
     LensGroup,
     group_equivalent,
     group_surfaces,
+    load_design,
 )
 from retina_gui.core.design.facility import FacilityModel as TracedFacility
 from retina_gui.core.errors import RetinaError
@@ -237,6 +239,7 @@ class DesignReport:
     relay_ray_height_mm: float | None
     violations: list[str] = field(default_factory=list)
     camera_shift_mm: float = 0.0  # camera pupil moved from the least-vignetting s_cam
+    focus_shift_mm: float = 0.0  # lenses and camera moved from the screen by the traced focus
     coverage_margin_mm: float = 0.0  # the margin the magnification keeps, mm on the screen
     tolerance_margin_mm: float = 0.0  # the mounting tolerance budget's worst case, mm
     coverage: float = 1.0  # share of the sensor seeing the screen at the nominal placement
@@ -389,6 +392,26 @@ def with_camera_shift(
     )
 
 
+def with_focus_shift(report: DesignReport, focus_shift_mm: float) -> DesignReport:
+    """The report with the screen focused as the ray tracer focuses it (focus_facility's
+    screen_shift_mm: the lenses and the camera moved that far from the screen, which stays)."""
+    change = focus_shift_mm - report.focus_shift_mm
+    targets = {
+        role: z + (change if role != "screen" else 0.0)
+        for role, z in report.stage_targets_mm.items()
+    }
+    planes = {
+        role: (front + change, back + change)
+        for role, (front, back) in report.principal_planes_mm.items()
+    }
+    return replace(
+        report,
+        stage_targets_mm=targets,
+        principal_planes_mm=planes,
+        focus_shift_mm=float(focus_shift_mm),
+    )
+
+
 def _evaluate_single_lens(
     config: FacilityConfig, collimator: EquivalentLens, fov: float, limits: FacilityLimits
 ) -> DesignReport:
@@ -427,16 +450,22 @@ def config_from_optics(
     screen_height_mm: float = SCREEN_HEIGHT_MM,
     screen_width_mm: float | None = None,
 ) -> FacilityConfig:
-    """The configuration a bench profile declares (each system as its equivalent thin lens),
-    with the coverage margin its nominal design keeps (hardware.coverage)."""
-    relay = (
-        LensSystem.single(optics.relay.focal_mm, optics.relay.radius_mm)
-        if optics.relay is not None
-        else LensSystem(())
-    )
+    """The configuration a bench profile declares: the lenses of the design it names, else each
+    system as its equivalent thin lens; with the coverage margin its nominal design keeps
+    (hardware.coverage)."""
+    if optics.design is not None:
+        named = config_from_design(load_design(resource_file("designs", optics.design)), camera)
+        relay, collimator = named.relay, named.collimator
+    else:
+        relay = (
+            LensSystem.single(optics.relay.focal_mm, optics.relay.radius_mm)
+            if optics.relay is not None
+            else LensSystem(())
+        )
+        collimator = LensSystem.single(optics.collimator.focal_mm, optics.collimator.radius_mm)
     return FacilityConfig(
         relay=relay,
-        collimator=LensSystem.single(optics.collimator.focal_mm, optics.collimator.radius_mm),
+        collimator=collimator,
         camera=camera,
         screen_height_mm=screen_height_mm,
         coverage_margin_mm=facility_margin_mm(

@@ -262,6 +262,16 @@ def group_surfaces(group: LensGroup, catalog: LensCatalog, z_mm: float = 0.0) ->
     ]
 
 
+def element_surfaces(
+    group: LensGroup, catalog: LensCatalog, z_mm: float = 0.0
+) -> list[list[Surface]]:
+    """group_surfaces split into its lenses (each lens's surfaces, in light order)."""
+    surfaces = group_surfaces(group, catalog, z_mm)
+    counts = [len(_part_surfaces(part, catalog, 0.0)) for part in group.parts]
+    starts = np.cumsum([0, *counts])
+    return [surfaces[a:b] for a, b in zip(starts[:-1], starts[1:], strict=True)]
+
+
 def at_aperture(
     design: FacilityDesign, catalog: LensCatalog, aperture: str
 ) -> tuple[FacilityDesign, LensCatalog]:

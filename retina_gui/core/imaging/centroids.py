@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from retina_gui.core.errors import RetinaError
 
@@ -264,6 +265,21 @@ def _elongation(patch: NDArray, dx: NDArray, dy: NDArray, offsets: NDArray) -> N
     return np.sqrt((half_trace + root) / np.maximum(half_trace - root, 1e-12))
 
 
+NEIGHBOURS = 9  # spots whose median area is a spot's typical one (the field's blur varies)
+
+
+def _local_median_area(
+    seeds: NDArray[np.float64], area: NDArray, big_enough: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """Each component's typical area: the median over its NEIGHBOURS nearest big-enough ones, so
+    that a lens's wider spots at the field edge are not taken for merged ones."""
+    chosen = np.flatnonzero(big_enough)
+    if len(chosen) <= NEIGHBOURS:
+        return np.full(len(area), float(np.median(area[chosen])))
+    _, near = cKDTree(seeds[chosen]).query(seeds, k=NEIGHBOURS)
+    return np.median(area[chosen][near], axis=1)
+
+
 def detect_spots(
     image: NDArray,
     k_sigma: float = 6.0,
@@ -303,8 +319,8 @@ def detect_spots(
     reasons = np.full(len(area), "", dtype="<U9")
     reasons[~big_enough] = "small"
     if big_enough.any():
-        median_area = np.median(area[big_enough])
-        reasons[(reasons == "") & (area > max_area_factor * median_area)] = "merged"
+        typical_area = _local_median_area(seeds, area, big_enough)
+        reasons[(reasons == "") & (area > max_area_factor * typical_area)] = "merged"
     centres = np.rint(seeds).astype(np.int64)
     inside = (
         (centres[:, 0] - radius >= 0)

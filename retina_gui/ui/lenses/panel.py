@@ -49,6 +49,7 @@ from retina_gui.core.design.configuration import (
     config_from_design,
     evaluate,
     with_camera_shift,
+    with_focus_shift,
 )
 from retina_gui.core.design.facility import (
     DESIGN_DIR,
@@ -746,8 +747,11 @@ class LensPanel(Panel):
 
     def show_spots(self, result) -> None:
         spots, rows, focus_shift_mm, camera_shift_mm = result
-        if self.base_report is not None and camera_shift_mm != self.report.camera_shift_mm:
-            self.publish(with_camera_shift(self.design, self.base_report, camera_shift_mm))
+        if self.base_report is not None:  # the stage targets of the traced placement
+            placed = self.base_report
+            if camera_shift_mm != placed.camera_shift_mm:
+                placed = with_camera_shift(self.design, placed, camera_shift_mm)
+            self.publish(with_focus_shift(placed, focus_shift_mm))
         note = (
             f"; camera pupil moved {camera_shift_mm:+.2f} mm from the least-vignetting s_cam"
             if camera_shift_mm
