@@ -18,7 +18,6 @@ from hardware.sim.render import render_dense
 from .conftest import lit_frame, weighted_centroids
 from .test_sim_geometry import _poly_design
 
-
 PROFILE = "sim-paraxial"
 
 

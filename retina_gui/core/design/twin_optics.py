@@ -31,8 +31,8 @@ from retina_gui import __version__
 from retina_gui.core.design.analysis import FRAUNHOFER_NM, PRIMARY
 from retina_gui.core.design.catalog import LensCatalog, load_catalog
 from retina_gui.core.design.facility import (
-    FacilityDesign,
     TABLE_SCREEN_MM,
+    FacilityDesign,
     FacilityModel,
     build_facility,
     design_to_toml,
