@@ -151,6 +151,35 @@ def test_levels_lock_at_the_frame_on_show_while_streaming(panel, qtbot):
     assert panel.histogram.getLevels() == shown == tuple(panel.image.getLevels())
 
 
+def test_the_view_paints_the_display_threads_8_bit_image_as_pyqtgraph_would(panel, qtbot):
+    import pyqtgraph as pg
+
+    show_dots(panel, qtbot)
+    panel.grab_one()
+    qtbot.waitUntil(lambda: panel.live is not None, timeout=10000)
+    live = panel.live
+
+    def rendered(image, levels):  # pyqtgraph's own 16-to-8-bit rendering of the DN image
+        item = pg.ImageItem()
+        item.setImage(image.T, autoLevels=False, levels=levels)
+        item.render()
+        return np.array(pg.functions.ndarray_from_qimage(item.qimage))  # before the item goes
+
+    painted = panel.shown.image.T
+    assert painted.dtype == np.uint8 and panel.shown.levels is None  # painted as it is
+    np.testing.assert_array_equal(painted, rendered(live.image, live.levels))
+    assert painted.max() == 255 and painted.min() == 0
+    panel.auto_levels.setChecked(False)  # locked, then set on the histogram
+    assert panel.pipeline.levels == live.levels
+    panel.histogram.setLevels(100.0, 900.0)
+    assert panel.pipeline.levels == (100.0, 900.0)
+    np.testing.assert_array_equal(panel.shown.image.T, rendered(live.image, (100.0, 900.0)))
+    panel.pipeline.publish(live.frame)  # the display thread's next frame: at the locked levels
+    assert panel.pipeline.take().shown_levels == (100.0, 900.0)
+    panel.auto_levels.setChecked(True)
+    assert panel.pipeline.levels is None
+
+
 def test_the_controls_show_what_others_did_to_the_devices(panel, qtbot):
     show_dots(panel, qtbot)
     bench = panel.workbench.bench

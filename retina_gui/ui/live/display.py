@@ -6,6 +6,8 @@ saturated pixel stays marked), at about the view's own pixel size, in the frame'
 and the saturation mask are computed with it. A `DisplayPipeline` thread prepares the newest
 camera frame of a `FrameMailbox` into three reused buffers: the one on show, the newest ready one,
 and the one being written; a frame that arrives while another is being prepared replaces it.
+The 8-bit image the view paints (the levels applied as pyqtgraph applies them) is made there too,
+not on the GUI thread.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from pyqtgraph.functions import rescaleData
 
 from hardware.base import Frame
 from retina_gui.core.imaging.auto_exposure import saturation_dn
@@ -64,7 +67,8 @@ class FrameMailbox:
 class LiveImage:
     """One frame ready for display: `image[row, col]` is the maximum of the frame's block
     [row * factor : (row + 1) * factor, col * factor : ...], `saturated` 1 where that block holds
-    a saturated pixel (`clipped`: any does), `levels` black and white for the frame."""
+    a saturated pixel (`clipped`: any does), `levels` black and white for the frame, `shown` the
+    8-bit image painted, `image` at `shown_levels` (the frame's levels or those locked)."""
 
     frame: Frame
     factor: int
@@ -72,6 +76,8 @@ class LiveImage:
     saturated: np.ndarray
     clipped: bool
     levels: tuple[float, float]
+    shown: np.ndarray
+    shown_levels: tuple[float, float]
 
 
 def block_shape(shape: tuple[int, int], factor: int) -> tuple[int, int]:
@@ -80,14 +86,20 @@ def block_shape(shape: tuple[int, int], factor: int) -> tuple[int, int]:
 
 
 def block_max(data: np.ndarray, factor: int, out: np.ndarray) -> np.ndarray:
-    """Maxima of `data` over factor x factor blocks, written into `out` (of `block_shape`)."""
-    np.copyto(out, data[::factor, ::factor])
-    for dy in range(factor):
-        for dx in range(factor):
-            if dx or dy:
-                part = data[dy::factor, dx::factor]
-                corner = out[: part.shape[0], : part.shape[1]]
-                np.maximum(corner, part, out=corner)
+    """Maxima of `data` over factor x factor blocks, written into `out` (of `block_shape`):
+    over each block's rows first (whole rows at a time), then over its columns."""
+    rows = data[::factor]  # the maximum over each block's rows, at full width
+    for dy in range(1, factor):
+        part, first = data[dy::factor], rows
+        if dy == 1:  # a new array: the first maximum written into it (and a cut edge copied)
+            rows = np.empty_like(first)
+            rows[len(part) :] = first[len(part) :]
+        np.maximum(first[: len(part)], part, out=rows[: len(part)])
+    np.copyto(out, rows[:, ::factor])
+    for dx in range(1, factor):
+        part = rows[:, dx::factor]
+        corner = out[:, : part.shape[1]]
+        np.maximum(corner, part, out=corner)
     return out
 
 
@@ -98,9 +110,22 @@ def display_levels(data: np.ndarray, peak: float, bit_depth: int) -> tuple[float
     return low, max(float(peak), low + min(16.0, float((1 << bit_depth) - 1) - low))
 
 
-def prepare(frame: Frame, factor: int, into: LiveImage | None = None) -> LiveImage:
+def eight_bit(image: np.ndarray, levels: tuple[float, float]) -> np.ndarray:
+    """`image` as pyqtgraph's ImageItem paints a grey image at these levels (its own scaling,
+    the same bytes): black at levels[0], white at levels[1]."""
+    low, high = levels
+    return rescaleData(image, 255.0 / ((high - low) or 1), low, dtype=np.ubyte)
+
+
+def prepare(
+    frame: Frame,
+    factor: int,
+    into: LiveImage | None = None,
+    levels: tuple[float, float] | None = None,
+) -> LiveImage:
     """`frame` ready for display at `factor`, written into the buffers of `into` (an earlier
-    LiveImage no one shows any more) where they fit."""
+    LiveImage no one shows any more) where they fit, its 8-bit image at `levels` (locked ones;
+    by default the frame's own)."""
     data = frame.data
     shape = block_shape(data.shape, factor)
     fits = into is not None and into.saturated.shape == shape
@@ -113,8 +138,11 @@ def prepare(frame: Frame, factor: int, into: LiveImage | None = None) -> LiveIma
     peak = image.max()
     clip_dn = saturation_dn(frame.bit_depth)
     np.greater_equal(image, clip_dn, out=saturated.view(bool))
-    levels = display_levels(data, peak, frame.bit_depth)
-    return LiveImage(frame, factor, image, saturated, bool(peak >= clip_dn), levels)
+    own = display_levels(data, peak, frame.bit_depth)
+    shown_levels = own if levels is None else levels
+    shown = eight_bit(image, shown_levels)
+    clipped = bool(peak >= clip_dn)
+    return LiveImage(frame, factor, image, saturated, clipped, own, shown, shown_levels)
 
 
 class DisplayPipeline:
@@ -124,6 +152,7 @@ class DisplayPipeline:
     def __init__(self, mailbox: FrameMailbox, factor: int = 1) -> None:
         self.mailbox = mailbox
         self.factor = factor  # set by the GUI thread as the view zooms
+        self.levels: tuple[float, float] | None = None  # locked levels (GUI thread), or None
         self.prepared = 0
         self._buffers: list[LiveImage | None] = [None, None, None]
         self._writing, self._ready, self._shown = 0, None, None
@@ -153,7 +182,7 @@ class DisplayPipeline:
         """Prepare `frame` into the free buffer and make it the newest ready one (a ready one
         not taken yet is dropped: its buffer is written next)."""
         slot = self._writing
-        self._buffers[slot] = prepare(frame, self.factor, self._buffers[slot])
+        self._buffers[slot] = prepare(frame, self.factor, self._buffers[slot], self.levels)
         with self._lock:
             self._ready = slot
             self._writing = next(i for i in range(3) if i not in (self._ready, self._shown))

@@ -35,7 +35,13 @@ from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.core.imaging.display_patterns import PATTERNS, render_pattern
 from retina_gui.core.storage.frames import save_frame_tiff
 from retina_gui.ui.common.error_reporting import user_message
-from retina_gui.ui.live.display import DisplayPipeline, FrameMailbox, LiveImage, prepare
+from retina_gui.ui.live.display import (
+    DisplayPipeline,
+    FrameMailbox,
+    LiveImage,
+    eight_bit,
+    prepare,
+)
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
@@ -55,15 +61,21 @@ class LiveViewPanel(Panel):
         self.pipeline.start()
         self.frame: Frame | None = None
         self.live: LiveImage | None = None  # the frame on show, ready for display
+        self.painted: tuple[LiveImage, tuple] | None = None  # the frame painted, at its levels
         self.frames_shown = 0
-        self.spots = None
+        self.spots = None  # the overlay's spots, as drawn
+        self.spots_due: tuple | None = None  # (spots, frame) to draw with the next frame shown
         self.detected_at = -np.inf  # when the newest centroid detection started
         self.stream_started = False  # the camera's stream is up (not only asked for)
 
         self.view = pg.GraphicsLayoutWidget()
         self.view_box = self.view.addViewBox(lockAspect=True, invertY=True)
-        self.image = pg.ImageItem()  # column-major like pyqtgraph's default: images go in as .T
-        self.view_box.addItem(self.image)
+        # column-major like pyqtgraph's default: images go in as .T. `image` holds the frame's
+        # DN image and its levels, for the histogram, and is not drawn: `shown` is, the 8-bit
+        # image the display thread made at those levels (no 16-bit scaling on the GUI thread)
+        self.image = pg.ImageItem()
+        self.shown = pg.ImageItem()
+        self.view_box.addItem(self.shown)
         self.image_factor = 1  # the shown image's block size in camera pixels
         self.histogram = pg.HistogramLUTItem(self.image)
         # redrawn on a clock, not with each frame, and its levels with it: its np.histogram and
@@ -161,7 +173,8 @@ class LiveViewPanel(Panel):
         self.show_centroids.toggled.connect(lambda on: self.centroids.setVisible(on))
         self.show_saturation.toggled.connect(self._show_saturation)
         self.auto_levels.toggled.connect(self._lock_levels)
-        self.image.scene().sigMouseMoved.connect(self._on_mouse_moved)
+        self.histogram.sigLevelsChanged.connect(self._on_levels_changed)
+        self.shown.scene().sigMouseMoved.connect(self._on_mouse_moved)
         workbench.bench_changed.connect(lambda _bench: self.attach_bench())
         self.attach_bench()
 
@@ -224,6 +237,7 @@ class LiveViewPanel(Panel):
         elif not on and self.timer.isActive():
             self.timer.stop()
             self.draw_histogram()  # of the last frame shown
+            self._draw_spots()
 
             def stop(_progress) -> None:  # waits for the frame in flight: not on this thread
                 if camera.is_streaming:
@@ -383,14 +397,16 @@ class LiveViewPanel(Panel):
         self.follow_camera(frame.exposure_us, frame.gain_db)
         follow = self.auto_levels.isChecked() or first
         levels = {"levels": live.levels} if follow else {}  # else the histogram's, as locked
-        self.image.setImage(live.image.T, autoLevels=False, **levels)  # rendered once, at paint
+        self.image.setImage(live.image.T, autoLevels=False, **levels)  # not drawn: no render
+        self._paint_shown()
         self._show_saturation()
+        self._draw_spots()  # in this frame's repaint, not one of their own
         now = time.monotonic()
         if not self.timer.isActive() or now - self.histogram_drawn_at >= HISTOGRAM_INTERVAL_S:
             self.draw_histogram()
         if first or live.factor != self.image_factor:
             scale = QTransform.fromScale(live.factor, live.factor)
-            self.image.setTransform(scale)
+            self.shown.setTransform(scale)
             self.saturated.setTransform(scale)
             self.image_factor = live.factor
         if first:
@@ -424,8 +440,32 @@ class LiveViewPanel(Panel):
     def _lock_levels(self, follow: bool) -> None:
         """Locked at the levels on show: the image's, which the histogram's may lag (it is
         drawn 4 times a second while streaming)."""
-        if not follow and self.image.image is not None:
+        if follow:
+            self.pipeline.levels = None
+        elif self.image.image is not None:
             self.histogram.setLevels(*(float(level) for level in self.image.getLevels()))
+            self._on_levels_changed()
+
+    def _on_levels_changed(self, *_histogram) -> None:
+        """Levels set on the histogram: the frame on show painted at them now and, locked, the
+        next frames made at them by the display thread."""
+        if self.live is None:
+            return
+        if not self.auto_levels.isChecked():
+            self.pipeline.levels = tuple(float(level) for level in self.image.getLevels())
+        self._paint_shown()
+
+    def _paint_shown(self) -> None:
+        """Paint the frame on show at the image's levels (unless it is painted so already): the
+        display thread's 8-bit image where it was made at them, as every frame is but the one
+        on show when the levels change."""
+        live = self.live
+        levels = tuple(float(level) for level in self.image.getLevels())
+        if self.painted is not None and self.painted[0] is live and self.painted[1] == levels:
+            return
+        shown = live.shown if levels == live.shown_levels else eight_bit(live.image, levels)
+        self.shown.setImage(shown.T, autoLevels=False)  # 8 bits at no levels: painted as is
+        self.painted = live, levels
 
     def _show_saturation(self) -> None:
         """The shown frame's saturated pixels in red, when asked for and it has any."""
@@ -437,7 +477,18 @@ class LiveViewPanel(Panel):
 
     def _show_spots(self, spots, frame: Frame) -> None:
         """The overlay: the spots of `frame` (a frame or a few behind the one on show while
-        streaming: detection runs at most every OVERLAY_INTERVAL_S), named in the status line."""
+        streaming: detection runs at most every OVERLAY_INTERVAL_S), named in the status line;
+        while streaming drawn with the next frame shown (one repaint for both: the view's
+        repaint, its image with it, cost as much as the frame's own)."""
+        self.spots_due = spots, frame
+        if not self.timer.isActive():
+            self._draw_spots()
+
+    def _draw_spots(self) -> None:
+        """Draw the spots due, if any."""
+        if self.spots_due is None:
+            return
+        (spots, frame), self.spots_due = self.spots_due, None
         self.spots = spots
         xy = spots.xy_px
         self.centroids.setData(xy[:, 0], xy[:, 1])
