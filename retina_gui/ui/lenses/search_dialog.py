@@ -48,7 +48,7 @@ TOP_ROWS = 10
 TASK_NAME = "design search"
 ERROR_STYLE = "color:#b00;"
 DEFAULT_FOV_DEG = SearchSpace.__dataclass_fields__["fov_deg"].default  # paper section 4.2
-FOV_LIMITS_DEG = (0.01, 179.99)  # a full-cone angle strictly between 0 and 180 degrees
+FOV_LIMITS_DEG = (0.1, 179.9)  # a full-cone angle strictly between 0 and 180 degrees
 FOV_TIP = (
     "the cameras' full-cone FoV range the facility must serve (the CLI's --fov-min/--fov-max); "
     "a narrower range admits more designs"
@@ -123,32 +123,31 @@ def count_range(low: int, high: int) -> tuple[QSpinBox, QSpinBox, QHBoxLayout]:
         box.setRange(1, 3)
         box.setValue(value)
         boxes.append(box)
-    return boxes[0], boxes[1], min_max_row(*boxes)
+    row = QHBoxLayout()
+    row.addWidget(QLabel("min"))
+    row.addWidget(boxes[0])
+    row.addWidget(QLabel("max"))
+    row.addWidget(boxes[1])
+    row.addStretch(1)
+    return boxes[0], boxes[1], row
 
 
 def fov_range(low: float, high: float) -> tuple[QDoubleSpinBox, QDoubleSpinBox, QHBoxLayout]:
-    """Min and max FoV boxes (degrees, inside the (0, 180) the CLI's --fov-min/--fov-max take)."""
+    """Min and max FoV boxes (degrees, inside the (0, 180) the CLI's --fov-min/--fov-max take)
+    side by side."""
     boxes = []
     for value in (low, high):
         box = QDoubleSpinBox()
         box.setRange(*FOV_LIMITS_DEG)
-        box.setDecimals(2)
-        box.setSuffix(" °")
+        box.setDecimals(1)
         box.setValue(value)
         box.setToolTip(FOV_TIP)
         boxes.append(box)
-    return boxes[0], boxes[1], min_max_row(*boxes)
-
-
-def min_max_row(low: QWidget, high: QWidget) -> QHBoxLayout:
-    """`low` and `high` side by side, labelled min and max."""
     row = QHBoxLayout()
-    row.addWidget(QLabel("min"))
-    row.addWidget(low)
-    row.addWidget(QLabel("max"))
-    row.addWidget(high)
-    row.addStretch(1)
-    return row
+    row.addWidget(boxes[0], 1)
+    row.addWidget(QLabel("to"))
+    row.addWidget(boxes[1], 1)
+    return boxes[0], boxes[1], row
 
 
 def int_box(value: int, low: int, high: int) -> QSpinBox:
@@ -268,7 +267,7 @@ class DesignSearchDialog(QDialog):
         form.addRow("orientations", self.both_orientations)
         form.addRow("objectives (mm)", self.objectives)
         form.addRow("f-number", self.fnum)
-        form.addRow("camera FoV", fov_row)
+        form.addRow("camera FoV (°)", fov_row)
         form.addRow("shortlist per group", self.shortlist)
         form.addRow("pairs refined", self.refine)
         form.addRow("least-squares evaluations", self.evaluations)
