@@ -1,5 +1,6 @@
 """Live camera view on the simulated bench: streaming, overlays, readout, exposure, saving."""
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -234,6 +235,39 @@ def test_block_maxima_keep_each_pixel_at_its_brightest(factor):
     expected = padded.reshape(rows, factor, cols, factor).max(axis=(1, 3))
     out = block_max(data, factor, np.empty((rows, cols), np.uint16))
     np.testing.assert_array_equal(out, expected)
+
+
+def test_the_overlay_detects_the_newest_frame_offered_at_most_every_interval(qtbot):
+    from retina_gui.ui.live.overlay import SpotOverlay
+
+    def dots(frame_id, xs):
+        data = np.full((120, 160), 60, np.uint16)
+        for x in xs:
+            data[59:62, x - 1 : x + 2] = 3000
+        return Frame(data, 0.0, 1.0, 0.0, frame_id, 12)
+
+    overlay = SpotOverlay(0.3)
+    detected, failed = [], []
+    overlay.detected.connect(lambda spots, frame: detected.append((time.monotonic(), spots, frame)))
+    overlay.failed.connect(failed.append)
+    try:
+        overlay.offer(dots(0, [40]))
+        qtbot.waitUntil(lambda: len(detected) == 1, timeout=5000)
+        for frame_id in (1, 2, 3):  # offered while the interval runs: the newest is detected
+            overlay.offer(dots(frame_id, [40, 80, 120][:frame_id]))
+        qtbot.waitUntil(lambda: len(detected) == 2, timeout=5000)
+        qtbot.wait(400)
+        assert len(detected) == 2 and detected[1][2].frame_id == 3
+        assert detected[1][0] - detected[0][0] >= 0.3 - 0.02  # not before the interval
+        np.testing.assert_allclose(np.sort(detected[1][1].xy_px[:, 0]), [40, 80, 120], atol=1e-9)
+        overlay.offer(Frame(np.zeros(5), 0.0, 1.0, 0.0, 4, 12))  # not a 2-D frame: reported
+        qtbot.waitUntil(lambda: len(failed) == 1, timeout=5000)
+        assert "2-D grey frame" in str(failed[0])
+        overlay.offer(dots(5, [40]))  # the thread lives on
+        qtbot.waitUntil(lambda: len(detected) == 3, timeout=5000)
+    finally:
+        overlay.stop()
+    assert not overlay._thread.is_alive()
 
 
 def test_the_pipeline_hands_over_the_newest_frame_in_three_reused_buffers():

@@ -4,8 +4,8 @@ The camera streams on its own thread into a one-frame mailbox; a display thread 
 frame ready for the view (block maxima at the view's pixel size, levels, saturation mask: see
 `display`) in reused buffers, and a QTimer shows the newest ready one at most `REFRESH_MS` apart
 (never one signal per camera frame); frames the view cannot keep up with are dropped, never
-queued. Spot detection for the centroid overlay runs in a worker on the newest full-resolution
-frame whenever the previous detection is done.
+queued. Spot detection for the centroid overlay runs on a thread of its own (`overlay`) on the
+newest full-resolution frame shown whenever the previous detection is done.
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ from PySide6.QtWidgets import (
 
 from hardware.base import Frame
 from retina_gui.core.imaging.auto_exposure import auto_expose
-from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.core.imaging.display_patterns import PATTERNS, render_pattern
 from retina_gui.core.storage.frames import save_frame_tiff
 from retina_gui.ui.common.error_reporting import user_message
@@ -42,6 +41,7 @@ from retina_gui.ui.live.display import (
     eight_bit,
     prepare,
 )
+from retina_gui.ui.live.overlay import SpotOverlay
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
 
@@ -59,13 +59,17 @@ class LiveViewPanel(Panel):
         self.mailbox = FrameMailbox()
         self.pipeline = DisplayPipeline(self.mailbox)
         self.pipeline.start()
+        self.overlay = SpotOverlay(OVERLAY_INTERVAL_S, self)
+        self.overlay.detected.connect(self._show_spots)
+        self.overlay.failed.connect(
+            lambda error: self.banner.show_message(f"centroids: {user_message(error)}")
+        )
         self.frame: Frame | None = None
         self.live: LiveImage | None = None  # the frame on show, ready for display
         self.painted: tuple[LiveImage, tuple] | None = None  # the frame painted, at its levels
         self.frames_shown = 0
         self.spots = None  # the overlay's spots, as drawn
         self.spots_due: tuple | None = None  # (spots, frame) to draw with the next frame shown
-        self.detected_at = -np.inf  # when the newest centroid detection started
         self.stream_started = False  # the camera's stream is up (not only asked for)
 
         self.view = pg.GraphicsLayoutWidget()
@@ -384,9 +388,7 @@ class LiveViewPanel(Panel):
         self.workbench.record("live", streaming=False, lost=cause)
 
     def show_frame(self, frame: Frame) -> None:
-        """Show one frame (a grab, auto exposure's last): made ready here, on the GUI thread,
-        its spots detected whenever the overlay was last."""
-        self.detected_at = -np.inf
+        """Show one frame (a grab, auto exposure's last): made ready here, on the GUI thread."""
         self._show(prepare(frame, self.display_factor()))
 
     def _show(self, live: LiveImage) -> None:
@@ -411,15 +413,8 @@ class LiveViewPanel(Panel):
             self.image_factor = live.factor
         if first:
             self.view_box.autoRange()
-        due = now - self.detected_at >= OVERLAY_INTERVAL_S
-        if self.show_centroids.isChecked() and due and not self.tasks.is_busy():
-            self.detected_at = now
-            self.tasks.submit(
-                "centroids",
-                lambda _progress: detect_spots(frame.data),
-                lambda spots: self._show_spots(spots, frame),
-                key="centroids",
-            )
+        if self.show_centroids.isChecked():
+            self.overlay.offer(frame)
 
     def draw_histogram(self) -> None:
         """The shown frame's histogram, with its levels while they follow each frame, on a DN
@@ -558,6 +553,7 @@ class LiveViewPanel(Panel):
         self.set_live(False)
         super().shutdown()
         self.pipeline.stop()
+        self.overlay.stop()
 
 
 register_panel("live", "Live camera", LiveViewPanel)
