@@ -26,6 +26,16 @@ CORE_ALLOWED: dict[str, set[str]] = {
     "radiometry": {"errors", "storage", "preliminary", "imaging", "calibration"},
     "compensation": {"errors", "storage", "preliminary", "imaging", "calibration", "radiometry"},
     "alignment": {"errors", "preliminary", "imaging", "calibration"},
+    "tolerance": {
+        "errors",
+        "storage",
+        "preliminary",
+        "design",
+        "imaging",
+        "calibration",
+        "radiometry",
+        "compensation",
+    },
     "hil": {
         "errors",
         "storage",

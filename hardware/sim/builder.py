@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -49,11 +50,8 @@ class SimBuilder:
         errors_seq, noise_seq, panel_seq, frame_seq, self.radiometer_seq = seeds
         rng = np.random.default_rng(errors_seq)
         nominal = ctx.nominal  # no hidden errors: the twin is the nominal design
-        self.errors = (
-            FacilityErrors.nominal()
-            if nominal
-            else FacilityErrors.draw(rng, ErrorScales.scaled(scale))
-        )
+        scales = self._error_scales(ErrorScales.scaled(scale))
+        self.errors = FacilityErrors.nominal() if nominal else FacilityErrors.draw(rng, scales)
         self.noise_seq = noise_seq  # the sensor's pool of normal samples
         self.panel_seq = panel_seq  # the panel's fixed pattern: the same whenever it opens
         self.frame_seq = frame_seq  # each camera frame's draws, keyed by what it shows
@@ -63,6 +61,17 @@ class SimBuilder:
         self.twin: SimTwin | None = None
         self._layout: optics.ParaxialLayout | None = None
         self.coverage_margin_mm = 0.0  # set with the layout
+
+    def _error_scales(self, scaled: ErrorScales) -> ErrorScales:
+        """[sim.errors]: sizes of chosen hidden errors (ErrorScales' names; the mounting
+        tolerances a tolerance analysis draws), the others as error_scale makes them."""
+        table = self.section.table("errors", {})
+        given = {
+            f.name: table.get(f.name, float, getattr(scaled, f.name), check=non_negative)
+            for f in fields(ErrorScales)
+        }
+        table.done()
+        return ErrorScales(**given)
 
     def _fail(self, what: str) -> ProfileError:
         return ProfileError(f"{self.ctx.path}: {what}")

@@ -22,6 +22,7 @@ from retina_gui.core.errors import RetinaError
 COMMAND_MODULES: tuple[str, ...] = (
     "optics",
     "design",
+    "tolerance",
     "bench",
     "calibration",
     "radiometry",

@@ -235,8 +235,10 @@ def run_spot(args: argparse.Namespace, catalog: LensCatalog, **inputs) -> dict:
     return _facility_spot(args, catalog, **inputs)
 
 
-def search_progress(start: float, step: float = 0.05, every_s: float = 30.0):
-    """A design-search progress callback writing a line to stderr every `step` of the estimated
+def search_progress(
+    start: float, step: float = 0.05, every_s: float = 30.0, command: str = "design-search"
+):
+    """A progress callback writing a `command` line to stderr every `step` of the estimated
     work, and at least every `every_s` seconds while it runs (a refinement takes minutes)."""
     reported = {"fraction": -1.0, "time": start}
 
@@ -245,7 +247,7 @@ def search_progress(start: float, step: float = 0.05, every_s: float = 30.0):
         if fraction - reported["fraction"] >= step or now - reported["time"] >= every_s:
             reported.update(fraction=fraction, time=now)
             print(
-                f"design-search: {100 * fraction:.0f} % ({message}), {now - start:.0f} s",
+                f"{command}: {100 * fraction:.0f} % ({message}), {now - start:.0f} s",
                 file=sys.stderr,
                 flush=True,
             )
@@ -253,7 +255,7 @@ def search_progress(start: float, step: float = 0.05, every_s: float = 30.0):
     return report
 
 
-def _scheduler(address: str) -> str:
+def reachable_scheduler(address: str) -> str:
     """A Dask scheduler that answers, with dask.distributed installed to talk to it."""
     if importlib.util.find_spec("distributed") is None:
         raise RetinaError(
@@ -297,7 +299,7 @@ def check_search(args: argparse.Namespace) -> dict:
             "line): give --name"
         ) from None
     if args.scheduler is not None:
-        _scheduler(args.scheduler)
+        reachable_scheduler(args.scheduler)
     return {"space": space, "catalog": catalog, "design_name": design_name}
 
 

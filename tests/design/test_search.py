@@ -7,6 +7,7 @@ from dataclasses import replace
 import pytest
 
 import retina_gui.core.design.search as search_module
+import retina_gui.core.design.work as work_module
 from hardware.base import OperationCancelledError
 from retina_gui.core.design.catalog import load_catalog
 from retina_gui.core.design.facility import (
@@ -125,7 +126,7 @@ def test_search_rejects_unknown_parts_and_bad_counts():
 def test_search_on_a_dask_cluster_matches_in_process(monkeypatch):
     distributed = pytest.importorskip("dask.distributed")
     # polls far shorter than a work item: most of them find nothing finished, and must go on
-    monkeypatch.setattr(search_module, "POLL_S", 0.001)
+    monkeypatch.setattr(work_module, "POLL_S", 0.001)
     space = SearchSpace(
         parts=("AC508-150-A",),
         relay_lenses=(2, 2),

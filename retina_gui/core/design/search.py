@@ -55,6 +55,7 @@ from retina_gui.core.design.facility import (
     minimum_gaps_mm,
 )
 from retina_gui.core.design.tracer import GAUSS_ARMS, GAUSS_RINGS, gauss_pupil
+from retina_gui.core.design.work import map_tasks
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.preliminary.feasibility import (
     DEFAULT_LIMITS,
@@ -68,7 +69,6 @@ FAILED_RMS_UM = 5000.0  # cost of a placement that cannot be traced (overlap, al
 RMS_SCALE_UM = 20.0  # scale of the gap-refinement residuals
 RIM_CLEARANCE_MM = 0.5  # air the search leaves between neighbouring lenses (mounting)
 FOCUS_RANGE_MM = 20.0  # screen focus travel the refinement may use, either way
-POLL_S = 0.25  # a cluster search checks its cancel flag this often
 # Prior cost of a work item, in screening items (one core's CPU time, 4 AC508 parts: screening
 # 0.019 s, pairing 0.078 s, refinement 23 s at 40 evaluations); replaced by measured rates as
 # items finish.
@@ -436,39 +436,15 @@ def _run(
         if progress is not None:
             progress(estimate.fraction(), estimate.message(stage))
 
-    def cancelled() -> bool:
-        return cancel is not None and cancel.is_set()
-
-    if scheduler is not None:
-        from dask.distributed import Client, wait
-
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-        futures = client.map(_evaluate, tasks, pure=False)
-        order = {future.key: number for number, future in enumerate(futures)}
-        slots: list[Candidate | None] = [None] * len(tasks)
-        pending = set(futures)
-        while pending:
-            if cancelled():
-                client.cancel(list(pending))
-                break
-            try:
-                finished, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
-            except TimeoutError:  # nothing finished within the poll: check the cancel flag
-                continue
-            for future in finished:
-                slots[order[future.key]] = future.result()
-                report()
-        return [slot for slot in slots if slot is not None], cancelled()
-    results: list[Candidate] = []
-    for task in tasks:
-        if cancelled():
-            break
-        try:
-            results.append(_evaluate(task, cancel))
-        except OperationCancelledError:
-            break
-        report()
-    return results, cancelled()
+    results, stopped = map_tasks(
+        _evaluate,
+        tasks,
+        lambda _number, _result: report(),
+        cancel,
+        scheduler,
+        in_process=lambda task: _evaluate(task, cancel),
+    )
+    return [result for result in results if result is not None], stopped
 
 
 def design_search(

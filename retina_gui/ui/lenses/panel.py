@@ -67,6 +67,7 @@ from retina_gui.core.preliminary.paraxial import SCREEN_HEIGHT_MM
 from retina_gui.ui.common.bench_design import bench_config, camera_from_preset
 from retina_gui.ui.common.widgets import spin_box
 from retina_gui.ui.lenses.search_dialog import DesignSearchDialog
+from retina_gui.ui.lenses.tolerance_dialog import ToleranceDialog
 from retina_gui.ui.lenses.views import draw_schematic, draw_spots, results_html, verdict_html
 from retina_gui.ui.panels import Panel, register_panel
 from retina_gui.ui.workbench import Workbench
@@ -213,6 +214,7 @@ class LensPanel(Panel):
         self.loaded_file = NO_DESIGN  # the bundled design file the lens lists show
         self.bench_optics = None  # the optics of the bench the lists were last started from
         self.search_dialog: DesignSearchDialog | None = None
+        self.tolerance_dialog: ToleranceDialog | None = None
         self._updating = False
 
         self.relay_table = LensTable()
@@ -258,6 +260,13 @@ class LensPanel(Panel):
         self.search_button = QPushButton("Design search…")
         self.search_button.clicked.connect(self.open_design_search)
         design_row.addWidget(self.search_button)
+        self.tolerance_button = QPushButton("Tolerances…")
+        self.tolerance_button.setToolTip(
+            "Monte Carlo tolerance analysis of this design with this camera: the calibration "
+            "residual and compensated accuracy its mounting tolerances lead to"
+        )
+        self.tolerance_button.clicked.connect(self.open_tolerance_analysis)
+        design_row.addWidget(self.tolerance_button)
         self.undo_button = QPushButton("Undo")
         self.undo_button.setEnabled(False)
         self.undo_button.clicked.connect(self.undo)
@@ -625,6 +634,24 @@ class LensPanel(Panel):
         self.search_dialog.show()
         self.search_dialog.raise_()
 
+    def open_tolerance_analysis(self) -> None:
+        """A tolerance analysis of the configured design (catalogue parts) with its camera."""
+        config = self.design
+        if config is None or not (config.relay.all_catalogue and config.collimator.all_catalogue):
+            self.banner.show_message(
+                "The tolerance analysis traces real lenses: give every lens of the relay and "
+                "the collimator as a catalogue part (or load a design file)."
+            )
+            return
+        traced = config.traced_design(self.kept_design.name if self.kept_design else "design")
+        kept = self.kept_design
+        if kept is not None and same_groups(kept, traced):  # its mounts
+            traced = replace(traced, relay=kept.relay, collimator=kept.collimator)
+        if self.tolerance_dialog is not None:
+            self.tolerance_dialog.shutdown()
+        self.tolerance_dialog = ToleranceDialog(traced, config.camera.focal_mm, self)
+        self.tolerance_dialog.show()
+
     def _on_design_chosen(self, design: FacilityDesign) -> None:
         self.use_design(design)  # a search result or a file from elsewhere: no bundled name
 
@@ -806,8 +833,9 @@ class LensPanel(Panel):
         self.select_design_file("retina-final")
 
     def shutdown(self) -> None:
-        if self.search_dialog is not None:
-            self.search_dialog.shutdown()
+        for dialog in (self.search_dialog, self.tolerance_dialog):
+            if dialog is not None:
+                dialog.shutdown()
         super().shutdown()
 
     def session_state(self) -> dict[str, Any]:
