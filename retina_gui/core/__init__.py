@@ -11,7 +11,7 @@
 | `radiometry` | 5.2 | the display's DN response, the panel's emission map, the camera's linearity |
 | `compensation` | 5.3-5.4 | upstream and downstream compensation, validation, thermal drift |
 | `alignment` | 4, 5.2 | stage targets against the design and alignment measured from a dot grid |
-| `tolerance` | 4.3, 5 | Monte Carlo trials of a design's twin under mounting tolerances, calibrated |
+| `tolerance` | 4.3, 5 | Monte Carlo trials of a design's twin under its mounting tolerances |
 | `hil` | 6 | scenes, their measurement on camera frames, HIL campaigns, the real sky (`hil.sky`) |
 
 Imports run down this order only, never up (tests/test_import_graph.py checks the graph):

@@ -6,7 +6,6 @@ from dataclasses import replace
 
 import pytest
 
-import retina_gui.core.design.search as search_module
 import retina_gui.core.design.work as work_module
 from hardware.base import OperationCancelledError
 from retina_gui.core.design.catalog import load_catalog
