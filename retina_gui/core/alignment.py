@@ -167,26 +167,39 @@ def measure_alignment(
 
 
 def chief_ray_slope(
-    positions_mm: Mapping[str, float], collimator_focal_mm: float, relay_focal_mm: float | None
+    positions_mm: Mapping[str, float],
+    collimator_focal_mm: float,
+    relay_focal_mm: float | None,
+    principal_offsets_mm: Mapping[str, tuple[float, float]] | None = None,
 ) -> float:
     """du/dy of the chief ray at the camera pupil per mm of screen height: -1/B of screen->pupil.
 
-    Thin equivalent lenses at the `screen`, `relay`, `collimator` and `camera` (pupil) positions.
+    Equivalent lenses at the `relay` and `collimator` stage positions (their principal planes
+    `principal_offsets_mm[role]` = (front, back) mm from the stage position; none: thin lenses
+    at the stages), from the `screen` to the `camera` pupil.
     """
     missing = {"screen", "collimator", "camera"} - set(positions_mm)
     if relay_focal_mm is not None and "relay" not in positions_mm:
         missing.add("relay")
     if missing:
         raise RetinaError(f"stage positions lack {', '.join(sorted(missing))}")
+    offsets = principal_offsets_mm or {}
+
+    def planes(role: str) -> tuple[float, float]:
+        front, back = offsets.get(role, (0.0, 0.0))
+        return positions_mm[role] + front, positions_mm[role] + back
+
     z = positions_mm["screen"]
     elements = []
     if relay_focal_mm is not None:
-        elements += [free_space(positions_mm["relay"] - z), thin_lens(relay_focal_mm)]
-        z = positions_mm["relay"]
+        front, z_back = planes("relay")
+        elements += [free_space(front - z), thin_lens(relay_focal_mm)]
+        z = z_back
+    front, z_back = planes("collimator")
     elements += [
-        free_space(positions_mm["collimator"] - z),
+        free_space(front - z),
         thin_lens(collimator_focal_mm),
-        free_space(positions_mm["camera"] - positions_mm["collimator"]),
+        free_space(positions_mm["camera"] - z_back),
     ]
     return float(-1.0 / compose(*elements)[0, 1])
 
@@ -196,10 +209,13 @@ def predicted_magnification_error_pct(
     target_positions_mm: Mapping[str, float],
     collimator_focal_mm: float,
     relay_focal_mm: float | None,
+    principal_offsets_mm: Mapping[str, tuple[float, float]] | None = None,
 ) -> float:
-    """Paraxial magnification error of stages at `positions_mm` instead of their targets."""
-    actual = chief_ray_slope(positions_mm, collimator_focal_mm, relay_focal_mm)
-    nominal = chief_ray_slope(target_positions_mm, collimator_focal_mm, relay_focal_mm)
+    """Paraxial magnification error of stages at `positions_mm` instead of their targets
+    (lenses as chief_ray_slope takes them)."""
+    slope = (collimator_focal_mm, relay_focal_mm, principal_offsets_mm)
+    actual = chief_ray_slope(positions_mm, *slope)
+    nominal = chief_ray_slope(target_positions_mm, *slope)
     return 100.0 * (actual / nominal - 1.0)
 
 

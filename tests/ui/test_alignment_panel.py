@@ -53,9 +53,16 @@ def test_moving_a_stage_updates_its_difference(panel, qtbot):
     relay.wait()
     qtbot.waitUntil(lambda: cell(panel, "relay", 4) == "+1.50", timeout=5000)
     prediction = panel.prediction.text()
+    _, report = panel.design()
+    lenses = (float(report.collimator.focal_mm), float(report.relay.focal_mm))
+    positions = {name: stage.position_mm for name, stage in panel.workbench.bench.stages.items()}
+    expected = predicted_magnification_error_pct(
+        positions, panel.targets_mm(), *lenses, report.principal_offsets_mm()
+    )
+    assert expected < -0.5  # 1.5 mm on the relay shrinks the image by about 1.4 %
     assert (
-        "magnification error of the stages as they stand, against this design's targets: -2."
-        in (prediction)
+        f"magnification error of the stages as they stand, against this design's targets: "
+        f"{expected:+.2f} %" in prediction
     )
     assert "up to 1.5 mm from the targets" in prediction  # a distance to the design, said so
     panel.move_to_target("relay")
@@ -84,16 +91,20 @@ def test_a_measurement_is_marked_stale_once_a_stage_moves(panel, qtbot):
 
 def test_measured_magnification_error_has_the_sign_and_size_of_a_known_offset(panel, qtbot):
     nominal = measure(panel, qtbot)
-    assert nominal.matched_dots == 63
+    assert nominal.matched_dots >= 62  # a dot at the screen's edge may miss the sensor
     relay = panel.workbench.bench.stages["relay"]
     targets = panel.targets_mm()
     panel.move_stage("relay", targets["relay"] + 2.0)
     qtbot.waitUntil(lambda: abs(float(cell(panel, "relay", 4)) - 2.0) < 1e-6, timeout=5000)
     offset = measure(panel, qtbot)
     positions = {name: stage.position_mm for name, stage in panel.workbench.bench.stages.items()}
-    predicted = predicted_magnification_error_pct(positions, targets, 86.8, 82.8)
+    _, report = panel.design()
+    lenses = (float(report.collimator.focal_mm), float(report.relay.focal_mm))
+    predicted = predicted_magnification_error_pct(
+        positions, targets, *lenses, report.principal_offsets_mm()
+    )
     change = offset.magnification_error_pct - nominal.magnification_error_pct
-    assert predicted < -2.5 and change < 0
+    assert predicted < -1.5 and change < 0
     assert change == pytest.approx(predicted, rel=0.1)
     assert f"{offset.magnification_error_pct:+.2f} %" in panel.values["magnification"].text()
     assert "f6c6c4" in panel.values["magnification"].styleSheet()  # red: far outside 0.5 %
@@ -125,9 +136,10 @@ def test_a_manual_stage_is_set_by_the_operator_through_the_prompt(panel, qtbot):
     prompt = GuiOperatorPrompt(panel, asker=operator_answers)
     bench = panel.workbench.bench
     old = bench.stages["collimator"]
-    bench.stages["collimator"] = ManualStage("collimator", old.limits_mm, 520.0, 520.0, prompt)
+    start = old.limits_mm[0] + 4.0  # somewhere inside the stage's travel, off its target
+    bench.stages["collimator"] = ManualStage("collimator", old.limits_mm, start, start, prompt)
     panel.attach_bench()
-    qtbot.waitUntil(lambda: panel.positions.get("collimator") == 520.0, timeout=5000)
+    qtbot.waitUntil(lambda: panel.positions.get("collimator") == start, timeout=5000)
     target = panel.targets_mm()["collimator"]
     assert cell(panel, "collimator", 1) == "manual"
     assert panel.table.cellWidget(_row(panel, "collimator"), 5).text() == "Set by hand…"

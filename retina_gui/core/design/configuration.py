@@ -249,6 +249,13 @@ class DesignReport:
     def vignetted(self) -> bool:
         return "vignetting" in self.violations
 
+    def principal_offsets_mm(self) -> dict[str, tuple[float, float]]:
+        """Each lens system's (front, back) principal planes from its stage target (mm)."""
+        return {
+            role: (front - self.stage_targets_mm[role], back - self.stage_targets_mm[role])
+            for role, (front, back) in self.principal_planes_mm.items()
+        }
+
     def coverage_text(self) -> str:
         """The sensor coverage in one line (the lens and alignment panels show it)."""
         return (

@@ -42,10 +42,10 @@ from retina_gui.core.alignment import (
 )
 from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
-from retina_gui.core.design.configuration import DesignReport, FacilityConfig, evaluate
+from retina_gui.core.design.configuration import DesignReport, FacilityConfig
 from retina_gui.core.imaging.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.imaging.display_patterns import dots, render_pattern
-from retina_gui.ui.common.bench_design import bench_config
+from retina_gui.ui.common.bench_design import bench_design
 from retina_gui.ui.common.error_reporting import user_message
 from retina_gui.ui.common.widgets import spin_box
 from retina_gui.ui.panels import Panel, register_panel
@@ -206,8 +206,7 @@ class AlignmentPanel(Panel):
         bench = self.workbench.bench
         if bench is None:
             return None
-        design = bench_config(bench)
-        return design, evaluate(design)
+        return bench_design(bench)
 
     def targets_mm(self) -> dict[str, float]:
         """Rail targets of the stages from the design, placed from the screen stage's origin."""
@@ -282,7 +281,11 @@ class AlignmentPanel(Panel):
         relay = float(report.relay.focal_mm) if report.relay is not None else None
         coverage = f"Design: {report.coverage_text()}. "
         predicted = predicted_magnification_error_pct(
-            self.positions, targets, float(report.collimator.focal_mm), relay
+            self.positions,
+            targets,
+            float(report.collimator.focal_mm),
+            relay,
+            report.principal_offsets_mm(),
         )
         text = coverage + (
             f"Paraxial magnification error of the stages as they stand, against this design's "
