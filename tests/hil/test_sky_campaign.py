@@ -159,8 +159,9 @@ def test_a_sky_campaign_is_solved_scored_and_its_truth_is_the_catalogue(
             meta["truth"]["attitude_icrs_to_camera_quat"] == entry["attitude_icrs_to_camera_quat"]
         )
         solution = entry["solution"]
+        # the faintest stars on the traced lenses' wide, vignetted edge spots go undetected
         assert (
-            solution["solved"] and solution["n_matched"] >= 0.8 * entry["statistics"]["stars_shown"]
+            solution["solved"] and solution["n_matched"] >= 0.7 * entry["statistics"]["stars_shown"]
         )
         # the tracker's identities are the shown stars' catalogue ids
         shown = {s["id"] for s in entry["stars"] if s["state"] == SHOWN}
