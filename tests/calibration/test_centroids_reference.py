@@ -54,13 +54,19 @@ def reference_detect_spots(
         typical = np.percentile(extent[big], 90) if big.any() else 3
         window_radius_px = int(np.ceil(typical / 2)) + 2
     r = int(window_radius_px)
-    big_seeds, big_area = seeds[big], area[big]
+    # each component's typical area: the median of the big ones in its cell of a 6 x 6 split
+    # of the frame (the frame's median for a cell of fewer than 5)
+    frame_median = np.median(area[big]) if big.any() else np.inf
+    cells = [(min(int(y * 6 // height), 5), min(int(x * 6 // width), 5)) for x, y in seeds.tolist()]
+    members = {}
+    for size, where, counted in zip(area.tolist(), cells, big.tolist(), strict=True):
+        if counted:
+            members.setdefault(where, []).append(size)
+    cell_median = {c: np.median(m) for c, m in members.items() if len(m) >= 5}
+    typical = [cell_median.get(where, frame_median) for where in cells]
 
-    def typical_area(label):  # the median area of the 9 nearest big components (itself too)
-        if len(big_area) <= 9:
-            return np.median(big_area) if len(big_area) else np.inf
-        distance = np.hypot(*(big_seeds - seeds[label]).T)
-        return np.median(big_area[np.argsort(distance, kind="stable")[:9]])
+    def typical_area(label):
+        return typical[label]
 
     offsets = np.arange(-r, r + 1, dtype=np.float64)
 

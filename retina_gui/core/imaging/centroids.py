@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from retina_gui.core.errors import RetinaError
 
@@ -265,19 +264,30 @@ def _elongation(patch: NDArray, dx: NDArray, dy: NDArray, offsets: NDArray) -> N
     return np.sqrt((half_trace + root) / np.maximum(half_trace - root, 1e-12))
 
 
-NEIGHBOURS = 9  # spots whose median area is a spot's typical one (the field's blur varies)
+FIELD_CELLS = 6  # the frame split FIELD_CELLS x FIELD_CELLS: a spot's typical area is its cell's
+MIN_CELL_SPOTS = 5  # fewer big components in a cell: the frame's median stands for it
 
 
-def _local_median_area(
-    seeds: NDArray[np.float64], area: NDArray, big_enough: NDArray[np.bool_]
+def _typical_area(
+    seeds: NDArray[np.float64], area: NDArray, big_enough: NDArray[np.bool_], shape: tuple
 ) -> NDArray[np.float64]:
-    """Each component's typical area: the median over its NEIGHBOURS nearest big-enough ones, so
-    that a lens's wider spots at the field edge are not taken for merged ones."""
+    """Each component's typical area: the median area of the big-enough components in its
+    cell of the frame, so that a lens's wider spots at the field edge are not taken for merged
+    ones (the frame's median where a cell holds too few)."""
+    height, width = shape
+    row = np.minimum(seeds[:, 1] * FIELD_CELLS // height, FIELD_CELLS - 1).astype(np.intp)
+    column = np.minimum(seeds[:, 0] * FIELD_CELLS // width, FIELD_CELLS - 1).astype(np.intp)
+    cell = row * FIELD_CELLS + column
     chosen = np.flatnonzero(big_enough)
-    if len(chosen) <= NEIGHBOURS:
-        return np.full(len(area), float(np.median(area[chosen])))
-    _, near = cKDTree(seeds[chosen]).query(seeds, k=NEIGHBOURS)
-    return np.median(area[chosen][near], axis=1)
+    typical = np.full(FIELD_CELLS * FIELD_CELLS, float(np.median(area[chosen])))
+    cells, sizes = cell[chosen], area[chosen].astype(np.float64)
+    order = np.lexsort((sizes, cells))
+    cells, sizes = cells[order], sizes[order]
+    found, start, count = np.unique(cells, return_index=True, return_counts=True)
+    middle = (sizes[start + (count - 1) // 2] + sizes[start + count // 2]) / 2.0
+    enough = count >= MIN_CELL_SPOTS
+    typical[found[enough]] = middle[enough]
+    return typical[cell]
 
 
 def detect_spots(
@@ -319,7 +329,7 @@ def detect_spots(
     reasons = np.full(len(area), "", dtype="<U9")
     reasons[~big_enough] = "small"
     if big_enough.any():
-        typical_area = _local_median_area(seeds, area, big_enough)
+        typical_area = _typical_area(seeds, area, big_enough, image.shape)
         reasons[(reasons == "") & (area > max_area_factor * typical_area)] = "merged"
     centres = np.rint(seeds).astype(np.int64)
     inside = (
