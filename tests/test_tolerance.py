@@ -20,13 +20,15 @@ def calibrated():
 
 def test_a_calibrated_trial_stays_near_the_nominal_twin_and_within_the_paper(calibrated):
     nominal, (trial,) = calibrated.nominal, calibrated.trials
-    assert nominal.coverage == 1.0 and nominal.drawn == {}
+    # the perfectly mounted twin sees the screen on the whole sensor, nothing drawn for it
+    assert nominal.coverage == 1.0 and not any(nominal.drawn.values())
     # the paper's figures (5 arcsec calibration residual, 8 compensated) hold with the errors
-    assert nominal.calibration_p99_arcsec < trial.calibration_p99_arcsec < 5.0
-    assert trial.compensated_p99_arcsec < 8.0
-    # mounting errors blur the field edge and defocus; the focus found moves the screen stage
-    assert trial.worst_spot_rms_um > nominal.worst_spot_rms_um
-    assert 0 < abs(trial.focus_mm) < 2.0
+    for result in (nominal, trial):
+        assert 0.3 < result.calibration_p99_arcsec < 5.0
+        assert 0.3 < result.compensated_p99_arcsec < 8.0
+        assert 5.0 < result.worst_spot_rms_um < 60.0 and 0 < result.spot_rms_um[0]
+    # the mounting errors move the best focus: the focus found moves the screen stage
+    assert 0.01 < abs(trial.focus_mm) < 2.0 and trial.coverage < 1.0
     assert all(0 < fraction < 2 for fraction in trial.drawn.values())
     summary = calibrated.summary()["calibration_p99_arcsec"]
     assert summary["p50"] == trial.calibration_p99_arcsec

@@ -6,8 +6,10 @@ stage on the truth's spot size over the field (an operator turning the focus unt
 smallest), reads the spot table and the sensor's coverage, calibrates it headless with the
 workbench's own pipeline (TRIAL_PATTERNS: a sparser dot grid than the default, for speed) and
 validates sub-pixel compensation on never-seen points. The summary gives percentiles over the
-trials beside the nominal twin's figures; the sensitivity regresses each figure on how large each
-tolerance's errors were drawn in each trial (which tolerance drives it most).
+trials beside those of the nominally mounted twin (every tolerance 0; the error sources no
+mounting causes, the panel's emission, the mid-frequency ripple, the LoS jitter, drawn as in the
+trials); the sensitivity regresses each figure on how large each tolerance's errors were drawn in
+each trial (which tolerance drives it most).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ Progress = Callable[[float, str], None]
 class TrialTask:
     profile_text: str  # trial_profile's
     tolerances: Tolerances
-    seed: int | None  # None: the nominal twin (no errors)
+    seed: int
     calibrate: bool = True
 
 
@@ -61,7 +63,7 @@ class TrialResult:
     """One trial's figures and how large each tolerance's errors were drawn (RMS over that
     tolerance's errors as a fraction of it)."""
 
-    seed: int | None
+    seed: int
     focus_mm: float  # the screen stage's move from its design target that focused it
     spot_rms_um: tuple[float, ...]  # at FIELD_FRACTIONS of the sensor's half-diagonal
     coverage: float  # share of the sensor that sees the screen
@@ -173,18 +175,17 @@ def _drawn(bench: Bench, tolerances: Tolerances, elements: int) -> dict[str, flo
 
 def run_trial(task: TrialTask) -> TrialResult:
     """One trial (module level, so that worker processes and clusters can run it)."""
-    nominal = task.seed is None
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "tolerance-trial.toml"
         path.write_text(task.profile_text, encoding="utf-8")
-        bench = load_bench(str(path), seed=task.seed, nominal=nominal)
+        bench = load_bench(str(path), seed=task.seed)
         try:
-            return _graded(bench, task, nominal)
+            return _graded(bench, task)
         finally:
             bench.close()
 
 
-def _graded(bench: Bench, task: TrialTask, nominal: bool) -> TrialResult:
+def _graded(bench: Bench, task: TrialTask) -> TrialResult:
     focus = _focus(bench)
     pitch_um = bench.camera.preset.pixel_pitch_mm * 1e3
     sigma = truth.spot_sigma_px(bench, _field_points(bench, FIELD_FRACTIONS))
@@ -202,7 +203,7 @@ def _graded(bench: Bench, task: TrialTask, nominal: bool) -> TrialResult:
         coverage=_coverage(bench),
         calibration_p99_arcsec=calibration_p99,
         compensated_p99_arcsec=compensated_p99,
-        drawn={} if nominal else _drawn(bench, task.tolerances, elements),
+        drawn=_drawn(bench, task.tolerances, elements),
     )
 
 
@@ -297,7 +298,8 @@ def tolerance_analysis(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
 ) -> ToleranceReport:
-    """The nominal twin and `trials` Monte Carlo trials (seeds first_seed, first_seed + 1, ...),
+    """The nominally mounted twin (every tolerance 0, the other hidden error sources of seed
+    first_seed) and `trials` Monte Carlo trials (seeds first_seed, first_seed + 1, ...),
     here, on `workers` local processes or on a Dask cluster (`scheduler`); `progress` hears
     each finished trial, a set `cancel` stops the run (the finished trials are kept);
     `tolerances` None: the defaults."""
@@ -308,7 +310,10 @@ def tolerance_analysis(
     tolerances = tolerances or Tolerances()
     preset = preset_for_objective(objective_mm)
     text = trial_profile(design, preset, tolerances)
-    tasks = [TrialTask(text, tolerances, None, calibrate)]
+    # the reference: the same twin mounted perfectly (the error sources no mounting causes, the
+    # display's and the air's, drawn as in the trials)
+    perfect = Tolerances(**dict.fromkeys(tolerances.as_dict(), 0.0))
+    tasks = [TrialTask(trial_profile(design, preset, perfect), perfect, first_seed, calibrate)]
     tasks += [TrialTask(text, tolerances, first_seed + k, calibrate) for k in range(trials)]
     started = time.monotonic()
     finished = [0]
