@@ -6,6 +6,7 @@ import time
 
 import pytest
 
+from hardware.profile import load_bench
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.main_window import MainWindow
 from retina_gui.ui.session import Session, load_session, save_session
@@ -189,8 +190,10 @@ def test_first_start_takes_most_of_the_screen(qtbot, tmp_path):
     window.shutdown()
 
 
-def test_a_design_taken_from_the_map_can_be_undone_and_the_design_file_reloaded(qtbot, sim_bench):
-    window = MainWindow(bench=sim_bench)
+def test_a_design_taken_from_the_map_can_be_undone_and_the_design_file_reloaded(qtbot):
+    # the paraxial twin: its own design (thin lenses) differs from the design file's lenses
+    bench = load_bench("sim-paraxial", seed=1)
+    window = MainWindow(bench=bench)
     qtbot.addWidget(window)
     feasibility, lenses = window.panels["feasibility"], window.panels["lenses"]
     qtbot.waitUntil(lambda: feasibility.map is not None, timeout=20000)
@@ -213,3 +216,4 @@ def test_a_design_taken_from_the_map_can_be_undone_and_the_design_file_reloaded(
     lenses.design_file.textActivated.emit("retina-final")  # chosen again in the box: reloaded
     assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
     window.shutdown()
+    bench.close()
