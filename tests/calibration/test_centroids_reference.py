@@ -55,14 +55,14 @@ def reference_detect_spots(
         window_radius_px = int(np.ceil(typical / 2)) + 2
     r = int(window_radius_px)
     # each component's typical area: the median of the big ones in its cell of a 6 x 6 split
-    # of the frame (the frame's median for a cell of fewer than 5)
+    # of the frame (the frame's median for a cell with none)
     frame_median = np.median(area[big]) if big.any() else np.inf
     cells = [(min(int(y * 6 // height), 5), min(int(x * 6 // width), 5)) for x, y in seeds.tolist()]
     members = {}
     for size, where, counted in zip(area.tolist(), cells, big.tolist(), strict=True):
         if counted:
             members.setdefault(where, []).append(size)
-    cell_median = {c: np.median(m) for c, m in members.items() if len(m) >= 5}
+    cell_median = {c: np.median(m) for c, m in members.items()}
     typical = [cell_median.get(where, frame_median) for where in cells]
 
     def typical_area(label):

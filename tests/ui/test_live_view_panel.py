@@ -66,7 +66,7 @@ def test_live_stream_shows_frames_on_a_throttled_timer(panel, qtbot):
 
 def test_grabbed_dots_are_found_and_the_cursor_reads_the_pixel(panel, qtbot):
     show_dots(panel, qtbot)
-    panel.exposure.setValue(3000)
+    panel.exposure.setValue(1000)  # the sharpest dots (~1 px sigma) reach full well at ~1330 us
     panel.grab_one()
     qtbot.waitUntil(lambda: panel.spots is not None, timeout=10000)
     assert_the_dots_in_view(panel, panel.spots)
@@ -294,7 +294,7 @@ def test_streaming_shows_the_newest_frames_without_stalls_or_memory_growth(
 ):
     panel = shown_panel(LiveViewPanel)
     show_dots(panel, qtbot)
-    panel.exposure.setValue(1500)  # no dot clipped
+    panel.exposure.setValue(800)  # no dot clipped (the sharpest reach full well at ~1330 us)
     buffers = set()
     panel.image.sigImageChanged.connect(lambda: buffers.add(id(panel.live.image)))
     heartbeat.start()

@@ -265,7 +265,6 @@ def _elongation(patch: NDArray, dx: NDArray, dy: NDArray, offsets: NDArray) -> N
 
 
 FIELD_CELLS = 6  # the frame split FIELD_CELLS x FIELD_CELLS: a spot's typical area is its cell's
-MIN_CELL_SPOTS = 5  # fewer big components in a cell: the frame's median stands for it
 
 
 def _typical_area(
@@ -273,7 +272,8 @@ def _typical_area(
 ) -> NDArray[np.float64]:
     """Each component's typical area: the median area of the big-enough components in its
     cell of the frame, so that a lens's wider spots at the field edge are not taken for merged
-    ones (the frame's median where a cell holds too few)."""
+    ones (in a sparse pattern a cell holds a spot or two: its own area, never "merged" by area,
+    as spots that far apart cannot merge); the frame's median in a cell with none."""
     height, width = shape
     row = np.minimum(seeds[:, 1] * FIELD_CELLS // height, FIELD_CELLS - 1).astype(np.intp)
     column = np.minimum(seeds[:, 0] * FIELD_CELLS // width, FIELD_CELLS - 1).astype(np.intp)
@@ -284,9 +284,7 @@ def _typical_area(
     order = np.lexsort((sizes, cells))
     cells, sizes = cells[order], sizes[order]
     found, start, count = np.unique(cells, return_index=True, return_counts=True)
-    middle = (sizes[start + (count - 1) // 2] + sizes[start + count // 2]) / 2.0
-    enough = count >= MIN_CELL_SPOTS
-    typical[found[enough]] = middle[enough]
+    typical[found] = (sizes[start + (count - 1) // 2] + sizes[start + count // 2]) / 2.0
     return typical[cell]
 
 
