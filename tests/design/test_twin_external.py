@@ -7,16 +7,13 @@ twin's line of sight is minus that tangent, projected with the camera preset's i
 """
 
 import json
-from contextlib import closing
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-from hardware.profile import load_bench
 from hardware.sim import truth
-from retina_gui.core.design.twin_optics import open_design_twin
 
 REFERENCE = json.loads(
     (Path(__file__).parent / "fixtures" / "optiland_twin_chief_rays.json").read_text()
@@ -25,17 +22,6 @@ PITCH_MM = 0.0096
 CENTRE = np.array([959.5, 599.5])  # the 1920 x 1200 screen's centre (px)
 HALF_MM = np.array([960 * PITCH_MM, 600 * PITCH_MM])  # the screen's half-size
 AZIMUTHS = np.radians(np.arange(0.0, 360.0, 7.5))
-
-
-@pytest.fixture(scope="module")
-def nominal():
-    with closing(load_bench("sim", nominal=True)) as bench:
-        yield bench
-
-
-@pytest.fixture(scope="module")
-def twin(nominal):
-    return open_design_twin(REFERENCE["design"], nominal.camera.preset)
 
 
 def test_the_fixture_traced_the_twins_placement(nominal, twin):

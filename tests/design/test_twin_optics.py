@@ -17,23 +17,11 @@ from retina_gui.core.design.analysis import ObjectSpec, trace_bundle
 from retina_gui.core.design.configuration import evaluate, with_focus_shift
 from retina_gui.core.design.facility import facility_spots
 from retina_gui.core.design.tracer import OpticalSystem
-from retina_gui.core.design.twin_optics import open_design_twin
 from retina_gui.ui.common.bench_design import bench_config
 
 SCREEN_H = 1200 * 0.0096  # the simulated screen's short side (mm)
 CENTRE = np.array([959.5, 599.5])
 RELAY_PARTS = ("AC508-250-A", "AC508-300-A", "AC508-500-A")  # the surfaces' labels
-
-
-@pytest.fixture(scope="module")
-def nominal():
-    with closing(load_bench("sim", nominal=True)) as bench:
-        yield bench
-
-
-@pytest.fixture(scope="module")
-def twin(nominal):
-    return open_design_twin("retina-final", nominal.camera.preset)
 
 
 def chief_ray_pixels(system: OpticalSystem, screen_px: np.ndarray, bench) -> np.ndarray:
