@@ -17,7 +17,6 @@ from PySide6.QtCore import QStandardPaths, Qt, Signal
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QCheckBox,
-    QDialog,
     QDoubleSpinBox,
     QFileDialog,
     QFormLayout,
@@ -41,12 +40,12 @@ from retina_gui.core.design.facility import FacilityDesign, LensGroup, save_desi
 from retina_gui.core.design.search import Candidate, SearchResult, SearchSpace, design_search
 from retina_gui.core.errors import RetinaError
 from retina_gui.ui.common.error_reporting import user_message
-from retina_gui.ui.common.workers import KeptOnCancel, Progress, ProgressBox, TaskRunner
+from retina_gui.ui.common.task_dialog import ERROR_STYLE, TaskDialog
+from retina_gui.ui.common.workers import KeptOnCancel, Progress
 
 DEFAULT_PREFIX = "AC508-"  # the 2-inch achromats start checked
 TOP_ROWS = 10
 TASK_NAME = "design search"
-ERROR_STYLE = "color:#b00;"
 DEFAULT_FOV_DEG = SearchSpace.__dataclass_fields__["fov_deg"].default  # paper section 4.2
 FOV_LIMITS_DEG = (0.1, 179.9)  # a full-cone angle strictly between 0 and 180 degrees
 FOV_TIP = (
@@ -157,10 +156,11 @@ def int_box(value: int, low: int, high: int) -> QSpinBox:
     return box
 
 
-class DesignSearchDialog(QDialog):
+class DesignSearchDialog(TaskDialog):
     """The design search over a lens catalogue; emits `design_chosen` for the lens panel."""
 
     design_chosen = Signal(object)  # FacilityDesign
+    task_name = TASK_NAME
 
     def __init__(self, catalog: LensCatalog, parent: QWidget | None = None):
         super().__init__(parent)
@@ -169,8 +169,6 @@ class DesignSearchDialog(QDialog):
         self.result: SearchResult | None = None
         self.rows: list[Candidate] = []
         self.chosen: Candidate | None = None
-        self.tasks = TaskRunner(self)
-        self.progress = ProgressBox(self.tasks)
         self.progress.bar.setMaximumWidth(16777215)
 
         inputs = QVBoxLayout()
@@ -178,9 +176,6 @@ class DesignSearchDialog(QDialog):
         inputs.addWidget(self._settings_box())
         self.estimate = QLabel()
         self.estimate.setWordWrap(True)
-        self.message = QLabel()
-        self.message.setWordWrap(True)
-        self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.start_button = QPushButton("Start")
         self.start_button.clicked.connect(self.start)
         inputs.addWidget(self.estimate)
@@ -380,10 +375,6 @@ class DesignSearchDialog(QDialog):
         )
         self.start_button.setEnabled(not self.tasks.is_busy())
 
-    def _say(self, text: str, error: bool = False) -> None:
-        self.message.setStyleSheet(ERROR_STYLE if error else "")
-        self.message.setText(text)
-
     # -- running ---------------------------------------------------------------------------------
 
     def start(self) -> None:
@@ -412,18 +403,10 @@ class DesignSearchDialog(QDialog):
         self._say(f"Searching {len(space.parts)} parts…")
         self.tasks.submit(TASK_NAME, search, self.show_result, self._on_error)
 
-    def _on_error(self, error: Exception) -> None:
-        self._say(f"The design search failed: {user_message(error)}", error=True)
-
     def _on_finished(self, _name: str, outcome: str) -> None:
         if outcome == "cancelled" and self.result is None:
             self._say("The design search was cancelled before any pair was traced; no result.")
         self.update_estimate()
-
-    def shutdown(self) -> None:
-        """Cancel a running search and wait for its worker (the application is closing)."""
-        self.tasks.cancel_all()
-        self.tasks.wait_for_done()
 
     # -- results ---------------------------------------------------------------------------------
 

@@ -15,7 +15,6 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
     QCheckBox,
-    QDialog,
     QDoubleSpinBox,
     QFormLayout,
     QGroupBox,
@@ -34,11 +33,10 @@ from PySide6.QtWidgets import (
 from retina_gui.core.design.facility import FacilityDesign, save_design
 from retina_gui.core.tolerance.analysis import METRICS, ToleranceReport, tolerance_analysis
 from retina_gui.core.tolerance.tolerances import MAX_TOLERANCE, Tolerances
-from retina_gui.ui.common.error_reporting import user_message
-from retina_gui.ui.common.workers import KeptOnCancel, Progress, ProgressBox, TaskRunner
+from retina_gui.ui.common.task_dialog import TaskDialog
+from retina_gui.ui.common.workers import KeptOnCancel, Progress
 
 TASK_NAME = "tolerance analysis"
-ERROR_STYLE = "color:#b00;"
 HISTOGRAMS = (("calibration_p99_arcsec", "calibration residual p99"),
               ("compensated_p99_arcsec", "sub-pixel compensation p99"))  # fmt: skip
 FIGURE_NAMES = {
@@ -49,8 +47,10 @@ FIGURE_NAMES = {
 }
 
 
-class ToleranceDialog(QDialog):
+class ToleranceDialog(TaskDialog):
     """A tolerance analysis of one design with one camera objective."""
+
+    task_name = TASK_NAME
 
     def __init__(self, design: FacilityDesign, objective_mm: float, parent: QWidget | None = None):
         super().__init__(parent)
@@ -60,8 +60,6 @@ class ToleranceDialog(QDialog):
         self._folder = tempfile.TemporaryDirectory(prefix="retina-tolerance-")
         self.design_path = Path(self._folder.name) / "design.toml"
         save_design(design, self.design_path)
-        self.tasks = TaskRunner(self)
-        self.progress = ProgressBox(self.tasks)
 
         self.boxes: dict[str, QDoubleSpinBox] = {}
         form = QFormLayout()
@@ -117,8 +115,6 @@ class ToleranceDialog(QDialog):
         columns = QHBoxLayout()
         columns.addLayout(left)
         columns.addLayout(right, 1)
-        self.message = QLabel()
-        self.message.setWordWrap(True)
         layout = QVBoxLayout(self)
         layout.addLayout(columns, 1)
         layout.addWidget(self.message)
@@ -128,10 +124,6 @@ class ToleranceDialog(QDialog):
 
     def tolerances(self) -> Tolerances:
         return Tolerances(**{name: box.value() for name, box in self.boxes.items()})
-
-    def _say(self, text: str, error: bool = False) -> None:
-        self.message.setStyleSheet(ERROR_STYLE if error else "")
-        self.message.setText(text)
 
     def start(self) -> None:
         """Run the trials the inputs describe in the dialog's worker."""
@@ -159,16 +151,11 @@ class ToleranceDialog(QDialog):
         self._say(f"Running the nominal twin and {trials} trials…")
         self.tasks.submit(TASK_NAME, analyse, self.show_report, self._on_error)
 
-    def _on_error(self, error: Exception) -> None:
-        self._say(f"The tolerance analysis failed: {user_message(error)}", error=True)
-
     def _on_finished(self, _name: str, _outcome: str) -> None:
         self.start_button.setEnabled(True)
 
     def shutdown(self) -> None:
-        """Cancel running trials and wait for the worker (the application is closing)."""
-        self.tasks.cancel_all()
-        self.tasks.wait_for_done()
+        super().shutdown()
         self._folder.cleanup()
 
     def show_report(self, report: ToleranceReport) -> None:
