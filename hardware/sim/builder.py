@@ -31,6 +31,8 @@ from hardware.sim.twin import SimTwin
 # A simulated bench opened without a seed is this one, every time: a calibration taken on it
 # stays valid across restarts, self-tests and session restores ([sim] seed picks another twin).
 DEFAULT_SEED = 1
+RAIL_MM = (-10_000.0, 10_000.0)  # rail coordinates: a 20 m rail is a typo
+RAIL = within(RAIL_MM)
 
 
 class SimBuilder:
@@ -42,7 +44,7 @@ class SimBuilder:
         mode = self.section.get("clock", str, "realtime", check=one_of(("manual", "realtime")))
         self.clock = SimClock(mode)
         scale = self.section.get("error_scale", float, 1.0, check=non_negative)
-        self.rail_origin_mm = self.section.get("rail_origin_mm", float, 100.0)
+        self.rail_origin_mm = self.section.get("rail_origin_mm", float, 100.0, check=RAIL)
         self.sparse_limit = self.section.get("sparse_limit", int, 20000, check=non_negative)
         profile_seed = self.section.get("seed", int, DEFAULT_SEED, check=non_negative)
         self.seed = profile_seed if ctx.seed is None else ctx.seed
@@ -154,12 +156,17 @@ class SimBuilder:
     def stage(self, section: Section, role: str) -> Callable[[], SimStage]:
         target, default_limits = self.stage_defaults(role)
         limits = section.floats("limits_mm", 2, default_limits)
+        if any(RAIL(value) for value in limits) or not limits[0] < limits[1]:
+            raise self._fail(
+                f"[stages.{role}] limits_mm {list(limits)}: give [low, high] with low < high, "
+                f"both within {RAIL_MM[0]:g}..{RAIL_MM[1]:g} mm"
+            )
         settings = {
             "name": section.get("name", str, role),
             "limits_mm": limits,
-            "position_mm": section.get("position_mm", float, target),
+            "position_mm": section.get("position_mm", float, target, check=RAIL),
             "speed_mm_s": section.get("speed_mm_s", float, 2.0, check=positive),
-            "home_mm": section.get("home_mm", float, limits[0]),
+            "home_mm": section.get("home_mm", float, limits[0], check=RAIL),
         }
         return lambda: SimStage(clock=self.clock, **settings)
 

@@ -217,23 +217,35 @@ def test_best_focus_fits_the_camera_and_moves_its_stage_target(panel, qtbot):
     assert 5.0 < shift < 30.0  # inside the vignetting limit, towards the collimator's far side
     # the panel traces the gaps its tables show (6 significant digits): a micrometre apart
     assert panel.report.camera_shift_mm == pytest.approx(shift, abs=1e-3)
+    # the targets carry the traced placement: the camera's shift and the screen's focus
+    moved = panel.report.camera_shift_mm + panel.report.focus_shift_mm
+    before = least_vignetting.focus_shift_mm
     assert panel.report.stage_targets_mm["camera"] == pytest.approx(
-        least_vignetting.stage_targets_mm["camera"] + panel.report.camera_shift_mm
+        least_vignetting.stage_targets_mm["camera"] - before + moved
     )
-    # the tracer's pupil, its screen focusing left out (the stage targets are before focusing)
+    # the tracer's pupil, screen focus included (the lenses and camera moved by it)
     assert panel.workbench.design[1].stage_targets_mm["camera"] == pytest.approx(
-        model.length_mm, abs=0.1
+        model.camera_z_mm, abs=0.1
     )
     assert f"camera target moved {shift:+.2f} mm" in panel.results.text()
     # the extremal rays are cast again from the moved pupil: more of the lenses used, none
     # vignetted (the fit stays inside camera_range_mm)
     assert least_vignetting.lens_usage_pct < panel.report.lens_usage_pct <= 100.0 + 1e-6
     assert f"L%max = {panel.report.lens_usage_pct:.1f} %" in panel.results.text()
-    for role in ("screen", "relay", "collimator"):
-        assert panel.report.stage_targets_mm[role] == least_vignetting.stage_targets_mm[role]
+    refocused = panel.report.focus_shift_mm - least_vignetting.focus_shift_mm  # the new fit's
+    assert panel.report.stage_targets_mm["screen"] == least_vignetting.stage_targets_mm["screen"]
+    for role in ("relay", "collimator"):
+        assert panel.report.stage_targets_mm[role] == pytest.approx(
+            least_vignetting.stage_targets_mm[role] + refocused
+        )
 
-    panel.camera_placement.setCurrentText("least vignetting")  # back: the target returns
-    assert panel.report.stage_targets_mm["camera"] == least_vignetting.stage_targets_mm["camera"]
+    panel.camera_placement.setCurrentText("least vignetting")  # back: until the fit arrives,
+    base = panel.base_report  # the paraxial targets, then the focused ones again
+    assert panel.report.stage_targets_mm["camera"] == base.stage_targets_mm["camera"]
+    qtbot.waitUntil(lambda: panel.report.focus_shift_mm != 0.0, timeout=30000)
+    assert panel.report.stage_targets_mm["camera"] == pytest.approx(
+        least_vignetting.stage_targets_mm["camera"]
+    )
 
 
 def test_a_vendor_lens_file_joins_the_catalogue_and_the_session(panel, qtbot, tmp_path):

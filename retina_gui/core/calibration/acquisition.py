@@ -22,6 +22,7 @@ from hardware.base import Bench, DeviceLostError, Frame, OperationCancelledError
 from retina_gui import __version__
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.imaging.auto_exposure import saturation_dn
 from retina_gui.core.imaging.centroids import Spots, detect_spots
 from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 from retina_gui.core.storage.lock import directory_lock
@@ -58,7 +59,7 @@ class Capture:
 
 def spots_for(frame: Frame) -> Spots:
     """Spots of a camera frame, saturation at the frame's full scale."""
-    return detect_spots(frame.data, saturation_dn=(1 << frame.bit_depth) - 1)
+    return detect_spots(frame.data, saturation_dn=saturation_dn(frame.bit_depth))
 
 
 def show_and_grab(bench: Bench, image: NDArray, settle_s: float | None = None) -> Frame:

@@ -23,6 +23,7 @@ from retina_gui.core.compensation.pixelic import pixelic_points, upstream_screen
 from retina_gui.core.compensation.subpixel import PixelSplit, accumulate, three_pixel_split
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.scenes import StarField, gaussian_split
+from retina_gui.core.imaging.auto_exposure import saturation_dn
 from retina_gui.core.imaging.centroids import Spots, detect_spots
 
 PointMode = Literal["pixelic", "subpixel"]
@@ -116,7 +117,7 @@ def star_errors(
     `spots` are the frame's, when already detected."""
     screen, camera = calibration.screen, calibration.camera
     if spots is None:
-        spots = detect_spots(frame, saturation_dn=(1 << bit_depth) - 1)
+        spots = detect_spots(frame, saturation_dn=saturation_dn(bit_depth))
     predicted = project_distorted(screen.los(field.xy_px), camera)
     match = associate(predicted, spots.xy_px, (camera.width, camera.height))
     targets = field.xy_px[match.dot_index]

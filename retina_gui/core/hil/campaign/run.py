@@ -68,6 +68,7 @@ from retina_gui.core.hil.sky_scene import (
 )
 from retina_gui.core.hil.stars import star_errors
 from retina_gui.core.imaging import auto_exposure
+from retina_gui.core.imaging.auto_exposure import saturation_dn
 from retina_gui.core.imaging.centroids import detect_spots
 from retina_gui.core.storage.atomic import (
     DiskFullError,
@@ -151,7 +152,7 @@ def _measure(
     """Per-frame statistics and the errors behind them (arcsec and camera px, non-negative)."""
     try:
         if isinstance(scene.truth, SkyFrame):
-            spots = detect_spots(data, saturation_dn=(1 << bits) - 1)
+            spots = detect_spots(data, saturation_dn=saturation_dn(bits))
             return sky.measure(scene.truth, data, bits, spots)
         if isinstance(scene.truth, StarField):
             errors = star_errors(calibration, scene.truth, data, bits)
