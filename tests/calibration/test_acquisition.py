@@ -16,6 +16,7 @@ from retina_gui.core.errors import RetinaError
 @pytest.fixture
 def bench():
     bench = load_bench("sim", seed=4)
+    bench.camera.set_exposure(3000.0)  # the dots' peaks below the full well (clipped: rejected)
     yield bench
     bench.close()
 
@@ -72,6 +73,7 @@ def test_a_corrupt_capture_is_set_aside_and_acquired_again_as_it_was(bench, tmp_
     capture = tmp_path / "job-1.npz"
     capture.write_bytes(capture.read_bytes()[:200])  # cut short
     with closing(load_bench("sim", seed=4)) as again:  # as a new process would
+        again.camera.set_exposure(bench.camera.exposure_us)
         shown_before = again.display.frame_counter
         captures = acquire(again, jobs(), tmp_path)
         assert again.display.frame_counter - shown_before == 1  # job-1 alone
