@@ -15,7 +15,7 @@ from retina_gui.core.tolerance.tolerances import Tolerances, load_tolerances
 
 @pytest.fixture(scope="module")
 def calibrated():
-    return tolerance_analysis("retina-final", 25.0, 1)
+    return tolerance_analysis("retina-final", 25.0, 1, workers=2)  # it and the reference at once
 
 
 def test_a_calibrated_trial_stays_near_the_nominal_twin_and_within_the_paper(calibrated):
