@@ -14,6 +14,7 @@ the screen, increasing towards the camera.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -61,6 +62,14 @@ class LensElement:
     focal_mm: float
     radius_mm: float
     part: str = ""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.focal_mm) and self.focal_mm != 0):
+            raise RetinaError(
+                f"a lens's focal length must be a non-zero number of mm, got {self.focal_mm}"
+            )
+        if not (math.isfinite(self.radius_mm) and self.radius_mm > 0):
+            raise RetinaError(f"a lens's radius must be > 0 mm, got {self.radius_mm}")
 
     @property
     def traced_part(self) -> str:
