@@ -68,4 +68,4 @@ def test_the_lens_panel_refuses_thin_lenses_for_a_tolerance_analysis(qtbot):
     panel.open_tolerance_analysis()
     assert panel.tolerance_dialog is not None
     assert panel.tolerance_dialog.objective_mm == panel.design.camera.focal_mm
-    panel.tolerance_dialog.shutdown()
+    panel.shutdown()  # the dialog's and the panel's workers (its ray trace) end here

@@ -148,7 +148,7 @@ class ToleranceDialog(TaskDialog):
             return KeptOnCancel(report) if report.cancelled else report
 
         self.start_button.setEnabled(False)
-        self._say(f"Running the nominal twin and {trials} trials…")
+        self._say(f"Running the perfectly mounted twin and {trials} trials…")
         self.tasks.submit(TASK_NAME, analyse, self.show_report, self._on_error)
 
     def _on_finished(self, _name: str, _outcome: str) -> None:
@@ -176,19 +176,19 @@ class ToleranceDialog(TaskDialog):
                 plot.addItem(pg.InfiniteLine(nominal, pen=pg.mkPen("r", width=2)))
         lines = [
             f"{FIGURE_NAMES[name]}: median {row['p50']:.3g}, 90 % {row['p90']:.3g}, worst "
-            f"{row['max']:.3g} (nominal {row['nominal']:.3g})"
+            f"{row['max']:.3g} (perfectly mounted {row['nominal']:.3g})"
             for name, row in report.summary().items()
         ]
         state = " (cancelled: the finished trials)" if report.cancelled else ""
         self.summary.setText(
             f"{len(report.trials)} trials in {report.runtime_s:.0f} s{state}; red line: the "
-            "nominal twin<br>" + "<br>".join(lines)
+            "perfectly mounted twin<br>" + "<br>".join(lines)
         )
         rows = report.sensitivity()
         self.table.setRowCount(len(rows))
         for number, row in enumerate(rows):
             for column, text in enumerate(
-                (FIGURE_NAMES[row["figure"]], row["tolerance"], f"{100 * row['share']:.0f} %")
+                (FIGURE_NAMES[row["figure"]], row["tolerance"], f"{100 * row['share']:.1f} %")
             ):
                 self.table.setItem(number, column, QTableWidgetItem(text))
         if not rows:
