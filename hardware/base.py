@@ -379,6 +379,9 @@ class WallClock:
 
 
 STAGE_ROLES = ("screen", "relay", "collimator", "camera")
+# optional: the screen mount's lateral axes (mm; + moves the screen along its pixel rows x,
+# columns y), which centre the screen's image on the sensor (retina_gui.core.centring)
+CENTRING_ROLES = ("screen_x", "screen_y")
 
 
 @dataclass

@@ -3,9 +3,13 @@
 Paper section 4 sizes the relay so that the screen's short side exactly fills the sensor's short
 side. Mounted lenses are decentred, tilted and rotated within their tolerances, which moves the
 screen's image on the sensor: a facility keeps a margin, i.e. it fills the sensor with the screen's
-central `h_s - 2 margin` only. The default margin is the worst case of the mounting tolerance budget
-(MountingTolerances), expressed in mm on the screen. Both the twin (hardware.sim) and the design
-code (retina_gui.core.design) size their magnification with `filled_height_mm`.
+central `h_s - 2 margin` only. The alignment centres the screen's image on the sensor with the
+screen mount's lateral axes (section 6.2's manual alignment; retina_gui.core.centring), which
+takes out every decentre and pointing error: the default margin ("budget") is what centring
+leaves under the mounting tolerance budget (MountingTolerances), expressed in mm on the screen;
+"uncentred" is the budget's worst case for a screen mount that cannot be centred. Both the twin
+(hardware.sim) and the design code (retina_gui.core.design) size their magnification with
+`filled_height_mm`.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ import numpy as np
 from hardware.base import FacilityOptics, HardwareError
 from hardware.sim.optics import magnification
 
-BUDGET = "budget"  # a profile's coverage_margin_mm naming the tolerance budget's worst case
+BUDGET = "budget"  # a coverage_margin_mm naming the budget of a centred screen (the default)
+UNCENTRED = "uncentred"  # ... naming the budget's worst case, the screen left uncentred
 
 
 @dataclass(frozen=True)
@@ -29,6 +34,8 @@ class MountingTolerances:
     decentre_mm: float = 0.5  # screen, relay, collimator and camera, per axis
     tilt_deg: float = 0.5  # lens groups, screen, camera pitch, yaw and roll
     screen_rotation_deg: float = 1.0  # the screen about the rail axis
+    centring_mm: float = 0.02  # what centring leaves: the screen mount's micrometer reading
+    magnification_pct: float = 0.5  # the alignment's magnification tolerance
 
 
 MOUNTING = MountingTolerances()
@@ -40,11 +47,16 @@ def tolerance_margin_mm(
     screen_height_mm: float,
     sensor_aspect: float,
     tolerances: MountingTolerances = MOUNTING,
+    centred: bool = True,
 ) -> float:
     """Worst-case shift (mm on the screen) of the screen's image at a sensor corner under the
     tolerance budget, for the exact-fill `magnification` (None: collimator only, M = 1).
 
-    Paraxial sensitivities, in screen mm: the screen's own decentre d; a relay decentre moves the
+    Centred, the image's offset is taken out to the centring tolerance: what is left is the
+    corner swung by the screen's rotation plus the camera's roll (the sensor's corner, half the
+    long side, sensor_aspect times half the short side, across the screen) and the
+    magnification tolerance at the short side's edge. Uncentred, paraxial sensitivities in
+    screen mm: the screen's own decentre d; a relay decentre moves the
     intermediate image by d (1 - M), i.e. d |1 - M| / |M| on the screen; a collimator decentre
     tilts the LoS by d / f_c and a camera pitch by the tilt, an angle a on the sky being
     a f_c / |M| on the screen; the screen's rotation plus the camera's roll swing the sensor's
@@ -59,11 +71,14 @@ def tolerance_margin_mm(
             f"must be > 0, got {collimator_focal_mm}, {screen_height_mm}, {sensor_aspect}"
         )
     t = tolerances
+    rotation = math.radians(t.screen_rotation_deg + t.tilt_deg)
+    corner = screen_height_mm / 2.0 * sensor_aspect * math.sin(rotation)
+    if centred:
+        scale = screen_height_mm / 2.0 * t.magnification_pct / 100.0
+        return float(t.centring_mm + corner + scale)
     m = 1.0 if magnification is None else abs(magnification)
     relay = 0.0 if magnification is None else t.decentre_mm * abs(1.0 - magnification) / m
     pointing = math.tan(math.radians(t.tilt_deg)) * collimator_focal_mm / m
-    rotation = math.radians(t.screen_rotation_deg + t.tilt_deg)
-    corner = screen_height_mm / 2.0 * sensor_aspect * math.sin(rotation)
     return float(t.decentre_mm + relay + t.decentre_mm / m + pointing + corner)
 
 
@@ -117,21 +132,21 @@ def facility_margin_mm(
     optics: FacilityOptics, sensor_aspect: float, screen_height_mm: float
 ) -> float:
     """The margin (mm on the screen) a bench's nominal design keeps: its profile's
-    coverage_margin_mm, "budget" for the tolerance budget's worst case, or (omitted) none: the
-    paper's exact fill. A collimator-only facility has no relay to size: its focal length alone
-    sets the field, its margin is 0."""
-    margin = optics.coverage_margin_mm
-    if margin is None:
-        return 0.0
-    if margin != BUDGET:
+    coverage_margin_mm in mm or %, "budget" (the default, omitted) for what centring leaves
+    under the tolerance budget, "uncentred" for the budget's worst case (0: the paper's exact
+    fill). A collimator-only facility has no relay to size: its focal length alone sets the
+    field, its margin is 0."""
+    margin = BUDGET if optics.coverage_margin_mm is None else optics.coverage_margin_mm
+    if margin not in (BUDGET, UNCENTRED):
         return margin_mm(margin, screen_height_mm)
     if optics.relay is None:
         return 0.0
     f_c = optics.collimator.focal_mm
     exact = magnification(f_c, optics.design_fov_deg, screen_height_mm)
-    return margin_mm(
-        tolerance_margin_mm(f_c, exact, screen_height_mm, sensor_aspect), screen_height_mm
+    budget = tolerance_margin_mm(
+        f_c, exact, screen_height_mm, sensor_aspect, centred=margin == BUDGET
     )
+    return margin_mm(budget, screen_height_mm)
 
 
 def paraxial_coverage(

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from hardware.base import (
+    CENTRING_ROLES,
     STAGE_ROLES,
     Bench,
     FacilityOptics,
@@ -41,7 +42,7 @@ from hardware.config import (
     resource_file,
     within,
 )
-from hardware.coverage import BUDGET
+from hardware.coverage import BUDGET, UNCENTRED
 from hardware.latency import measured_settle_s
 from hardware.presets import CameraPreset, load_camera_preset
 from hardware.profile_context import ProfileContext, display_settings
@@ -269,9 +270,9 @@ def _optics(root: Section) -> tuple[FacilityOptics, CameraPreset, TwinOptics | N
 
 
 def _margin_problem(value: float | str) -> str | None:
-    """A coverage margin: mm >= 0, "N%" of the screen's short side with 0 <= N < 50, or
-    "budget" (the mounting tolerance budget's worst case)."""
-    if value == BUDGET:
+    """A coverage margin: mm >= 0, "N%" of the screen's short side with 0 <= N < 50, "budget"
+    (what centring leaves under the mounting tolerance budget) or "uncentred" (its worst case)."""
+    if value in (BUDGET, UNCENTRED):
         return None
     text = str(value).strip()
     share = text.endswith("%")
@@ -281,7 +282,9 @@ def _margin_problem(value: float | str) -> str | None:
         number = math.nan
     if math.isfinite(number) and number >= 0 and (not share or number < 50):
         return None
-    return 'must be mm >= 0, a share of the screen\'s short side such as "5%", or "budget"'
+    return (
+        'must be mm >= 0, a share of the screen\'s short side such as "5%", "budget" or "uncentred"'
+    )
 
 
 @dataclass
@@ -324,7 +327,7 @@ def parse_profile(
             f"{path}: [stages] has no {', '.join(missing)} stage; add [stages.<role>] tables for "
             f"the roles {', '.join(STAGE_ROLES)} (a collimator-only facility may omit the relay)"
         )
-    for role in STAGE_ROLES:
+    for role in (*STAGE_ROLES, *CENTRING_ROLES):
         if stages.has(role):
             openers[f"stage.{role}"] = _parse("stage", stages.table(role), ctx, role)
     stages.done()

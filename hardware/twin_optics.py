@@ -76,6 +76,9 @@ class TwinOptics(Protocol):
 
     def nominal_positions_mm(self, screen_height_mm: float) -> dict[str, float]: ...
 
+    def check_screen(self, screen_height_mm: float, half_size_mm: tuple[float, float]) -> None:
+        """ValueError when the chief rays of a screen this size miss the lenses placed for it."""
+
     def traced_map(self, pose: TwinPose, half_size_mm: tuple[float, float]) -> TracedMap: ...
 
 

@@ -6,12 +6,10 @@ from pathlib import Path
 
 from hardware.config import resource_file
 
-PRESET = 'camera_preset = "cam-25mm"'
-
 
 def _profile(folder: Path, name: str, margin: str) -> Path:
     text = resource_file("benches", "sim-paraxial").read_text(encoding="utf-8")
-    text = text.replace(PRESET, f"{PRESET}\ncoverage_margin_mm = {margin}")
+    text = text.replace("coverage_margin_mm = 0.0", f"coverage_margin_mm = {margin}")
     path = folder / f"{name}.toml"
     path.write_text(text.replace('name = "sim-paraxial"', f'name = "{name}"'), encoding="utf-8")
     return path
@@ -23,5 +21,6 @@ def exact_fill_profile(folder: Path) -> Path:
 
 
 def budget_profile(folder: Path) -> Path:
-    """The twin whose relay keeps the tolerance budget's worst case as margin, in `folder`."""
-    return _profile(folder, "sim-budget", '"budget"')
+    """The twin whose relay keeps the tolerance budget's worst case (the screen uncentred) as
+    margin, in `folder`."""
+    return _profile(folder, "sim-budget", '"uncentred"')

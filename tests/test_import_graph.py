@@ -26,6 +26,7 @@ CORE_ALLOWED: dict[str, set[str]] = {
     "radiometry": {"errors", "storage", "preliminary", "imaging", "calibration"},
     "compensation": {"errors", "storage", "preliminary", "imaging", "calibration", "radiometry"},
     "alignment": {"errors", "preliminary", "imaging", "calibration"},
+    "centring": {"errors", "preliminary", "imaging", "calibration", "alignment"},
     "tolerance": {
         "errors",
         "storage",
@@ -35,6 +36,8 @@ CORE_ALLOWED: dict[str, set[str]] = {
         "calibration",
         "radiometry",
         "compensation",
+        "alignment",
+        "centring",
     },
     "hil": {
         "errors",

@@ -8,7 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from hardware.base import HardwareError, ProfileError, SettingError, Stage, TemperatureProbe
+from hardware.base import (
+    CENTRING_ROLES,
+    HardwareError,
+    ProfileError,
+    SettingError,
+    Stage,
+    TemperatureProbe,
+)
 from hardware.checks import check_setting
 from hardware.config import Section, non_negative, one_of, positive, within
 from hardware.coverage import facility_margin_mm, filled_height_mm
@@ -33,6 +40,7 @@ from hardware.sim.twin import SimTwin
 DEFAULT_SEED = 1
 RAIL_MM = (-10_000.0, 10_000.0)  # rail coordinates: a 20 m rail is a typo
 RAIL = within(RAIL_MM)
+MOUNT_TRAVEL_MM = 3.0  # the screen mount's lateral travel each way (a pair of micrometers)
 
 
 class SimBuilder:
@@ -117,6 +125,14 @@ class SimBuilder:
                     rel = traced.nominal_positions_mm(screen_h)
                 except ValueError as error:
                     raise self._fail(f"[optics] design: {error}") from None
+                half = (
+                    d["width"] * d["pixel_pitch_mm"] / 2.0,
+                    d["height"] * d["pixel_pitch_mm"] / 2.0,
+                )
+                try:
+                    traced.check_screen(screen_h, half)
+                except ValueError as error:
+                    raise self._fail(f"[display]: {error}") from None
                 m = optics.magnification(o.collimator.focal_mm, o.design_fov_deg, screen_h)
                 origin = self.rail_origin_mm
                 self._layout = optics.ParaxialLayout(
@@ -149,7 +165,10 @@ class SimBuilder:
         return self._layout
 
     def stage_defaults(self, role: str) -> tuple[float, tuple[float, float]]:
-        """Paraxial target of a role's stage and default soft limits (+-25 mm around it)."""
+        """Paraxial target of a role's stage and default soft limits (+-25 mm around it); the
+        screen mount's lateral axes start at 0 within +-MOUNT_TRAVEL_MM."""
+        if role in CENTRING_ROLES:
+            return 0.0, (-MOUNT_TRAVEL_MM, MOUNT_TRAVEL_MM)
         target = self.layout.as_dict()[role]
         return target, (target - 25.0, target + 25.0)
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 import cv2
 import numpy as np
 
-from hardware.base import FacilityOptics, HardwareError
+from hardware.base import CENTRING_ROLES, FacilityOptics, HardwareError
 from hardware.presets import CameraPreset
 from hardware.sim import optics
 from hardware.twin_optics import Mounting, TracedMap, TwinPose
@@ -186,7 +186,8 @@ class FacilityErrors:
                 f"the simulated bench mounts at most {MAX_ELEMENTS} lens elements, the design "
                 f"has {elements}; use a design with fewer lenses"
             )
-        screen = positions_mm["screen"]
+        rail = {role: z for role, z in positions_mm.items() if role not in CENTRING_ROLES}
+        screen = rail["screen"]
         groups = {
             "relay": Mounting(_pair(self.relay_decentre_mm), _pair(self.relay_tilt_rad)),
             "collimator": Mounting(
@@ -194,9 +195,9 @@ class FacilityErrors:
             ),
         }
         return TwinPose(
-            positions_mm={role: z - screen for role, z in positions_mm.items() if role != "screen"},
+            positions_mm={role: z - screen for role, z in rail.items() if role != "screen"},
             screen_rotation_rad=self.screen_rotation_rad,
-            screen_decentre_mm=_pair(self.screen_decentre_mm),
+            screen_decentre_mm=_pair(self.screen_decentre_mm + mount_offset_mm(positions_mm)),
             screen_tilt_rad=_pair(self.screen_tilt_rad),
             groups=groups,
             elements=tuple(
@@ -205,6 +206,11 @@ class FacilityErrors:
             ),
             camera_decentre_mm=_pair(self.camera_decentre_mm),
         )
+
+
+def mount_offset_mm(positions_mm: dict[str, float]) -> np.ndarray:
+    """The screen mount's lateral offset (x, y mm) among stage positions (0 without its axes)."""
+    return np.array([positions_mm.get(role, 0.0) for role in CENTRING_ROLES], dtype=np.float64)
 
 
 def _pair(values: np.ndarray) -> tuple[float, float]:
@@ -281,7 +287,9 @@ class FacilityModel:
         # the real lenses' distortion is in the traced map; the seeded one stands in for it
         self._polynomial = errors.distortion if traced is None else np.zeros(4)
         positions = dict(state.positions_mm)
-        true_z = {role: z + errors.placement_mm[role] for role, z in positions.items()}
+        true_z = {role: z + errors.placement_mm.get(role, 0.0) for role, z in positions.items()}
+        # the screen as mounted: its hidden decentre plus where its lateral mount was set
+        self._screen_decentre = errors.screen_decentre_mm + mount_offset_mm(positions)
         lenses_x, lenses_y = [], []
         elements = [("collimator", optics_spec.collimator, errors.collimator_decentre_mm)]
         if optics_spec.relay is not None:
@@ -317,15 +325,15 @@ class FacilityModel:
     def _local_to_facility(self, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         e = self._errors
         c, s = _cs(e.screen_rotation_rad)
-        x = c * local[:, 0] - s * local[:, 1] + e.screen_decentre_mm[0]
-        y = s * local[:, 0] + c * local[:, 1] + e.screen_decentre_mm[1]
+        x = c * local[:, 0] - s * local[:, 1] + self._screen_decentre[0]
+        y = s * local[:, 0] + c * local[:, 1] + self._screen_decentre[1]
         dz = local[:, 1] * np.tan(e.screen_tilt_rad[0]) + local[:, 0] * np.tan(e.screen_tilt_rad[1])
         return x, y, dz
 
     def _facility_to_local(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         e = self._errors
         c, s = _cs(e.screen_rotation_rad)
-        dx, dy = x - e.screen_decentre_mm[0], y - e.screen_decentre_mm[1]
+        dx, dy = x - self._screen_decentre[0], y - self._screen_decentre[1]
         return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
 
     # -- facility distortion (in LoS space, about the facility axis) -------------------------

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 from scipy.interpolate import RectBivariateSpline
 
-from hardware.base import FacilityOptics, Stage
+from hardware.base import FacilityOptics, HardwareError, Stage
 from hardware.presets import CameraPreset
 from hardware.sim.clock import SimClock
 from hardware.sim.facility import DisplayGeometry, FacilityErrors, FacilityModel, FacilityState
@@ -123,11 +123,14 @@ class SimTwin:
                 self._traced.move_to_end(positions)
                 return self._traced[positions]
         placement = self._errors.placement_mm
-        true = {role: z + placement[role] for role, z in positions}
+        true = {role: z + placement.get(role, 0.0) for role, z in positions}
         pose = self._errors.pose(true, len(self._twin_optics.elements))
         d = self.display
         half = (d.width * d.pixel_pitch_mm / 2.0, d.height * d.pixel_pitch_mm / 2.0)
-        traced = self._twin_optics.traced_map(pose, half)
+        try:
+            traced = self._twin_optics.traced_map(pose, half)
+        except ValueError as error:
+            raise HardwareError(f"the simulated bench: {error}") from None
         with self._traced_lock:
             self._traced[positions] = traced
             while len(self._traced) > TRACED_CACHE:

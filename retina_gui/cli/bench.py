@@ -1,5 +1,5 @@
-"""`retina bench` (profiles, USB devices, self-test, power meter, display-to-camera latency) and
-`retina sim` (the twin's truth)."""
+"""`retina bench` (profiles, USB devices, self-test, power meter, display-to-camera latency,
+centring the screen) and `retina sim` (the twin's truth)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.base import ProfileError
+from hardware.base import CENTRING_ROLES, ProfileError
 from hardware.config import read_text, shipped_names
 from hardware.latency import DEFAULT_TRIALS, measure_latency
 from hardware.profile import load_bench, parse_profile
@@ -48,6 +48,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     listing.set_defaults(func=_list)
     _register_radiometer(actions)
     _register_latency(actions)
+    centre = actions.add_parser(
+        "centre", help="centre the screen's image on the sensor with the screen mount's axes"
+    )
+    centre.add_argument("--bench", default="sim", help="profile name or .toml path")
+    centre.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_json_flag(centre)
+    centre.set_defaults(func=_centre, check=_check_latency)
 
     sim = subparsers.add_parser("sim", help="the simulated bench's truth (for grading)")
     sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -117,6 +124,33 @@ def _latency(args: argparse.Namespace) -> dict:
         "profile_settle_ms": "auto" if profile_ms is None else profile_ms,
         "advice": f"[display] settle_ms = {report.settle_s * 1e3:g} in the profile uses this "
         '(or leave it "auto": measured once per run)',
+    }
+
+
+def _centre(args: argparse.Namespace) -> dict:
+    """Measure and move the screen mount until the image is centred; where the mount ends."""
+    from retina_gui.core.calibration.projection import screen_camera_for_bench
+    from retina_gui.core.centring import CENTRED_MM, centre_screen
+
+    cancel = threading.Event()
+    interrupt = signal.signal(signal.SIGINT, lambda *_: cancel.set())  # Ctrl-C: stop cleanly
+    try:
+        with closing(load_bench(args.bench, seed=args.seed)) as bench:
+            steps = centre_screen(bench, screen_camera_for_bench(bench), cancel=cancel)
+            mount = {role: float(bench.stages[role].position_mm) for role in CENTRING_ROLES}
+    finally:
+        signal.signal(signal.SIGINT, interrupt)
+    last = steps[-1]
+    return {
+        "bench": bench.name,
+        "mount_mm": mount,
+        "spare_before_mm": steps[0].spare_mm,
+        "spare_mm": last.spare_mm,
+        "centred": last.move_norm_mm <= CENTRED_MM,
+        "steps": [step.as_dict() for step in steps],
+        "advice": "the screen mount stays where it was set: give these positions as position_mm "
+        "of [stages.screen_x] and [stages.screen_y] in the profile (a simulated bench then opens "
+        "centred)",
     }
 
 

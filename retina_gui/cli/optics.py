@@ -9,7 +9,13 @@ from dataclasses import replace
 import numpy as np
 
 from hardware.base import HardwareError
-from hardware.coverage import margin_mm, paraxial_coverage, tolerance_margin_mm
+from hardware.coverage import (
+    BUDGET,
+    UNCENTRED,
+    margin_mm,
+    paraxial_coverage,
+    tolerance_margin_mm,
+)
 from retina_gui.cli import add_json_flag
 from retina_gui.cli.arguments import (
     MAX_LENGTH_MM,
@@ -149,17 +155,17 @@ def check_envelope(args: argparse.Namespace) -> dict:
 
 
 def coverage_margin(text: str) -> str:
-    """--margin: "budget", mm, or a share of the screen's short side ("5%")."""
+    """--margin: "budget", "uncentred", mm, or a share of the screen's short side ("5%")."""
     value = text.strip()
-    if value != "budget":
+    if value not in (BUDGET, UNCENTRED):
         number = value[:-1] if value.endswith("%") else value
         try:
             if not float(number) >= 0:
                 raise ValueError
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"--margin must be 'budget', mm >= 0 or a % of the screen's short side, got "
-                f"{text!r}"
+                f"--margin must be 'budget', 'uncentred', mm >= 0 or a % of the screen's short "
+                f"side, got {text!r}"
             ) from None
     return value
 
@@ -171,8 +177,11 @@ def run_paraxial(args: argparse.Namespace) -> dict:
     height = limits.screen_height_mm
     exact = magnification(args.collimator_focal, args.fov, height)
     try:
-        budget = tolerance_margin_mm(args.collimator_focal, exact, height, args.sensor_aspect)
-        margin = margin_mm(budget if args.margin == "budget" else args.margin, height)
+        centred = args.margin != UNCENTRED
+        budget = tolerance_margin_mm(
+            args.collimator_focal, exact, height, args.sensor_aspect, centred=centred
+        )
+        margin = margin_mm(budget if args.margin in (BUDGET, UNCENTRED) else args.margin, height)
     except HardwareError as error:
         raise RetinaError(str(error)) from None
     filled = height - 2.0 * margin
@@ -269,9 +278,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--margin",
         type=coverage_margin,
         default="budget",
-        metavar="MM|N%|budget",
-        help="mm the screen's image overfills the sensor by on each side (default: the mounting "
-        "tolerance budget's worst case)",
+        metavar="MM|N%|budget|uncentred",
+        help="mm the screen's image overfills the sensor by on each side (default: what centring "
+        "the screen leaves under the mounting tolerance budget; uncentred: the budget's worst "
+        "case)",
     )
     parser.add_argument(
         "--sensor-aspect",

@@ -32,7 +32,7 @@ from retina_gui.core.calibration.projection import (
 )
 from retina_gui.core.errors import RetinaError
 from retina_gui.core.imaging import auto_exposure
-from retina_gui.core.imaging.centroids import detect_spots
+from retina_gui.core.imaging.centroids import Spots, detect_spots
 from retina_gui.core.imaging.display_patterns import dot_grid_px
 from retina_gui.core.preliminary.lens_systems import compose, free_space, thin_lens
 
@@ -108,6 +108,29 @@ def spot_sigma_px(flux_dn: ArrayLike, peak_above_background_dn: ArrayLike) -> ND
     return np.sqrt(np.asarray(flux_dn, dtype=float) / (2 * np.pi * peak))
 
 
+def match_dots(
+    image: ArrayLike, screen_los: NDArray, intrinsics: CameraIntrinsics
+) -> tuple[Spots, NDArray, NDArray]:
+    """The camera frame's spots and the (dot, spot) index pairs that match the dots of these
+    nominal LoSes (the calibration's association, robust to a bench far from its design)."""
+    spots = detect_spots(image)
+    if len(spots) < MIN_MATCHED_DOTS:
+        raise RetinaError(
+            f"only {len(spots)} spots found in the camera frame (need {MIN_MATCHED_DOTS}): check "
+            "that the dot grid is on the display, the exposure, and that the camera sees the screen"
+        )
+    expected_px = project_distorted(screen_los, intrinsics)
+    height, width = np.shape(image)[:2]
+    try:
+        matched = associate(expected_px, spots.xy_px, (width, height))
+    except RetinaError as error:
+        raise RetinaError(
+            f"the dots could not be matched to their nominal places ({error}); set the stages "
+            "near their targets and check that the camera sees the screen"
+        ) from None
+    return spots, matched.dot_index, matched.spot_index
+
+
 def measure_alignment(
     image: ArrayLike,
     screen_dots_px: ArrayLike,
@@ -120,23 +143,8 @@ def measure_alignment(
     Spots reaching `saturation_dn` still give centroids but not the focus metric.
     """
     dots = np.asarray(screen_dots_px, dtype=float)
-    spots = detect_spots(image)
-    if len(spots) < MIN_MATCHED_DOTS:
-        raise RetinaError(
-            f"only {len(spots)} spots found in the camera frame (need {MIN_MATCHED_DOTS}): check "
-            "that the dot grid is on the display, the exposure, and that the camera sees the screen"
-        )
     screen_los = screen_camera.los(dots)
-    expected_px = project_distorted(screen_los, intrinsics)
-    height, width = np.shape(image)[:2]
-    try:
-        matched = associate(expected_px, spots.xy_px, (width, height))
-    except RetinaError as error:
-        raise RetinaError(
-            f"the dots could not be matched to their nominal places ({error}); set the stages "
-            "near their targets and check that the camera sees the screen"
-        ) from None
-    expected_index, detected_index = matched.dot_index, matched.spot_index
+    spots, expected_index, detected_index = match_dots(image, screen_los, intrinsics)
     measured_los = camera_los(spots.xy_px[detected_index], intrinsics)
     nominal_los = screen_los[expected_index]
     transform, _ = cv2.estimateAffinePartial2D(

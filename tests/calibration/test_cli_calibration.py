@@ -69,6 +69,8 @@ def test_calibrate_validate_and_compensate(tmp_path, capsys):
         "relay",
         "collimator",
         "camera",
+        "screen_x",
+        "screen_y",
     }
 
     validated = run_json(

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from hardware.coverage import filled_height_mm
 from hardware.sim import truth
 
 REFERENCE = json.loads(
@@ -27,7 +28,9 @@ AZIMUTHS = np.radians(np.arange(0.0, 360.0, 7.5))
 def test_the_fixture_traced_the_twins_placement(nominal, twin):
     """A changed placement, glass index or prescription fails here, before the values are used."""
     assert nominal.camera.preset.name == REFERENCE["camera_preset"]
-    assert nominal.display.height * PITCH_MM == pytest.approx(REFERENCE["screen_height_mm"])
+    margin = nominal.settings["coverage_margin_mm"]  # the height whose image fills the sensor
+    filled = filled_height_mm(nominal.display.height * PITCH_MM, margin)
+    assert filled == pytest.approx(REFERENCE["screen_height_mm"], abs=1e-12)
     placed = twin.focused(REFERENCE["screen_height_mm"]).system
     stored = REFERENCE["placement"]["surfaces"]
     assert [s["label"] for s in stored] == [s.label for s in placed.surfaces]

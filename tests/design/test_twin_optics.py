@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from hardware.coverage import filled_height_mm
 from hardware.profile import load_bench
 from hardware.sim import truth
 from hardware.twin_optics import Mounting, TwinPose
@@ -19,9 +20,14 @@ from retina_gui.core.design.facility import facility_spots
 from retina_gui.core.design.tracer import OpticalSystem
 from retina_gui.ui.common.bench_design import bench_config
 
-SCREEN_H = 1200 * 0.0096  # the simulated screen's short side (mm)
 CENTRE = np.array([959.5, 599.5])
 RELAY_PARTS = ("AC508-250-A", "AC508-300-A", "AC508-500-A")  # the surfaces' labels
+
+
+@pytest.fixture(scope="module")
+def screen_h(nominal) -> float:
+    """The screen height whose image fills the sensor: the short side less the twin's margin."""
+    return filled_height_mm(1200 * 0.0096, nominal.settings["coverage_margin_mm"])
 
 
 def chief_ray_pixels(system: OpticalSystem, screen_px: np.ndarray, bench) -> np.ndarray:
@@ -44,11 +50,11 @@ def chief_ray_pixels(system: OpticalSystem, screen_px: np.ndarray, bench) -> np.
     return pixels.reshape(-1, 2)
 
 
-def test_the_nominal_twin_maps_the_screen_as_the_designs_chief_rays(nominal, twin):
+def test_the_nominal_twin_maps_the_screen_as_the_designs_chief_rays(nominal, twin, screen_h):
     rng = np.random.default_rng(11)
     screen = rng.uniform([0, 0], [1919, 1199], (300, 2))
     mapped = truth.screen_to_camera(nominal, screen)
-    expected = chief_ray_pixels(twin.focused(SCREEN_H).system, screen, nominal)
+    expected = chief_ray_pixels(twin.focused(screen_h).system, screen, nominal)
     error = np.abs(mapped - expected).max()
     print(f"nominal twin against the core's chief rays: {error:.2e} camera px at most")
     assert error < 0.05  # the issue's bound; the splines hold it to ~1e-4 px
@@ -57,23 +63,23 @@ def test_the_nominal_twin_maps_the_screen_as_the_designs_chief_rays(nominal, twi
     assert np.abs(back - screen).max() < 1e-3
 
 
-def test_the_twins_stages_start_where_the_lens_panel_puts_them(nominal, twin):
+def test_the_twins_stages_start_where_the_lens_panel_puts_them(nominal, twin, screen_h):
     """The panel's targets (paraxial placement, then the traced focus) are the twin's."""
     report = with_focus_shift(
-        evaluate(bench_config(nominal)), twin.focused(SCREEN_H).screen_shift_mm
+        evaluate(bench_config(nominal)), twin.focused(screen_h).screen_shift_mm
     )
     targets = nominal.settings["paraxial_targets_mm"]
     origin = targets["screen"]
     for role in ("relay", "collimator", "camera"):
         assert targets[role] - origin == pytest.approx(report.stage_targets_mm[role], abs=1e-9)
     for role, stage in nominal.stages.items():
-        assert stage.position_mm == pytest.approx(targets[role], abs=1e-9)
+        assert stage.position_mm == pytest.approx(targets.get(role, 0.0), abs=1e-9)
 
 
-def test_a_relay_move_rescales_and_blurs_as_the_traced_lenses_say(twin):
+def test_a_relay_move_rescales_and_blurs_as_the_traced_lenses_say(twin, screen_h):
     with closing(load_bench("sim", nominal=True)) as bench:
         edge = np.array([[300.0, 200.0], [1700.0, 1000.0], [959.5, 599.5]])
-        start = twin.focused(SCREEN_H)
+        start = twin.focused(screen_h)
         before = truth.screen_to_camera(bench, edge)
         bench.stages["relay"].move_by(2.0)
         bench.stages["relay"].wait()
@@ -97,13 +103,13 @@ def test_a_relay_move_rescales_and_blurs_as_the_traced_lenses_say(twin):
     assert rms_um > 2 * float(facility_spots(start, (0.0,)).polychromatic_rms_um()[0])
 
 
-def test_mounting_errors_are_drawn_per_element_and_move_the_image(twin):
+def test_mounting_errors_are_drawn_per_element_and_move_the_image(twin, screen_h):
     with closing(load_bench("sim", seed=4)) as bench:
         elements = np.array(truth.hidden_errors(bench)["element_mountings"])[: len(twin.elements)]
     assert len(twin.elements) == 5 and np.all(np.abs(elements[:, :2]) <= 0.1)
     assert np.all(np.abs(elements[:, 2:4]) <= 0.1) and np.all(np.abs(elements[:, 4]) <= 0.1)
     assert len({tuple(row) for row in elements}) == 5  # each lens its own
-    positions = twin.nominal_positions_mm(SCREEN_H)
+    positions = twin.nominal_positions_mm(screen_h)
     half = (9.216, 5.76)
     straight = twin.traced_map(TwinPose(positions), half)
     tilted = [Mounting()] * 5

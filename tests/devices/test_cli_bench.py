@@ -29,6 +29,8 @@ def test_selftest_on_the_simulated_bench(capsys):
         "stage.relay",
         "stage.collimator",
         "stage.camera",
+        "stage.screen_x",
+        "stage.screen_y",
         "radiometer",
     }
     assert report["devices"]["camera"]["resolution"] == [2048, 1536]

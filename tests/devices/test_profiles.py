@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hardware.base import (
+    CENTRING_ROLES,
     STAGE_ROLES,
     Bench,
     DeviceNotFoundError,
@@ -32,12 +33,17 @@ def write(tmp_path, text, name="bench.toml"):
 def test_shipped_simulated_profiles_open(profile):
     bench = load_bench(profile, seed=3)
     assert isinstance(bench, Bench)
-    roles = set(STAGE_ROLES) - ({"relay"} if profile == "sim-single-lens" else set())
-    assert set(bench.stages) == roles
+    single = profile == "sim-single-lens"
+    roles = set(STAGE_ROLES) - ({"relay"} if single else set())
+    mount = set() if single else set(CENTRING_ROLES)  # the traced twins' screen mount
+    assert set(bench.stages) == roles | mount
     assert bench.settings["simulated"] and bench.settings["seed"] == 3
     targets = bench.settings["paraxial_targets_mm"]
-    for role, stage in bench.stages.items():
-        assert stage.position_mm == pytest.approx(targets[role])
+    for role in roles:
+        assert bench.stages[role].position_mm == pytest.approx(targets[role])
+    for role in mount:  # where the hidden decentres leave it, within the mount's travel
+        assert bench.stages[role].position_mm == 0.0
+        assert bench.stages[role].limits_mm == (-3.0, 3.0)
     assert (bench.optics.relay is None) == (profile == "sim-single-lens")
     bench.close()
     with pytest.raises(HardwareError, match="closed"):
@@ -90,6 +96,8 @@ def test_lab_profile_parses_but_its_devices_are_absent(qapp):
         "stage.relay": "apt",
         "stage.collimator": "apt",
         "stage.camera": "apt",
+        "stage.screen_x": "manual",
+        "stage.screen_y": "manual",
         "probe": "serial",
         "camera": "opencv",
     }

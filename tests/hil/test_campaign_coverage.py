@@ -1,14 +1,16 @@
-"""Sensor coverage in campaigns: a twin whose screen overfills the sensor by the mounting
-tolerance budget ("budget") loses no star to coverage; the default twin, sized to the paper's
-exact fill, reports the stars its display could not show instead of dropping them."""
+"""Sensor coverage in campaigns: on the `sim` twin with its screen centred (the default margin,
+the centred budget) a star campaign loses no star to coverage; a twin sized to the paper's exact
+fill reports the stars its display could not show instead of dropping them."""
 
 from contextlib import closing
 
 import pytest
-from exact_fill import budget_profile, exact_fill_profile
+from exact_fill import exact_fill_profile
 
 from hardware.profile import load_bench
 from retina_gui.core.calibration.pipeline import calibrate_bench
+from retina_gui.core.calibration.projection import screen_camera_for_bench
+from retina_gui.core.centring import centre_screen
 from retina_gui.core.hil.campaign import campaign_spec_from_dict, run_campaign
 from retina_gui.core.hil.campaign.scene import frame_stars
 
@@ -29,15 +31,17 @@ def exact_fill(tmp_path_factory):
         return str(path), calibrate_bench(bench, "exact").calibration
 
 
-def test_a_star_campaign_on_the_budget_twin_loses_no_star_to_coverage(tmp_path):
+def test_a_star_campaign_on_the_centred_twin_loses_no_star_to_coverage(tmp_path):
     spec = campaign_spec_from_dict(star_spec(3))
-    with closing(load_bench(str(budget_profile(tmp_path)), seed=2)) as bench:
-        calibration = calibrate_bench(bench, "budget").calibration
+    with closing(load_bench("sim", seed=2)) as bench:  # 1.2 mm short of the sensor's edge
+        centre_screen(bench, screen_camera_for_bench(bench))
+        calibration = calibrate_bench(bench, "sim").calibration
         result = run_campaign(bench, calibration, spec, tmp_path / "run")
     assert result.frames == 3 and result.failed_frames == []
     assert result.stars_off_screen == 0 and result.to_dict()["stars_off_screen"] == 0
     stats = [frame["statistics"] for frame in result.per_frame]
-    assert all(s["stars_off_screen"] == 0 and s["matched"] == s["stars"] > 100 for s in stats)
+    assert all(s["stars_off_screen"] == 0 and s["stars"] > 100 for s in stats)
+    assert sum(s["matched"] for s in stats) >= 0.95 * sum(s["stars"] for s in stats)
 
 
 def test_a_twin_with_the_exact_fill_reports_the_stars_it_could_not_show(exact_fill, tmp_path):

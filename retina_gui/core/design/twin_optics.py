@@ -144,6 +144,21 @@ class DesignTwinOptics:
         m = self.focused(screen_height_mm)
         return {"relay": m.relay_z_mm, "collimator": m.collimator_z_mm, "camera": m.camera_z_mm}
 
+    def check_screen(self, screen_height_mm: float, half_size_mm: tuple[float, float]) -> None:
+        """ValueError when a chief ray from the edge of a screen of this half-size (mm) misses
+        the lenses placed for `screen_height_mm` (a screen larger than the design's field)."""
+        pose = TwinPose(self.nominal_positions_mm(screen_height_mm))
+        edge = np.array([[1, 1], [1, 0], [0, 1], [-1, -1], [1, -1], [-1, 1]]) * half_size_mm
+        edge *= GRID_REACH  # as far as traced_map's grids reach
+        _, _, direction = self._aim(self._poses(pose), _screen_points(edge, pose), pose)
+        if not np.all(np.isfinite(direction)):
+            w, h = (2.0 * v for v in half_size_mm)
+            raise ValueError(
+                f"the chief rays from the edge of a {w:g} x {h:g} mm screen miss the lenses of "
+                f"{self.design} placed for it; give the display the design was made for (its "
+                "width, height and pixel pitch)"
+            )
+
     def _paraxial(self, pose: TwinPose) -> tuple[float, float, float]:
         """The launch guess's (A, B) from the first surface to the camera pupil of the pose's
         stage positions (mounting errors left out), and that surface's z."""
@@ -225,6 +240,11 @@ class DesignTwinOptics:
         )
         grid = np.stack(np.meshgrid(u, v, indexing="ij"), axis=-1).reshape(-1, 2)
         _, _, direction = self._aim(poses, _screen_points(grid, pose), pose)
+        if not np.all(np.isfinite(direction)):
+            raise ValueError(
+                f"chief rays of the screen miss the lenses of {self.design} at these stage "
+                "positions; bring the stages back towards their targets"
+            )
         los = -direction[:, :2] / direction[:, 2:3]
         bu, bv = (
             np.linspace(-GRID_REACH * h, GRID_REACH * h, count)

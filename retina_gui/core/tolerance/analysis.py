@@ -1,12 +1,13 @@
-"""Monte Carlo tolerance analysis: each trial is the traced twin of the design with mounting
-errors drawn within the tolerances, focused and calibrated as the bench would be, and graded.
+"""Monte Carlo tolerance analysis: each trial is the traced twin of the design with mounting errors
+drawn within the tolerances, focused, centred and calibrated as the bench would be, and graded.
 
-A trial opens the twin (hardware.sim with [sim.errors] = the tolerances), focuses the screen
-stage on the truth's spot size over the field (an operator turning the focus until the spots are
-smallest), reads the spot table and the sensor's coverage, calibrates it headless with the
-workbench's own pipeline (TRIAL_PATTERNS: a sparser dot grid than the default, for speed) and
-validates sub-pixel compensation on never-seen points. The summary gives percentiles over the
-trials beside those of the nominally mounted twin (every tolerance 0; the error sources no
+A trial opens the twin (hardware.sim with [sim.errors] = the tolerances), focuses the screen stage
+on the truth's spot size over the field (an operator turning the focus until the spots are
+smallest), centres the screen's image with the workbench's centring (core.centring: measured on the
+camera, the screen mount moved), reads the spot table and the sensor's coverage, calibrates it
+headless with the workbench's own pipeline (TRIAL_PATTERNS: a sparser dot grid than the default,
+for speed) and validates sub-pixel compensation on never-seen points. The summary gives percentiles
+over the trials beside those of the nominally mounted twin (every tolerance 0; the error sources no
 mounting causes, the panel's emission, the mid-frequency ripple, the LoS jitter, drawn as in the
 trials); the sensitivity regresses each figure on how large each tolerance's errors were drawn in
 each trial (which tolerance drives it most).
@@ -26,13 +27,15 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from hardware.base import Bench
+from hardware.base import CENTRING_ROLES, Bench, HardwareError
 from hardware.config import resource_file, shipped_names
 from hardware.coverage import sensor_grid
 from hardware.presets import load_camera_preset
 from hardware.profile import load_bench
 from hardware.sim import truth
 from retina_gui.core.calibration.pipeline import PatternSettings, calibrate_bench
+from retina_gui.core.calibration.projection import screen_camera_for_bench
+from retina_gui.core.centring import centre_screen
 from retina_gui.core.compensation.validation import validate_bench
 from retina_gui.core.design.work import map_tasks
 from retina_gui.core.errors import RetinaError
@@ -65,6 +68,7 @@ class TrialResult:
 
     seed: int
     focus_mm: float  # the screen stage's move from its design target that focused it
+    centring_mm: tuple[float, float] | None  # the screen mount's move; None: centring failed
     spot_rms_um: tuple[float, ...]  # at FIELD_FRACTIONS of the sensor's half-diagonal
     coverage: float  # share of the sensor that sees the screen
     calibration_p99_arcsec: float | None
@@ -185,8 +189,19 @@ def run_trial(task: TrialTask) -> TrialResult:
             bench.close()
 
 
+def _centre(bench: Bench) -> tuple[float, float] | None:
+    """Centre the screen's image as the alignment does; None when the mount cannot (a decentre
+    beyond its travel): the trial goes on uncentred and its coverage says so."""
+    try:
+        centre_screen(bench, screen_camera_for_bench(bench))
+    except (HardwareError, RetinaError):
+        return None
+    return tuple(float(bench.stages[role].position_mm) for role in CENTRING_ROLES)
+
+
 def _graded(bench: Bench, task: TrialTask) -> TrialResult:
     focus = _focus(bench)
+    centring = _centre(bench)
     pitch_um = bench.camera.preset.pixel_pitch_mm * 1e3
     sigma = truth.spot_sigma_px(bench, _field_points(bench, FIELD_FRACTIONS))
     calibration_p99 = compensated_p99 = None
@@ -199,6 +214,7 @@ def _graded(bench: Bench, task: TrialTask) -> TrialResult:
     return TrialResult(
         seed=task.seed,
         focus_mm=focus,
+        centring_mm=centring,
         spot_rms_um=tuple(float(s) for s in sigma * np.sqrt(2.0) * pitch_um),
         coverage=_coverage(bench),
         calibration_p99_arcsec=calibration_p99,

@@ -30,7 +30,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hardware.base import Bench
+from hardware.base import CENTRING_ROLES, Bench
 from retina_gui.core.alignment import (
     AlignmentMeasurement,
     AlignmentTolerances,
@@ -42,6 +42,7 @@ from retina_gui.core.alignment import (
 )
 from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
+from retina_gui.core.centring import CENTRED_MM, Centring, centre_screen
 from retina_gui.core.design.configuration import DesignReport, FacilityConfig
 from retina_gui.core.imaging.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.imaging.display_patterns import dots, render_pattern
@@ -121,6 +122,13 @@ class AlignmentPanel(Panel):
             "focus": QLabel(),
         }
         self.detail = QLabel("show the dot grid and press Measure")
+        self.centre_button = QPushButton("Centre the screen")
+        self.centre_button.setToolTip(
+            "measure where the sensor's border lands on the screen and move the screen mount "
+            "(screen_x, screen_y) until it is centred"
+        )
+        self.centring = QLabel("screen centring: not measured")
+        self.centring.setWordWrap(True)
         self.coverage_button = QPushButton("Measure sensor coverage")
         self.coverage = QLabel("share of the sensor the full screen lights: not measured")
         self.coverage.setWordWrap(True)
@@ -144,6 +152,10 @@ class AlignmentPanel(Panel):
         coverage_row.addWidget(self.coverage_button)
         coverage_row.addWidget(self.coverage, 1)
         grid.addLayout(coverage_row, 3, 0, 1, 4)
+        centring_row = QHBoxLayout()
+        centring_row.addWidget(self.centre_button)
+        centring_row.addWidget(self.centring, 1)
+        grid.addLayout(centring_row, 4, 0, 1, 4)
 
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
@@ -172,6 +184,7 @@ class AlignmentPanel(Panel):
         self.continuous.toggled.connect(self._set_continuous)
         self.measure_button.clicked.connect(self.measure)
         self.coverage_button.clicked.connect(self.measure_coverage)
+        self.centre_button.clicked.connect(self.centre_screen)
         self.move_all.clicked.connect(self.move_all_to_targets)
         self.aid.currentTextChanged.connect(self.show_aid)
         self.origin.valueChanged.connect(lambda _value: self.show_table())
@@ -191,6 +204,15 @@ class AlignmentPanel(Panel):
         widgets = (self.move_all, self.measure_button, self.continuous, self.aid)
         for widget in (*widgets, self.coverage_button):
             widget.setEnabled(bench is not None)
+        mount = bench is not None and all(role in bench.stages for role in CENTRING_ROLES)
+        self.centre_button.setEnabled(mount)
+        self.centring.setStyleSheet("")
+        self.centring.setText(
+            "screen centring: not measured"
+            if mount
+            else "screen centring: this bench has no screen mount axes (screen_x, screen_y); "
+            "centre the screen by hand on the boresight offset"
+        )
         self.positions = {}
         self.show_table()
         if bench is None:
@@ -443,6 +465,45 @@ class AlignmentPanel(Panel):
         self.tasks.submit(
             "sensor coverage", run, self.show_coverage, self.coverage_failed, "coverage"
         )
+
+    def centre_screen(self) -> None:
+        """Measure and move the screen mount until the image is centred on the sensor."""
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        screen = self.expected_screen_camera()
+        lock = self.workbench.device_lock
+
+        def run(progress):
+            with lock:
+                cancel = progress.cancel_event
+                steps = centre_screen(bench, screen, progress=progress, cancel=cancel)
+                return steps, read_positions(bench)
+
+        self.tasks.submit(
+            "screen centring", run, self.show_centring, self.centring_failed, "centre"
+        )
+
+    def show_centring(self, result: tuple[list[Centring], dict[str, float]]) -> None:
+        steps, self.positions = result
+        last = steps[-1]
+        mount = ", ".join(f"{role} {self.positions[role]:+.3f} mm" for role in CENTRING_ROLES)
+        centred = last.move_norm_mm <= CENTRED_MM and last.spare_mm >= 0
+        self.centring.setText(
+            f"screen centred in {len(steps)} measurement(s): {mount}; the sensor's border sees "
+            f"the screen {last.spare_mm:.3f} mm inside its edges at the worst "
+            f"(was {steps[0].spare_mm:+.3f} mm)"
+            if centred
+            else f"screen mount at {mount}: {last.move_norm_mm:.3f} mm still to move and the "
+            f"border {last.spare_mm:+.3f} mm inside the screen; press Centre again"
+        )
+        self.centring.setStyleSheet(GOOD if centred else BAD)
+        self.show_table()
+        self.check_measurement_still_holds()
+        self.log("screen_centred", steps=len(steps), spare_mm=last.spare_mm, mount_mm=mount)
+
+    def centring_failed(self, error: Exception) -> None:
+        self.banner.show_message(f"screen centring: {user_message(error)}")
 
     def show_coverage(self, fraction: float) -> None:
         whole = fraction >= 1.0 - COVERAGE_SLACK
