@@ -1,6 +1,6 @@
 """Copies of the paraxial twin's profile (`sim-paraxial`, the paper's thin-lens facility) at a
-chosen coverage margin: the paper's exact fill (the default, no margin) named explicitly, or the
-mounting tolerance budget's worst case."""
+chosen coverage margin: the paper's exact fill (its own, no margin) named explicitly, or the
+mounting tolerance budget's worst case with the screen uncentred."""
 
 from pathlib import Path
 
@@ -16,11 +16,11 @@ def _profile(folder: Path, name: str, margin: str) -> Path:
 
 
 def exact_fill_profile(folder: Path) -> Path:
-    """The exact-fill twin's profile (the default, margin 0) written into `folder`."""
+    """The exact-fill twin's profile (sim-paraxial's own, margin 0) written into `folder`."""
     return _profile(folder, "sim-exact-fill", "0.0")
 
 
-def budget_profile(folder: Path) -> Path:
+def uncentred_profile(folder: Path) -> Path:
     """The twin whose relay keeps the tolerance budget's worst case (the screen uncentred) as
     margin, in `folder`."""
     return _profile(folder, "sim-budget", '"uncentred"')

@@ -15,6 +15,7 @@ from retina_gui.core.alignment import (
     spot_sigma_px,
     stage_differences_mm,
 )
+from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.calibration.projection import screen_camera_for_bench
 from retina_gui.core.design.configuration import evaluate
 from retina_gui.core.errors import RetinaError
@@ -27,7 +28,9 @@ from retina_gui.ui.common.bench_design import bench_config
 def bench():
     bench = load_bench("sim", seed=1)
     display = bench.display
-    grid = alignment_dots_px(display.width, display.height)
+    # over the screen box the design shows the camera, as the alignment panel shows them
+    seen = visible_region(screen_camera_for_bench(bench), bench.camera.intrinsics)
+    grid = alignment_dots_px(display.width, display.height, seen=seen)
     bench.show(dots(display.width, display.height, grid, bit_depth=display.bit_depth))
     bench.camera.set_exposure(3000)
     yield bench, grid

@@ -6,7 +6,7 @@ from contextlib import closing
 
 import numpy as np
 import pytest
-from exact_fill import budget_profile, exact_fill_profile
+from exact_fill import exact_fill_profile, uncentred_profile
 
 from hardware.coverage import covered_fraction, sensor_grid
 from hardware.profile import load_bench
@@ -23,7 +23,7 @@ def true_coverage(bench) -> float:
 
 @pytest.mark.parametrize(("exact", "seed"), [(False, 1), (True, 2)])
 def test_the_share_of_the_sensor_the_screen_lights_is_the_truth(tmp_path, exact, seed):
-    profile = str((exact_fill_profile if exact else budget_profile)(tmp_path))
+    profile = str((exact_fill_profile if exact else uncentred_profile)(tmp_path))
     with closing(load_bench(profile, seed=seed)) as bench:
         before = bench.camera.exposure_us
         measured = measure_sensor_coverage(bench)

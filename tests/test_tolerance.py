@@ -27,8 +27,11 @@ def test_a_calibrated_trial_stays_near_the_nominal_twin_and_within_the_paper(cal
         assert 0.3 < result.calibration_p99_arcsec < 5.0
         assert 0.3 < result.compensated_p99_arcsec < 8.0
         assert 5.0 < result.worst_spot_rms_um < 60.0 and result.spot_rms_um[0] > 0
-    # the mounting errors move the best focus: the focus found moves the screen stage
-    assert 0.01 < abs(trial.focus_mm) < 2.0 and trial.coverage < 1.0
+    # the mounting errors move the best focus: the focus found moves the screen stage; the
+    # centring moved the screen mount, and the whole sensor sees the screen
+    assert 0.01 < abs(trial.focus_mm) < 2.0
+    assert trial.centring_mm is not None and np.hypot(*trial.centring_mm) > 0.05
+    assert trial.coverage == nominal.coverage == 1.0
     assert all(0 < fraction < 2 for fraction in trial.drawn.values())
     summary = calibrated.summary()["calibration_p99_arcsec"]
     assert summary["p50"] == trial.calibration_p99_arcsec

@@ -1,7 +1,8 @@
 """The twin's sensor coverage and its nominal truth, graded with hardware.sim.truth: a design that
-keeps the mounting tolerance budget as margin ("budget") sees the screen on the whole sensor on
-every seed, the default exact fill does not; the nominal paraxial twin (no hidden errors) maps
-the screen as the paraxial design does (the traced twin's nominal map: test_sim_traced)."""
+keeps the uncentred mounting tolerance budget as margin ("uncentred") sees the screen on the
+whole sensor on every seed, the paper's exact fill does not (centring: tests/test_centring.py);
+the nominal paraxial twin (no hidden errors) maps the screen as the paraxial design does (the
+traced twin's nominal map: test_sim_traced)."""
 
 import csv
 import json
@@ -10,7 +11,7 @@ from contextlib import closing
 import cv2
 import numpy as np
 import pytest
-from exact_fill import budget_profile, exact_fill_profile
+from exact_fill import exact_fill_profile, uncentred_profile
 
 from hardware.base import ProfileError
 from hardware.coverage import MOUNTING, margin_mm, sensor_grid, tolerance_margin_mm
@@ -38,7 +39,7 @@ def spare_mm(bench) -> float:
 
 
 def test_every_seed_of_the_budget_twin_sees_the_screen_on_the_whole_sensor(tmp_path):
-    spares, profile = [], str(budget_profile(tmp_path))
+    spares, profile = [], str(uncentred_profile(tmp_path))
     for seed in range(1, 21):
         with closing(load_bench(profile, seed=seed)) as bench:
             spares.append(spare_mm(bench))
@@ -61,7 +62,7 @@ def test_the_exact_fill_misses_sensor_rows_that_the_budget_covers(tmp_path, seed
         assert bench.settings["coverage_margin_mm"] == 0.0
         missed = -spare_mm(bench)
     exact = -2 * 86.8 / 11.52 * 1536 * 0.00345 / 50.0  # the magnification of the exact fill
-    budget = tolerance_margin_mm(86.8, exact, 11.52, 4 / 3)
+    budget = tolerance_margin_mm(86.8, exact, 11.52, 4 / 3, centred=False)
     assert 1.5 < missed < budget  # seeds 2 and 3 miss the most of seeds 1-20 (1.66, 1.67 mm)
 
 
@@ -129,7 +130,7 @@ def test_retina_sim_truth_nominal_writes_the_error_free_map(capsys, tmp_path):
 
 
 def test_the_design_evaluation_reports_the_coverage_and_agrees_with_the_twin(tmp_path):
-    with closing(load_bench(str(budget_profile(tmp_path)), seed=1)) as bench:
+    with closing(load_bench(str(uncentred_profile(tmp_path)), seed=1)) as bench:
         config = bench_config(bench)
         twin = bench.settings["paraxial_targets_mm"]
     report = evaluate(config)
@@ -139,11 +140,12 @@ def test_the_design_evaluation_reports_the_coverage_and_agrees_with_the_twin(tmp
             twin[role], abs=1e-4 if role == "camera" else 1e-9
         )
     assert report.coverage == 1.0 and report.coverage_under_tolerances == 1.0
-    assert report.coverage_margin_mm == report.tolerance_margin_mm == pytest.approx(2.3015, 1e-4)
+    assert report.coverage_margin_mm == pytest.approx(2.3015, 1e-4)  # the uncentred worst case
+    assert report.tolerance_margin_mm == pytest.approx(0.2498, abs=1e-4)  # what centring leaves
     exact = evaluate(config.__class__(**{**config.__dict__, "coverage_margin_mm": 0.0}))
     h, b = 11.52, exact.tolerance_margin_mm
     # the sensor's short side sees the screen's; its long side 4:3 of it, inside 18.43 mm
     expected = (h - 2 * b) / h * min(1.0, (1920 * 0.0096 - 2 * b) / (h * 4 / 3))
     assert exact.coverage == 1.0 and exact.coverage_under_tolerances == pytest.approx(expected)
-    assert exact.coverage_under_tolerances < 0.6
+    assert exact.coverage_under_tolerances < 0.96  # centred, the exact fill still loses 4 %
     assert f"{100 * expected:.1f} % under the mounting tolerance budget" in exact.coverage_text()

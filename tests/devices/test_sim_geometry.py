@@ -19,9 +19,11 @@ def test_single_lit_pixel_lands_where_truth_says(sim_bench):
     sim_bench.show(lit_frame(sim_bench, FIELD))
     expected = truth.screen_to_camera(sim_bench, FIELD.astype(float))
     dark = sim_bench.camera.preset.noise.dark_level_dn
-    # 8 frames: the traced twin's spot there is ~2 px wide, its centroid noise ~0.01 px a frame
+    # 8 frames: the traced twin's spots there are 1-5 px sigma, their centroid noise ~0.01 px
     frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(8)]
-    offset = weighted_centroids(np.mean(frames, axis=0), expected, dark) - expected
+    # windows of 4 sigma of the widest spot (4.8 px near a corner): a narrower one, off the
+    # spot's centre by up to half a pixel, truncates it and biases the centroid
+    offset = weighted_centroids(np.mean(frames, axis=0), expected, dark, half=20) - expected
     common = offset.mean(axis=0)  # the frames' LoS jitter, averaged over 4 frames (~0.01 px)
     error = np.hypot(*(offset - common).T)
     assert np.hypot(*common) < 0.05
@@ -48,7 +50,11 @@ def test_two_lens_facility_inverts_single_lens_does_not():
 def test_screen_short_side_fills_sensor_short_side(profile):
     bench = load_bench(profile, seed=4)
     top, bottom = truth.screen_to_camera(bench, np.array([[959.5, -0.5], [959.5, 1199.5]]))
-    assert abs(np.hypot(*(top - bottom)) / bench.camera.height - 1.0) < 0.02
+    # the screen's short side less the margin off each edge fills the sensor's short side
+    margin, h = bench.settings["coverage_margin_mm"], 1200 * 0.0096
+    assert margin == pytest.approx(0.25, abs=0.01)
+    filled = np.hypot(*(top - bottom)) * (h - 2 * margin) / h
+    assert abs(filled / bench.camera.height - 1.0) < 0.02
 
 
 def _poly_design(xy, degree):
@@ -161,7 +167,7 @@ def test_three_lit_neighbours_centroid_is_their_flux_weighted_truth(sim_bench):
         assert np.hypot(*(expected[-1] - cams[0])) > 0.3  # well away from the brightest pixel
     expected.append(truth.screen_to_camera(sim_bench, reference.astype(float))[0])
     dark = sim_bench.camera.preset.noise.dark_level_dn
-    # 8 frames: the traced twin's spot there is ~2 px wide, its centroid noise ~0.01 px a frame
+    # 8 frames: the traced twin's spots there are 1-5 px sigma, their centroid noise ~0.01 px
     frames = [sim_bench.camera.grab().data.astype(np.float64) for _ in range(8)]
     offset = weighted_centroids(np.mean(frames, axis=0), np.array(expected), dark) - expected
     assert np.hypot(*(offset[:2] - offset[2]).T).max() < 0.02

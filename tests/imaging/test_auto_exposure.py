@@ -3,10 +3,16 @@
 import numpy as np
 import pytest
 
+from hardware.base import Frame
 from hardware.profile import load_bench
 from retina_gui.core.calibration.patterns import pattern_frame
 from retina_gui.core.errors import RetinaError
-from retina_gui.core.imaging.auto_exposure import auto_expose, percentile_level, spot_peak_level
+from retina_gui.core.imaging.auto_exposure import (
+    auto_expose,
+    percentile_level,
+    saturation_dn,
+    spot_peak_level,
+)
 from retina_gui.core.imaging.display_patterns import render_pattern
 
 
@@ -108,5 +114,66 @@ def test_the_auto_criterion_exposes_any_scene_without_clipping_it(bench, scene):
     if scene == "sparse dots":  # the spots set the level: the frame percentile is background
         level, saturated = spot_peak_level(result.frame, 95.0)
         assert level == pytest.approx(0.6, rel=0.1) and not saturated and frame_level < 0.3
-    else:  # an extended scene: the frame percentile sets it, as the "frame" criterion does
-        assert frame_level == pytest.approx(0.6, rel=0.1)
+    else:  # an extended scene: the higher of the frame percentile and the isolated features'
+        # peaks (the grid's few isolated marks, once its image fills the sensor) sets it
+        try:
+            peaks, _ = spot_peak_level(result.frame, 95.0)
+        except RetinaError:
+            peaks = 0.0
+        assert max(frame_level, peaks) == pytest.approx(0.6, rel=0.1)
+    assert result.frame.data.max() < saturation_dn(result.frame.bit_depth)  # nothing clipped
+
+
+class StarCamera:
+    """A linear 12-bit camera looking at 100 Gaussian stars, two of magnitude 0 and 98 of 3-6,
+    clipped at full scale: the two clip long before the 95th percentile of the peaks reaches 0.6
+    of full scale."""
+
+    exposure_range_us = (10.0, 1e6)
+    bit_depth = 12
+
+    def __init__(self, exposure_us: float) -> None:
+        self.exposure_us = exposure_us
+        rng = np.random.default_rng(4)
+        y, x = np.mgrid[0:480, 0:640]
+        self.scene = np.zeros((480, 640))
+        for cx, cy, m in zip(
+            np.linspace(30, 610, 10).repeat(10), np.tile(np.linspace(30, 450, 10), 10),
+            np.concatenate([[0.0, 0.0], rng.uniform(3.0, 6.0, 98)]), strict=True,
+        ):  # fmt: skip
+            self.scene += 10 ** (-0.4 * m) * np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / 4)
+        self.grabs = 0
+
+    def set_exposure(self, exposure_us: float) -> None:
+        self.exposure_us = float(exposure_us)
+
+    def grab(self) -> Frame:
+        self.grabs += 1
+        dn = np.minimum(40 + self.scene * self.exposure_us, 4095).astype(np.uint16)
+        return Frame(dn, 0.0, self.exposure_us, 0.0, self.grabs, 12)
+
+
+def clipped_share(frame: Frame) -> float:
+    from retina_gui.core.imaging.centroids import detect_spots
+
+    spots = detect_spots(frame.data)
+    return float(np.mean(spots.peak_dn >= saturation_dn(12)))
+
+
+@pytest.mark.parametrize("start_us", [20000.0, 100.0])  # saturated, dim
+def test_spots_that_clip_before_the_target_settle_just_below_saturation(start_us):
+    # the brightest stars clip from ~3970 us on (3973 DN over the 40 DN dark level)
+    camera = StarCamera(start_us)
+    result = auto_expose(camera, 0.6, criterion="spots", tolerance=0.2, max_iterations=10)
+    assert result.converged and "just below saturation" in result.reason
+    assert clipped_share(result.frame) == 0.0
+    assert 3970 / 1.2 < result.exposure_us < 3970  # within the tolerance of the clip
+    assert camera.grabs <= 8  # no swinging across saturation
+
+
+def test_a_share_of_clipped_spots_may_be_allowed_for_a_star_field():
+    camera = StarCamera(20000.0)
+    result = auto_expose(camera, 0.6, criterion="spots", tolerance=0.2, saturated_share=0.05)
+    assert result.converged and result.reason == "on target"
+    assert clipped_share(result.frame) == 0.02  # the two magnitude-0 stars
+    assert result.exposure_us > 5 * 3970  # exposed for the faint stars

@@ -44,18 +44,25 @@ def test_paraxial_json_matches_the_hand_numbers(capsys):
 def test_paraxial_keeps_the_tolerance_budget_as_margin_by_default(capsys):
     exact = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--margin", "0")
     kept = run_json(capsys, "paraxial", *DESIGN, "--fov", "20")
+    worst = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--margin", "uncentred")
     m, h = -2.60514, 11.75
-    # decentres 0.5 mm (screen, relay |1 - M| / |M|, collimator 1 / |M|), 0.5 deg pointing
-    # f_c / |M| and the corner (4:3) swung by 1.5 deg
-    budget = 0.5 * (1 + (1 - m) / -m + 1 / -m) + np.tan(np.radians(0.5)) * 86.8 / -m
-    budget += h / 2 * 4 / 3 * np.sin(np.radians(1.5))
+    # centred: 0.02 mm of centring, the corner (4:3) swung by 1.5 deg, 0.5 % of magnification
+    budget = 0.02 + h / 2 * 4 / 3 * np.sin(np.radians(1.5)) + h / 2 * 0.005
+    # uncentred: decentres 0.5 mm (screen, relay |1 - M| / |M|, collimator 1 / |M|), 0.5 deg
+    # pointing f_c / |M| and the corner
+    uncentred = 0.5 * (1 + (1 - m) / -m + 1 / -m) + np.tan(np.radians(0.5)) * 86.8 / -m
+    uncentred += h / 2 * 4 / 3 * np.sin(np.radians(1.5))
     assert kept["coverage_margin_mm"] == kept["tolerance_margin_mm"] == pytest.approx(budget, 1e-5)
+    assert worst["coverage_margin_mm"] == pytest.approx(uncentred, 1e-5)
+    assert worst["tolerance_margin_mm"] == pytest.approx(uncentred, 1e-5)
     assert kept["sensor_coverage_under_tolerances"] == 1.0
     # the filled height h - 2 margin sets the magnification
     assert kept["magnification"] == pytest.approx(m * h / (h - 2 * budget), rel=1e-5)
     assert exact["sensor_coverage_under_tolerances"] == pytest.approx((h - 2 * budget) / h)
     half = run_json(capsys, "paraxial", *DESIGN, "--fov", "20", "--margin", "10%")
     assert half["coverage_margin_mm"] == pytest.approx(1.175)
+    assert main(["paraxial", *DESIGN, "--fov", "20", "--margin", "centred"]) == 2
+    assert "--margin must be 'budget', 'uncentred'" in capsys.readouterr().err
     assert main(["paraxial", *DESIGN, "--fov", "20", "--margin", "6"]) == 2
     assert "coverage margin '6' must be" in capsys.readouterr().err
 

@@ -1,10 +1,15 @@
 """Bench alignment panel on the simulated bench: targets, moves, guided manual stages, checks."""
 
+from contextlib import closing
+
 import numpy as np
 import pytest
 
 from hardware.drivers.manual_stage import ManualStage
+from hardware.profile import load_bench
+from hardware.sim import truth
 from retina_gui.core.alignment import predicted_magnification_error_pct
+from retina_gui.core.centring import sensor_border_px
 from retina_gui.core.imaging.display_patterns import render_pattern
 from retina_gui.core.storage.session_log import read_session_log
 from retina_gui.ui.alignment.panel import AlignmentPanel
@@ -39,7 +44,7 @@ def measure(panel, qtbot):
 
 
 def test_targets_come_from_the_design_and_match_the_bench(panel, qtbot):
-    qtbot.waitUntil(lambda: len(panel.positions) == 4, timeout=5000)  # read in a worker
+    qtbot.waitUntil(lambda: len(panel.positions) == 6, timeout=5000)  # read in a worker
     targets = panel.workbench.bench.settings["paraxial_targets_mm"]
     for name, value in targets.items():
         assert float(cell(panel, name, 2)) == pytest.approx(value, abs=0.02)
@@ -71,7 +76,7 @@ def test_moving_a_stage_updates_its_difference(panel, qtbot):
 
 
 def test_a_measurement_is_marked_stale_once_a_stage_moves(panel, qtbot):
-    qtbot.waitUntil(lambda: len(panel.positions) == 4, timeout=5000)
+    qtbot.waitUntil(lambda: len(panel.positions) == 6, timeout=5000)
     measure(panel, qtbot)
     assert not panel.detail.text().startswith("STALE")
     styles = {key: label.styleSheet() for key, label in panel.values.items()}
@@ -166,3 +171,34 @@ def test_display_aids_reach_the_display(panel, qtbot):
     panel.aid.setCurrentText("edge markers")
     expected = render_pattern("edge markers", display.width, display.height, display.bit_depth)
     qtbot.waitUntil(lambda: np.array_equal(display.current_frame(), expected), timeout=5000)
+
+
+def test_centring_moves_the_screen_mount_until_the_whole_sensor_sees_the_screen(panel, qtbot):
+    bench = panel.workbench.bench
+    border = sensor_border_px(bench.camera.width, bench.camera.height, step=8)
+    before = truth.camera_to_screen(bench, border)
+    assert before[:, 1].max() > bench.display.height - 0.5  # seed 1: past the screen's edge
+    assert panel.centre_button.isEnabled()
+    panel.centre_button.click()
+    qtbot.waitUntil(lambda: "screen centred" in panel.centring.text(), timeout=30000)
+    mount = [bench.stages[role].position_mm for role in ("screen_x", "screen_y")]
+    assert mount == pytest.approx([-0.01, 0.30], abs=0.03)  # what the truth's border needs
+    seen = truth.camera_to_screen(bench, border)
+    assert seen.min() > 0 and np.all(seen.max(axis=0) < [1919, 1199])  # all of it, inside
+    assert "#c8f0c8" in panel.centring.styleSheet()
+    assert f"screen_y {mount[1]:+.3f} mm" in panel.centring.text()
+    assert float(cell(panel, "screen_y", 3)) == pytest.approx(mount[1], abs=0.01)
+    _, events = read_session_log(panel.workbench.log.path)
+    centred = next(e for e in events if e["event"] == "screen_centred")
+    assert centred["spare_mm"] > 0.1 and centred["steps"] <= 3
+
+
+def test_a_bench_without_a_screen_mount_cannot_be_centred_and_says_so(qtbot):
+    with closing(load_bench("sim-paraxial", seed=1)) as bench:
+        panel = AlignmentPanel(Workbench(bench))
+        qtbot.addWidget(panel)
+        try:
+            assert not panel.centre_button.isEnabled()
+            assert "no screen mount axes (screen_x, screen_y)" in panel.centring.text()
+        finally:
+            panel.shutdown()

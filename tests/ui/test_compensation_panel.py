@@ -9,7 +9,6 @@ from retina_gui.ui.compensation.panel import CompensationPanel
 from retina_gui.ui.workbench import Workbench
 
 SUBPIXEL_P99_ARCSEC = 8.0  # paper section 5.3: 99 % below 8 arcsec
-PREVIEW_P99_ARCSEC = 12.5  # the default star field of a fresh bench (see the test)
 
 
 @pytest.fixture
@@ -45,10 +44,9 @@ def test_subpixel_star_field_beats_pixelic(panel, qtbot, calibration, heartbeat)
     # the faintest stars on the traced lenses' vignetted, 3-5 px wide corner spots are missed
     # (263 of 295 found on seed 1)
     assert subpixel["stars"] >= 0.9 * 300 and subpixel["matched"] >= 0.85 * subpixel["stars"]
-    # not the paper's 8 arcsec on a fresh seed-1 bench: its sharpest centre stars (~1 px sigma)
-    # set the exposure at 2.1 ms, where the faint stars on wide edge spots are noisy (11.9);
-    # exposed for them (8.4 ms, after a calibration on the same bench) it is 7.4
-    assert subpixel["error_arcsec"]["p99"] < PREVIEW_P99_ARCSEC
+    # the paper's 8 arcsec on a fresh seed-1 bench (5.9): exposed for the faint stars on the
+    # wide edge spots, the brightest 2 % may clip (exposed so that none clips: 9.8)
+    assert subpixel["error_arcsec"]["p99"] < SUBPIXEL_P99_ARCSEC
     assert f"p99 {subpixel['error_arcsec']['p99']:.2f}″" in panel.statistics.text()
     assert panel.heat_image.image is not None and panel.heat_image.image.max() > 0
 
@@ -91,10 +89,10 @@ def test_moon_limb_lands_on_its_truth_ellipse(panel, qtbot, calibration, phase_d
     # the edges corrected for the blur that spreads a gibbous Moon's bright rim outwards (seed 1,
     # phases 0-90: mean offsets within +-0.07 camera px, p95 0.51-0.65, from +0.24-0.32 at 30-90
     # degrees before the correction)
-    # the blur the edge fit finds is the twin's spot there (the traced lenses' ~1.0-1.4 px
-    # near the centre on seed 1)
-    centre = np.array([[959.5, 599.5]])
-    spot = float(truth.spot_sigma_px(panel.workbench.bench, centre)[0])
+    # the blur the edge fit finds is the twin's spot there: the traced lenses' along the limb
+    bench = panel.workbench.bench
+    limb = truth.camera_to_screen(bench, panel.result.shown.errors.limb_px)
+    spot = float(np.median(truth.spot_sigma_px(bench, limb)))
     assert stats["edge_blur_sigma_px"] == pytest.approx(spot, rel=0.35)
     assert abs(stats["mean_offset_px"]) < 0.15
     assert stats["abs_offset_px"]["p95"] < 0.6 * camera_px_per_screen_px

@@ -153,7 +153,7 @@ def test_move_all_asks_the_operator_for_a_manual_stage(manual_relay_window, qtbo
     else:
         dialog.reject()
     qtbot.waitUntil(lambda: not panel.tasks.is_busy(), timeout=10000)
-    others = [name for name in bench.stages if name != "relay"]
+    others = [name for name in panel.targets_mm() if name != "relay"]
     for name in others:  # the motorised stages went to their targets either way
         assert bench.stages[name].position_mm == pytest.approx(panel.targets_mm()[name], abs=1e-3)
     if answer == "confirm":

@@ -333,9 +333,9 @@ def test_a_camera_clipped_at_the_clear_apertures_is_named(panel, qtbot, tmp_path
 
 
 def test_a_sim_bench_keeps_its_coverage_margin_and_a_smaller_one_shows_the_loss(qtbot, tmp_path):
-    from exact_fill import budget_profile
+    from exact_fill import uncentred_profile
 
-    bench = load_bench(str(budget_profile(tmp_path)), seed=1)
+    bench = load_bench(str(uncentred_profile(tmp_path)), seed=1)
     panel = LensPanel(Workbench(bench))
     qtbot.addWidget(panel)
     try:
@@ -348,9 +348,9 @@ def test_a_sim_bench_keeps_its_coverage_margin_and_a_smaller_one_shows_the_loss(
                 twin[role] - twin["screen"], abs=0.02
             )
         assert "100.0 % under the mounting tolerance budget" in panel.verdict.text()
-        panel.coverage_margin.setValue(0.0)  # the paper's exact fill
-        assert panel.report.coverage_under_tolerances == pytest.approx(0.5406, abs=1e-4)
-        assert "54.1 % under the mounting tolerance budget" in panel.verdict.text()
+        panel.coverage_margin.setValue(0.0)  # the paper's exact fill: centred, it loses 4.3 %
+        assert panel.report.coverage_under_tolerances == pytest.approx(0.9566, abs=1e-4)
+        assert "95.7 % under the mounting tolerance budget" in panel.verdict.text()
         assert "color:#b00" in panel.verdict.text()
         assert abs(panel.report.magnification) == pytest.approx(1.5971, abs=1e-4)
     finally:

@@ -78,10 +78,15 @@ def show_and_grab(bench: Bench, image: NDArray, settle_s: float | None = None) -
 
 
 def auto_expose(
-    bench: Bench, image: NDArray, target_fraction: float = 0.6, max_steps: int = 6
+    bench: Bench,
+    image: NDArray,
+    target_fraction: float = 0.6,
+    max_steps: int = 6,
+    saturated_share: float = 0.0,
 ) -> float:
     """Show `image` and set the exposure so the brightest spots peak near target_fraction of full
-    scale (the spot criterion of `auto_exposure.auto_expose`); returns the exposure (us)."""
+    scale, no more than `saturated_share` of them clipped (the spot criterion of
+    `auto_exposure.auto_expose`); returns the exposure (us)."""
     return auto_exposure.auto_expose(
         bench.camera,
         target_fraction,
@@ -89,6 +94,7 @@ def auto_expose(
         max_iterations=max_steps,
         criterion="spots",
         grab=lambda: show_and_grab(bench, image),
+        saturated_share=saturated_share,
     ).exposure_us
 
 

@@ -251,10 +251,14 @@ def intended_scene(calibration: Calibration, image: NDArray) -> Callable[[NDArra
 
 
 def limb_shift(offset_px: NDArray, outward: NDArray) -> dict[str, list[float] | float]:
-    """The intended limb's shift and radius change that best explain the offsets, least squares
-    of offset_i = n_i . dc + dr (the Moon's shape is known: its centre is the observable)."""
+    """The intended limb's shift that best explains the offsets with the Moon's shape known,
+    least squares of offset_i = n_i . dc (the centre a limb navigation fit of the known ellipse
+    finds), and the radius change of the fit that frees the radius too (offset_i = n_i . dc +
+    dr). A lit arc of half the limb leaves dc along the Sun and dr nearly one unknown: freed,
+    they trade 0.5 px for 0.5 px while the edge stays put, so the centre is the known-shape one."""
+    (dx, dy), *_ = np.linalg.lstsq(outward, offset_px, rcond=None)
     design = np.column_stack([outward, np.ones(len(outward))])
-    (dx, dy, dr), *_ = np.linalg.lstsq(design, offset_px, rcond=None)
+    *_, dr = np.linalg.lstsq(design, offset_px, rcond=None)[0]
     return {"centre_shift_px": [float(dx), float(dy)], "radius_change_px": float(dr)}
 
 

@@ -42,6 +42,8 @@ Scene = Literal["star field", "Moon", "image file"]
 SCENES: tuple[Scene, ...] = ("star field", "Moon", "image file")
 STAR_MARGIN_PX = 20.0  # stars stay this far inside the screen region the camera sees
 EXTENDED_TARGET_LEVEL = 0.6  # exposure of extended scenes: the 99.9th percentile at 60 %
+STAR_SATURATED_SHARE = 0.02  # of the stars: the brightest may clip, as a star tracker exposed
+# for the faint ones clips them (they are reported, not measured)
 
 
 @dataclass(frozen=True)
@@ -159,7 +161,7 @@ def preview_scene(
     report(0.4, "showing and grabbing")
     with device_lock:
         if field_ is not None:
-            exposure = auto_expose(bench, frame_dn)
+            exposure = auto_expose(bench, frame_dn, saturated_share=STAR_SATURATED_SHARE)
             frame = show_and_grab(bench, frame_dn)
         else:
             bench.show(frame_dn)

@@ -5,8 +5,11 @@ scenes), a percentile of the detected spots' peaks above the background (`"spots
 dot patterns, whose few lit pixels a frame percentile would miss), or the higher of both
 (`"auto"`, the live view's, for whatever the display shows). The
 sensor response is linear in exposure, so each step scales the exposure by target / measured level;
-a saturated frame carries no level, so the exposure is cut by a fixed factor instead. Steps are
-clamped to [1/SATURATED_CUT, MAX_STEP] and to the camera's exposure range.
+a saturated frame carries no level, so the exposure is cut by a fixed factor instead (or half
+way, geometrically, to the longest unsaturated one seen), and the steps after it stay below it:
+a scene whose brightest spots clip before the percentile reaches the target settles just below
+saturation instead of swinging across it. Steps are clamped to [1/SATURATED_CUT, MAX_STEP] and
+to the camera's exposure range.
 """
 
 from __future__ import annotations
@@ -54,9 +57,12 @@ def percentile_level(frame: Frame, percentile: float) -> float:
     return float(np.percentile(frame.data, percentile)) / full_scale_dn(frame.bit_depth)
 
 
-def spot_peak_level(frame: Frame, percentile: float) -> tuple[float, bool]:
+def spot_peak_level(
+    frame: Frame, percentile: float, saturated_share: float = 0.0
+) -> tuple[float, bool]:
     """The `percentile` of the spots' peaks above the background, as a fraction of full scale,
-    and whether any spot is saturated; RetinaError naming the likely cause when no spot shows."""
+    and whether more than `saturated_share` of the spots reach saturation_dn; RetinaError naming
+    the likely cause when no spot shows."""
     spots = detect_spots(frame.data)
     if len(spots) == 0:
         blended = int(np.sum(spots.rejected_reason == "merged"))
@@ -71,18 +77,22 @@ def spot_peak_level(frame: Frame, percentile: float) -> tuple[float, bool]:
             "in the camera's field of view and the camera is not capped"
         )
     peak = float(np.percentile(spots.peak_dn, percentile)) - spots.background_dn
-    saturated = bool(spots.peak_dn.max() >= saturation_dn(frame.bit_depth))
+    clipped = np.count_nonzero(spots.peak_dn >= saturation_dn(frame.bit_depth))
+    saturated = bool(clipped > saturated_share * len(spots))
     return peak / full_scale_dn(frame.bit_depth), saturated
 
 
-def measure_level(frame: Frame, criterion: Criterion, percentile: float) -> tuple[float, bool]:
-    """The frame's level under `criterion` (fraction of full scale) and whether it saturates.
+def measure_level(
+    frame: Frame, criterion: Criterion, percentile: float, saturated_share: float = 0.0
+) -> tuple[float, bool]:
+    """The frame's level under `criterion` (fraction of full scale) and whether it saturates
+    (for spots: more than `saturated_share` of them).
 
     "auto" (the live view's: any scene) takes the higher of the frame's `percentile` and the
     spots' peaks (their default percentile) when the frame has spots, so a sparse dot pattern,
     whose lit pixels the frame percentile misses, is not driven into saturation."""
     if criterion == "spots":
-        return spot_peak_level(frame, percentile)
+        return spot_peak_level(frame, percentile, saturated_share)
     level = percentile_level(frame, percentile)
     saturated = level >= SATURATED_LEVEL
     if criterion == "auto":
@@ -103,11 +113,14 @@ def auto_expose(
     progress: Callable[[float, str], None] | None = None,
     criterion: Criterion = "frame",
     grab: Callable[[], Frame] | None = None,
+    saturated_share: float = 0.0,
 ) -> AutoExposureResult:
     """Set the camera's exposure so the criterion's `percentile` sits at `target_level` of full
     scale (percentile defaults: 99.9 of the frame, 95 of the spot peaks).
 
-    Converged when the level is within `tolerance` (relative) of the target and nothing saturates.
+    Converged when the level is within `tolerance` (relative) of the target and nothing saturates
+    (the "spots" criterion: no more than `saturated_share` of the spots, e.g. a star field's
+    brightest, which a camera exposed for the faint ones clips as a star tracker does).
     Stops early, not converged, when the exposure range is exhausted; the reason says which end.
     `grab` takes each frame (default `camera.grab`; e.g. show a pattern first). The camera is left
     at the returned exposure, the one of the returned frame.
@@ -129,15 +142,25 @@ def auto_expose(
     grab = camera.grab if grab is None else grab
     low, high = camera.exposure_range_us
     exposure = float(camera.exposure_us)
+    floor, ceiling = 0.0, np.inf  # the longest exposure seen unsaturated, the shortest saturated
     for iteration in range(1, max_iterations + 1):
         frame = grab()
-        level, saturated = measure_level(frame, criterion, percentile)
+        level, saturated = measure_level(frame, criterion, percentile, saturated_share)
         if progress is not None:
             progress(iteration / max_iterations, f"{exposure:.0f} µs: level {level:.2f}")
         if not saturated and abs(level - target_level) <= tolerance * target_level:
             return AutoExposureResult(exposure, level, iteration, True, frame, "on target")
-        cut = 1.0 / SATURATED_CUT
-        step = cut if saturated else min(target_level / max(level, 1e-6), MAX_STEP)
+        if saturated:
+            ceiling = min(ceiling, exposure)
+        else:
+            floor = max(floor, exposure)
+        if not saturated and level < target_level and ceiling <= exposure * (1 + tolerance):
+            reason = "just below saturation: the brightest clip before the level reaches target"
+            return AutoExposureResult(exposure, level, iteration, True, frame, reason)
+        if saturated:  # bisect (geometrically) towards the longest unsaturated exposure
+            step = np.sqrt(floor / exposure) if floor > 0 else 1.0 / SATURATED_CUT
+        else:  # linear response, below the shortest saturating exposure: half way at most
+            step = min(target_level / max(level, 1e-6), MAX_STEP, np.sqrt(ceiling / exposure))
         wanted = float(np.clip(exposure * step, low, high))
         if wanted == exposure:
             end = "shortest" if step < 1 else "longest"
