@@ -39,11 +39,15 @@ def test_offset_follows_the_temperature_while_the_spread_stays(drifting_bench):
         f"drift slope {fit.slope_arcsec_per_c} arcsec/C (truth {true_slope}), "
         f"offsets {[np.round(s.mean_arcsec, 2) for s in samples]}"
     )
-    # the twin's drift is a LoS shift in camera axes (up to the camera's small roll)
-    assert np.allclose(fit.slope_arcsec_per_c, true_slope, atol=0.3)
+    # the twin's drift is a LoS shift in camera axes (up to the camera's small roll), measured
+    # through one frame's LoS jitter per sample: within 3 sigma of the slope that jitter allows
+    # (0.6 arcsec a frame over 13 samples of a +-1.5 C day: sigma 0.16 arcsec/C)
+    jitter = truth.hidden_errors(bench)["jitter_arcsec"]
+    slope_sigma = jitter / (np.std(temperatures) * np.sqrt(len(samples)))
+    assert np.all(np.abs(fit.slope_arcsec_per_c - true_slope) < 3.0 * slope_sigma)
+    assert slope_sigma < 0.2
     # the offset at the calibration's temperature is the LoS jitter of the calibration's frames and
     # of the samples (one frame each): within 3 sigma of that, per axis
-    jitter = truth.hidden_errors(bench)["jitter_arcsec"]
     captures = calibration.metadata["patterns"]
     sigma = jitter * np.sqrt(1.0 / captures + 1.0 / len(samples))
     assert np.all(np.abs(fit.offset_at_calibration_arcsec) < 3.0 * sigma)

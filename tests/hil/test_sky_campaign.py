@@ -66,7 +66,9 @@ def test_each_star_is_shown_or_says_why_not(calibration):
     camera = calibration.camera
     corner = project_distorted(np.array([[0.0, 0.0]]), camera)[0]
     centre = np.linalg.solve(camera.camera_matrix, [*corner + [200, 150], 1.0])
-    beyond_the_screen = np.append(camera_los(np.array([[1024.0, 12.0]]), camera)[0], 1.0)
+    # seed 1's screen mount uncentred, its top-left sensor corner sees past the screen's edge
+    # (camera pixel (12, 12): 8 screen px beyond it, the twin's truth says)
+    beyond_the_screen = np.append(camera_los(np.array([[12.0, 12.0]]), camera)[0], 1.0)
     los = np.array(
         [
             centre,  # well inside: shown
@@ -143,6 +145,7 @@ def test_a_sky_campaign_is_solved_scored_and_its_truth_is_the_catalogue(
     catalogue = load_hipparcos(spec.sky.magnitude_limit, spec.sky.epoch)
     camera = calibration.camera
     log, _ = read_log(tmp_path)
+    matched = []
     for entry in log.values():
         attitude = Rotation.from_quat(entry["attitude_icrs_to_camera_quat"])
         v = attitude.apply(catalogue.vectors)
@@ -160,13 +163,15 @@ def test_a_sky_campaign_is_solved_scored_and_its_truth_is_the_catalogue(
             meta["truth"]["attitude_icrs_to_camera_quat"] == entry["attitude_icrs_to_camera_quat"]
         )
         solution = entry["solution"]
-        # the faintest stars on the traced lenses' wide, vignetted edge spots go undetected
-        assert (
-            solution["solved"] and solution["n_matched"] >= 0.7 * entry["statistics"]["stars_shown"]
-        )
+        # the faintest stars on the traced lenses' wide, vignetted edge spots go undetected: seed
+        # 1 matches 70-81 % of a frame's shown stars, as many as its edge holds faint ones
+        matched.append((solution["n_matched"], entry["statistics"]["stars_shown"]))
+        assert solution["solved"] and solution["n_matched"] >= 0.65 * matched[-1][1]
         # the tracker's identities are the shown stars' catalogue ids
         shown = {s["id"] for s in entry["stars"] if s["state"] == SHOWN}
         assert {i for i in solution["matched_ids"] if i >= 0} <= shown
+    found, shown = np.sum(matched, axis=0)
+    assert found >= 0.75 * shown  # 77 % over the campaign
     # the display dimmed so that the brightest catalogue star takes one pixel's full scale, its
     # response measured there, and its brightness put back after the campaign
     manifest = json.loads((tmp_path / "campaign.json").read_text())

@@ -29,6 +29,7 @@ from retina_gui.core.errors import RetinaError
 from retina_gui.core.hil.limb import LimbErrors, limb_errors
 from retina_gui.core.hil.scenes import moon_scene, render_star_field, star_field
 from retina_gui.core.hil.stars import (
+    STAR_SATURATED_SHARE,
     PointMode,
     StarErrors,
     star_display_image,
@@ -42,8 +43,6 @@ Scene = Literal["star field", "Moon", "image file"]
 SCENES: tuple[Scene, ...] = ("star field", "Moon", "image file")
 STAR_MARGIN_PX = 20.0  # stars stay this far inside the screen region the camera sees
 EXTENDED_TARGET_LEVEL = 0.6  # exposure of extended scenes: the 99.9th percentile at 60 %
-STAR_SATURATED_SHARE = 0.02  # of the stars: the brightest may clip, as a star tracker exposed
-# for the faint ones clips them (they are reported, not measured)
 
 
 @dataclass(frozen=True)

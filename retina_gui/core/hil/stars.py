@@ -28,6 +28,9 @@ from retina_gui.core.imaging.centroids import Spots, detect_spots
 
 PointMode = Literal["pixelic", "subpixel"]
 POINT_MODES = ("pixelic", "subpixel")
+# of a star field's stars the exposure may clip: the brightest, as a star tracker exposed for the
+# faint ones clips them (reported as saturated, not measured)
+STAR_SATURATED_SHARE = 0.02
 
 
 def star_display_image(
