@@ -49,13 +49,26 @@ BLOCK = re.compile(
 )
 
 
+def aligned_bench(profile: str, seed: int):
+    """The bench of `seed` as the alignment leaves it: its screen centred on the sensor when
+    its profile has the screen mount's axes (retina_gui.core.centring)."""
+    from hardware.base import CENTRING_ROLES
+    from hardware.profile import load_bench
+    from retina_gui.core.calibration.projection import screen_camera_for_bench
+    from retina_gui.core.centring import centre_screen
+
+    bench = load_bench(profile, seed=seed)
+    if all(role in bench.stages for role in CENTRING_ROLES):
+        centre_screen(bench, screen_camera_for_bench(bench))
+    return bench
+
+
 def measure_seed(seed: int, profile: str = "sim", modes: tuple[str, ...] = MODES) -> dict:
     """Calibrate the `profile` bench of `seed` and validate it in `modes` on never-seen targets."""
-    from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.compensation.validation import validate_bench
 
-    with closing(load_bench(profile, seed=seed)) as bench:
+    with closing(aligned_bench(profile, seed)) as bench:
         calibration = calibrate_bench(bench, profile).calibration
         stats = calibration.statistics
         result = {
@@ -73,13 +86,12 @@ def measure_seed(seed: int, profile: str = "sim", modes: tuple[str, ...] = MODES
 
 def measure_other_bench(calibrated_seed: int, used_seed: int) -> dict:
     """A calibration of one simulated bench used, allowed, on another seed's bench."""
-    from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.compensation.validation import validate_bench
 
-    with closing(load_bench("sim", seed=calibrated_seed)) as bench:
+    with closing(aligned_bench("sim", calibrated_seed)) as bench:
         calibration = calibrate_bench(bench, "sim").calibration
-    with closing(load_bench("sim", seed=used_seed)) as other:
+    with closing(aligned_bench("sim", used_seed)) as other:
         run = validate_bench(other, calibration, "subpixel", TARGETS, allow_other_bench=True)
     errors = run.statistics["error_arcsec"]
     return {"calibrated_seed": calibrated_seed, "used_seed": used_seed, "p50_arcsec": errors["p50"]}
@@ -87,15 +99,14 @@ def measure_other_bench(calibrated_seed: int, used_seed: int) -> dict:
 
 def measure_health(calibrated_seed: int, other_seed: int) -> dict:
     """The calibration health check of a calibration on its own bench and on another seed's."""
-    from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.compensation.health import check_health
 
     result = {"calibrated_seed": calibrated_seed, "other_seed": other_seed}
-    with closing(load_bench("sim", seed=calibrated_seed)) as bench:
+    with closing(aligned_bench("sim", calibrated_seed)) as bench:
         calibration = calibrate_bench(bench, "sim").calibration
         result["own"] = check_health(bench, calibration).as_dict()
-    with closing(load_bench("sim", seed=other_seed)) as other:
+    with closing(aligned_bench("sim", other_seed)) as other:
         result["other"] = check_health(other, calibration).as_dict()
     return result
 
@@ -107,12 +118,11 @@ def measure_preview(seed: int = 1) -> dict:
 
     import numpy as np
 
-    from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.hil.preview import MoonSettings, PreviewRequest, preview_scene
 
     result: dict = {"moon": {}}
-    with closing(load_bench("sim", seed=seed)) as bench:
+    with closing(aligned_bench("sim", seed)) as bench:
         calibration = calibrate_bench(bench, "sim").calibration
         for mode in ("subpixel", "pixelic"):
             stats = preview_scene(bench, calibration, PreviewRequest("star field", mode))
@@ -160,12 +170,11 @@ def measure_campaigns(seed: int = 1) -> dict:
     calibration: campaign-wide star errors (arcsec) and limb offsets (camera px)."""
     import tempfile
 
-    from hardware.profile import load_bench
     from retina_gui.core.calibration.pipeline import calibrate_bench
     from retina_gui.core.hil.campaign import load_campaign_spec, run_campaign
 
     result = {}
-    with closing(load_bench("sim", seed=seed)) as bench, tempfile.TemporaryDirectory() as out:
+    with closing(aligned_bench("sim", seed)) as bench, tempfile.TemporaryDirectory() as out:
         calibration = calibrate_bench(bench, "sim").calibration
         for name in CAMPAIGNS:
             spec = load_campaign_spec(ROOT / "resources" / "campaigns" / f"{name}.toml")

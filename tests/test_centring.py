@@ -92,9 +92,16 @@ def test_a_bench_without_a_screen_mount_is_told_how_to_centre(capsys):
     assert "add the screen mount's lateral axes" in capsys.readouterr().err
 
 
-def test_the_cli_centres_the_screen_and_says_where_the_mount_stands(capsys):
-    assert main(["bench", "centre", "--seed", "3", "--json"]) == 0
+def test_the_cli_centres_the_screen_and_writes_the_profile_that_stays_centred(capsys, tmp_path):
+    out = tmp_path / "sim-centred.toml"
+    assert main(["bench", "centre", "--seed", "3", "--write-profile", str(out), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["centred"] and report["spare_before_mm"] < -1.2 < 0.1 < report["spare_mm"]
     assert report["mount_mm"]["screen_y"] == pytest.approx(1.43, abs=0.03)
-    assert "position_mm" in report["advice"]
+    assert report["profile_written"] == str(out) and "position_mm" in report["advice"]
+    with closing(load_bench(str(out))) as bench:  # the seed is pinned with the positions
+        assert bench.settings["seed"] == 3 and true_spare_mm(bench) > 0.1
+        mount = [bench.stages[role].position_mm for role in ("screen_x", "screen_y")]
+    assert mount == pytest.approx(list(report["mount_mm"].values()), abs=1e-4)
+    assert main(["bench", "centre", "--write-profile", str(tmp_path / "x.json")]) == 2
+    assert "must end in .toml" in capsys.readouterr().err

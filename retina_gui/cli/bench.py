@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.base import CENTRING_ROLES, ProfileError
+from hardware.base import CENTRING_ROLES, Bench, ProfileError
 from hardware.config import read_text, shipped_names
 from hardware.latency import DEFAULT_TRIALS, measure_latency
 from hardware.profile import load_bench, parse_profile
@@ -28,7 +28,8 @@ from retina_gui.cli.arguments import (
     seed,
     writable_file,
 )
-from retina_gui.core.storage.atomic import atomic_path
+from retina_gui.core.errors import RetinaError
+from retina_gui.core.storage.atomic import atomic_path, write_text_atomic
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,8 +54,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     centre.add_argument("--bench", default="sim", help="profile name or .toml path")
     centre.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    centre.add_argument(
+        "--write-profile",
+        type=pathname,
+        default=None,
+        metavar="FILE.toml",
+        help="write a copy of the profile whose screen mount starts where centring left it",
+    )
     add_json_flag(centre)
-    centre.set_defaults(func=_centre, check=_check_latency)
+    centre.set_defaults(func=_centre, check=_check_centre)
 
     sim = subparsers.add_parser("sim", help="the simulated bench's truth (for grading)")
     sim_actions = sim.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -127,6 +135,44 @@ def _latency(args: argparse.Namespace) -> dict:
     }
 
 
+def _check_centre(args: argparse.Namespace) -> dict:
+    """The profile, read and checked (no device opened), and the profile copy writable."""
+    parse_profile(args.bench, args.seed)
+    if args.write_profile is not None:
+        writable_file(args.write_profile, "--write-profile", (".toml",))
+    return {}
+
+
+def profile_with_keys(text: str, path: str, table: str, values: dict[str, str]) -> str:
+    """The profile's text with these keys of [table] set (their lines replaced, or added under
+    its header), each value as TOML text."""
+    lines = text.splitlines(keepends=True)
+    header = f"[{table}]"
+    start = next((i for i, line in enumerate(lines) if line.strip() == header), None)
+    if start is None:
+        settings = ", ".join(f"{key} = {value}" for key, value in values.items())
+        raise RetinaError(f"{path} has no {header} table to write {settings} into; set it by hand")
+    end = next(
+        (i for i in range(start + 1, len(lines)) if lines[i].lstrip().startswith("[")),
+        len(lines),
+    )
+    kept = [line for line in lines[start + 1 : end] if line.split("=")[0].strip() not in values]
+    lines[start + 1 : end] = [*(f"{key} = {value}\n" for key, value in values.items()), *kept]
+    return "".join(lines)
+
+
+def centred_profile(bench: Bench, mount_mm: dict[str, float]) -> str:
+    """The bench's profile with its screen mount where centring left it; a simulated bench's
+    seed pinned too (the positions centre that twin only)."""
+    path = bench.profile_path
+    text = read_text(Path(path), "bench profile", ProfileError)
+    for role, value in mount_mm.items():
+        text = profile_with_keys(text, path, f"stages.{role}", {"position_mm": f"{value:.4f}"})
+    if bench.settings.get("simulated"):
+        text = profile_with_keys(text, path, "sim", {"seed": str(bench.settings["seed"])})
+    return text
+
+
 def _centre(args: argparse.Namespace) -> dict:
     """Measure and move the screen mount until the image is centred; where the mount ends."""
     from retina_gui.core.calibration.projection import screen_camera_for_bench
@@ -138,19 +184,25 @@ def _centre(args: argparse.Namespace) -> dict:
         with closing(load_bench(args.bench, seed=args.seed)) as bench:
             steps = centre_screen(bench, screen_camera_for_bench(bench), cancel=cancel)
             mount = {role: float(bench.stages[role].position_mm) for role in CENTRING_ROLES}
+            centred = centred_profile(bench, mount) if args.write_profile is not None else ""
     finally:
         signal.signal(signal.SIGINT, interrupt)
     last = steps[-1]
+    written = None
+    if args.write_profile is not None:
+        write_text_atomic(args.write_profile, centred)
+        written = str(args.write_profile)
     return {
         "bench": bench.name,
         "mount_mm": mount,
+        "profile_written": written,
         "spare_before_mm": steps[0].spare_mm,
         "spare_mm": last.spare_mm,
         "centred": last.move_norm_mm <= CENTRED_MM,
         "steps": [step.as_dict() for step in steps],
-        "advice": "the screen mount stays where it was set: give these positions as position_mm "
-        "of [stages.screen_x] and [stages.screen_y] in the profile (a simulated bench then opens "
-        "centred)",
+        "advice": "the screen mount stays where it was set: its profile gives these positions as "
+        "position_mm of [stages.screen_x] and [stages.screen_y] (--write-profile writes such a "
+        "copy; a simulated bench opened from it starts centred)",
     }
 
 

@@ -125,7 +125,10 @@ def test_subpixel_star_campaign_is_logged_saved_and_within_the_papers_bound(
         assert np.array_equal(meta["truth"]["magnitude"], field.magnitude)
         assert tifffile.imread(tmp_path / meta["display_frame"]).max() > 0
         stats = entry["statistics"]
-        assert stats["stars"] == len(field) > 120 and stats["matched"] == stats["stars"]
+        # every star measured but the brightest the exposure lets clip (2 % at most)
+        assert stats["stars"] == len(field) > 120
+        assert stats["matched"] + stats["saturated_stars"] == stats["stars"]
+        assert stats["saturated_stars"] <= 0.02 * stats["stars"] and stats["unmatched_stars"] == 0
         # the saved frame measures as logged; its spots are where the twin puts the shown stars
         errors = star_errors(calibration, field, data, meta["bit_depth"])
         lost = {key: stats.pop(key) for key in ("stars_off_screen", "stars_off_camera")}

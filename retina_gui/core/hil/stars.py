@@ -31,6 +31,7 @@ POINT_MODES = ("pixelic", "subpixel")
 # of a star field's stars the exposure may clip: the brightest, as a star tracker exposed for the
 # faint ones clips them (reported as saturated, not measured)
 STAR_SATURATED_SHARE = 0.02
+SATURATED_MATCH_PX = 3.0  # a saturated spot this near a star's predicted pixel is that star
 
 
 def star_display_image(
@@ -129,16 +130,28 @@ def star_errors(
     seen = camera_los(seen_px, camera)
     error_arcsec = angular_error_arcsec(intended, seen)
     error_px = pixel_error(intended, seen, camera)
+    clipped = clipped_stars(predicted[match.unmatched_dots], spots)
     statistics = {
         "stars": len(field),
         "matched": len(targets),
-        "unmatched_stars": len(match.unmatched_dots),
+        "saturated_stars": clipped,
+        "unmatched_stars": len(match.unmatched_dots) - clipped,
         "outside_stars": len(match.outside_dots),
         "unmatched_spots": len(match.unmatched_spots),
         "error_arcsec": summary(error_arcsec),
         "error_px": summary(np.linalg.norm(error_px, axis=1)),
     }
     return StarErrors(targets, seen_px, error_arcsec, error_px, statistics)
+
+
+def clipped_stars(unmatched_px: NDArray, spots: Spots) -> int:
+    """How many unmatched stars (their predicted camera pixels) lie on a spot rejected as
+    saturated: shown and seen, but too bright to measure at this exposure."""
+    clipped = spots.rejected_xy_px[spots.rejected_reason == "saturated"]
+    if len(clipped) == 0 or len(unmatched_px) == 0:
+        return 0
+    gap = np.linalg.norm(unmatched_px[:, None, :] - clipped[None, :, :], axis=2).min(axis=1)
+    return int(np.count_nonzero(gap <= SATURATED_MATCH_PX))
 
 
 def error_heat_map(

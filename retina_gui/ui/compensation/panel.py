@@ -311,7 +311,8 @@ class CompensationPanel(Panel):
         self.statistics.setText(
             f"{result.shown.mode}: {stats['matched']} of the {stats['stars']} stars in view "
             "matched "
-            f"({stats['unmatched_stars']} unmatched). Centroid error vs intended LoS: p50 "
+            f"({stats['unmatched_stars']} unmatched, {stats['saturated_stars']} saturated). "
+            "Centroid error vs intended LoS: p50 "
             f"{arcsec['p50']:.2f}″, p95 {arcsec['p95']:.2f}″, p99 {arcsec['p99']:.2f}″, max "
             f"{arcsec['max']:.2f}″; p99 {px['p99']:.3f} px"
         )

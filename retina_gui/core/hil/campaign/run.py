@@ -66,7 +66,7 @@ from retina_gui.core.hil.sky import FrameScore, attitude_summary, write_attitude
 from retina_gui.core.hil.sky_scene import (
     display_range_warning,
 )
-from retina_gui.core.hil.stars import star_errors
+from retina_gui.core.hil.stars import STAR_SATURATED_SHARE, star_errors
 from retina_gui.core.imaging import auto_exposure
 from retina_gui.core.imaging.auto_exposure import saturation_dn
 from retina_gui.core.imaging.centroids import detect_spots
@@ -137,7 +137,7 @@ def _expose(bench: Bench, spec: CampaignSpec, first: CampaignScene) -> float:
         bench.camera.set_exposure(spec.exposure_us)
         return spec.exposure_us
     if spec.kind in ("stars", "sky"):
-        return auto_expose(bench, first.display_dn)
+        return auto_expose(bench, first.display_dn, saturated_share=STAR_SATURATED_SHARE)
     bench.show(first.display_dn)
     return auto_exposure.auto_expose(bench.camera, EXTENDED_TARGET_LEVEL).exposure_us
 
@@ -233,6 +233,7 @@ class CampaignSummary:
     figures: list[str] = field(default_factory=list)  # sky campaigns: attitude error PNGs
     # stars drawn in the camera's field that the display could not show (sensor coverage)
     stars_off_screen: int = 0
+    stars_saturated: int = 0  # shown and seen, but clipped at the campaign's exposure
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
@@ -246,6 +247,7 @@ class CampaignSummary:
             "frames_with_unmatched_stars": self.frames_with_unmatched_stars,
             "failed_frames": self.failed_frames,
             "stars_off_screen": self.stars_off_screen,
+            "stars_saturated": self.stars_saturated,
             "warnings": self.warnings,
             "health": self.health,
             "attitude": self.attitude,
@@ -266,6 +268,7 @@ def summarise(
     px = np.concatenate([np.asarray(e["errors_px"], dtype=float) for e in entries] or [[]])
     unmatched = sum(1 for e in entries if (e.get("statistics") or {}).get("unmatched_stars", 0) > 0)
     off_screen = sum((e.get("statistics") or {}).get("stars_off_screen", 0) for e in entries)
+    saturated = sum((e.get("statistics") or {}).get("saturated_stars", 0) for e in entries)
     return CampaignSummary(
         spec.kind,
         len(entries),
@@ -277,6 +280,7 @@ def summarise(
         unmatched,
         [e["frame"] for e in entries if "measurement_error" in e],
         stars_off_screen=int(off_screen),
+        stars_saturated=int(saturated),
         attitude=attitude_summary(logged_scores(entries)) if spec.kind == "sky" else None,
         algorithm=algorithm_summary(spec.kind, entries)
         if any("algorithm" in e for e in entries)
