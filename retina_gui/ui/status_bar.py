@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QWidget
 
-from hardware.base import Bench
+from hardware.base import CENTRING_ROLES, Bench
 from retina_gui.ui.common.workers import TaskRunner
 from retina_gui.ui.workbench import Workbench
 
@@ -30,6 +30,15 @@ def read_bench(bench: Bench) -> BenchReading:
     except Exception:  # a flaky probe must not hide the rest of the status
         temperature = None
     return BenchReading(devices, stages, temperature)
+
+
+def stages_text(stages_mm: dict[str, float]) -> str:
+    """The rail stages' positions, then the screen mount's two axes as one entry."""
+    rail = [f"{name} {mm:.2f} mm" for name, mm in stages_mm.items() if name not in CENTRING_ROLES]
+    mount = [stages_mm[role] for role in CENTRING_ROLES if role in stages_mm]
+    if len(mount) == len(CENTRING_ROLES):
+        rail.append("screen mount x {:+.2f} y {:+.2f} mm".format(*mount))
+    return "  ".join(rail)
 
 
 def age_text(seconds: float) -> str:
@@ -83,9 +92,7 @@ class BenchStatus(QWidget):
             self.temperature.setText("")
             return
         self.devices.setText(reading.devices)
-        self.stages.setText(
-            "  ".join(f"{name} {mm:.2f} mm" for name, mm in reading.stages_mm.items())
-        )
+        self.stages.setText(stages_text(reading.stages_mm))
         celsius = reading.temperature_c
         self.temperature.setText("probe: no reading" if celsius is None else f"{celsius:.2f} °C")
 

@@ -1,7 +1,8 @@
 """The traced twin's costs beside baselines in the same run: the traced optics of one stage state
 (chief rays aimed on the 25 x 17 grid, pupil bundles on 9 x 7, the splines) beside one plain trace
 of the chief grid's rays through the posed lenses; one tolerance trial without calibration (open
-the twin, focus the screen stage, spot table, coverage) beside opening the bench alone."""
+the twin, focus the screen stage, centre the screen, spot table, coverage; the settle time
+measured once, as the analysis does) beside opening the bench alone."""
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from hardware.profile import load_bench
 from hardware.twin_optics import TwinPose
 from retina_gui.core.design.tracer import Rays
 from retina_gui.core.design.twin_optics import CHIEF_GRID, open_design_twin
-from retina_gui.core.tolerance.analysis import TrialTask, run_trial, trial_profile
+from retina_gui.core.tolerance.analysis import TrialTask, run_trial, settle_ms, trial_profile
 from retina_gui.core.tolerance.tolerances import Tolerances
 
 HALF_MM = (9.216, 5.76)
@@ -46,12 +47,13 @@ def test_traced_optics_of_one_stage_state(benchmark, ratio_to_baseline, twin):
 
 @pytest.mark.benchmark(group="twin")
 def test_one_tolerance_trial_without_calibration(benchmark, ratio_to_baseline, tmp_path):
-    text = trial_profile("retina-final", "cam-25mm", Tolerances())
+    settle = settle_ms("retina-final", "cam-25mm")
+    text = trial_profile("retina-final", "cam-25mm", Tolerances(), settle)
     task = TrialTask(text, Tolerances(), 1, calibrate=False)
     profile = tmp_path / "trial.toml"
     profile.write_text(text)
     result = benchmark.pedantic(run_trial, args=(task,), rounds=2, iterations=1)
-    assert 0.5 < result.coverage <= 1.0
+    assert result.coverage == 1.0 and result.centring_mm is not None  # centred
     ratio_to_baseline(
         lambda: run_trial(task),
         lambda: load_bench(str(profile), seed=1).close(),

@@ -2,6 +2,8 @@
 show what a report holds; the lens panel opens it for its design and refuses a design of thin
 lenses with the reason."""
 
+from dataclasses import replace
+
 import pyqtgraph as pg
 
 from retina_gui.core.design.facility import DESIGN_DIR, load_design
@@ -17,7 +19,7 @@ DESIGN = load_design(DESIGN_DIR / "retina-final.toml")
 def result(seed, calibration, compensated, tilt):
     drawn = dict.fromkeys(Tolerances().as_dict(), 0.5) | {"element_tilt_deg": tilt}
     spots = (5.0, 6.0, 10.0, 20.0 + 10 * tilt)
-    return TrialResult(seed, 0.1, spots, 1.0, calibration, compensated, drawn)
+    return TrialResult(seed, 0.1, (0.0, 0.2), spots, 1.0, calibration, compensated, drawn)
 
 
 def test_a_run_ends_in_the_report_and_a_report_fills_the_plots_and_table(qtbot):
@@ -36,8 +38,7 @@ def test_a_run_ends_in_the_report_and_a_report_fills_the_plots_and_table(qtbot):
     # a report of 12 trials: one bar chart per figure, the nominal marked, the table ranked
     trials = [result(k, 1.0 + 0.1 * k, 2.0 + 0.1 * k, tilt=0.05 * k) for k in range(12)]
     trials = [
-        TrialResult(t.seed, t.focus_mm, t.spot_rms_um, t.coverage, t.calibration_p99_arcsec,
-                    t.compensated_p99_arcsec, t.drawn | {"tilt_deg": 0.4 + 0.01 * (k % 3)})
+        replace(t, drawn=t.drawn | {"tilt_deg": 0.4 + 0.01 * (k % 3)})
         for k, t in enumerate(trials)
     ]  # fmt: skip
     report = ToleranceReport(

@@ -84,15 +84,20 @@ class TrialResult:
         return math.nan if value is None else float(value)
 
 
-def trial_profile(design: str | Path, preset: str, tolerances: Tolerances) -> str:
+def trial_profile(
+    design: str | Path, preset: str, tolerances: Tolerances, settle_ms: float | None = None
+) -> str:
     """The text of a simulated bench profile: the twin of `design` with the camera `preset`, its
-    hidden mounting errors drawn within `tolerances`, on a simulated clock."""
+    hidden mounting errors drawn within `tolerances`, on a simulated clock; `settle_ms` the
+    display's settle time when already measured (None: each bench measures it)."""
     text = resource_file("benches", "sim").read_text(encoding="utf-8")
     design_path = str(resource_file("designs", str(design)).resolve())
+    settle = "[display]\n" if settle_ms is None else f"[display]\nsettle_ms = {settle_ms!r}\n"
     for old, new in (
         ('camera_preset = "cam-25mm"', f'camera_preset = "{preset}"'),
         ('design = "retina-final"', f"design = {design_path!r}"),
         ('clock = "realtime"', 'clock = "manual"'),
+        ("[display]\n", settle),
     ):
         if old not in text:
             raise RetinaError(f"the shipped sim profile no longer reads {old!r}")
@@ -177,16 +182,28 @@ def _drawn(bench: Bench, tolerances: Tolerances, elements: int) -> dict[str, flo
     }
 
 
-def run_trial(task: TrialTask) -> TrialResult:
-    """One trial (module level, so that worker processes and clusters can run it)."""
+def _trial_bench(profile_text: str, seed: int, use: Callable[[Bench], Any]) -> Any:
+    """`use` of the bench of this profile text and seed (closed afterwards)."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "tolerance-trial.toml"
-        path.write_text(task.profile_text, encoding="utf-8")
-        bench = load_bench(str(path), seed=task.seed)
+        path.write_text(profile_text, encoding="utf-8")
+        bench = load_bench(str(path), seed=seed)
         try:
-            return _graded(bench, task)
+            return use(bench)
         finally:
             bench.close()
+
+
+def run_trial(task: TrialTask) -> TrialResult:
+    """One trial (module level, so that worker processes and clusters can run it)."""
+    return _trial_bench(task.profile_text, task.seed, lambda bench: _graded(bench, task))
+
+
+def settle_ms(design: str | Path, preset: str) -> float:
+    """The trial twins' display settle time, measured once (the display's and camera's timing
+    are the profile's, the same in every trial; each bench would measure it again)."""
+    text = trial_profile(design, preset, Tolerances())
+    return 1e3 * _trial_bench(text, 0, lambda bench: bench.settle_time())
 
 
 def _centre(bench: Bench) -> tuple[float, float] | None:
@@ -325,11 +342,13 @@ def tolerance_analysis(
         raise RetinaError(f"workers must be in 1..256, got {workers}")
     tolerances = tolerances or Tolerances()
     preset = preset_for_objective(objective_mm)
-    text = trial_profile(design, preset, tolerances)
+    settle = settle_ms(design, preset)
+    text = trial_profile(design, preset, tolerances, settle)
     # the reference: the same twin mounted perfectly (the error sources no mounting causes, the
     # display's and the air's, drawn as in the trials)
     perfect = Tolerances(**dict.fromkeys(tolerances.as_dict(), 0.0))
-    tasks = [TrialTask(trial_profile(design, preset, perfect), perfect, first_seed, calibrate)]
+    reference = trial_profile(design, preset, perfect, settle)
+    tasks = [TrialTask(reference, perfect, first_seed, calibrate)]
     tasks += [TrialTask(text, tolerances, first_seed + k, calibrate) for k in range(trials)]
     started = time.monotonic()
     finished = [0]

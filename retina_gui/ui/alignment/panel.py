@@ -170,7 +170,7 @@ class AlignmentPanel(Panel):
         log_layout.addWidget(self.log_path)
         log_layout.addWidget(self.log_view)
 
-        self.table.setMaximumHeight(34 * 5)
+        self.table.setMaximumHeight(34 * 7)  # the rail's four stages and the screen mount's two
         self.content.addWidget(stages_box)
         self.content.addWidget(measure_box)
         self.content.addWidget(log_box, 1)
