@@ -19,6 +19,8 @@ from retina_gui.core.calibration.projection import screen_camera_for_bench
 from retina_gui.core.centring import centre_screen, sensor_border_px
 from retina_gui.core.errors import RetinaError
 
+DOTS_EXPOSURE_US = 1300.0  # the centring dots' auto exposure on the twin (any seed, to 10 %)
+
 
 def true_spare_mm(bench) -> float:
     """How far inside the screen's edges the sensor's border pixels look at the worst one (mm;
@@ -57,8 +59,10 @@ def test_centring_covers_the_whole_sensor_on_every_seed():
     before, after, measured, settle_s = [], [], [], None
     for seed in range(1, 21):
         with closing(load_bench("sim", seed=seed)) as bench:
-            # the display's timing is the profile's, not the seed's: measured once
+            # the display's timing is the profile's, not the seed's: measured once; the dots'
+            # exposure (1311 us on seed 1) saves the first measurement's exposure steps
             bench.settle_s = settle_s = settle_s or bench.settle_time()
+            bench.camera.set_exposure(DOTS_EXPOSURE_US)
             before.append(true_spare_mm(bench))
             steps = centre_screen(bench, screen_camera_for_bench(bench))
             after.append(true_spare_mm(bench))
