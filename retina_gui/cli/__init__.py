@@ -12,7 +12,7 @@ from typing import Any
 
 from hardware.base import HardwareError
 from retina_gui import __version__
-from retina_gui.cli.arguments import ArgumentParser
+from retina_gui.cli.arguments import ArgumentParser, seed
 from retina_gui.core.errors import RetinaError
 
 # Each module `retina_gui/cli/<name>.py` defines `register(subparsers)`; the parser it adds sets
@@ -39,6 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         importlib.import_module(f"retina_gui.cli.{name}").register(subparsers)
     return parser
+
+
+def add_bench_flags(parser: argparse.ArgumentParser) -> None:
+    """--bench (a profile name or .toml path) and --seed (the simulated bench's)."""
+    parser.add_argument("--bench", default="sim", help="profile name or .toml path")
+    parser.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
 
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:

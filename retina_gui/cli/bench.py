@@ -19,7 +19,7 @@ from hardware.config import read_text, shipped_names
 from hardware.latency import DEFAULT_TRIALS, measure_latency
 from hardware.profile import load_bench, parse_profile
 from hardware.selftest import run_selftest
-from retina_gui.cli import add_json_flag
+from retina_gui.cli import add_bench_flags, add_json_flag
 from retina_gui.cli.arguments import (
     integer,
     pathname,
@@ -36,8 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="bench profiles, USB devices and self-test")
     actions = bench.add_subparsers(dest="action", required=True, metavar="ACTION")
     selftest = actions.add_parser("selftest", help="exercise every device of a profile")
-    selftest.add_argument("--bench", default="sim", help="profile name or .toml path")
-    selftest.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_bench_flags(selftest)
     add_json_flag(selftest)
     selftest.set_defaults(func=_selftest)
     check = actions.add_parser("check", help="read and check a profile without opening devices")
@@ -52,8 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     centre = actions.add_parser(
         "centre", help="centre the screen's image on the sensor with the screen mount's axes"
     )
-    centre.add_argument("--bench", default="sim", help="profile name or .toml path")
-    centre.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_bench_flags(centre)
     centre.add_argument(
         "--write-profile",
         type=pathname,
@@ -93,8 +91,7 @@ def _register_latency(actions: argparse._SubParsersAction) -> None:
     latency = actions.add_parser(
         "latency", help="delay from showing a frame to the first camera frame holding only it"
     )
-    latency.add_argument("--bench", default="sim", help="profile name or .toml path")
-    latency.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_bench_flags(latency)
     latency.add_argument(
         "--trials",
         type=integer("--trials", 2, 10000),
@@ -210,8 +207,7 @@ def _register_radiometer(actions: argparse._SubParsersAction) -> None:
     radiometer = actions.add_parser(
         "radiometer", help="a display pixel's irradiance at the camera pupil (power meter)"
     )
-    radiometer.add_argument("--bench", default="sim", help="profile name or .toml path")
-    radiometer.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_bench_flags(radiometer)
     radiometer.add_argument(
         "--wavelength",
         type=real("--wavelength", 185.0, 25000.0, open_low=False, unit=" nm"),

@@ -10,8 +10,8 @@ from contextlib import closing
 from pathlib import Path
 
 from hardware.profile import load_bench, parse_profile
-from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
-from retina_gui.cli.arguments import pathname, readable_file, real, seed, writable_directory
+from retina_gui.cli import add_bench_flags, add_json_flag, add_other_bench_flag, warn
+from retina_gui.cli.arguments import pathname, readable_file, real, writable_directory
 from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
 from retina_gui.core.compensation.health import HEALTH_RATIO
 from retina_gui.core.errors import RetinaError
@@ -30,8 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     campaign.add_argument(
         "action", nargs="?", choices=("score",), help="score --results against the campaign"
     )
-    campaign.add_argument("--bench", default="sim", help="profile name or .toml path")
-    campaign.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_bench_flags(campaign)
     campaign.add_argument("--calibration", type=pathname, help="calibration JSON (to run)")
     campaign.add_argument("--spec", type=pathname, help="campaign spec TOML (to run)")
     campaign.add_argument(

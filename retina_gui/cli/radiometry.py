@@ -12,8 +12,8 @@ import sys
 from contextlib import closing
 
 from hardware.profile import load_bench, parse_profile
-from retina_gui.cli import add_json_flag, add_other_bench_flag, warn
-from retina_gui.cli.arguments import pathname, readable_file, seed, writable_file
+from retina_gui.cli import add_bench_flags, add_json_flag, add_other_bench_flag, warn
+from retina_gui.cli.arguments import pathname, readable_file, writable_file
 from retina_gui.core.calibration.calibration_file import Calibration, load_calibration
 from retina_gui.core.radiometry.pipeline import measure_radiometry
 from retina_gui.core.radiometry.radiometric_file import save_radiometry
@@ -23,8 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "radiometry", help="display response, emission map and camera linearity of a bench"
     )
-    parser.add_argument("--bench", default="sim", help="profile name or .toml path")
-    parser.add_argument("--seed", type=seed, default=None, help="simulated bench seed")
+    add_bench_flags(parser)
     parser.add_argument(
         "--calibration", type=pathname, required=True, help="the bench's calibration JSON"
     )
