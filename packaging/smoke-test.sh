@@ -17,8 +17,9 @@ echo "ok: $version"
 grep -q '"ok": true' "$work/selftest.json" || fail "the self-test did not pass"
 echo "ok: retina bench selftest --bench sim"
 
-# the campaign panel runs a short campaign: TIFF frames, the star catalogue, the tracker
-for panel in lenses campaign; do
+# the alignment panel measures the dot grid on the traced twin (the design's lenses, the glass
+# catalogue); the campaign panel runs a short campaign: TIFF frames, the star catalogue, the tracker
+for panel in alignment campaign; do
     QT_QPA_PLATFORM=offscreen "$bundle/retina-gui" --panel "$panel" \
         --screenshot "$work/$panel.png" 2> "$work/$panel.log" ||
         fail "retina-gui --screenshot --panel $panel exited non-zero: $(cat "$work/$panel.log")"

@@ -27,6 +27,7 @@ CORE_ALLOWED: dict[str, set[str]] = {
     "compensation": {"errors", "storage", "preliminary", "imaging", "calibration", "radiometry"},
     "alignment": {"errors", "preliminary", "imaging", "calibration"},
     "centring": {"errors", "preliminary", "imaging", "calibration", "alignment"},
+    "focusing": {"errors", "preliminary", "imaging", "calibration", "alignment"},
     "tolerance": {
         "errors",
         "storage",
@@ -38,6 +39,7 @@ CORE_ALLOWED: dict[str, set[str]] = {
         "compensation",
         "alignment",
         "centring",
+        "focusing",
     },
     "hil": {
         "errors",

@@ -37,7 +37,7 @@ def stages_text(stages_mm: dict[str, float]) -> str:
     rail = [f"{name} {mm:.2f} mm" for name, mm in stages_mm.items() if name not in CENTRING_ROLES]
     mount = [stages_mm[role] for role in CENTRING_ROLES if role in stages_mm]
     if len(mount) == len(CENTRING_ROLES):
-        rail.append("screen mount x {:+.2f} y {:+.2f} mm".format(*mount))
+        rail.append("mount x {:+.2f} y {:+.2f} mm".format(*mount))
     return "  ".join(rail)
 
 

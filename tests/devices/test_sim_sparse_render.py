@@ -1,4 +1,5 @@
-"""The twin's sparse render: wide spots added a block at a time equal np.bincount's sums."""
+"""The twin's sparse render: wide spots added a tile of blocks at a time (one matrix product)
+equal np.bincount's sums to rounding."""
 
 import numpy as np
 
@@ -17,7 +18,8 @@ def test_blocks_sum_each_pixel_as_bincount_does():
     expected = np.bincount(flat, weights=values, minlength=size[0] * size[1])
     blocks = render._footprint_blocks(size, centre, width, sigma, rate, reach)
     assert blocks.shape == (size[1], size[0]) and blocks.sum() > 0
-    np.testing.assert_array_equal(blocks.ravel(), expected)
+    # the same products summed in another order: equal to float64 rounding
+    np.testing.assert_allclose(blocks.ravel(), expected, rtol=0, atol=1e-14 * expected.max())
 
 
 def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
@@ -33,5 +35,5 @@ def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
     blocks = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
     monkeypatch.setattr(render, "BLOCK_SIDE_PX", 1 << 20)  # np.bincount of every footprint
     bincount = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
-    assert blocks.max() > 0
-    np.testing.assert_array_equal(blocks, bincount)
+    assert blocks.max() > 0  # float32 images: equal to a float32 rounding
+    np.testing.assert_allclose(blocks, bincount, rtol=1e-6, atol=1e-6 * bincount.max())

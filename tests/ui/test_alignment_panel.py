@@ -202,3 +202,17 @@ def test_a_bench_without_a_screen_mount_cannot_be_centred_and_says_so(qtbot):
             assert "no screen mount axes (screen_x, screen_y)" in panel.centring.text()
         finally:
             panel.shutdown()
+
+
+def test_focusing_brings_a_defocused_screen_stage_back_within_the_spot_tolerance(panel, qtbot):
+    screen = panel.workbench.bench.stages["screen"]
+    start = screen.position_mm
+    screen.move_to(start + 1.2)
+    screen.wait()
+    panel.focus_button.click()
+    qtbot.waitUntil(lambda: "screen stage focused" in panel.focusing.text(), timeout=60000)
+    # back near the design's focus (seed 1's mounting errors move the best one by ~0.3 mm; the
+    # truth grades the position in test_focusing)
+    assert abs(screen.position_mm - start) < 0.5
+    assert "#c8f0c8" in panel.focusing.styleSheet()  # within the 3 px spot tolerance
+    assert f"{screen.position_mm:.3f} mm" in panel.focusing.text()

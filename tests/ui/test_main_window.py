@@ -64,7 +64,8 @@ def test_one_line_window_on_the_simulated_bench(qtbot, sim_bench):
     qtbot.waitUntil(lambda: "relay" in window.status.stages.text(), timeout=10000)
     relay = sim_bench.stages["relay"].position_mm
     assert f"relay {relay:.2f} mm" in window.status.stages.text()
-    assert window.status.stages.text().endswith("screen mount x +0.00 y +0.00 mm")
+    camera = sim_bench.stages["camera"].position_mm
+    assert window.status.stages.text().endswith(f"camera {camera:.2f} mm  mount x +0.00 y +0.00 mm")
     assert window.status.temperature.text().endswith("°C")
     assert window.status.calibration.text() == "not calibrated"
     window.workbench.set_calibration("cal-1", timestamp=time.time() - 7200)

@@ -2,15 +2,15 @@
 drawn within the tolerances, focused, centred and calibrated as the bench would be, and graded.
 
 A trial opens the twin (hardware.sim with [sim.errors] = the tolerances), focuses the screen stage
-on the truth's spot size over the field (an operator turning the focus until the spots are
-smallest), centres the screen's image with the workbench's centring (core.centring: measured on the
-camera, the screen mount moved), reads the spot table and the sensor's coverage, calibrates it
-headless with the workbench's own pipeline (TRIAL_PATTERNS: a sparser dot grid than the default,
-for speed) and validates sub-pixel compensation on never-seen points. The summary gives percentiles
-over the trials beside those of the nominally mounted twin (every tolerance 0; the error sources no
-mounting causes, the panel's emission, the mid-frequency ripple, the LoS jitter, drawn as in the
-trials); the sensitivity regresses each figure on how large each tolerance's errors were drawn in
-each trial (which tolerance drives it most).
+on the dot grid's spots as the alignment does (core.focusing: the median spot's sigma measured on
+the camera at nine stage positions), centres the screen's image with the workbench's centring
+(core.centring: measured on the camera, the screen mount moved), reads the spot table and the
+sensor's coverage, calibrates it headless with the workbench's own pipeline (TRIAL_PATTERNS: a
+sparser dot grid than the default, for speed) and validates sub-pixel compensation on never-seen
+points. The summary gives percentiles over the trials beside those of the nominally mounted twin
+(every tolerance 0; the error sources no mounting causes, the panel's emission, the mid-frequency
+ripple, the LoS jitter, drawn as in the trials); the sensitivity regresses each figure on how large
+each tolerance's errors were drawn in each trial (which tolerance drives it most).
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from hardware.base import CENTRING_ROLES, Bench, HardwareError
 from hardware.config import resource_file, shipped_names
@@ -39,13 +38,13 @@ from retina_gui.core.centring import centre_screen
 from retina_gui.core.compensation.validation import validate_bench
 from retina_gui.core.design.work import map_tasks
 from retina_gui.core.errors import RetinaError
+from retina_gui.core.focusing import focus_screen
 from retina_gui.core.storage.documents import document_header
 from retina_gui.core.tolerance.tolerances import Tolerances
 
 TOLERANCE_FORMAT_VERSION = 1
 TRIAL_PATTERNS = PatternSettings(step_px=36.0)  # ~1,300 dots: a calibration in about 1 s
 VALIDATION_POINTS = 300
-FOCUS_RANGE_MM = 2.0  # the screen stage is focused within this of its design target
 FIELD_FRACTIONS = (0.0, 1 / 3, 2 / 3, 0.98)  # spot table: along the sensor's diagonal
 METRICS = ("worst_spot_rms_um", "coverage", "calibration_p99_arcsec", "compensated_p99_arcsec")
 MIN_SENSITIVITY_TRIALS = 10
@@ -125,24 +124,10 @@ def _field_points(bench: Bench, fractions: tuple[float, ...]) -> np.ndarray:
 
 
 def _focus(bench: Bench) -> float:
-    """Move the screen stage to the smallest mean spot over the field; returns the move (mm)."""
-    stage = bench.stages["screen"]
-    start = stage.position_mm
-    points = _field_points(bench, (0.0, 1 / 3, 2 / 3))
-
-    def blur(z: float) -> float:
-        stage.move_to(z)
-        stage.wait()
-        return float(np.mean(truth.spot_sigma_px(bench, points) ** 2))
-
-    found = minimize_scalar(
-        blur,
-        bounds=(start - FOCUS_RANGE_MM, start + FOCUS_RANGE_MM),
-        method="bounded",
-        options={"xatol": 0.005},
-    )
-    blur(float(found.x))
-    return float(found.x - start)
+    """Focus the screen stage on the dot grid's spots as the alignment does; returns the move
+    (mm)."""
+    start = bench.stages["screen"].position_mm
+    return focus_screen(bench, screen_camera_for_bench(bench)).position_mm - start
 
 
 def _coverage(bench: Bench) -> float:

@@ -4,7 +4,9 @@ Targets are the configuration's stage positions (relative to the screen) placed 
 the screen stage's origin. Moves run in a worker; a manual stage asks the operator through the
 GUI's OperatorPrompt ("set to X mm, confirm"). A measurement shows the dot grid on the display,
 grabs a frame and fits it (retina_gui.core.alignment); each value turns green within tolerance.
-Everything set and measured goes to the session log as it happens.
+"Centre the screen" and "Focus the screen" measure and move the screen mount and the screen stage
+(retina_gui.core.centring, .focusing). Everything set and measured goes to the session log as it
+happens.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from retina_gui.core.calibration.patterns import visible_region
 from retina_gui.core.calibration.projection import screen_camera, screen_camera_for_bench
 from retina_gui.core.centring import CENTRED_MM, Centring, centre_screen
 from retina_gui.core.design.configuration import DesignReport, FacilityConfig
+from retina_gui.core.focusing import Focus, focus_screen
 from retina_gui.core.imaging.auto_exposure import auto_expose, saturation_dn
 from retina_gui.core.imaging.display_patterns import dots, render_pattern
 from retina_gui.ui.common.bench_design import bench_design
@@ -129,6 +132,12 @@ class AlignmentPanel(Panel):
         )
         self.centring = QLabel("screen centring: not measured")
         self.centring.setWordWrap(True)
+        self.focus_button = QPushButton("Focus the screen")
+        self.focus_button.setToolTip(
+            "move the screen stage through focus and leave it where the dots' spots are smallest"
+        )
+        self.focusing = QLabel("screen focus: not measured")
+        self.focusing.setWordWrap(True)
         self.coverage_button = QPushButton("Measure sensor coverage")
         self.coverage = QLabel("share of the sensor the full screen lights: not measured")
         self.coverage.setWordWrap(True)
@@ -156,6 +165,10 @@ class AlignmentPanel(Panel):
         centring_row.addWidget(self.centre_button)
         centring_row.addWidget(self.centring, 1)
         grid.addLayout(centring_row, 4, 0, 1, 4)
+        focus_row = QHBoxLayout()
+        focus_row.addWidget(self.focus_button)
+        focus_row.addWidget(self.focusing, 1)
+        grid.addLayout(focus_row, 5, 0, 1, 4)
 
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
@@ -185,6 +198,7 @@ class AlignmentPanel(Panel):
         self.measure_button.clicked.connect(self.measure)
         self.coverage_button.clicked.connect(self.measure_coverage)
         self.centre_button.clicked.connect(self.centre_screen)
+        self.focus_button.clicked.connect(self.focus_screen)
         self.move_all.clicked.connect(self.move_all_to_targets)
         self.aid.currentTextChanged.connect(self.show_aid)
         self.origin.valueChanged.connect(lambda _value: self.show_table())
@@ -202,7 +216,7 @@ class AlignmentPanel(Panel):
         self.origin.setValue(default_screen_origin_mm(bench))
         self.origin.blockSignals(False)
         widgets = (self.move_all, self.measure_button, self.continuous, self.aid)
-        for widget in (*widgets, self.coverage_button):
+        for widget in (*widgets, self.coverage_button, self.focus_button):
             widget.setEnabled(bench is not None)
         mount = bench is not None and all(role in bench.stages for role in CENTRING_ROLES)
         self.centre_button.setEnabled(mount)
@@ -501,6 +515,39 @@ class AlignmentPanel(Panel):
         self.show_table()
         self.check_measurement_still_holds()
         self.log("screen_centred", steps=len(steps), spare_mm=last.spare_mm, mount_mm=mount)
+
+    def focus_screen(self) -> None:
+        """Move the screen stage through focus to where the dots' spots are smallest."""
+        bench = self.workbench.bench
+        if bench is None:
+            return
+        screen = self.expected_screen_camera()
+        lock = self.workbench.device_lock
+
+        def run(progress):
+            with lock:
+                cancel = progress.cancel_event
+                focus = focus_screen(bench, screen, progress=progress, cancel=cancel)
+                return focus, read_positions(bench)
+
+        self.tasks.submit("screen focus", run, self.show_focus, self.focus_failed, "focus")
+
+    def show_focus(self, result: tuple[Focus, dict[str, float]]) -> None:
+        focus, self.positions = result
+        first = focus.samples[0][1]
+        self.focusing.setText(
+            f"screen stage focused at {focus.position_mm:.3f} mm: spot σ {focus.spot_sigma_px:.2f}"
+            f" px (through focus from {first:.2f} px, {len(focus.samples)} frames)"
+        )
+        self.focusing.setStyleSheet(
+            GOOD if focus.spot_sigma_px <= self.tolerances.spot_sigma_px else BAD
+        )
+        self.show_table()
+        self.check_measurement_still_holds()
+        self.log("screen_focused", position_mm=focus.position_mm, spot_sigma_px=focus.spot_sigma_px)
+
+    def focus_failed(self, error: Exception) -> None:
+        self.banner.show_message(f"screen focus: {user_message(error)}")
 
     def centring_failed(self, error: Exception) -> None:
         self.banner.show_message(f"screen centring: {user_message(error)}")
