@@ -8,15 +8,18 @@ a set cancel event stops the rest (running cluster items are cancelled, local on
 from __future__ import annotations
 
 import multiprocessing
+import os
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
 from concurrent.futures import wait as wait_local
+from contextlib import contextmanager
 from typing import Any
 
 from hardware.base import OperationCancelledError
 
 POLL_S = 0.25  # a run on workers checks its cancel flag this often
+WORKER_THREADS = dict.fromkeys(("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"), "1")
 
 
 def map_tasks(
@@ -67,7 +70,10 @@ def map_tasks(
 
         return _collect(futures, waited, stop, results, done, cancelled)
     # spawned, not forked: a fork of a process running Qt or other threads can deadlock
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with (
+        single_threaded_children(),
+        ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool,
+    ):
         futures = [pool.submit(function, task) for task in tasks]
 
         def waited_local(pending):
@@ -78,6 +84,23 @@ def map_tasks(
                 future.cancel()
 
         return _collect(futures, waited_local, stop_local, results, done, cancelled)
+
+
+@contextmanager
+def single_threaded_children() -> Iterator[None]:
+    """Worker processes started meanwhile run their BLAS and OpenMP single-threaded: a worker
+    per core, each with a thread pool the size of the machine, would oversubscribe the cores
+    (the twin's matrix products slowed 2x with 2 workers on 2 cores)."""
+    saved = {name: os.environ.get(name) for name in WORKER_THREADS}
+    os.environ.update(WORKER_THREADS)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _collect(futures, waited, stop, results, done, cancelled) -> tuple[list[Any], bool]:
