@@ -237,12 +237,11 @@ def _footprint_blocks(
     side, tile = 2 * reach + 1, BLOCK_TILE_PX
     span = tile + side - 1  # a tile's spots reach this far from its corner
     image = np.zeros((size[1], size[0]))
-    tiles = first // tile
-    keys = tiles[:, 1] * (size[0] // tile + 2) + tiles[:, 0]
-    order = np.argsort(keys, kind="stable")
-    starts = np.flatnonzero(np.diff(keys[order], prepend=keys[order][0] - 1))
+    tiles = first // tile  # (column, row) tile of each block's corner, off the sensor too
+    order = np.lexsort((tiles[:, 0], tiles[:, 1]))
+    starts = np.flatnonzero(np.any(np.diff(tiles[order], axis=0) != 0, axis=1)) + 1
     steps = np.arange(side)
-    for spots in np.split(order, starts[1:]):
+    for spots in np.split(order, starts):
         corner = tiles[spots[0]] * tile  # (column, row) of the tile's first pixel
         local = first[spots] - corner
         count = np.arange(len(spots))[:, None]

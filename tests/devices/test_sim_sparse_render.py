@@ -12,6 +12,7 @@ def test_blocks_sum_each_pixel_as_bincount_does():
     size, n, reach = (320, 240), 400, 20
     # overlapping spots, some cut by the sensor's edge, some wholly off it
     centre = np.column_stack([rng.uniform(-30, 350, n), rng.uniform(-30, 270, n)])
+    centre[:40] = rng.uniform(-2000, 2000, (40, 2))  # far off the sensor, tiles on every side
     width, sigma = rng.uniform(1.5, 2.5, (n, 2)), rng.uniform(2, 4, n)
     rate = rng.uniform(0.1, 3, n)
     flat, values = render._footprints(size, centre, width, sigma, rate, reach)
