@@ -29,7 +29,6 @@ SQRT_2PI = np.sqrt(2.0 * np.pi)
 SPARSE_CHUNK = 4096  # lit pixels rendered per batch (bounds memory)
 SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
 BLOCK_SIDE_PX = 33  # spots this wide and wider are added a block at a time (_footprint_blocks)
-BLOCK_TILE_PX = 256  # the blocks starting in one tile this size are summed as one matrix product
 MAP_STEP_PX = 8  # spacing of the exactly inverted nodes of the dense maps
 NOISE_POOL = 1 << 23  # standard normal samples drawn once per camera, read at random offsets
 
@@ -227,34 +226,20 @@ def _footprint_blocks(
     rate: np.ndarray,
     reach: int,
 ) -> np.ndarray:
-    """The (height, width) image of `_footprints`' sums (to rounding) for wide spots (a defocused
-    dot: sigma 5.6 px, 69 x 69 px each), with no (n, k, k) index and value arrays: each spot's
-    block is the outer product of its row and column profiles, so the spots whose blocks start
-    in one BLOCK_TILE_PX tile sum as one matrix product, rows^T diag(rate) columns, pasted into
-    the image."""
+    """The (height, width) image of `_footprints` summed as np.bincount sums it (each pixel's
+    values in spot order, from 0), one spot's block at a time: for wide spots (a defocused dot:
+    sigma 5.6 px, 69 x 69 px each) it holds no (n, k, k) index and value arrays."""
     _, (w_col, w_row) = _axis_weights(size, centre, width, sigma, reach)
     first = np.rint(centre).astype(np.int64) - reach  # each block's first column and row
-    side, tile = 2 * reach + 1, BLOCK_TILE_PX
-    span = tile + side - 1  # a tile's spots reach this far from its corner
+    side = 2 * reach + 1
+    low = np.maximum(0, -first)  # the part of each block on the sensor
+    high = np.minimum(side, np.array(size) - first)
     image = np.zeros((size[1], size[0]))
-    tiles = first // tile  # (column, row) tile of each block's corner, off the sensor too
-    order = np.lexsort((tiles[:, 0], tiles[:, 1]))
-    starts = np.flatnonzero(np.any(np.diff(tiles[order], axis=0) != 0, axis=1)) + 1
-    steps = np.arange(side)
-    for spots in np.split(order, starts):
-        corner = tiles[spots[0]] * tile  # (column, row) of the tile's first pixel
-        local = first[spots] - corner
-        count = np.arange(len(spots))[:, None]
-        rows = np.zeros((len(spots), span))
-        rows[count, local[:, 1:2] + steps] = rate[spots, None] * w_row[spots]
-        cols = np.zeros((len(spots), span))
-        cols[count, local[:, 0:1] + steps] = w_col[spots]
-        block = rows.T @ cols  # (span rows, span columns) of the tile's spots
-        (x0, y0), (x1, y1) = np.maximum(corner, 0), np.minimum(corner + span, size)
-        if x0 < x1 and y0 < y1:
-            image[y0:y1, x0:x1] += block[
-                y0 - corner[1] : y1 - corner[1], x0 - corner[0] : x1 - corner[0]
-            ]
+    for k in np.flatnonzero(np.all(low < high, axis=1)):
+        (c0, r0), (c1, r1) = low[k], high[k]
+        block = (rate[k] * w_row[k, r0:r1])[:, None] * w_col[k, None, c0:c1]
+        x, y = first[k]
+        image[y + r0 : y + r1, x + c0 : x + c1] += block
     return image
 
 

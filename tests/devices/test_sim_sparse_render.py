@@ -1,5 +1,4 @@
-"""The twin's sparse render: wide spots added a tile of blocks at a time (one matrix product)
-equal np.bincount's sums to rounding."""
+"""The twin's sparse render: wide spots added a block at a time equal np.bincount's sums."""
 
 import numpy as np
 
@@ -12,15 +11,14 @@ def test_blocks_sum_each_pixel_as_bincount_does():
     size, n, reach = (320, 240), 400, 20
     # overlapping spots, some cut by the sensor's edge, some wholly off it
     centre = np.column_stack([rng.uniform(-30, 350, n), rng.uniform(-30, 270, n)])
-    centre[:40] = rng.uniform(-2000, 2000, (40, 2))  # far off the sensor, tiles on every side
+    centre[:40] = rng.uniform(-2000, 2000, (40, 2))  # far off the sensor on every side
     width, sigma = rng.uniform(1.5, 2.5, (n, 2)), rng.uniform(2, 4, n)
     rate = rng.uniform(0.1, 3, n)
     flat, values = render._footprints(size, centre, width, sigma, rate, reach)
     expected = np.bincount(flat, weights=values, minlength=size[0] * size[1])
     blocks = render._footprint_blocks(size, centre, width, sigma, rate, reach)
     assert blocks.shape == (size[1], size[0]) and blocks.sum() > 0
-    # the same products summed in another order: equal to float64 rounding
-    np.testing.assert_allclose(blocks.ravel(), expected, rtol=0, atol=1e-14 * expected.max())
+    np.testing.assert_array_equal(blocks.ravel(), expected)
 
 
 def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
@@ -36,5 +34,5 @@ def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
     blocks = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
     monkeypatch.setattr(render, "BLOCK_SIDE_PX", 1 << 20)  # np.bincount of every footprint
     bincount = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
-    assert blocks.max() > 0  # float32 images: equal to a float32 rounding
-    np.testing.assert_allclose(blocks, bincount, rtol=1e-6, atol=1e-6 * bincount.max())
+    assert blocks.max() > 0
+    np.testing.assert_array_equal(blocks, bincount)

@@ -89,8 +89,7 @@ def map_tasks(
 @contextmanager
 def single_threaded_children() -> Iterator[None]:
     """Worker processes started meanwhile run their BLAS and OpenMP single-threaded: a worker
-    per core, each with a thread pool the size of the machine, would oversubscribe the cores
-    (the twin's matrix products slowed 2x with 2 workers on 2 cores)."""
+    per core, each with a thread pool the size of the machine, would oversubscribe the cores."""
     saved = {name: os.environ.get(name) for name in WORKER_THREADS}
     os.environ.update(WORKER_THREADS)
     try:
