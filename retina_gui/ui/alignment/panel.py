@@ -482,6 +482,11 @@ class AlignmentPanel(Panel):
 
     def centre_screen(self) -> None:
         """Measure and move the screen mount until the image is centred on the sensor."""
+        self._screen_step("screen centring", "centre", centre_screen, self.show_centring)
+
+    def _screen_step(self, name: str, key: str, step, shown) -> None:
+        """Run `step(bench, screen camera, progress, cancel)` in a worker holding the devices;
+        `shown(result, positions)` once it is done, a banner naming `name` if it fails."""
         bench = self.workbench.bench
         if bench is None:
             return
@@ -490,16 +495,16 @@ class AlignmentPanel(Panel):
 
         def run(progress):
             with lock:
-                cancel = progress.cancel_event
-                steps = centre_screen(bench, screen, progress=progress, cancel=cancel)
-                return steps, read_positions(bench)
+                result = step(bench, screen, progress=progress, cancel=progress.cancel_event)
+                return result, read_positions(bench)
 
-        self.tasks.submit(
-            "screen centring", run, self.show_centring, self.centring_failed, "centre"
-        )
+        def failed(error: Exception) -> None:
+            self.banner.show_message(f"{name}: {user_message(error)}")
 
-    def show_centring(self, result: tuple[list[Centring], dict[str, float]]) -> None:
-        steps, self.positions = result
+        self.tasks.submit(name, run, lambda done: shown(*done), failed, key)
+
+    def show_centring(self, steps: list[Centring], positions: dict[str, float]) -> None:
+        self.positions = positions
         last = steps[-1]
         mount = ", ".join(f"{role} {self.positions[role]:+.3f} mm" for role in CENTRING_ROLES)
         centred = last.move_norm_mm <= CENTRED_MM and last.spare_mm >= 0
@@ -518,22 +523,10 @@ class AlignmentPanel(Panel):
 
     def focus_screen(self) -> None:
         """Move the screen stage through focus to where the dots' spots are smallest."""
-        bench = self.workbench.bench
-        if bench is None:
-            return
-        screen = self.expected_screen_camera()
-        lock = self.workbench.device_lock
+        self._screen_step("screen focus", "focus", focus_screen, self.show_focus)
 
-        def run(progress):
-            with lock:
-                cancel = progress.cancel_event
-                focus = focus_screen(bench, screen, progress=progress, cancel=cancel)
-                return focus, read_positions(bench)
-
-        self.tasks.submit("screen focus", run, self.show_focus, self.focus_failed, "focus")
-
-    def show_focus(self, result: tuple[Focus, dict[str, float]]) -> None:
-        focus, self.positions = result
+    def show_focus(self, focus: Focus, positions: dict[str, float]) -> None:
+        self.positions = positions
         first = focus.samples[0][1]
         self.focusing.setText(
             f"screen stage focused at {focus.position_mm:.3f} mm: spot σ {focus.spot_sigma_px:.2f}"
@@ -545,12 +538,6 @@ class AlignmentPanel(Panel):
         self.show_table()
         self.check_measurement_still_holds()
         self.log("screen_focused", position_mm=focus.position_mm, spot_sigma_px=focus.spot_sigma_px)
-
-    def focus_failed(self, error: Exception) -> None:
-        self.banner.show_message(f"screen focus: {user_message(error)}")
-
-    def centring_failed(self, error: Exception) -> None:
-        self.banner.show_message(f"screen centring: {user_message(error)}")
 
     def show_coverage(self, fraction: float) -> None:
         whole = fraction >= 1.0 - COVERAGE_SLACK
