@@ -11,7 +11,9 @@ from hardware.base import Frame, HardwareError
 
 class FrameStream:
     """Calls grab() in a loop on a daemon thread and hands each Frame to on_frame, grabs starting
-    at most one every `min_interval_s` (the time a grab takes counts towards it).
+    on a fixed cadence of one every `min_interval_s`, as a free-running sensor's frames do: a grab
+    that overran its period is followed at once by the next (the average rate stays the
+    camera's), but a stall of over a period is not made up in a burst.
 
     A HardwareError (e.g. DeviceLostError) ends the stream; it is kept in `error` for the caller,
     who may reconnect and start again. No partial frame is ever delivered.
@@ -27,15 +29,18 @@ class FrameStream:
         self._thread.start()
 
     def _run(self) -> None:
+        due = time.monotonic()  # when the next grab is due to start
         while not self._stop.is_set():
-            started = time.monotonic()
             try:
                 frame = self._grab()
             except HardwareError as error:
                 self.error = error
                 return
             self._on_frame(frame)
-            self._stop.wait(self._interval - (time.monotonic() - started))
+            due, now = due + self._interval, time.monotonic()
+            if due < now - self._interval:  # over a period behind (a stall): on from now
+                due = now
+            self._stop.wait(due - now)
 
     @property
     def running(self) -> bool:

@@ -26,9 +26,10 @@ from hardware.presets import SensorNoise
 from hardware.sim.facility import FacilityModel
 
 SQRT_2PI = np.sqrt(2.0 * np.pi)
-SPARSE_CHUNK = 4096  # lit pixels rendered per batch (bounds memory)
+SPARSE_CHUNK = 1 << 20  # footprint pixels summed per np.bincount (bounds memory: 16 MB)
 SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
-BLOCK_SIDE_PX = 33  # spots this wide and wider are added a block at a time (_footprint_blocks)
+# the render windows' half-widths (px), each about a fifth wider than the last: few batches
+WINDOW_REACHES = np.unique(np.ceil(1.2 ** np.arange(60))).astype(np.int64)
 MAP_STEP_PX = 8  # spacing of the exactly inverted nodes of the dense maps
 NOISE_POOL = 1 << 23  # standard normal samples drawn once per camera, read at random offsets
 
@@ -154,19 +155,27 @@ def box_gaussian_cdf(x: np.ndarray, width: np.ndarray, sigma: np.ndarray) -> np.
     return sigma / width * (psi((x + half) / sigma) - psi((x - half) / sigma))
 
 
+def pixel_stencil(model: FacilityModel, xy_screen_px: np.ndarray) -> np.ndarray:
+    """Where each screen pixel's centre and the midpoints of its four edges (+x, -x, +y, -y)
+    land in the camera, (N, 5, 2): its spot's centre and footprint in `render_sparse`."""
+    offsets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
+    stencil = (xy_screen_px[:, None, :] + offsets[None]).reshape(-1, 2)
+    return model.screen_to_camera(stencil).reshape(len(xy_screen_px), 5, 2)
+
+
 def render_sparse(
     model: FacilityModel,
     xy_screen_px: np.ndarray,
     rate_e_per_us: np.ndarray,
     shift_px: np.ndarray | None = None,
+    stencil: np.ndarray | None = None,
 ) -> np.ndarray:
     """Photo-electron rate image (e-/us) of isolated lit screen pixels, each rendered exactly,
-    its spot moved by shift_px ((2,) or (N, 2) camera px: the frame's LoS jitter) when given."""
+    its spot moved by shift_px ((2,) or (N, 2) camera px: the frame's LoS jitter) when given;
+    `stencil` is their `pixel_stencil` (computed when not given)."""
     cam = model.camera
     n = len(xy_screen_px)
-    offsets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
-    stencil = (xy_screen_px[:, None, :] + offsets[None]).reshape(-1, 2)
-    mapped = model.screen_to_camera(stencil).reshape(n, 5, 2)
+    mapped = pixel_stencil(model, xy_screen_px) if stencil is None else stencil
     centre = mapped[:, 0] if shift_px is None else mapped[:, 0] + shift_px
     edge_u = mapped[:, 1] - mapped[:, 2]  # the pixel's edge vectors in the camera
     edge_v = mapped[:, 3] - mapped[:, 4]
@@ -174,23 +183,52 @@ def render_sparse(
     width = np.sqrt(edge_u**2 + edge_v**2)
     sigma = model.spot_sigma_px(xy_screen_px, centre)
     rate = rate_e_per_us * model.transmission(xy_screen_px)
-    # batches of similar spot size, each rendered in a window just large enough for its spots
-    reach = width.max(axis=1) / 2.0 + SPARSE_REACH_SIGMA * sigma
-    order = np.argsort(reach)
-    image = np.zeros(cam.height * cam.width) if n == 0 else None
-    for start in range(0, n, SPARSE_CHUNK):
-        batch = order[start : start + SPARSE_CHUNK]
-        args = (
-            (cam.width, cam.height), centre[batch], width[batch], sigma[batch], rate[batch],
-            int(np.ceil(reach[batch].max())) + 1,
-        )  # fmt: skip
-        if 2 * args[-1] + 1 >= BLOCK_SIDE_PX:
-            light = _footprint_blocks(*args).ravel()
-        else:
-            flat, values = _footprints(*args)
-            light = np.bincount(flat, weights=values, minlength=cam.height * cam.width)
-        image = light if image is None else np.add(image, light, out=image)  # 0 + x is x
-    return image.reshape(cam.height, cam.width).astype(np.float32)
+    # each spot in a window about as large as it needs, spots of one window size together
+    need = np.ceil(width.max(axis=1) / 2.0 + SPARSE_REACH_SIGMA * sigma) + 1
+    reach = WINDOW_REACHES[np.searchsorted(WINDOW_REACHES, need)]
+    order = np.argsort(reach, kind="stable")
+    size = (cam.width, cam.height)
+    sums = FootprintSums(size, int(np.sum((2 * reach + 1) ** 2)))
+    for spots in np.split(order, np.flatnonzero(np.diff(reach[order])) + 1) if n else []:
+        k = int(reach[spots[0]])
+        per_batch = max(1, SPARSE_CHUNK // (2 * k + 1) ** 2)
+        for start in range(0, len(spots), per_batch):
+            batch = spots[start : start + per_batch]
+            out = sums.reserve(len(batch) * (2 * k + 1) ** 2)
+            _footprints(size, centre[batch], width[batch], sigma[batch], rate[batch], k, *out)
+    return sums.image().reshape(cam.height, cam.width).astype(np.float32)
+
+
+class FootprintSums:
+    """A flat sensor image summing spot footprints (flat pixel indices, values) with np.bincount,
+    at most SPARSE_CHUNK of them at a time (or one spot's), each pixel's in the order written."""
+
+    def __init__(self, size: tuple[int, int], total: int) -> None:
+        self.pixels = size[0] * size[1]
+        length = min(total, SPARSE_CHUNK)
+        self._flat, self._values = np.empty(length, np.int64), np.empty(length)
+        self._used = 0
+        self._image: np.ndarray | None = None
+
+    def reserve(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Room for `count` footprint pixels: (indices, values) views to write them into."""
+        if self._used + count > len(self._flat):
+            self._sum()
+        if count > len(self._flat):  # one spot larger than a chunk
+            self._flat, self._values = np.empty(count, np.int64), np.empty(count)
+        start, self._used = self._used, self._used + count
+        return self._flat[start : self._used], self._values[start : self._used]
+
+    def image(self) -> np.ndarray:
+        self._sum()
+        return np.zeros(self.pixels) if self._image is None else self._image
+
+    def _sum(self) -> None:
+        if self._used:
+            flat, values = self._flat[: self._used], self._values[: self._used]
+            light = np.bincount(flat, weights=values, minlength=self.pixels)
+            self._image = light if self._image is None else np.add(self._image, light, out=light)
+        self._used = 0
 
 
 def _axis_weights(
@@ -218,31 +256,6 @@ def _axis_weights(
     return grids, weights
 
 
-def _footprint_blocks(
-    size: tuple[int, int],
-    centre: np.ndarray,
-    width: np.ndarray,
-    sigma: np.ndarray,
-    rate: np.ndarray,
-    reach: int,
-) -> np.ndarray:
-    """The (height, width) image of `_footprints` summed as np.bincount sums it (each pixel's
-    values in spot order, from 0), one spot's block at a time: for wide spots (a defocused dot:
-    sigma 5.6 px, 69 x 69 px each) it holds no (n, k, k) index and value arrays."""
-    _, (w_col, w_row) = _axis_weights(size, centre, width, sigma, reach)
-    first = np.rint(centre).astype(np.int64) - reach  # each block's first column and row
-    side = 2 * reach + 1
-    low = np.maximum(0, -first)  # the part of each block on the sensor
-    high = np.minimum(side, np.array(size) - first)
-    image = np.zeros((size[1], size[0]))
-    for k in np.flatnonzero(np.all(low < high, axis=1)):
-        (c0, r0), (c1, r1) = low[k], high[k]
-        block = (rate[k] * w_row[k, r0:r1])[:, None] * w_col[k, None, c0:c1]
-        x, y = first[k]
-        image[y + r0 : y + r1, x + c0 : x + c1] += block
-    return image
-
-
 def _footprints(
     size: tuple[int, int],
     centre: np.ndarray,
@@ -250,12 +263,15 @@ def _footprints(
     sigma: np.ndarray,
     rate: np.ndarray,
     reach: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Flat pixel indices and values of box (x) Gaussian spots integrated over camera pixels."""
-    grids, weights = _axis_weights(size, centre, width, sigma, reach)
-    values = rate[:, None, None] * weights[1][:, :, None] * weights[0][:, None, :]
-    flat = grids[1][:, :, None] * size[0] + grids[0][:, None, :]
-    return flat.ravel(), values.ravel()
+    flat: np.ndarray,
+    values: np.ndarray,
+) -> None:
+    """Write the flat pixel indices and values of box (x) Gaussian spots integrated over camera
+    pixels into `flat` and `values` (n (2 reach + 1)^2 each, spot by spot)."""
+    (col, row), (w_col, w_row) = _axis_weights(size, centre, width, sigma, reach)
+    shape = (len(centre), 2 * reach + 1, 2 * reach + 1)
+    np.multiply((rate[:, None] * w_row)[:, :, None], w_col[:, None, :], out=values.reshape(shape))
+    np.add((row * size[0])[:, :, None], col[:, None, :], out=flat.reshape(shape))
 
 
 class SensorModel:

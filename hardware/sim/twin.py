@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
@@ -19,6 +20,7 @@ from hardware.sim.render import (
     SensorModel,
     dense_maps,
     moved_maps,
+    pixel_stencil,
     render_dense,
     render_sparse,
 )
@@ -69,6 +71,8 @@ class SimTwin:
         self._maps_ready = threading.Condition()
         self._lock = threading.RLock()
         self._pupil_map: tuple[FacilityState, np.ndarray] | None = None
+        # the lit pixels' stencil of the last sparse scene: (model, their digest, stencil)
+        self._stencil: tuple[FacilityModel, bytes, np.ndarray] | None = None
         self._twin_optics = twin_optics
         self._traced: OrderedDict[tuple, TracedMap] = OrderedDict()  # by stage positions
         self._traced_lock = threading.Lock()
@@ -256,6 +260,15 @@ class SimTwin:
             electrons = np.multiply(rate, np.float32(exposure_us * brightness), out=rate)
             return self._sensor.readout(electrons, gain_db, rng)
 
+    def _stencil_of(self, model: FacilityModel, xy: np.ndarray) -> np.ndarray:
+        """The `pixel_stencil` of these lit pixels, kept while the scene and the state last (a
+        live view grabs one scene over and over)."""
+        digest = hashlib.blake2b(xy.tobytes(), digest_size=16).digest()
+        kept = self._stencil
+        if kept is None or kept[0] is not model or kept[1] != digest:
+            self._stencil = kept = (model, digest, pixel_stencil(model, xy))
+        return kept[2]
+
     def _rate(
         self,
         model: FacilityModel,
@@ -272,7 +285,7 @@ class SimTwin:
             rate = self.radiance_rate(frame[rows, cols], bit_depth)
             rate *= self._emission[rows, cols]
             shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(xy), 2))
-            return render_sparse(model, xy, rate, shift)
+            return render_sparse(model, xy, rate, shift, self._stencil_of(model, xy))
         if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
             lut = self.radiance_rate(np.arange(256), bit_depth)
             radiance = cv2.LUT(frame, lut.reshape(1, 256))

@@ -1,4 +1,4 @@
-"""The twin's sparse render: wide spots added a block at a time equal np.bincount's sums."""
+"""The twin's sparse render: footprints summed a chunk at a time as in one np.bincount."""
 
 import numpy as np
 
@@ -6,22 +6,7 @@ from hardware.sim import render, truth
 from retina_gui.core.imaging.display_patterns import render_pattern
 
 
-def test_blocks_sum_each_pixel_as_bincount_does():
-    rng = np.random.default_rng(0)
-    size, n, reach = (320, 240), 400, 20
-    # overlapping spots, some cut by the sensor's edge, some wholly off it
-    centre = np.column_stack([rng.uniform(-30, 350, n), rng.uniform(-30, 270, n)])
-    centre[:40] = rng.uniform(-2000, 2000, (40, 2))  # far off the sensor on every side
-    width, sigma = rng.uniform(1.5, 2.5, (n, 2)), rng.uniform(2, 4, n)
-    rate = rng.uniform(0.1, 3, n)
-    flat, values = render._footprints(size, centre, width, sigma, rate, reach)
-    expected = np.bincount(flat, weights=values, minlength=size[0] * size[1])
-    blocks = render._footprint_blocks(size, centre, width, sigma, rate, reach)
-    assert blocks.shape == (size[1], size[0]) and blocks.sum() > 0
-    np.testing.assert_array_equal(blocks.ravel(), expected)
-
-
-def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
+def test_a_defocused_dot_grid_renders_the_same_in_any_number_of_chunks(sim_bench, monkeypatch):
     display, relay = sim_bench.display, sim_bench.stages["relay"]
     relay.move_by(4.0)  # the relay 4 mm off its target: spots of ~12 px sigma
     relay.wait()
@@ -29,10 +14,35 @@ def test_a_defocused_dot_grid_renders_as_before(sim_bench, monkeypatch):
     lit = np.argwhere(frame > 0)[:, ::-1].astype(np.float64)  # (x, y)
     model = truth._twin(sim_bench).model()
     rate = np.linspace(0.5, 2.0, len(lit))
-    wide = 2 * render.SPARSE_REACH_SIGMA * truth.spot_sigma_px(sim_bench, lit).min()
-    assert wide >= render.BLOCK_SIDE_PX  # added a block at a time
-    blocks = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
-    monkeypatch.setattr(render, "BLOCK_SIDE_PX", 1 << 20)  # np.bincount of every footprint
-    bincount = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
-    assert blocks.max() > 0
-    np.testing.assert_array_equal(blocks, bincount)
+    monkeypatch.setattr(render, "SPARSE_CHUNK", 1 << 40)  # one np.bincount of every footprint
+    whole = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
+    monkeypatch.setattr(render, "SPARSE_CHUNK", 5000)  # a few spots per chunk (~110 x 110 px)
+    chunked = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
+    assert whole.max() > 0
+    np.testing.assert_allclose(chunked, whole, rtol=1e-6, atol=1e-9 * whole.max())
+
+
+def test_each_spot_keeps_its_light_and_its_centre(sim_bench):
+    """A lit pixel far from the others: its spot's light is the rate (the window holds all but
+    < 1e-5 of it) and its centroid is where the truth map puts the pixel."""
+    model = truth._twin(sim_bench).model()
+    display = sim_bench.display
+    lit = np.array([[display.width / 2, display.height / 2], [display.width * 0.3, 400.0]])
+    image = render.render_sparse(model, lit, np.array([1.0, 2.0])).astype(np.float64)
+    expected = truth.screen_to_camera(sim_bench, lit)
+    rows, cols = np.indices(image.shape)
+    sent = np.array([1.0, 2.0]) * model.transmission(lit)  # into the pupil
+    for (x, y), rate in zip(expected, sent, strict=True):
+        near = (np.abs(cols - x) < 60) & (np.abs(rows - y) < 60)
+        light = image[near].sum()
+        assert abs(light / rate - 1) < 1e-4
+        centroid = np.array([(image * cols)[near].sum(), (image * rows)[near].sum()]) / light
+        np.testing.assert_allclose(centroid, (x, y), atol=0.01)
+
+
+def test_a_dark_screen_renders_no_light(sim_bench):
+    model = truth._twin(sim_bench).model()
+    image = render.render_sparse(model, np.zeros((0, 2)), np.zeros(0))
+    camera = sim_bench.camera
+    assert image.shape == (camera.height, camera.width) and image.dtype == np.float32
+    assert not image.any()
