@@ -26,7 +26,7 @@ from hardware.presets import SensorNoise
 from hardware.sim.facility import FacilityModel
 
 SQRT_2PI = np.sqrt(2.0 * np.pi)
-SPARSE_CHUNK = 1 << 20  # footprint pixels summed per np.bincount (bounds memory: 16 MB)
+SPARSE_CHUNK = 1 << 18  # footprint pixels summed per np.add.at (bounds their arrays: 4 MB)
 SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
 # the render windows' half-widths (px), each about a fifth wider than the last: few batches
 WINDOW_REACHES = np.unique(np.ceil(1.2 ** np.arange(60))).astype(np.int64)
@@ -169,10 +169,12 @@ def render_sparse(
     rate_e_per_us: np.ndarray,
     shift_px: np.ndarray | None = None,
     stencil: np.ndarray | None = None,
+    canvas: SparseCanvas | None = None,
 ) -> np.ndarray:
     """Photo-electron rate image (e-/us) of isolated lit screen pixels, each rendered exactly,
     its spot moved by shift_px ((2,) or (N, 2) camera px: the frame's LoS jitter) when given;
-    `stencil` is their `pixel_stencil` (computed when not given)."""
+    `stencil` is their `pixel_stencil` (computed when not given). Rendered in `canvas` when
+    given: the image returned is its own, valid until its next render."""
     cam = model.camera
     n = len(xy_screen_px)
     mapped = pixel_stencil(model, xy_screen_px) if stencil is None else stencil
@@ -188,47 +190,36 @@ def render_sparse(
     reach = WINDOW_REACHES[np.searchsorted(WINDOW_REACHES, need)]
     order = np.argsort(reach, kind="stable")
     size = (cam.width, cam.height)
-    sums = FootprintSums(size, int(np.sum((2 * reach + 1) ** 2)))
+    canvas = SparseCanvas(size) if canvas is None else canvas
+    canvas.sums.fill(0.0)
     for spots in np.split(order, np.flatnonzero(np.diff(reach[order])) + 1) if n else []:
         k = int(reach[spots[0]])
         per_batch = max(1, SPARSE_CHUNK // (2 * k + 1) ** 2)
         for start in range(0, len(spots), per_batch):
             batch = spots[start : start + per_batch]
-            out = sums.reserve(len(batch) * (2 * k + 1) ** 2)
-            _footprints(size, centre[batch], width[batch], sigma[batch], rate[batch], k, *out)
-    return sums.image().reshape(cam.height, cam.width).astype(np.float32)
+            room = canvas.room(len(batch) * (2 * k + 1) ** 2)
+            _footprints(size, centre[batch], width[batch], sigma[batch], rate[batch], k, *room)
+            np.add.at(canvas.sums, *room)  # each pixel's values in spot order, from 0
+    np.copyto(canvas.image, canvas.sums.reshape(canvas.image.shape), casting="same_kind")
+    return canvas.image
 
 
-class FootprintSums:
-    """A flat sensor image summing spot footprints (flat pixel indices, values) with np.bincount,
-    at most SPARSE_CHUNK of them at a time (or one spot's), each pixel's in the order written."""
+class SparseCanvas:
+    """What `render_sparse` renders in, reused frame after frame (one render at a time): the
+    float64 sums of the footprints over the sensor, the float32 image they end in, and room for a
+    chunk of footprint pixels (flat indices and values)."""
 
-    def __init__(self, size: tuple[int, int], total: int) -> None:
-        self.pixels = size[0] * size[1]
-        length = min(total, SPARSE_CHUNK)
-        self._flat, self._values = np.empty(length, np.int64), np.empty(length)
-        self._used = 0
-        self._image: np.ndarray | None = None
+    def __init__(self, size: tuple[int, int]) -> None:
+        self.sums = np.zeros(size[0] * size[1])
+        self.image = np.empty((size[1], size[0]), np.float32)
+        self._flat, self._values = np.empty(0, np.int64), np.empty(0)
 
-    def reserve(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """Room for `count` footprint pixels: (indices, values) views to write them into."""
-        if self._used + count > len(self._flat):
-            self._sum()
-        if count > len(self._flat):  # one spot larger than a chunk
-            self._flat, self._values = np.empty(count, np.int64), np.empty(count)
-        start, self._used = self._used, self._used + count
-        return self._flat[start : self._used], self._values[start : self._used]
-
-    def image(self) -> np.ndarray:
-        self._sum()
-        return np.zeros(self.pixels) if self._image is None else self._image
-
-    def _sum(self) -> None:
-        if self._used:
-            flat, values = self._flat[: self._used], self._values[: self._used]
-            light = np.bincount(flat, weights=values, minlength=self.pixels)
-            self._image = light if self._image is None else np.add(self._image, light, out=light)
-        self._used = 0
+    def room(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """(flat indices, values) arrays of `count` footprint pixels to write into."""
+        if count > len(self._flat):
+            length = max(count, min(SPARSE_CHUNK, 2 * count))
+            self._flat, self._values = np.empty(length, np.int64), np.empty(length)
+        return self._flat[:count], self._values[:count]
 
 
 def _axis_weights(

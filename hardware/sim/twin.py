@@ -18,6 +18,7 @@ from hardware.sim.facility import DisplayGeometry, FacilityErrors, FacilityModel
 from hardware.sim.render import (
     DenseMaps,
     SensorModel,
+    SparseCanvas,
     dense_maps,
     moved_maps,
     pixel_stencil,
@@ -73,6 +74,7 @@ class SimTwin:
         self._pupil_map: tuple[FacilityState, np.ndarray] | None = None
         # the lit pixels' stencil of the last sparse scene: (model, their digest, stencil)
         self._stencil: tuple[FacilityModel, bytes, np.ndarray] | None = None
+        self._canvas: SparseCanvas | None = None  # the sparse render's buffers (made at need)
         self._twin_optics = twin_optics
         self._traced: OrderedDict[tuple, TracedMap] = OrderedDict()  # by stage positions
         self._traced_lock = threading.Lock()
@@ -285,7 +287,10 @@ class SimTwin:
             rate = self.radiance_rate(frame[rows, cols], bit_depth)
             rate *= self._emission[rows, cols]
             shift = shift + rng.normal(0.0, self._spot_jitter_px, (len(xy), 2))
-            return render_sparse(model, xy, rate, shift, self._stencil_of(model, xy))
+            if self._canvas is None:
+                self._canvas = SparseCanvas((self.camera.width, self.camera.height))
+            stencil = self._stencil_of(model, xy)
+            return render_sparse(model, xy, rate, shift, stencil, self._canvas)
         if bit_depth <= 8:  # a LUT is cheaper than the power per pixel
             lut = self.radiance_rate(np.arange(256), bit_depth)
             radiance = cv2.LUT(frame, lut.reshape(1, 256))

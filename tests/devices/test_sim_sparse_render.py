@@ -1,4 +1,4 @@
-"""The twin's sparse render: footprints summed a chunk at a time as in one np.bincount."""
+"""The twin's sparse render: footprints summed a chunk at a time, as in one pass, spot by spot."""
 
 import numpy as np
 
@@ -14,12 +14,14 @@ def test_a_defocused_dot_grid_renders_the_same_in_any_number_of_chunks(sim_bench
     lit = np.argwhere(frame > 0)[:, ::-1].astype(np.float64)  # (x, y)
     model = truth._twin(sim_bench).model()
     rate = np.linspace(0.5, 2.0, len(lit))
-    monkeypatch.setattr(render, "SPARSE_CHUNK", 1 << 40)  # one np.bincount of every footprint
+    monkeypatch.setattr(render, "SPARSE_CHUNK", 1 << 40)  # every footprint in one np.add.at
     whole = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
     monkeypatch.setattr(render, "SPARSE_CHUNK", 5000)  # a few spots per chunk (~110 x 110 px)
-    chunked = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]))
-    assert whole.max() > 0
-    np.testing.assert_allclose(chunked, whole, rtol=1e-6, atol=1e-9 * whole.max())
+    canvas = render.SparseCanvas((sim_bench.camera.width, sim_bench.camera.height))
+    render.render_sparse(model, lit[::-1], rate, canvas=canvas)  # another image in it first
+    chunked = render.render_sparse(model, lit, rate, np.array([0.3, -0.2]), canvas=canvas)
+    assert whole.max() > 0 and chunked is canvas.image
+    np.testing.assert_array_equal(chunked, whole)
 
 
 def test_each_spot_keeps_its_light_and_its_centre(sim_bench):

@@ -70,6 +70,7 @@ class LiveViewPanel(Panel):
         self.frames_shown = 0
         self.spots = None  # the overlay's spots, as drawn
         self.spots_due: tuple | None = None  # (spots, frame) to draw with the next frame shown
+        self.spots_text = ""  # what the status line says of the spots drawn
         self.stream_started = False  # the camera's stream is up (not only asked for)
 
         self.view = pg.GraphicsLayoutWidget()
@@ -364,9 +365,6 @@ class LiveViewPanel(Panel):
             self._show(live)
         self.pipeline.factor = self.display_factor()
         self.follow_display()
-        if time.monotonic() - self.histogram_drawn_at < 0.5 * HISTOGRAM_INTERVAL_S:
-            rate = self.mailbox.rate_hz()  # written as often as the histogram is drawn
-            self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
         bench = self.workbench.bench
         if self.stream_started and bench is not None and not bench.camera.is_streaming:
             self._on_stream_lost(bench.camera.stream_error)
@@ -431,6 +429,7 @@ class LiveViewPanel(Panel):
                 self.histogram_top = top
         self.histogram.imageChanged()
         self.histogram_drawn_at = time.monotonic()
+        self.write_status()
 
     def _lock_levels(self, follow: bool) -> None:
         """Locked at the levels on show: the image's, which the histogram's may lag (it is
@@ -487,10 +486,21 @@ class LiveViewPanel(Panel):
         self.spots = spots
         xy = spots.xy_px
         self.centroids.setData(xy[:, 0], xy[:, 1])
-        self.info.setText(
+        self.spots_text = (
             f"spots of frame {frame.frame_id}: {len(spots)}, exposure "
             f"{frame.exposure_us:.0f} µs, gain {frame.gain_db:.1f} dB"
         )
+        if not self.timer.isActive():
+            self.write_status()
+
+    def write_status(self) -> None:
+        """The status line: the camera's frame rate and the overlay's spots. While streaming it is
+        written as often as the histogram is drawn, not with each frame or detection: each text
+        written has the panel's controls repainted with it (about 4 ms)."""
+        rate = self.mailbox.rate_hz()
+        self.rate.setText(f"{rate:.1f} fps" if rate else "— fps")
+        if self.spots_text:
+            self.info.setText(self.spots_text)
 
     def _on_mouse_moved(self, scene_pos: QPointF) -> None:
         point = self.view_box.mapSceneToView(scene_pos)
