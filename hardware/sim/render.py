@@ -228,23 +228,17 @@ def _axis_weights(
     width: np.ndarray,
     sigma: np.ndarray,
     reach: int,
-) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Per camera axis, each spot's (n, 2 reach + 1) pixel indices (clipped to the sensor) and
-    its box (x) Gaussian light on them (0 beyond the sensor's edge)."""
-    base = np.rint(centre).astype(np.int64)
-    steps = np.arange(-reach, reach + 1)
-    edges = np.arange(-reach, reach + 2) - 0.5
-    grids, weights = [], []
-    for axis in (0, 1):
-        grid = base[:, axis : axis + 1] + steps  # (n, k) pixel indices
-        rel_edges = (base[:, axis] - centre[:, axis])[:, None] + edges  # (n, k + 1)
-        cdf = box_gaussian_cdf(rel_edges, width[:, axis : axis + 1], sigma[:, None])
-        weight = np.diff(cdf, axis=1)
-        outside = (grid < 0) | (grid >= size[axis])
-        weight[outside] = 0.0  # spots cut by the sensor edge lose that light
-        grids.append(np.clip(grid, 0, size[axis] - 1))
-        weights.append(weight)
-    return grids, weights
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per camera axis (columns, then rows: the first index), each spot's 2 reach + 1 pixel
+    indices (clipped to the sensor) and its box (x) Gaussian light on them (0 beyond the
+    sensor's edge): two (2, n, 2 reach + 1) arrays."""
+    base = np.rint(centre).astype(np.int64).T[:, :, None]
+    grid = base + np.arange(-reach, reach + 1)
+    rel_edges = (base - centre.T[:, :, None]) + (np.arange(-reach, reach + 2) - 0.5)
+    weight = np.diff(box_gaussian_cdf(rel_edges, width.T[:, :, None], sigma[:, None]), axis=2)
+    limit = np.array(size)[:, None, None]
+    weight[(grid < 0) | (grid >= limit)] = 0.0  # spots cut by the sensor edge lose that light
+    return np.clip(grid, 0, limit - 1), weight
 
 
 def _footprints(

@@ -112,9 +112,15 @@ def display_levels(data: np.ndarray, peak: float, bit_depth: int) -> tuple[float
 
 def eight_bit(image: np.ndarray, levels: tuple[float, float]) -> np.ndarray:
     """`image` as pyqtgraph's ImageItem paints a grey image at these levels (its own scaling,
-    the same bytes): black at levels[0], white at levels[1]."""
+    the same bytes): black at levels[0], white at levels[1]. An 8- or 16-bit image goes through
+    a table of that scaling of each value up to its brightest (one look-up, not pyqtgraph's
+    pass of a few dozen chunks)."""
     low, high = levels
-    return rescaleData(image, 255.0 / ((high - low) or 1), low, dtype=np.ubyte)
+    scale = 255.0 / ((high - low) or 1)
+    if image.dtype.kind == "u" and image.dtype.itemsize <= 2:
+        values = np.arange(int(image.max()) + 1, dtype=image.dtype)
+        return np.take(rescaleData(values, scale, low, dtype=np.ubyte), image)
+    return rescaleData(image, scale, low, dtype=np.ubyte)
 
 
 def prepare(
