@@ -1,5 +1,8 @@
 """Live camera view on the simulated bench: streaming, overlays, readout, exposure, saving."""
 
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -321,3 +324,23 @@ def test_streaming_shows_the_newest_frames_without_stalls_or_memory_growth(
     assert_the_dots_in_view(panel, panel.spots, missing=1)
     assert not panel.saturated.isVisible()
     qtbot.waitUntil(lambda: not panel.workbench.bench.camera.is_streaming, timeout=5000)
+
+
+def test_the_histogram_does_not_load_pyplot():
+    """pyqtgraph's colour-map menu would import matplotlib.pyplot (49 MB resident) to list it."""
+    script = (
+        "import sys\n"
+        "from PySide6.QtWidgets import QApplication\n"
+        "app = QApplication([])\n"
+        "import pyqtgraph as pg\n"
+        "from retina_gui.ui.live.panel import histogram_of\n"
+        "histogram = histogram_of(pg.ImageItem())\n"
+        "assert histogram.gradient.menu is not None\n"
+        "print('matplotlib.pyplot' in sys.modules)\n"
+    )
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    run = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().splitlines()[-1] == "False"

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
+from pyqtgraph.widgets import ColorMapMenu as colormap_menu
 from PySide6.QtCore import QPointF, QRectF, QSignalBlocker, QTimer
 from PySide6.QtGui import QTransform
 from PySide6.QtWidgets import (
@@ -53,6 +54,21 @@ SATURATION_RGBA = (255, 0, 0, 200)
 SATURATION_LUT = np.array([(0, 0, 0, 0), SATURATION_RGBA], dtype=np.ubyte)
 
 
+def histogram_of(image: pg.ImageItem) -> pg.HistogramLUTItem:
+    """pyqtgraph's levels histogram of `image`, built without importing matplotlib.pyplot: its
+    gradient's colour-map menu does so to list matplotlib's uncategorised maps (49 MB resident
+    here, and a pyplot backend chosen in the GUI); the menu goes without that one submenu."""
+    menu = colormap_menu
+    leftovers = getattr(menu, "find_mpl_leftovers", None)
+    if leftovers is None:
+        return pg.HistogramLUTItem(image)
+    menu.find_mpl_leftovers = list  # no leftovers: the "Others" submenu is not added
+    try:
+        return pg.HistogramLUTItem(image)
+    finally:
+        menu.find_mpl_leftovers = leftovers
+
+
 class LiveViewPanel(Panel):
     def __init__(self, workbench: Workbench, parent: QWidget | None = None):
         super().__init__(workbench, parent)
@@ -82,7 +98,7 @@ class LiveViewPanel(Panel):
         self.shown = pg.ImageItem()
         self.view_box.addItem(self.shown)
         self.image_factor = 1  # the shown image's block size in camera pixels
-        self.histogram = pg.HistogramLUTItem(self.image)
+        self.histogram = histogram_of(self.image)
         # redrawn on a clock, not with each frame, and its levels with it: its np.histogram and
         # repaint (moving the level region rescales its axis) cost more than showing the frame
         # does; the image's own levels follow each frame (see _show)
