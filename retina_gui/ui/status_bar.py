@@ -9,6 +9,7 @@ from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QWidget
 
 from hardware.base import CENTRING_ROLES, Bench
+from retina_gui.ui.common.widgets import ElidedLabel
 from retina_gui.ui.common.workers import TaskRunner
 from retina_gui.ui.workbench import Workbench
 
@@ -59,8 +60,8 @@ class BenchStatus(QWidget):
     ):
         super().__init__(parent)
         self.workbench = workbench
-        self.devices = QLabel()
-        self.stages = QLabel()
+        self.devices = ElidedLabel()
+        self.stages = ElidedLabel()
         self.temperature = QLabel()
         self.calibration = QLabel()
         layout = QHBoxLayout(self)

@@ -5,6 +5,7 @@ import sys
 import time
 
 import pytest
+from PySide6.QtCore import Qt
 
 from hardware.profile import load_bench
 from retina_gui.core.errors import RetinaError
@@ -219,3 +220,21 @@ def test_a_design_taken_from_the_map_can_be_undone_and_the_design_file_reloaded(
     assert lenses.design == loaded and lenses.design_file.currentText() == "retina-final"
     window.shutdown()
     bench.close()
+
+
+def test_the_status_line_cuts_what_does_not_fit_with_an_ellipsis(qtbot, sim_bench):
+    window = MainWindow(bench=sim_bench)
+    qtbot.addWidget(window)
+    window.show()
+    stages = window.status.stages
+    qtbot.waitUntil(lambda: "mount" in stages.text(), timeout=10000)
+    needed = stages.fontMetrics().horizontalAdvance(stages.text())
+    window.resize(1900, 900)
+    qtbot.waitUntil(lambda: stages.width() >= needed, timeout=5000)  # room: the whole text
+    window.resize(900, 700)  # as narrow as the panels let it be (about 1200 px)
+    qtbot.waitUntil(lambda: stages.width() < needed, timeout=5000)
+    shown = stages.fontMetrics().elidedText(
+        stages.text(), Qt.TextElideMode.ElideRight, stages.width()
+    )
+    assert shown.endswith("…") and stages.toolTip() == stages.text()
+    window.shutdown()

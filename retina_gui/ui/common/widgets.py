@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QLineEdit, QSpinBox, QWidget
+from PySide6.QtCore import QSize, Qt
+from PySide6.QtGui import QPainter
+from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QLabel, QLineEdit, QSpinBox, QWidget
 
 
 def spin_box(
@@ -19,6 +21,26 @@ def spin_box(
     box.setValue(value)
     box.setKeyboardTracking(False)
     return box
+
+
+class ElidedLabel(QLabel):
+    """A one-line label that may be narrower than its text (a status line in a narrow window):
+    the text is cut with "…" where it does not fit, never silently, and the tooltip holds it
+    whole."""
+
+    def setText(self, text: str) -> None:  # noqa: N802 - Qt's name
+        super().setText(text)
+        self.setToolTip(text)
+
+    def minimumSizeHint(self) -> QSize:  # noqa: N802 - Qt's name
+        return QSize(
+            self.fontMetrics().horizontalAdvance("…") * 4, super().minimumSizeHint().height()
+        )
+
+    def paintEvent(self, _event) -> None:  # noqa: N802 - Qt's name
+        room = self.contentsRect()
+        text = self.fontMetrics().elidedText(self.text(), Qt.TextElideMode.ElideRight, room.width())
+        QPainter(self).drawText(room, int(self.alignment()), text)
 
 
 def widget_values(widgets: dict[str, QWidget]) -> dict[str, Any]:
