@@ -27,6 +27,7 @@ from hardware.sim.facility import FacilityModel
 
 SQRT_2PI = np.sqrt(2.0 * np.pi)
 SPARSE_CHUNK = 1 << 18  # footprint pixels summed per np.add.at (bounds their arrays: 4 MB)
+WEIGHED_TOGETHER = 4096  # spots whose axis weights are computed in one go (bounds memory)
 SPARSE_REACH_SIGMA = 4.5  # window half-width in spot sigmas (beyond it: < 1e-5 of the light)
 # the render windows' half-widths (px), each about a fifth wider than the last: few batches
 WINDOW_REACHES = np.unique(np.ceil(1.2 ** np.arange(60))).astype(np.int64)
@@ -192,14 +193,24 @@ def render_sparse(
     size = (cam.width, cam.height)
     canvas = SparseCanvas(size) if canvas is None else canvas
     canvas.sums.fill(0.0)
-    for spots in np.split(order, np.flatnonzero(np.diff(reach[order])) + 1) if n else []:
-        k = int(reach[spots[0]])
-        per_batch = max(1, SPARSE_CHUNK // (2 * k + 1) ** 2)
-        for start in range(0, len(spots), per_batch):
-            batch = spots[start : start + per_batch]
-            room = canvas.room(len(batch) * (2 * k + 1) ** 2)
-            _footprints(size, centre[batch], width[batch], sigma[batch], rate[batch], k, *room)
-            np.add.at(canvas.sums, *room)  # each pixel's values in spot order, from 0
+    for first in range(0, n, WEIGHED_TOGETHER):
+        chunk = order[first : first + WEIGHED_TOGETHER]
+        # the chunk's axis weights at its widest window, in one set of array operations (each
+        # hands the GIL over: per window size, they cost more than they compute), each spot's
+        # cut to its own window
+        widest = int(reach[chunk[-1]])
+        grid, weight = _axis_weights(size, centre[chunk], width[chunk], sigma[chunk], widest)
+        ends = np.flatnonzero(np.diff(reach[chunk])) + 1
+        for low, high in zip([0, *ends], [*ends, len(chunk)], strict=True):
+            k = int(reach[chunk[low]])
+            window = slice(widest - k, widest + k + 1)
+            per_batch = max(1, SPARSE_CHUNK // (2 * k + 1) ** 2)
+            for start in range(low, high, per_batch):
+                batch = slice(start, min(start + per_batch, high))
+                room = canvas.room((batch.stop - start) * (2 * k + 1) ** 2)
+                spot_grid, spot_weight = grid[:, batch, window], weight[:, batch, window]
+                _footprints(size, spot_grid, spot_weight, rate[chunk[batch]], *room)
+                np.add.at(canvas.sums, *room)  # each pixel's values in spot order, from 0
     np.copyto(canvas.image, canvas.sums.reshape(canvas.image.shape), casting="same_kind")
     return canvas.image
 
@@ -243,18 +254,18 @@ def _axis_weights(
 
 def _footprints(
     size: tuple[int, int],
-    centre: np.ndarray,
-    width: np.ndarray,
-    sigma: np.ndarray,
+    grid: np.ndarray,
+    weight: np.ndarray,
     rate: np.ndarray,
-    reach: int,
     flat: np.ndarray,
     values: np.ndarray,
 ) -> None:
     """Write the flat pixel indices and values of box (x) Gaussian spots integrated over camera
-    pixels into `flat` and `values` (n (2 reach + 1)^2 each, spot by spot)."""
-    (col, row), (w_col, w_row) = _axis_weights(size, centre, width, sigma, reach)
-    shape = (len(centre), 2 * reach + 1, 2 * reach + 1)
+    pixels, from their `_axis_weights` (2, n, k), into `flat` and `values` (n k^2 each, spot by
+    spot)."""
+    (col, row), (w_col, w_row) = grid, weight
+    side = w_col.shape[1]
+    shape = (len(rate), side, side)
     np.multiply((rate[:, None] * w_row)[:, :, None], w_col[:, None, :], out=values.reshape(shape))
     np.add((row * size[0])[:, :, None], col[:, None, :], out=flat.reshape(shape))
 
