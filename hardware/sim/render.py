@@ -15,6 +15,7 @@ frame's jitter, which the caller draws).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -200,19 +201,25 @@ def render_sparse(
         # cut to its own window
         widest = int(reach[chunk[-1]])
         grid, weight = _axis_weights(size, centre[chunk], width[chunk], sigma[chunk], widest)
-        ends = np.flatnonzero(np.diff(reach[chunk])) + 1
-        for low, high in zip([0, *ends], [*ends, len(chunk)], strict=True):
-            k = int(reach[chunk[low]])
+        for batch, k in _batches(reach[chunk]):
             window = slice(widest - k, widest + k + 1)
-            per_batch = max(1, SPARSE_CHUNK // (2 * k + 1) ** 2)
-            for start in range(low, high, per_batch):
-                batch = slice(start, min(start + per_batch, high))
-                room = canvas.room((batch.stop - start) * (2 * k + 1) ** 2)
-                spot_grid, spot_weight = grid[:, batch, window], weight[:, batch, window]
-                _footprints(size, spot_grid, spot_weight, rate[chunk[batch]], *room)
-                np.add.at(canvas.sums, *room)  # each pixel's values in spot order, from 0
+            room = canvas.room((batch.stop - batch.start) * (2 * k + 1) ** 2)
+            spot_grid, spot_weight = grid[:, batch, window], weight[:, batch, window]
+            _footprints(size, spot_grid, spot_weight, rate[chunk[batch]], *room)
+            np.add.at(canvas.sums, *room)  # each pixel's values in spot order, from 0
     np.copyto(canvas.image, canvas.sums.reshape(canvas.image.shape), casting="same_kind")
     return canvas.image
+
+
+def _batches(reach: np.ndarray) -> Iterator[tuple[slice, int]]:
+    """Runs of spots of one window half-width in `reach` (sorted), each cut into batches whose
+    footprints fit SPARSE_CHUNK pixels: (the batch, its half-width)."""
+    ends = np.flatnonzero(np.diff(reach)) + 1
+    for low, high in zip([0, *ends], [*ends, len(reach)], strict=True):
+        k = int(reach[low])
+        per_batch = max(1, SPARSE_CHUNK // (2 * k + 1) ** 2)
+        for start in range(low, high, per_batch):
+            yield slice(start, min(start + per_batch, high)), k
 
 
 class SparseCanvas:

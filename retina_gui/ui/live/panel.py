@@ -58,15 +58,14 @@ def histogram_of(image: pg.ImageItem) -> pg.HistogramLUTItem:
     """pyqtgraph's levels histogram of `image`, built without importing matplotlib.pyplot: its
     gradient's colour-map menu does so to list matplotlib's uncategorised maps (49 MB resident
     here, and a pyplot backend chosen in the GUI); the menu goes without that one submenu."""
-    menu = colormap_menu
-    leftovers = getattr(menu, "find_mpl_leftovers", None)
-    if leftovers is None:
+    leftovers = getattr(colormap_menu, "find_mpl_leftovers", None)
+    if leftovers is None:  # a pyqtgraph without the lookup
         return pg.HistogramLUTItem(image)
-    menu.find_mpl_leftovers = list  # no leftovers: the "Others" submenu is not added
+    colormap_menu.find_mpl_leftovers = list  # no leftovers: the "Others" submenu is not added
     try:
         return pg.HistogramLUTItem(image)
     finally:
-        menu.find_mpl_leftovers = leftovers
+        colormap_menu.find_mpl_leftovers = leftovers
 
 
 class LiveViewPanel(Panel):
